@@ -1,0 +1,40 @@
+cmake_minimum_required(VERSION 3.22)
+project(cotrain VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(COTRAIN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(COTRAIN_WITH_TORCH "Build the LibTorch parts (nn, learner, actor)" ON)
+
+# Warnings apply to our own code only; dependencies come in as SYSTEM includes.
+add_library(cotrain_warnings INTERFACE)
+target_compile_options(cotrain_warnings INTERFACE -Wall -Wextra)
+if(COTRAIN_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(yaml-cpp REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(GTest REQUIRED)
+find_package(Threads REQUIRED)
+
+enable_testing()
+include(GoogleTest)
+
+add_subdirectory(common)
+add_subdirectory(proto)
+add_subdirectory(learner)
+add_subdirectory(actor)
+add_subdirectory(tools)
+add_subdirectory(tests)

@@ -1,0 +1,13 @@
+# common/: the environment, configuration, policies. Each sub-folder is one library.
+add_library(cotrain_util STATIC util/status.cc)
+target_include_directories(cotrain_util PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(cotrain_util PRIVATE cotrain_warnings)
+
+add_library(cotrain_config STATIC config/config.cc config/components.cc)
+target_link_libraries(cotrain_config PUBLIC cotrain_util yaml-cpp PRIVATE cotrain_warnings)
+
+add_library(cotrain_env STATIC env/ekf.cc env/tracking_env.cc env/vector_env.cc)
+target_link_libraries(cotrain_env PUBLIC cotrain_config Eigen3::Eigen PRIVATE cotrain_warnings)
+
+add_library(cotrain_policy STATIC policy/policy.cc policy/evaluate.cc)
+target_link_libraries(cotrain_policy PUBLIC cotrain_env PRIVATE cotrain_warnings)

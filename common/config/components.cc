@@ -1,0 +1,17 @@
+// Cross-field checks for component sections beyond the environment. Each component that adds a
+// section to Config adds its relations here.
+#include <cstdio>
+
+#include "common/config/visitors.h"
+
+namespace cotrain {
+
+std::string FormatNumber(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.10g", v);
+  return buf;
+}
+
+Status ValidateComponents(const Config& /*c*/) { return OkStatus(); }
+
+}  // namespace cotrain

@@ -1,0 +1,215 @@
+// Visitors over VisitFields lists: YAML loading with validation, YAML dumping, key listing.
+// Internal to common/config and its tests.
+#pragma once
+
+#include <yaml-cpp/yaml.h>
+
+#include <cstdint>
+#include <set>
+#include <sstream>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "common/config/config.h"
+
+namespace cotrain {
+
+std::string FormatNumber(double v);
+
+// Cross-component checks of sections added after the environment (defined in components.cc).
+Status ValidateComponents(const Config& c);
+
+class YamlLoader {
+ public:
+  YamlLoader(const YAML::Node& node, std::string prefix)
+      : node_(node), prefix_(std::move(prefix)) {}
+
+  template <class T>
+  void operator()(const char* key, T& value, Bounds bounds, const char* /*help*/) {
+    seen_.insert(key);
+    if (!status_.ok()) return;
+    const YAML::Node n = node_[key];
+    if (!n.IsDefined()) return;  // keep the default
+    const std::string full = prefix_ + key;
+    Status st = Parse(n, full, &value);
+    if (st.ok()) st = Check(full, value, bounds);
+    if (!st.ok()) status_ = st;
+  }
+
+  template <class S>
+  void Section(const char* key, S& sub) {
+    seen_.insert(key);
+    if (!status_.ok()) return;
+    const YAML::Node n = node_[key];
+    if (!n.IsDefined() || n.IsNull()) return;
+    const std::string full = prefix_ + key;
+    if (!n.IsMap()) {
+      status_ = InvalidArgument("key '" + full + "' must be a mapping, got '" + Scalar(n) + "'");
+      return;
+    }
+    YamlLoader child(n, full + ".");
+    VisitFields(sub, child);
+    child.CheckUnknownKeys();
+    if (!child.status().ok()) status_ = child.status();
+  }
+
+  void CheckUnknownKeys() {
+    if (!status_.ok()) return;
+    for (auto it = node_.begin(); it != node_.end(); ++it) {
+      const std::string k = it->first.as<std::string>();
+      if (!seen_.count(k)) {
+        status_ = InvalidArgument("unknown key '" + prefix_ + k + "'");
+        return;
+      }
+    }
+  }
+
+  const Status& status() const { return status_; }
+
+ private:
+  static std::string Scalar(const YAML::Node& n) {
+    if (n.IsScalar()) return n.Scalar();
+    if (n.IsSequence()) return "<a sequence>";
+    if (n.IsMap()) return "<a mapping>";
+    return "<null>";
+  }
+
+  static Status TypeError(const std::string& key, const char* want, const YAML::Node& n) {
+    return InvalidArgument("key '" + key + "' expects " + want + ", got '" + Scalar(n) + "'");
+  }
+
+  static Status Parse(const YAML::Node& n, const std::string& key, double* out) {
+    if (!n.IsScalar()) return TypeError(key, "a number", n);
+    try {
+      *out = n.as<double>();
+    } catch (const YAML::Exception&) {
+      return TypeError(key, "a number", n);
+    }
+    if (!std::isfinite(*out)) return TypeError(key, "a finite number", n);
+    return OkStatus();
+  }
+
+  template <class I>
+    requires std::is_integral_v<I> && (!std::is_same_v<I, bool>)
+  static Status Parse(const YAML::Node& n, const std::string& key, I* out) {
+    if (!n.IsScalar()) return TypeError(key, "an integer", n);
+    try {
+      // Parse wide first so that "1.5" or "1e3" is a type error, not a silent truncation.
+      const std::string& s = n.Scalar();
+      size_t pos = 0;
+      const long long v = std::stoll(s, &pos);
+      if (pos != s.size()) return TypeError(key, "an integer", n);
+      if (v < static_cast<long long>(std::numeric_limits<I>::min()) ||
+          static_cast<unsigned long long>(v) >
+              static_cast<unsigned long long>(std::numeric_limits<I>::max())) {
+        return TypeError(key, "an integer in the type's range", n);
+      }
+      *out = static_cast<I>(v);
+    } catch (const std::exception&) {
+      return TypeError(key, "an integer", n);
+    }
+    return OkStatus();
+  }
+
+  static Status Parse(const YAML::Node& n, const std::string& key, bool* out) {
+    if (!n.IsScalar()) return TypeError(key, "true or false", n);
+    try {
+      *out = n.as<bool>();
+    } catch (const YAML::Exception&) {
+      return TypeError(key, "true or false", n);
+    }
+    return OkStatus();
+  }
+
+  static Status Parse(const YAML::Node& n, const std::string& key, std::string* out) {
+    if (!n.IsScalar()) return TypeError(key, "a string", n);
+    *out = n.Scalar();
+    return OkStatus();
+  }
+
+  static Status Parse(const YAML::Node& n, const std::string& key, std::vector<int>* out) {
+    if (!n.IsSequence()) return TypeError(key, "a list of integers", n);
+    std::vector<int> v;
+    for (size_t i = 0; i < n.size(); ++i) {
+      int x = 0;
+      Status st = Parse(n[i], key + "[" + std::to_string(i) + "]", &x);
+      if (!st.ok()) return st;
+      v.push_back(x);
+    }
+    *out = std::move(v);
+    return OkStatus();
+  }
+
+  template <class T>
+  static Status Check(const std::string& key, const T& value, const Bounds& b) {
+    if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>) {
+      if (!b.Contains(static_cast<double>(value))) {
+        return InvalidArgument("key '" + key + "' = " + FormatNumber(static_cast<double>(value)) +
+                               " is out of range " + b.Describe());
+      }
+    } else if constexpr (std::is_same_v<T, std::vector<int>>) {
+      for (size_t i = 0; i < value.size(); ++i) {
+        if (!b.Contains(value[i])) {
+          return InvalidArgument("key '" + key + "[" + std::to_string(i) + "]' = " +
+                                 std::to_string(value[i]) + " is out of range " + b.Describe());
+        }
+      }
+    }
+    return OkStatus();
+  }
+
+  YAML::Node node_;
+  std::string prefix_;
+  std::set<std::string> seen_;
+  Status status_;
+};
+
+class YamlDumper {
+ public:
+  explicit YamlDumper(YAML::Emitter& out) : out_(out) {}
+
+  template <class T>
+  void operator()(const char* key, T& value, Bounds, const char* /*help*/) {
+    out_ << YAML::Key << key << YAML::Value;
+    if constexpr (std::is_same_v<T, std::vector<int>>) {
+      out_ << YAML::Flow << YAML::BeginSeq;
+      for (int x : value) out_ << x;
+      out_ << YAML::EndSeq;
+    } else {
+      out_ << value;
+    }
+  }
+
+  template <class S>
+  void Section(const char* key, S& sub) {
+    out_ << YAML::Key << key << YAML::Value << YAML::BeginMap;
+    VisitFields(sub, *this);
+    out_ << YAML::EndMap;
+  }
+
+ private:
+  YAML::Emitter& out_;
+};
+
+// Lists every key as its dotted path ("env.observer.speed").
+class KeyLister {
+ public:
+  template <class T>
+  void operator()(const char* key, T&, Bounds, const char*) {
+    keys.push_back(prefix_ + key);
+  }
+  template <class S>
+  void Section(const char* key, S& sub) {
+    const std::string saved = prefix_;
+    prefix_ += std::string(key) + ".";
+    VisitFields(sub, *this);
+    prefix_ = saved;
+  }
+  std::vector<std::string> keys;
+
+ private:
+  std::string prefix_;
+};
+
+}  // namespace cotrain

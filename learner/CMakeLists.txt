@@ -1,0 +1,1 @@
+# learner/: filled in by the PPO and service issues.

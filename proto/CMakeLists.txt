@@ -1,0 +1,1 @@
+# proto/: filled in by the PPO and service issues.

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Configures (Release by default) and builds cotrain into build/, binaries in build/bin/.
+# Usage: scripts/build.sh [extra cmake -D options...]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BUILD_DIR=${COTRAIN_BUILD_DIR:-build}
+JOBS=${COTRAIN_JOBS:-2}
+cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE="${CMAKE_BUILD_TYPE:-Release}" "$@" >/dev/null
+cmake --build "$BUILD_DIR" -j"$JOBS"

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Installs the Debian packages cotrain needs, only those that are missing.
+# Sourced or run by test.sh and train.sh. Needs root (or sudo) when anything is missing.
+set -euo pipefail
+COTRAIN_PACKAGES=(
+  cmake g++ make pkg-config
+  libtorch-dev libopenblas0-pthread
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
+  libspdlog-dev libeigen3-dev libgtest-dev libgmock-dev
+  libyaml-cpp-dev libcli11-dev nlohmann-json3-dev
+  python3-torch python3-numpy python3-sklearn python3-matplotlib
+)
+missing=()
+for p in "${COTRAIN_PACKAGES[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "deps: installing missing packages: ${missing[*]}"
+  SUDO=""
+  if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
+  $SUDO apt-get update
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
+fi

@@ -1,0 +1,16 @@
+# One test target per folder of the code.
+function(cotrain_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gmock GTest::gtest_main
+                        cotrain_warnings)
+  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+                       PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin")
+endfunction()
+
+cotrain_test(config_test SOURCES config/config_test.cc LIBS cotrain_config)
+cotrain_test(env_test SOURCES env/geometry_test.cc env/ekf_test.cc env/tracking_env_test.cc
+             env/vector_env_test.cc LIBS cotrain_env)
+cotrain_test(policy_test SOURCES policy/policy_test.cc LIBS cotrain_policy)
+cotrain_test(tools_test SOURCES tools/trace_test.cc tools/cli_test.cc LIBS cotrain_tools)
+add_dependencies(tools_test cotrain)

@@ -1,0 +1,7 @@
+# tools/: the `cotrain` command, wiring the libraries; no logic of its own beyond formatting.
+add_library(cotrain_tools STATIC trace.cc commands.cc registrations.cc)
+target_link_libraries(cotrain_tools PUBLIC cotrain_policy CLI11::CLI11 nlohmann_json::nlohmann_json
+                      PRIVATE cotrain_warnings)
+
+add_executable(cotrain cotrain_main.cc)
+target_link_libraries(cotrain PRIVATE cotrain_tools cotrain_warnings)

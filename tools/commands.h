@@ -1,0 +1,28 @@
+// Sub-commands of the `cotrain` tool. Each Add...Command registers its CLI11 sub-command; when the
+// sub-command runs, its callback stores the process exit code in *exit_code.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <string>
+
+#include "common/config/config.h"
+#include "common/util/status.h"
+
+namespace cotrain {
+
+// Loads `path`, or the built-in defaults (SPEC values) when it is empty.
+Result<Config> LoadConfigOrDefaults(const std::string& path);
+
+// Prints "cotrain <command>: error: <message>" to stderr and returns the exit code 2.
+int CommandError(const std::string& command, const std::string& message);
+
+// Splits "a,b,c" (empty parts are kept so that they are reported as errors).
+std::vector<std::string> SplitList(const std::string& s);
+
+void AddEvalCommand(CLI::App& app, int* exit_code);
+void AddRolloutCommand(CLI::App& app, int* exit_code);
+// `cotrain bench ...`; its sub-commands add themselves through the functions below.
+CLI::App* AddBenchCommand(CLI::App& app);
+void AddBenchEnvCommand(CLI::App& bench, int* exit_code);
+
+}  // namespace cotrain
