@@ -1,1 +1,1 @@
-# proto/: filled in by the PPO and service issues.
+# proto/: the wire protocol, cotrain.v1 (the service issue).

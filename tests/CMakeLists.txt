@@ -1,10 +1,10 @@
-# One test target per folder of the code.
+# One test target per folder of the code. Folders below add theirs with cotrain_test().
 function(cotrain_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gmock GTest::gtest_main
                         cotrain_warnings)
-  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60
                        PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin")
 endfunction()
 
@@ -14,3 +14,10 @@ cotrain_test(env_test SOURCES env/geometry_test.cc env/ekf_test.cc env/tracking_
 cotrain_test(policy_test SOURCES policy/policy_test.cc LIBS cotrain_policy)
 cotrain_test(tools_test SOURCES tools/trace_test.cc tools/cli_test.cc LIBS cotrain_tools)
 add_dependencies(tools_test cotrain)
+
+# Folders owned by later work add their own CMakeLists.txt.
+foreach(dir nn learner actor service)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()

@@ -12,6 +12,9 @@ std::string FormatNumber(double v) {
   return buf;
 }
 
-Status ValidateComponents(const Config& /*c*/) { return OkStatus(); }
+Status ValidateComponents(const Config& c) {
+  COTRAIN_RETURN_IF_ERROR(ValidatePpoConfig(c));
+  return ValidateServiceConfig(c);
+}
 
 }  // namespace cotrain

@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "common/config/fields.h"
+#include "common/config/ppo_config.h"
+#include "common/config/service_config.h"
 #include "common/util/status.h"
 
 namespace cotrain {
@@ -90,12 +92,22 @@ void VisitFields(BaselineConfig& c, V& v) {
 struct Config {
   EnvConfig env;
   BaselineConfig baselines;
+  ModelConfig model;
+  PpoConfig ppo;
+  TrainConfig train;
+  ServiceConfig service;
+  unsigned long long seed = 0;  // base seed of the run
 };
 
 template <class V>
 void VisitFields(Config& c, V& v) {
   v.Section("env", c.env);
   v.Section("baselines", c.baselines);
+  v.Section("model", c.model);
+  v.Section("ppo", c.ppo);
+  v.Section("train", c.train);
+  v.Section("service", c.service);
+  v("seed", c.seed, Bounds::Any(), "base seed of the run");
 }
 
 // Checks relations between fields that single-field bounds cannot express.

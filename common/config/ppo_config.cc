@@ -1,0 +1,21 @@
+#include "common/config/ppo_config.h"
+
+#include "common/config/config.h"
+#include "common/config/visitors.h"
+
+namespace cotrain {
+
+Status ValidatePpoConfig(const Config& c) {
+  if (c.ppo.sgd_minibatch_size > c.ppo.train_batch_size) {
+    return InvalidArgument("ppo.sgd_minibatch_size (" + std::to_string(c.ppo.sgd_minibatch_size) +
+                           ") must not exceed ppo.train_batch_size (" +
+                           std::to_string(c.ppo.train_batch_size) + ")");
+  }
+  if (c.model.hidden.empty()) return InvalidArgument("model.hidden must list at least one layer");
+  if (c.model.vf_hidden.empty()) {
+    return InvalidArgument("model.vf_hidden must list at least one layer");
+  }
+  return OkStatus();
+}
+
+}  // namespace cotrain

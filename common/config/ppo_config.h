@@ -1,0 +1,82 @@
+// Configuration of the models, PPO and the training run (issue 3). Owned by the PPO work; every
+// key declared once in its VisitFields.
+#pragma once
+
+#include <vector>
+
+#include "common/config/fields.h"
+#include "common/util/status.h"
+
+namespace cotrain {
+
+struct ModelConfig {
+  std::vector<int> hidden = {64, 64};  // policy MLP hidden sizes, tanh
+  std::vector<int> vf_hidden = {64, 64};  // value MLP hidden sizes, tanh
+  bool free_log_std = false;  // true: state-independent log-std parameter
+  bool orthogonal_init = true;
+};
+
+template <class V>
+void VisitFields(ModelConfig& c, V& v) {
+  v("hidden", c.hidden, Bounds::Closed(1, 4096), "policy hidden layer sizes");
+  v("vf_hidden", c.vf_hidden, Bounds::Closed(1, 4096), "value hidden layer sizes");
+  v("free_log_std", c.free_log_std, Bounds::Any(), "state-independent log-std");
+  v("orthogonal_init", c.orthogonal_init, Bounds::Any(), "orthogonal weight initialisation");
+}
+
+struct PpoConfig {
+  double gamma = 0.99;
+  double lambda = 0.95;
+  double lr = 3e-4;
+  double clip_param = 0.2;
+  double vf_clip_param = 10.0;
+  double vf_loss_coeff = 1.0;
+  double kl_coeff = 0.2;
+  double kl_target = 0.01;
+  double entropy_coeff = 0.0;
+  double grad_clip = 0.0;  // global-norm clip; 0 = off
+  int num_sgd_iter = 10;
+  int sgd_minibatch_size = 128;
+  int train_batch_size = 4000;
+};
+
+template <class V>
+void VisitFields(PpoConfig& c, V& v) {
+  v("gamma", c.gamma, Bounds::Closed(0.0, 1.0), "discount");
+  v("lambda", c.lambda, Bounds::Closed(0.0, 1.0), "GAE lambda");
+  v("lr", c.lr, Bounds::Positive(), "Adam learning rate");
+  v("clip_param", c.clip_param, Bounds::Positive(), "PPO ratio clip");
+  v("vf_clip_param", c.vf_clip_param, Bounds::Positive(), "value loss clip");
+  v("vf_loss_coeff", c.vf_loss_coeff, Bounds::NonNegative(), "value loss weight");
+  v("kl_coeff", c.kl_coeff, Bounds::NonNegative(), "initial KL penalty coefficient");
+  v("kl_target", c.kl_target, Bounds::Positive(), "KL target");
+  v("entropy_coeff", c.entropy_coeff, Bounds::NonNegative(), "entropy bonus weight");
+  v("grad_clip", c.grad_clip, Bounds::NonNegative(), "global gradient norm clip, 0 = off");
+  v("num_sgd_iter", c.num_sgd_iter, Bounds::AtLeast(1), "epochs per train batch");
+  v("sgd_minibatch_size", c.sgd_minibatch_size, Bounds::AtLeast(1), "minibatch size");
+  v("train_batch_size", c.train_batch_size, Bounds::AtLeast(1), "env steps per train batch");
+}
+
+// The training run as a whole (shared by train-local and the learner process).
+struct TrainConfig {
+  long long total_steps = 800000;  // environment steps budget
+  int num_envs = 64;               // env copies per sampler (actor)
+  int fragment_length = 64;        // steps per fragment and copy
+  int num_threads = 1;             // at::set_num_threads per process
+  int checkpoint_every = 10;       // iterations between checkpoints
+};
+
+template <class V>
+void VisitFields(TrainConfig& c, V& v) {
+  v("total_steps", c.total_steps, Bounds::AtLeast(1), "environment steps budget");
+  v("num_envs", c.num_envs, Bounds::Closed(1, 65536), "environment copies per sampler");
+  v("fragment_length", c.fragment_length, Bounds::Closed(1, 100000), "steps per fragment");
+  v("num_threads", c.num_threads, Bounds::Closed(1, 256), "LibTorch threads per process");
+  v("checkpoint_every", c.checkpoint_every, Bounds::AtLeast(1), "iterations per checkpoint");
+}
+
+struct Config;
+// Relations between these fields (called by ValidateConfig).
+Status ValidatePpoConfig(const Config& c);
+
+}  // namespace cotrain

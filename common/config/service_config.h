@@ -1,0 +1,29 @@
+// Configuration of the distributed service: the learner's server and the actors (issue 4). Owned by
+// the service work; every key declared once in its VisitFields.
+#pragma once
+
+#include "common/config/fields.h"
+#include "common/util/status.h"
+
+namespace cotrain {
+
+struct ServiceConfig {
+  int max_policy_lag = 1;          // fragments acted this many versions behind are still trained on
+  bool sync = false;               // RLlib's strictly on-policy loop
+  int rollout_queue_fragments = 64;  // bounded queue between the gRPC edge and the trainer
+  int max_message_mb = 64;         // gRPC message size limit on both ends, MiB
+};
+
+template <class V>
+void VisitFields(ServiceConfig& c, V& v) {
+  v("max_policy_lag", c.max_policy_lag, Bounds::Closed(0, 1000), "versions of lag trained on");
+  v("sync", c.sync, Bounds::Any(), "strictly on-policy");
+  v("rollout_queue_fragments", c.rollout_queue_fragments, Bounds::Closed(1, 100000),
+    "rollout queue capacity, fragments");
+  v("max_message_mb", c.max_message_mb, Bounds::Closed(1, 1024), "gRPC message size limit, MiB");
+}
+
+struct Config;
+Status ValidateServiceConfig(const Config& c);
+
+}  // namespace cotrain
