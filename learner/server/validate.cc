@@ -1,0 +1,201 @@
+#include "learner/server/validate.h"
+
+#include <grpcpp/support/status.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "common/env/vector_env.h"
+
+namespace cotrain::server {
+namespace {
+
+std::string Where(const cotrain::v1::RolloutFragment& m) {
+  std::ostringstream o;
+  o << "fragment " << m.sequence() << " of actor '" << m.actor_id() << "'";
+  return o.str();
+}
+
+Status CheckCount(const std::string& where, const char* agent, const char* field, size_t got,
+                  size_t want) {
+  if (got == want) return OkStatus();
+  std::ostringstream o;
+  o << where << ": " << agent << "." << field << " has " << got << " values, expected " << want;
+  return InvalidArgument(o.str());
+}
+
+Status CheckFinite(const std::string& where, const char* agent, const char* field,
+                   const google::protobuf::RepeatedField<float>& v) {
+  for (int i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v.Get(i))) {
+      std::ostringstream o;
+      o << where << ": " << agent << "." << field << "[" << i << "] is not finite (" << v.Get(i)
+        << ")";
+      return InvalidArgument(o.str());
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+ExpectedShapes ShapesFor(const Config& config, int num_envs) {
+  ExpectedShapes s;
+  s.num_envs = num_envs;
+  s.fragment_length = config.train.fragment_length;
+  s.obs_dim[0] = ObsDim(AgentId::kObserver);
+  s.obs_dim[1] = ObsDim(AgentId::kTarget);
+  s.max_episode_steps = config.env.max_steps();
+  return s;
+}
+
+size_t FragmentBytesEstimate(const ExpectedShapes& s) {
+  const size_t steps = static_cast<size_t>(s.num_envs) * s.fragment_length;
+  size_t bytes = 1024;
+  for (int a = 0; a < 2; ++a) {
+    // obs + truncated_obs (worst case every step) + 5 per-step floats, 2 flag bytes, last_obs.
+    bytes += 4 * (2 * steps * s.obs_dim[a] + 5 * steps + s.num_envs * s.obs_dim[a]) + 2 * steps + 64;
+  }
+  return bytes;
+}
+
+Status ValidateHello(const cotrain::v1::HelloRequest& m, const Config& config,
+                     size_t max_message_bytes) {
+  if (m.protocol_version() != kProtocolVersion) {
+    std::ostringstream o;
+    o << "protocol version " << m.protocol_version() << " is not supported: this learner speaks "
+      << kProtocolVersion;
+    return FailedPrecondition(o.str());
+  }
+  if (m.num_envs() < 1 || m.num_envs() > kMaxEnvsPerActor) {
+    std::ostringstream o;
+    o << "num_envs " << m.num_envs() << " is out of range [1, " << kMaxEnvsPerActor << "]";
+    return InvalidArgument(o.str());
+  }
+  const size_t bytes = FragmentBytesEstimate(ShapesFor(config, m.num_envs()));
+  if (bytes > max_message_bytes) {
+    std::ostringstream o;
+    o << "num_envs " << m.num_envs() << " x fragment_length " << config.train.fragment_length
+      << " makes fragments of up to " << bytes << " bytes, over the message limit of "
+      << max_message_bytes << " bytes (service.max_message_mb)";
+    return InvalidArgument(o.str());
+  }
+  return OkStatus();
+}
+
+Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedShapes* expected,
+                        int64_t current_version, size_t max_message_bytes) {
+  const std::string where = Where(m);
+  if (expected == nullptr) {
+    return FailedPrecondition(where + ": unknown actor id '" + m.actor_id() +
+                              "' (call Hello first; the learner may have restarted)");
+  }
+  const ExpectedShapes& s = *expected;
+  const size_t size = m.ByteSizeLong();
+  if (size > max_message_bytes) {
+    std::ostringstream o;
+    o << where << ": " << size << " bytes is over the message limit of " << max_message_bytes;
+    return InvalidArgument(o.str());
+  }
+  if (m.num_envs() != s.num_envs || m.length() != s.fragment_length) {
+    std::ostringstream o;
+    o << where << ": shape " << m.length() << " steps x " << m.num_envs()
+      << " envs, expected " << s.fragment_length << " x " << s.num_envs;
+    return InvalidArgument(o.str());
+  }
+  if (m.policy_version() < 0 || m.policy_version() > current_version) {
+    std::ostringstream o;
+    o << where << ": policy_version " << m.policy_version() << " is outside [0, "
+      << current_version << "] (the learner's current version)";
+    return InvalidArgument(o.str());
+  }
+  if (m.agents_size() != 2) {
+    std::ostringstream o;
+    o << where << ": " << m.agents_size() << " agent arrays, expected 2 (observer, target)";
+    return InvalidArgument(o.str());
+  }
+  if (!std::isfinite(m.sample_seconds()) || m.sample_seconds() < 0) {
+    return InvalidArgument(where + ": sample_seconds is not a finite non-negative number");
+  }
+  const size_t steps = static_cast<size_t>(s.num_envs) * s.fragment_length;
+  for (int a = 0; a < 2; ++a) {
+    const cotrain::v1::AgentArrays& g = m.agents(a);
+    const char* name = AgentName(static_cast<AgentId>(a));
+    if (static_cast<int>(g.agent()) != a) {
+      return InvalidArgument(where + ": agent arrays out of order, position " +
+                             std::to_string(a) + " must be " + name);
+    }
+    if (g.obs_dim() != s.obs_dim[a]) {
+      std::ostringstream o;
+      o << where << ": " << name << ".obs_dim is " << g.obs_dim() << ", expected " << s.obs_dim[a];
+      return InvalidArgument(o.str());
+    }
+    const size_t od = static_cast<size_t>(s.obs_dim[a]);
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "obs", g.obs_size(), steps * od));
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "actions", g.actions_size(), steps));
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "logp", g.logp_size(), steps));
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "mean", g.mean_size(), steps));
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "log_std", g.log_std_size(), steps));
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "rewards", g.rewards_size(), steps));
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "terminated", g.terminated().size(), steps));
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "truncated", g.truncated().size(), steps));
+    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "last_obs", g.last_obs_size(), s.num_envs * od));
+    size_t num_truncated = 0;
+    for (size_t i = 0; i < steps; ++i) {
+      const unsigned char te = static_cast<unsigned char>(g.terminated()[i]);
+      const unsigned char tr = static_cast<unsigned char>(g.truncated()[i]);
+      if (te > 1 || tr > 1 || (te && tr)) {
+        std::ostringstream o;
+        o << where << ": " << name << " flags at step " << i << " are terminated=" << int(te)
+          << " truncated=" << int(tr) << "; each must be 0 or 1 and not both";
+        return InvalidArgument(o.str());
+      }
+      num_truncated += tr;
+    }
+    COTRAIN_RETURN_IF_ERROR(
+        CheckCount(where, name, "truncated_obs", g.truncated_obs_size(), num_truncated * od));
+    if (a == 1 && (g.terminated() != m.agents(0).terminated() ||
+                   g.truncated() != m.agents(0).truncated())) {
+      return InvalidArgument(where + ": observer and target episode flags differ");
+    }
+    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "obs", g.obs()));
+    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "actions", g.actions()));
+    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "logp", g.logp()));
+    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "mean", g.mean()));
+    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "log_std", g.log_std()));
+    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "rewards", g.rewards()));
+    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "truncated_obs", g.truncated_obs()));
+    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "last_obs", g.last_obs()));
+  }
+  if (static_cast<size_t>(m.episodes_size()) > steps) {
+    return InvalidArgument(where + ": more finished episodes than steps");
+  }
+  for (int i = 0; i < m.episodes_size(); ++i) {
+    const auto& e = m.episodes(i);
+    if (!std::isfinite(e.observer_return()) || !std::isfinite(e.ospa()) || e.length() < 1 ||
+        e.length() > s.max_episode_steps) {
+      std::ostringstream o;
+      o << where << ": episode " << i << " has return " << e.observer_return() << ", ospa "
+        << e.ospa() << ", length " << e.length() << " (length must be in [1, "
+        << s.max_episode_steps << "], numbers finite)";
+      return InvalidArgument(o.str());
+    }
+  }
+  return OkStatus();
+}
+
+grpc::Status ToGrpc(const Status& s) {
+  switch (s.code()) {
+    case StatusCode::kOk: return grpc::Status::OK;
+    case StatusCode::kInvalidArgument: return {grpc::StatusCode::INVALID_ARGUMENT, s.message()};
+    case StatusCode::kFailedPrecondition:
+      return {grpc::StatusCode::FAILED_PRECONDITION, s.message()};
+    case StatusCode::kNotFound: return {grpc::StatusCode::NOT_FOUND, s.message()};
+    case StatusCode::kUnavailable: return {grpc::StatusCode::UNAVAILABLE, s.message()};
+    case StatusCode::kDataLoss: return {grpc::StatusCode::DATA_LOSS, s.message()};
+    case StatusCode::kInternal: return {grpc::StatusCode::INTERNAL, s.message()};
+  }
+  return {grpc::StatusCode::UNKNOWN, s.message()};
+}
+
+}  // namespace cotrain::server
