@@ -1,0 +1,309 @@
+// The learner's edge without a trainer: validation as a pure function, and the callback service
+// over real gRPC refusing bad messages (wrong protocol version, NaN, wrong shapes, oversized,
+// unknown actor) while staying up, plus queue backpressure.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <thread>
+
+#include "cotrain/v1/learner.grpc.pb.h"
+#include "learner/server/service.h"
+#include "learner/server/validate.h"
+#include "proto/wire/convert.h"
+#include "proto/wire/protocol.h"
+
+namespace cotrain::server {
+namespace {
+
+namespace v1 = cotrain::v1;
+
+Config SmallConfig() {
+  Config c;
+  c.train.fragment_length = 8;
+  c.service.max_message_mb = 1;
+  return c;
+}
+
+Fragment MakeFragment(int envs, int length, int64_t version) {
+  Fragment f;
+  f.policy_version = version;
+  for (int a = 0; a < kNumAgents; ++a) {
+    AgentFragment& g = f.agents[a];
+    g.agent = static_cast<AgentId>(a);
+    g.num_envs = envs;
+    g.length = length;
+    g.obs_dim = ObsDim(g.agent);
+    const size_t n = static_cast<size_t>(envs) * length;
+    g.obs.assign(n * g.obs_dim, 0.1f);
+    g.actions.assign(n, 0.0f);
+    g.logp.assign(n, -1.0f);
+    g.mean.assign(n, 0.0f);
+    g.log_std.assign(n, -0.5f);
+    g.rewards.assign(n, 0.5f);
+    g.terminated.assign(n, 0);
+    g.truncated.assign(n, 0);
+    g.last_obs.assign(static_cast<size_t>(envs) * g.obs_dim, 0.2f);
+  }
+  // One truncated step in env 0 at the last time step, with its final observation.
+  for (int a = 0; a < kNumAgents; ++a) {
+    f.agents[a].truncated[static_cast<size_t>(length - 1) * envs] = 1;
+    f.agents[a].truncated_obs.assign(f.agents[a].obs_dim, 0.3f);
+  }
+  f.episodes.push_back({12.5, length, 100.0, false});
+  return f;
+}
+
+v1::RolloutFragment MakeMsg(const std::string& actor, int envs, int length, int64_t version,
+                            uint64_t seq = 0) {
+  v1::RolloutFragment m;
+  wire::ToProto(MakeFragment(envs, length, version), actor, seq, &m);
+  return m;
+}
+
+TEST(ValidateTest, AcceptsAWellFormedFragmentAndRoundTrips) {
+  const Config c = SmallConfig();
+  const ExpectedShapes s = ShapesFor(c, 4);
+  const v1::RolloutFragment m = MakeMsg("a", 4, 8, 0);
+  EXPECT_TRUE(ValidateFragment(m, &s, 0, 1 << 20).ok());
+  const Fragment f = wire::FromProto(m);
+  EXPECT_EQ(f.env_steps(), 32);
+  EXPECT_EQ(f.agents[1].obs.size(), 32u * 4);
+  EXPECT_EQ(f.agents[0].truncated_obs.size(), 6u);
+  ASSERT_EQ(f.episodes.size(), 1u);
+  EXPECT_DOUBLE_EQ(f.episodes[0].observer_return, 12.5);
+}
+
+TEST(ValidateTest, RefusesWithMessagesNamingTheProblem) {
+  const Config c = SmallConfig();
+  const ExpectedShapes s = ShapesFor(c, 4);
+  {
+    const Status st = ValidateFragment(MakeMsg("a", 4, 8, 0), nullptr, 0, 1 << 20);
+    EXPECT_EQ(st.code(), StatusCode::kFailedPrecondition);
+    EXPECT_NE(st.message().find("unknown actor"), std::string::npos) << st.message();
+  }
+  {
+    v1::RolloutFragment m = MakeMsg("a", 4, 8, 0);
+    m.mutable_agents(1)->set_rewards(3, std::nanf(""));
+    const Status st = ValidateFragment(m, &s, 0, 1 << 20);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(st.message().find("target.rewards[3] is not finite"), std::string::npos)
+        << st.message();
+  }
+  {
+    v1::RolloutFragment m = MakeMsg("a", 4, 8, 0);
+    m.mutable_agents(0)->mutable_obs()->RemoveLast();
+    const Status st = ValidateFragment(m, &s, 0, 1 << 20);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(st.message().find("observer.obs has 191 values, expected 192"), std::string::npos)
+        << st.message();
+  }
+  {
+    const Status st = ValidateFragment(MakeMsg("a", 5, 8, 0), &s, 0, 1 << 20);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(st.message().find("expected 8 x 4"), std::string::npos) << st.message();
+  }
+  {
+    const Status st = ValidateFragment(MakeMsg("a", 4, 8, 7), &s, 3, 1 << 20);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(st.message().find("policy_version 7"), std::string::npos) << st.message();
+  }
+  {
+    v1::RolloutFragment m = MakeMsg("a", 4, 8, 0);
+    (*m.mutable_agents(0)->mutable_terminated())[0] = 2;
+    EXPECT_EQ(ValidateFragment(m, &s, 0, 1 << 20).code(), StatusCode::kInvalidArgument);
+  }
+  {
+    v1::RolloutFragment m = MakeMsg("a", 4, 8, 0);
+    m.mutable_episodes(0)->set_length(100000);
+    EXPECT_EQ(ValidateFragment(m, &s, 0, 1 << 20).code(), StatusCode::kInvalidArgument);
+  }
+  {
+    v1::RolloutFragment m = MakeMsg("a", 4, 8, 0);
+    m.mutable_agents()->SwapElements(0, 1);
+    EXPECT_EQ(ValidateFragment(m, &s, 0, 1 << 20).code(), StatusCode::kInvalidArgument);
+  }
+  {
+    const Status st = ValidateFragment(MakeMsg("a", 4, 8, 0), &s, 0, 100);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(st.message().find("over the message limit"), std::string::npos) << st.message();
+  }
+}
+
+TEST(ValidateTest, HelloChecksProtocolVersionAndSize) {
+  const Config c = SmallConfig();
+  v1::HelloRequest h;
+  h.set_protocol_version(wire::kProtocolVersion);
+  h.set_num_envs(4);
+  EXPECT_TRUE(ValidateHello(h, c, 1 << 20).ok());
+  h.set_protocol_version(wire::kProtocolVersion + 1);
+  EXPECT_EQ(ValidateHello(h, c, 1 << 20).code(), StatusCode::kFailedPrecondition);
+  h.set_protocol_version(wire::kProtocolVersion);
+  h.set_num_envs(0);
+  EXPECT_EQ(ValidateHello(h, c, 1 << 20).code(), StatusCode::kInvalidArgument);
+  h.set_num_envs(60000);  // 60000 x 8 steps does not fit into 1 MiB
+  EXPECT_EQ(ValidateHello(h, c, 1 << 20).code(), StatusCode::kInvalidArgument);
+}
+
+// A LearnerService on a real port, with a fake "trainer" that publishes weights.
+class ServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ServiceOptions so;
+    so.config = SmallConfig();
+    so.run_id = "test-run";
+    so.queue_capacity = 2;
+    service_ = std::make_unique<LearnerService>(so);
+    PolicyWeights w;
+    w.version = 0;
+    w.agents[0].push_back({"w", {2}, {1.0f, 2.0f}});
+    service_->PublishWeights(w);
+    server_ = StartServer(service_.get(), "127.0.0.1:0", 1, &port_);
+    ASSERT_TRUE(server_);
+    grpc::ChannelArguments args;
+    args.SetMaxSendMessageSize(8 << 20);  // so that the server's own limit is what refuses
+    channel_ = grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(port_),
+                                         grpc::InsecureChannelCredentials(), args);
+    stub_ = v1::Learner::NewStub(channel_);
+  }
+  void TearDown() override {
+    server_->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(200));
+    server_->Wait();
+  }
+
+  grpc::Status Hello(uint32_t version, int envs, v1::HelloReply* reply) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::HelloRequest req;
+    req.set_protocol_version(version);
+    req.set_num_envs(envs);
+    req.set_actor_name("test");
+    return stub_->Hello(&ctx, req, reply);
+  }
+
+  // Opens a session, reads the first weights, sends `msgs`, closes; returns the final status.
+  grpc::Status SendSession(const std::vector<v1::RolloutFragment>& msgs, int64_t* first_version) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    auto stream = stub_->Session(&ctx);
+    v1::LearnerMessage in;
+    if (stream->Read(&in) && in.has_weights() && first_version) *first_version = in.weights().version();
+    for (const auto& m : msgs) {
+      if (!stream->Write(m)) break;
+    }
+    stream->WritesDone();
+    while (stream->Read(&in)) {
+    }
+    return stream->Finish();
+  }
+
+  std::unique_ptr<LearnerService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Learner::Stub> stub_;
+};
+
+TEST_F(ServiceTest, HelloSendsConfigAndShapes) {
+  v1::HelloReply r;
+  ASSERT_TRUE(Hello(wire::kProtocolVersion, 4, &r).ok());
+  EXPECT_EQ(r.run_id(), "test-run");
+  EXPECT_EQ(r.shapes().num_envs(), 4);
+  EXPECT_EQ(r.shapes().fragment_length(), 8);
+  ASSERT_EQ(r.shapes().obs_dim_size(), 2);
+  EXPECT_EQ(r.shapes().obs_dim(0), 6);
+  EXPECT_EQ(r.shapes().obs_dim(1), 4);
+  Result<Config> c = LoadConfigFromString(r.config_yaml());
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  EXPECT_EQ(c->train.fragment_length, 8);
+  EXPECT_EQ(r.max_message_mb(), 1);
+}
+
+TEST_F(ServiceTest, RefusesWrongProtocolVersion) {
+  v1::HelloReply r;
+  const grpc::Status st = Hello(wire::kProtocolVersion + 41, 4, &r);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(st.error_message().find("protocol version 42"), std::string::npos) << st.error_message();
+  EXPECT_EQ(service_->counters().hellos_refused.load(), 1);
+}
+
+TEST_F(ServiceTest, AcceptsGoodFragmentsThenRefusesBadOnesAndStaysUp) {
+  v1::HelloReply r;
+  ASSERT_TRUE(Hello(wire::kProtocolVersion, 4, &r).ok());
+  const std::string id = r.actor_id();
+  int64_t v = -1;
+  EXPECT_TRUE(SendSession({MakeMsg(id, 4, 8, 0, 0)}, &v).ok());
+  EXPECT_EQ(v, 0);
+  QueuedFragment q;
+  ASSERT_TRUE(service_->PopFragment(&q, std::chrono::seconds(5)));
+  EXPECT_EQ(q.actor_id, id);
+  EXPECT_EQ(q.fragment.env_steps(), 32);
+
+  // Unknown actor.
+  grpc::Status st = SendSession({MakeMsg("actor-999", 4, 8, 0)}, nullptr);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(st.error_message().find("unknown actor id 'actor-999'"), std::string::npos);
+  // NaN.
+  v1::RolloutFragment nan = MakeMsg(id, 4, 8, 0);
+  nan.mutable_agents(0)->set_obs(5, std::numeric_limits<float>::infinity());
+  st = SendSession({nan}, nullptr);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("observer.obs[5] is not finite"), std::string::npos)
+      << st.error_message();
+  // Wrong shapes: 3 envs where 4 were announced.
+  st = SendSession({MakeMsg(id, 3, 8, 0)}, nullptr);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("shape 8 steps x 3 envs"), std::string::npos)
+      << st.error_message();
+  // Oversized: over the server's 1 MiB limit, refused by gRPC before it is parsed.
+  st = SendSession({MakeMsg(id, 4, 8000, 0)}, nullptr);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << st.error_message();
+  // Hello for fragments that could never fit.
+  EXPECT_EQ(Hello(wire::kProtocolVersion, 60000, &r).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+
+  EXPECT_EQ(service_->counters().fragments_refused.load(), 3);
+  EXPECT_EQ(service_->counters().refused_failed_precondition.load(), 1);
+  EXPECT_EQ(service_->counters().refused_invalid_argument.load(), 3);  // 2 fragments + 1 hello
+  EXPECT_EQ(service_->QueueSize(), 0u);  // nothing bad reached the queue
+
+  // Still serving.
+  EXPECT_TRUE(SendSession({MakeMsg(id, 4, 8, 0, 0), MakeMsg(id, 4, 8, 0, 1)}, nullptr).ok());
+  EXPECT_EQ(service_->counters().fragments_received.load(), 3);
+}
+
+TEST_F(ServiceTest, FullQueueStopsReadingUntilSpaceAndWeightsReachSessions) {
+  v1::HelloReply r;
+  ASSERT_TRUE(Hello(wire::kProtocolVersion, 4, &r).ok());
+  grpc::ClientContext ctx;
+  auto stream = stub_->Session(&ctx);
+  v1::LearnerMessage in;
+  ASSERT_TRUE(stream->Read(&in));
+  ASSERT_TRUE(in.has_weights());
+  for (uint64_t i = 0; i < 5; ++i) ASSERT_TRUE(stream->Write(MakeMsg(r.actor_id(), 4, 8, 0, i)));
+  // Capacity 2: two queued, one pending in the reactor, the rest in flight.
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(service_->QueueSize(), 2u);
+  EXPECT_GE(service_->counters().backpressure_waits.load(), 1);
+  QueuedFragment q;
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_TRUE(service_->PopFragment(&q, std::chrono::seconds(5))) << i;
+    EXPECT_EQ(q.sequence, static_cast<uint64_t>(i));
+  }
+  PolicyWeights w;
+  w.version = 1;
+  service_->PublishWeights(w);
+  ASSERT_TRUE(stream->Read(&in));
+  EXPECT_EQ(in.weights().version(), 1);
+  service_->BeginStop("test over");
+  ASSERT_TRUE(stream->Read(&in));
+  EXPECT_TRUE(in.has_stop());
+  EXPECT_EQ(in.stop().reason(), "test over");
+  stream->WritesDone();
+  while (stream->Read(&in)) {
+  }
+  EXPECT_TRUE(stream->Finish().ok());
+}
+
+}  // namespace
+}  // namespace cotrain::server
