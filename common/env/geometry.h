@@ -30,6 +30,9 @@ inline double Bearing(const Platform& from, double to_x, double to_y) {
   return WrapAngle(std::atan2(to_y - from.y, to_x - from.x) - from.phi);
 }
 
+// The radar registers a target iff |bearing| < fov / 2 (strictly: the edge itself is outside).
+inline bool InFieldOfView(double bearing, double fov) { return std::abs(bearing) < 0.5 * fov; }
+
 inline double Distance(double ax, double ay, double bx, double by) {
   return std::hypot(bx - ax, by - ay);
 }

@@ -83,7 +83,7 @@ StepResult TrackingEnv::Step(double action_observer, double action_target, float
 void TrackingEnv::RadarLook() {
   d_ = Distance(observer_.x, observer_.y, target_.x, target_.y);
   theta_t_ = Bearing(observer_, target_.x, target_.y);
-  measured_ = std::abs(theta_t_) < 0.5 * config_.fov;
+  measured_ = InFieldOfView(theta_t_, config_.fov);
   if (measured_) {
     z_(0) = d_ + config_.sigma_range * rng_.Normal();
     z_(1) = theta_t_ + config_.sigma_bearing * rng_.Normal();

@@ -1,0 +1,137 @@
+#include "common/config/config.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <set>
+
+#include "common/config/visitors.h"
+
+namespace cotrain {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::string ErrorOf(const std::string& yaml) {
+  Result<Config> r = LoadConfigFromString(yaml, "test.yaml");
+  EXPECT_FALSE(r.ok()) << "accepted: " << yaml;
+  return r.ok() ? "" : r.status().message();
+}
+
+TEST(Config, EmptyMeansSpecDefaults) {
+  Result<Config> r = LoadConfigFromString("");
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  const EnvConfig& e = r->env;
+  EXPECT_EQ(e.fov, 1.4);
+  EXPECT_EQ(e.sigma_range, 40.0);
+  EXPECT_EQ(e.sigma_bearing, 0.005);
+  EXPECT_EQ(e.kappa_base, 1.05);
+  EXPECT_EQ(e.entropy_max, 50.0);
+  EXPECT_EQ(e.d_max, 5000.0);
+  EXPECT_EQ(e.max_steps(), 600);
+  EXPECT_EQ(e.dt(), 2.0);
+  EXPECT_EQ(e.observer.omega_min, -0.25);
+  EXPECT_EQ(e.observer.omega_max, 0.25);
+  EXPECT_EQ(e.observer.speed, 50.0);
+  EXPECT_EQ(e.target.omega_min, -0.75);
+  EXPECT_EQ(e.target.omega_max, 0.75);
+  EXPECT_EQ(e.target.speed, 20.0);
+  EXPECT_EQ(e.sigma_accel, 2.0);
+  EXPECT_EQ(e.init_pos_sigma, 100.0);
+  EXPECT_EQ(e.init_vel_sigma, 20.0);
+  EXPECT_EQ(e.init_range_min, 1000.0);
+  EXPECT_EQ(e.init_range_max, 3000.0);
+  EXPECT_EQ(e.ospa_cutoff, 500.0);
+  EXPECT_EQ(r->baselines.k_observer, 1.0);
+  EXPECT_EQ(r->baselines.k_target, 0.2);
+}
+
+TEST(Config, OverridesAreApplied) {
+  Result<Config> r = LoadConfigFromString("env:\n  fov: 2.0\n  target:\n    speed: 25\n");
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(r->env.fov, 2.0);
+  EXPECT_EQ(r->env.target.speed, 25.0);
+  EXPECT_EQ(r->env.target.omega_max, 0.75);
+}
+
+TEST(Config, UnknownKeysAreErrors) {
+  EXPECT_THAT(ErrorOf("env:\n  fovv: 1.0\n"), HasSubstr("unknown key 'env.fovv'"));
+  EXPECT_THAT(ErrorOf("envv:\n  fov: 1.0\n"), HasSubstr("unknown key 'envv'"));
+  EXPECT_THAT(ErrorOf("env:\n  observer:\n    sped: 3\n"), HasSubstr("'env.observer.sped'"));
+}
+
+TEST(Config, WrongTypesNameKeyAndValue) {
+  std::string m = ErrorOf("env:\n  fov: abc\n");
+  EXPECT_THAT(m, HasSubstr("env.fov"));
+  EXPECT_THAT(m, HasSubstr("abc"));
+  EXPECT_THAT(m, HasSubstr("test.yaml"));
+  EXPECT_THAT(ErrorOf("env:\n  fov: [1, 2]\n"), HasSubstr("env.fov"));
+  EXPECT_THAT(ErrorOf("env: 3\n"), HasSubstr("'env' must be a mapping"));
+  EXPECT_THAT(ErrorOf("ppo:\n  num_sgd_iter: 1.5\n"), HasSubstr("ppo.num_sgd_iter"));
+  EXPECT_THAT(ErrorOf("model:\n  orthogonal_init: maybe\n"), HasSubstr("model.orthogonal_init"));
+  EXPECT_THAT(ErrorOf("env:\n  fov: .nan\n"), HasSubstr("env.fov"));
+  EXPECT_THAT(ErrorOf("- 1\n- 2\n"), HasSubstr("top level must be a mapping"));
+  EXPECT_THAT(ErrorOf("env: {fov: 1.0\n"), HasSubstr("not valid YAML"));
+}
+
+TEST(Config, ImpossibleValuesNameKeyAndValue) {
+  std::string m = ErrorOf("env:\n  fov: -1\n");
+  EXPECT_THAT(m, HasSubstr("env.fov"));
+  EXPECT_THAT(m, HasSubstr("-1"));
+  EXPECT_THAT(ErrorOf("env:\n  fov: 7\n"), HasSubstr("env.fov"));
+  EXPECT_THAT(ErrorOf("env:\n  kappa_base: 1.0\n"), HasSubstr("env.kappa_base"));
+  EXPECT_THAT(ErrorOf("env:\n  sigma_range: 0\n"), HasSubstr("env.sigma_range"));
+  EXPECT_THAT(ErrorOf("env:\n  observer:\n    omega_min: 0.3\n"),
+              HasSubstr("env.observer.omega_min"));
+  EXPECT_THAT(ErrorOf("env:\n  t_max: 3\n"), HasSubstr("whole number of steps"));
+  EXPECT_THAT(ErrorOf("env:\n  init_range_min: 4000\n"), HasSubstr("env.init_range_min"));
+  EXPECT_THAT(ErrorOf("env:\n  init_range_max: 6000\n"), HasSubstr("env.d_max"));
+  EXPECT_THAT(ErrorOf("ppo:\n  sgd_minibatch_size: 9000\n"), HasSubstr("ppo.sgd_minibatch_size"));
+}
+
+TEST(Config, DumpRoundTrips) {
+  Config c;
+  c.env.fov = 1.2345678901234567;
+  c.env.target.speed = 33.0;
+  const std::string dumped = DumpConfig(c);
+  Result<Config> back = LoadConfigFromString(dumped);
+  ASSERT_TRUE(back.ok()) << back.status().ToString() << "\n" << dumped;
+  EXPECT_EQ(back->env.fov, c.env.fov);
+  EXPECT_EQ(back->env.target.speed, 33.0);
+  EXPECT_EQ(DumpConfig(*back), dumped);
+}
+
+TEST(Config, MissingFileIsAnError) {
+  Result<Config> r = LoadConfigFromFile("/nonexistent/cotrain.yaml");
+  ASSERT_FALSE(r.ok());
+  EXPECT_THAT(r.status().message(), HasSubstr("/nonexistent/cotrain.yaml"));
+}
+
+// configs/default.yaml lists every environment key explicitly, with the SPEC default.
+TEST(Config, DefaultYamlListsEveryEnvironmentKeyWithSpecValue) {
+  std::ifstream in("configs/default.yaml");
+  ASSERT_TRUE(in) << "run from the source root";
+  std::stringstream ss;
+  ss << in.rdbuf();
+  Result<Config> r = LoadConfigFromString(ss.str(), "configs/default.yaml");
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  const YAML::Node root = YAML::Load(ss.str());
+  KeyLister lister;
+  Config defaults;
+  VisitFields(defaults.env, lister);
+  for (const std::string& key : lister.keys) {
+    YAML::Node n = root["env"];
+    std::string rest = key;
+    for (size_t dot; (dot = rest.find('.')) != std::string::npos; rest = rest.substr(dot + 1)) {
+      n.reset(n[rest.substr(0, dot)]);
+    }
+    EXPECT_TRUE(n[rest].IsDefined()) << "configs/default.yaml lacks env." << key;
+  }
+  const Config spec;
+  EXPECT_EQ(YAML::Dump(YAML::Load(DumpConfig(*r))["env"]), YAML::Dump(YAML::Load(DumpConfig(spec))["env"]))
+      << "configs/default.yaml's env values differ from the SPEC defaults";
+}
+
+}  // namespace
+}  // namespace cotrain
