@@ -8,7 +8,7 @@ COTRAIN_PACKAGES=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libspdlog-dev libeigen3-dev libgtest-dev libgmock-dev
   libyaml-cpp-dev libcli11-dev nlohmann-json3-dev
-  python3-torch python3-numpy python3-sklearn python3-matplotlib
+  python3-torch python3-numpy python3-sklearn python3-matplotlib python3-yaml
 )
 missing=()
 for p in "${COTRAIN_PACKAGES[@]}"; do
