@@ -2,6 +2,11 @@
 add_library(cotrain_tools STATIC trace.cc commands.cc registrations.cc)
 target_link_libraries(cotrain_tools PUBLIC cotrain_policy CLI11::CLI11 nlohmann_json::nlohmann_json
                       PRIVATE cotrain_warnings)
+# PPO: train-local, export, bench learner, ts:/ckpt: policies.
+target_sources(cotrain_tools PRIVATE train_local_command.cc export_command.cc
+               bench_learner_command.cc)
+target_link_libraries(cotrain_tools PUBLIC cotrain_learner cotrain_sampler)
+target_precompile_headers(cotrain_tools REUSE_FROM cotrain_nn)
 
 add_executable(cotrain cotrain_main.cc)
 target_link_libraries(cotrain PRIVATE cotrain_tools cotrain_warnings)

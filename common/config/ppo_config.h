@@ -14,6 +14,7 @@ struct ModelConfig {
   std::vector<int> vf_hidden = {64, 64};  // value MLP hidden sizes, tanh
   bool free_log_std = false;  // true: state-independent log-std parameter
   bool orthogonal_init = true;
+  double init_log_std = 0.0;  // initial log-std (bias of the log-std output, or the free parameter)
 };
 
 template <class V>
@@ -22,6 +23,7 @@ void VisitFields(ModelConfig& c, V& v) {
   v("vf_hidden", c.vf_hidden, Bounds::Closed(1, 4096), "value hidden layer sizes");
   v("free_log_std", c.free_log_std, Bounds::Any(), "state-independent log-std");
   v("orthogonal_init", c.orthogonal_init, Bounds::Any(), "orthogonal weight initialisation");
+  v("init_log_std", c.init_log_std, Bounds::Closed(-10.0, 2.0), "initial action log-std");
 }
 
 struct PpoConfig {
@@ -38,6 +40,9 @@ struct PpoConfig {
   int num_sgd_iter = 10;
   int sgd_minibatch_size = 128;
   int train_batch_size = 4000;
+  double adam_eps = 1e-5;
+  bool lr_anneal = false;  // linear learning-rate schedule from lr to 0 over train.total_steps
+  bool standardize_advantages = true;
 };
 
 template <class V>
@@ -55,6 +60,10 @@ void VisitFields(PpoConfig& c, V& v) {
   v("num_sgd_iter", c.num_sgd_iter, Bounds::AtLeast(1), "epochs per train batch");
   v("sgd_minibatch_size", c.sgd_minibatch_size, Bounds::AtLeast(1), "minibatch size");
   v("train_batch_size", c.train_batch_size, Bounds::AtLeast(1), "env steps per train batch");
+  v("adam_eps", c.adam_eps, Bounds::Positive(), "Adam epsilon");
+  v("lr_anneal", c.lr_anneal, Bounds::Any(), "linear LR schedule to 0 over train.total_steps");
+  v("standardize_advantages", c.standardize_advantages, Bounds::Any(),
+    "standardise advantages per train batch");
 }
 
 // The training run as a whole (shared by train-local and the learner process).

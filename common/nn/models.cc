@@ -1,0 +1,61 @@
+#include "common/nn/models.h"
+
+#include <cmath>
+#include <string>
+
+namespace cotrain {
+
+MlpImpl::MlpImpl(int in, const std::vector<int>& hidden, int out, bool orthogonal,
+                 double out_gain) {
+  int prev = in;
+  std::vector<int> sizes = hidden;
+  sizes.push_back(out);
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    auto lin = register_module("l" + std::to_string(i), torch::nn::Linear(prev, sizes[i]));
+    if (orthogonal) {
+      torch::NoGradGuard ng;
+      const bool last = i + 1 == sizes.size();
+      torch::nn::init::orthogonal_(lin->weight, last ? out_gain : std::sqrt(2.0));
+      lin->bias.zero_();
+    }
+    layers.push_back(lin);
+    prev = sizes[i];
+  }
+}
+
+torch::Tensor MlpImpl::forward(torch::Tensor x) {
+  const size_t n = layers.size();
+  for (size_t i = 0; i + 1 < n; ++i) x = torch::tanh(layers[i]->forward(x));
+  return layers[n - 1]->forward(x);
+}
+
+GaussianPolicyImpl::GaussianPolicyImpl(int obs_dim_, const ModelConfig& config)
+    : obs_dim(obs_dim_), free_log_std(config.free_log_std) {
+  net = register_module("net", Mlp(obs_dim, config.hidden, free_log_std ? 1 : 2,
+                                   config.orthogonal_init, 0.01));
+  if (free_log_std) {
+    log_std = register_parameter("log_std", torch::full({1, 1}, config.init_log_std));
+  } else if (config.orthogonal_init) {
+    torch::NoGradGuard ng;
+    net->layers.back()->bias[1].fill_(config.init_log_std);
+  }
+}
+
+std::pair<torch::Tensor, torch::Tensor> GaussianPolicyImpl::forward(torch::Tensor obs) {
+  torch::Tensor out = net->forward(obs);
+  if (free_log_std) return {out, log_std.expand_as(out)};
+  return {out.narrow(1, 0, 1), out.narrow(1, 1, 1)};
+}
+
+ValueNetImpl::ValueNetImpl(int obs_dim, const ModelConfig& config) {
+  net = register_module("net", Mlp(obs_dim, config.vf_hidden, 1, config.orthogonal_init, 1.0));
+}
+
+torch::Tensor ValueNetImpl::forward(torch::Tensor obs) { return net->forward(obs).squeeze(1); }
+
+ActorCriticImpl::ActorCriticImpl(int obs_dim, const ModelConfig& config) {
+  pi = register_module("pi", GaussianPolicy(obs_dim, config));
+  vf = register_module("vf", ValueNet(obs_dim, config));
+}
+
+}  // namespace cotrain

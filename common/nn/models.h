@@ -1,0 +1,71 @@
+// Actor-critic modules of one agent (issue 3): a Gaussian policy MLP with tanh hidden layers whose
+// linear output holds the mean and log-std of a 1-d action (or the mean only, with a free,
+// state-independent log-std parameter), and a separate value MLP. LibTorch style: FooImpl +
+// TORCH_MODULE(Foo).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <utility>
+#include <vector>
+
+#include "common/config/ppo_config.h"
+
+namespace cotrain {
+
+// Linear layers with tanh between them (none after the last). Parameters are "l<i>.weight" and
+// "l<i>.bias".
+struct MlpImpl : torch::nn::Module {
+  MlpImpl(int in, const std::vector<int>& hidden, int out, bool orthogonal, double out_gain);
+  torch::Tensor forward(torch::Tensor x);
+  std::vector<torch::nn::Linear> layers;
+};
+TORCH_MODULE(Mlp);
+
+// Gaussian policy head: forward(obs [B, n]) -> (mean [B, 1], log_std [B, 1]).
+struct GaussianPolicyImpl : torch::nn::Module {
+  GaussianPolicyImpl(int obs_dim, const ModelConfig& config);
+  std::pair<torch::Tensor, torch::Tensor> forward(torch::Tensor obs);
+  int obs_dim;
+  bool free_log_std;
+  Mlp net{nullptr};
+  torch::Tensor log_std;  // [1, 1], only with free_log_std
+};
+TORCH_MODULE(GaussianPolicy);
+
+// Value MLP: forward(obs [B, n]) -> V [B].
+struct ValueNetImpl : torch::nn::Module {
+  ValueNetImpl(int obs_dim, const ModelConfig& config);
+  torch::Tensor forward(torch::Tensor obs);
+  Mlp net{nullptr};
+};
+TORCH_MODULE(ValueNet);
+
+// Both networks of one agent: submodules "pi" and "vf".
+struct ActorCriticImpl : torch::nn::Module {
+  ActorCriticImpl(int obs_dim, const ModelConfig& config);
+  GaussianPolicy pi{nullptr};
+  ValueNet vf{nullptr};
+};
+TORCH_MODULE(ActorCritic);
+
+// Closed-form 1-d Gaussian quantities, elementwise.
+inline constexpr double kHalfLog2Pi = 0.91893853320467274178;  // 0.5 ln(2 pi)
+// ln N(a; mean, exp(log_std)^2).
+inline torch::Tensor GaussianLogProb(const torch::Tensor& a, const torch::Tensor& mean,
+                                     const torch::Tensor& log_std) {
+  const torch::Tensor z = (a - mean) * torch::exp(-log_std);
+  return -0.5 * z * z - log_std - kHalfLog2Pi;
+}
+// KL(p || q) of two 1-d Gaussians p = (mean_p, log_std_p), q = (mean_q, log_std_q).
+inline torch::Tensor GaussianKl(const torch::Tensor& mean_p, const torch::Tensor& log_std_p,
+                                const torch::Tensor& mean_q, const torch::Tensor& log_std_q) {
+  const torch::Tensor d = mean_p - mean_q;
+  return log_std_q - log_std_p +
+         (torch::exp(2.0 * log_std_p) + d * d) * (0.5 * torch::exp(-2.0 * log_std_q)) - 0.5;
+}
+inline torch::Tensor GaussianEntropy(const torch::Tensor& log_std) {
+  return log_std + (0.5 + kHalfLog2Pi);
+}
+
+}  // namespace cotrain

@@ -1,0 +1,54 @@
+// Trained policies behind the cotrain::Policy interface: deterministic action clamp(mean, -1, 1),
+// one batched forward per Act under torch::NoGradGuard. Schemes "ts:FILE.pt" (an exported
+// TorchScript file) and "ckpt:DIR" (a checkpoint directory, or a run directory: its latest
+// complete checkpoint).
+#pragma once
+
+#include <torch/script.h>
+
+#include <memory>
+#include <string>
+
+#include "common/nn/models.h"
+#include "common/policy/policy.h"
+
+namespace cotrain {
+
+// Wraps a module (shared, not copied).
+class ModulePolicy : public Policy {
+ public:
+  ModulePolicy(GaussianPolicy pi, AgentId agent, std::string name)
+      : pi_(std::move(pi)), agent_(agent), name_(std::move(name)) {}
+  AgentId agent() const override { return agent_; }
+  std::string name() const override { return name_; }
+  void Act(const ActInput& in, float* actions) override;
+
+ private:
+  GaussianPolicy pi_;
+  AgentId agent_;
+  std::string name_;
+};
+
+class ScriptPolicy : public Policy {
+ public:
+  ScriptPolicy(torch::jit::Module module, AgentId agent, std::string name)
+      : module_(std::move(module)), agent_(agent), name_(std::move(name)) {}
+  AgentId agent() const override { return agent_; }
+  std::string name() const override { return name_; }
+  void Act(const ActInput& in, float* actions) override;
+
+ private:
+  torch::jit::Module module_;
+  AgentId agent_;
+  std::string name_;
+};
+
+Result<std::unique_ptr<Policy>> LoadScriptPolicy(const std::string& file, AgentId agent);
+Result<std::unique_ptr<Policy>> LoadCheckpointPolicy(const std::string& dir, AgentId agent);
+// Loads one agent's policy network from a checkpoint directory (complete or run dir).
+Result<GaussianPolicy> LoadCheckpointPolicyNet(const std::string& dir, AgentId agent);
+
+// Registers "ts" and "ckpt" with RegisterPolicyScheme. Idempotent.
+void RegisterTorchPolicies();
+
+}  // namespace cotrain

@@ -1,0 +1,290 @@
+#include "learner/co_trainer.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "common/nn/checkpoint_files.h"
+#include "common/nn/export.h"
+#include "common/nn/weights.h"
+
+namespace cotrain {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+void SetThreadsOnce(int n) {
+  static bool done = false;
+  if (done) return;
+  done = true;
+  // The two agents train on their own threads; intra-op parallelism stays with LibTorch's pool.
+  at::set_num_threads(std::max(1, n));
+}
+
+std::string RngToHex(const Rng& r) {
+  unsigned char buf[sizeof(Rng)];
+  std::memcpy(buf, &r, sizeof(Rng));
+  static const char* kHex = "0123456789abcdef";
+  std::string s;
+  for (unsigned char c : buf) {
+    s += kHex[c >> 4];
+    s += kHex[c & 15];
+  }
+  return s;
+}
+
+bool RngFromHex(const std::string& s, Rng* r) {
+  if (s.size() != 2 * sizeof(Rng)) return false;
+  unsigned char buf[sizeof(Rng)];
+  for (size_t i = 0; i < sizeof(Rng); ++i) {
+    auto nib = [](char c) -> int {
+      if (c >= '0' && c <= '9') return c - '0';
+      if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+      return -1;
+    };
+    const int hi = nib(s[2 * i]), lo = nib(s[2 * i + 1]);
+    if (hi < 0 || lo < 0) return false;
+    buf[i] = static_cast<unsigned char>(hi * 16 + lo);
+  }
+  std::memcpy(static_cast<void*>(r), buf, sizeof(Rng));
+  return true;
+}
+
+Status FsyncPath(const fs::path& p, bool directory) {
+  const int fd = ::open(p.c_str(), directory ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
+  if (fd < 0) return Internal("cannot open '" + p.string() + "' to fsync: " + std::strerror(errno));
+  const int rc = ::fsync(fd);
+  ::close(fd);
+  if (rc != 0) return Internal("fsync '" + p.string() + "' failed: " + std::strerror(errno));
+  return OkStatus();
+}
+
+Status WriteTextFile(const fs::path& p, const std::string& text) {
+  std::ofstream out(p, std::ios::binary);
+  out << text;
+  out.close();
+  if (!out) return Internal("cannot write '" + p.string() + "'");
+  return OkStatus();
+}
+
+void SaveAdam(const FlatAdamState& a, const std::string& path) {
+  torch::serialize::OutputArchive ar;
+  ar.write("exp_avg", a.exp_avg);
+  ar.write("exp_avg_sq", a.exp_avg_sq);
+  ar.write("step", torch::tensor(a.step, torch::kInt64));
+  ar.save_to(path);
+}
+
+void LoadAdam(FlatAdamState* a, const std::string& path) {
+  torch::serialize::InputArchive ar;
+  ar.load_from(path);
+  torch::Tensor m, v, step;
+  ar.read("exp_avg", m);
+  ar.read("exp_avg_sq", v);
+  ar.read("step", step);
+  if (m.sizes() != a->exp_avg.sizes() || v.sizes() != a->exp_avg_sq.sizes()) {
+    throw std::runtime_error("optimizer state has " + std::to_string(m.numel()) +
+                             " values, the model " + std::to_string(a->exp_avg.numel()));
+  }
+  a->exp_avg = m.clone();
+  a->exp_avg_sq = v.clone();
+  a->step = step.item<int64_t>();
+}
+
+std::string ModelSection(const Config& c) {
+  Config only;
+  only.model = c.model;
+  return DumpConfig(only);
+}
+
+}  // namespace
+
+CoTrainer::CoTrainer(const Config& config) : config_(config) {
+  SetThreadsOnce(config.train.num_threads);
+  torch::manual_seed(config.seed);
+  for (int a = 0; a < kNumAgents; ++a) {
+    learners_[a] = std::make_unique<AgentLearner>(static_cast<AgentId>(a), config_);
+    rngs_[a].Seed(StreamSeed(config.seed, 77 + a));
+  }
+}
+
+CoTrainer::~CoTrainer() = default;
+
+double CoTrainer::CurrentLr() const {
+  if (!config_.ppo.lr_anneal) return config_.ppo.lr;
+  const double frac =
+      1.0 - static_cast<double>(counters_.env_steps) / static_cast<double>(config_.train.total_steps);
+  return config_.ppo.lr * std::max(frac, 0.0) + 1e-12;
+}
+
+TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
+  const auto start = std::chrono::steady_clock::now();
+  TrainReport r;
+  std::vector<const AgentFragment*> frags[kNumAgents];
+  for (const Fragment& f : batch) {
+    for (int a = 0; a < kNumAgents; ++a) frags[a].push_back(&f.agents[a]);
+    r.trained_steps += f.env_steps();
+    counters_.episodes += static_cast<int64_t>(f.episodes.size());
+    if (f.policy_version < version_) ++counters_.stale_fragments;
+  }
+  const double lr = CurrentLr();
+  if (r.trained_steps > 0) {
+    if (config_.train.num_threads >= 2) {
+      std::thread other([&] {
+        r.agents[1] = learners_[1]->Train(frags[1], lr, rngs_[1]);
+      });
+      r.agents[0] = learners_[0]->Train(frags[0], lr, rngs_[0]);
+      other.join();
+    } else {
+      for (int a = 0; a < kNumAgents; ++a) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a]);
+    }
+  }
+  counters_.env_steps += r.trained_steps;
+  counters_.fragments += static_cast<int64_t>(batch.size());
+  ++counters_.iterations;
+  r.version = ++version_;
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return r;
+}
+
+PolicyWeights CoTrainer::Weights() const {
+  PolicyWeights w;
+  w.version = version_;
+  for (int a = 0; a < kNumAgents; ++a) w.agents[a] = ModuleToNamedTensors(*learners_[a]->model()->pi);
+  return w;
+}
+
+Status CoTrainer::SaveCheckpoint(const std::string& run_dir) const {
+  const fs::path root = fs::path(run_dir) / "checkpoints";
+  const std::string name = CheckpointDirName(counters_.iterations);
+  const fs::path final_dir = root / name;
+  const fs::path tmp = root / (".tmp-" + name + "-" + std::to_string(::getpid()));
+  std::error_code ec;
+  fs::create_directories(root, ec);
+  if (ec) return Internal("cannot create '" + root.string() + "': " + ec.message());
+  fs::remove_all(tmp, ec);
+  fs::create_directories(tmp, ec);
+  if (ec) return Internal("cannot create '" + tmp.string() + "': " + ec.message());
+  try {
+    for (int a = 0; a < kNumAgents; ++a) {
+      const AgentId id = static_cast<AgentId>(a);
+      torch::save(learners_[a]->model(), (tmp / CheckpointModelFile(id)).string());
+      SaveAdam(learners_[a]->adam(), (tmp / CheckpointOptimFile(id)).string());
+    }
+  } catch (const std::exception& e) {
+    return Internal("saving checkpoint tensors to '" + tmp.string() + "' failed: " + e.what());
+  }
+  nlohmann::json j;
+  j["version"] = version_;
+  j["counters"] = {{"env_steps", counters_.env_steps},
+                   {"iterations", counters_.iterations},
+                   {"episodes", counters_.episodes},
+                   {"fragments", counters_.fragments},
+                   {"stale_fragments", counters_.stale_fragments}};
+  for (int a = 0; a < kNumAgents; ++a) {
+    const char* n = AgentName(static_cast<AgentId>(a));
+    j["kl_coeff"][n] = learners_[a]->kl_coeff();
+    j["rng"][n] = RngToHex(rngs_[a]);
+    j["num_parameters"][n] = learners_[a]->flat_params().numel();
+  }
+  COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointState, j.dump(2)));
+  COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointConfig, DumpConfig(config_)));
+  for (const auto& entry : fs::directory_iterator(tmp)) {
+    COTRAIN_RETURN_IF_ERROR(FsyncPath(entry.path(), false));
+  }
+  // The marker goes last: a directory without it is never loaded.
+  COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointMarker, name + "\n"));
+  COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp / kCheckpointMarker, false));
+  COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp, true));
+  if (fs::exists(final_dir, ec)) fs::remove_all(final_dir, ec);
+  fs::rename(tmp, final_dir, ec);
+  if (ec) return Internal("cannot rename '" + tmp.string() + "' to '" + final_dir.string() + "': " +
+                          ec.message());
+  return FsyncPath(root, true);
+}
+
+Result<std::string> CoTrainer::LatestCheckpoint(const std::string& run_dir) {
+  return LatestCheckpointDir(run_dir);
+}
+
+Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir) {
+  COTRAIN_RETURN_IF_ERROR(CheckCheckpointComplete(ckpt_dir));
+  const fs::path dir(ckpt_dir);
+  Result<Config> saved = LoadCheckpointConfig(ckpt_dir);
+  if (!saved.ok()) return DataLoss("checkpoint '" + ckpt_dir + "': " + saved.status().message());
+  if (ModelSection(*saved) != ModelSection(config_)) {
+    return FailedPrecondition("checkpoint '" + ckpt_dir +
+                              "' was written with a different model config:\n" +
+                              ModelSection(*saved) + "this run has:\n" + ModelSection(config_));
+  }
+  nlohmann::json j;
+  try {
+    std::ifstream in(dir / kCheckpointState);
+    j = nlohmann::json::parse(in);
+  } catch (const std::exception& e) {
+    return DataLoss("checkpoint '" + ckpt_dir + "': unreadable " + kCheckpointState + ": " +
+                    e.what());
+  }
+  // Load into fresh learners first, so that a failure leaves this trainer unchanged.
+  std::unique_ptr<AgentLearner> fresh[kNumAgents];
+  Rng rngs[kNumAgents];
+  try {
+    for (int a = 0; a < kNumAgents; ++a) {
+      const AgentId id = static_cast<AgentId>(a);
+      const char* n = AgentName(id);
+      fresh[a] = std::make_unique<AgentLearner>(id, config_);
+      torch::load(fresh[a]->model(), (dir / CheckpointModelFile(id)).string());
+      fresh[a]->Flatten();
+      LoadAdam(&fresh[a]->adam(), (dir / CheckpointOptimFile(id)).string());
+      fresh[a]->set_kl_coeff(j.at("kl_coeff").at(n).get<double>());
+      if (!RngFromHex(j.at("rng").at(n).get<std::string>(), &rngs[a])) {
+        return DataLoss("checkpoint '" + ckpt_dir + "': bad RNG state of the " + n);
+      }
+    }
+    const auto& c = j.at("counters");
+    Counters counters;
+    counters.env_steps = c.at("env_steps").get<int64_t>();
+    counters.iterations = c.at("iterations").get<int64_t>();
+    counters.episodes = c.at("episodes").get<int64_t>();
+    counters.fragments = c.at("fragments").get<int64_t>();
+    counters.stale_fragments = c.at("stale_fragments").get<int64_t>();
+    const int64_t version = j.at("version").get<int64_t>();
+    for (int a = 0; a < kNumAgents; ++a) {
+      learners_[a] = std::move(fresh[a]);
+      rngs_[a] = rngs[a];
+    }
+    counters_ = counters;
+    version_ = version;
+  } catch (const std::exception& e) {
+    return DataLoss("checkpoint '" + ckpt_dir + "' does not match this model or is corrupt: " +
+                    std::string(e.what()).substr(0, 400));
+  }
+  return OkStatus();
+}
+
+Status CoTrainer::Export(const std::string& out_dir) const {
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) return Internal("cannot create '" + out_dir + "': " + ec.message());
+  for (int a = 0; a < kNumAgents; ++a) {
+    const AgentId id = static_cast<AgentId>(a);
+    GaussianPolicy pi = learners_[a]->model()->pi;
+    const fs::path file = fs::path(out_dir) / (std::string(AgentName(id)) + ".pt");
+    const fs::path tmp = fs::path(out_dir) / (std::string(".") + AgentName(id) + ".pt.tmp");
+    COTRAIN_RETURN_IF_ERROR(
+        ExportPolicy(pi, id, config_, counters_.env_steps, version_, tmp.string()));
+    fs::rename(tmp, file, ec);
+    if (ec) return Internal("cannot rename '" + tmp.string() + "': " + ec.message());
+  }
+  return OkStatus();
+}
+
+}  // namespace cotrain

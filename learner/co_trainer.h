@@ -1,0 +1,76 @@
+// The training loop's learning half (issue 3): PPO updates of both agents from sample batches,
+// versioned weights for the samplers, checkpoints and export. Used in-process by
+// `cotrain train-local` and by the cotrain-learner process; no networking here.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/config/config.h"
+#include "common/rollout/fragment.h"
+#include "common/util/rng.h"
+#include "common/util/status.h"
+#include "learner/ppo.h"
+
+namespace cotrain {
+
+struct TrainReport {
+  AgentTrainStats agents[kNumAgents];
+  int64_t trained_steps = 0;  // env steps (samples per agent) in this batch
+  int64_t version = 0;        // version after the update
+  double seconds = 0.0;       // wall time of the update
+};
+
+// Persisted with every checkpoint; resuming continues them.
+struct Counters {
+  int64_t env_steps = 0;        // env steps trained on
+  int64_t iterations = 0;       // train batches
+  int64_t episodes = 0;         // finished episodes seen in trained fragments
+  int64_t fragments = 0;        // fragments trained on
+  int64_t stale_fragments = 0;  // fragments acted by an older version than the current one
+};
+
+class CoTrainer {
+ public:
+  explicit CoTrainer(const Config& config);
+  ~CoTrainer();
+
+  // One PPO update of both agents on every fragment of `batch` (independent models, optimizers
+  // and statistics; on two threads when config.train.num_threads >= 2). Increments version() and
+  // the counters. The learning rate follows the linear schedule when ppo.lr_anneal is set.
+  TrainReport Train(const std::vector<Fragment>& batch);
+
+  // Inference weights of both policies, at version().
+  PolicyWeights Weights() const;
+  int64_t version() const { return version_; }
+  Counters& counters() { return counters_; }
+  const Counters& counters() const { return counters_; }
+  const Config& config() const { return config_; }
+  double CurrentLr() const;
+
+  // RUN_DIR/checkpoints/ckpt-<iteration>/ written atomically (temporary directory, fsync, marker
+  // last, rename).
+  Status SaveCheckpoint(const std::string& run_dir) const;
+  // The latest complete checkpoint directory under RUN_DIR (partial ones are skipped).
+  static Result<std::string> LatestCheckpoint(const std::string& run_dir);
+  // Restores models, optimizers, KL coefficients, counters, version and RNG state. Rejects a
+  // partial checkpoint or one whose model config differs from this trainer's.
+  Status LoadCheckpoint(const std::string& ckpt_dir);
+  // out_dir/observer.pt and out_dir/target.pt (SPEC section 10).
+  Status Export(const std::string& out_dir) const;
+
+  AgentLearner& learner(AgentId a) { return *learners_[static_cast<int>(a)]; }
+  const AgentLearner& learner(AgentId a) const { return *learners_[static_cast<int>(a)]; }
+
+ private:
+  Config config_;
+  std::unique_ptr<AgentLearner> learners_[kNumAgents];
+  Rng rngs_[kNumAgents];
+  int64_t version_ = 0;
+  Counters counters_;
+};
+
+}  // namespace cotrain

@@ -1,0 +1,134 @@
+#include "learner/metrics.h"
+
+#include <cmath>
+#include <filesystem>
+#include <limits>
+
+namespace cotrain {
+
+void EpisodeWindow::Add(const EpisodeStats& s) {
+  window_.push_back(s);
+  while (window_.size() > capacity_) window_.pop_front();
+}
+
+void EpisodeWindow::Fill(MetricsRow* row) const {
+  if (window_.empty()) {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    row->observer_return = row->target_return = row->episode_length = row->ospa = nan;
+    return;
+  }
+  double r = 0, l = 0, o = 0;
+  for (const auto& s : window_) {
+    r += s.observer_return;
+    l += s.length;
+    o += s.ospa;
+  }
+  const double n = static_cast<double>(window_.size());
+  row->observer_return = r / n;
+  row->target_return = -r / n;
+  row->episode_length = l / n;
+  row->ospa = o / n;
+}
+
+MetricsWriter::~MetricsWriter() {
+  if (file_) std::fclose(file_);
+}
+
+Status MetricsWriter::Open(const std::string& run_dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(run_dir, ec);
+  if (ec) return Internal("cannot create run dir '" + run_dir + "': " + ec.message());
+  path_ = (std::filesystem::path(run_dir) / "metrics.csv").string();
+  need_header_ = !std::filesystem::exists(path_, ec) || std::filesystem::file_size(path_, ec) == 0;
+  if (file_) std::fclose(file_);
+  file_ = std::fopen(path_.c_str(), "a");
+  if (!file_) return Internal("cannot open '" + path_ + "' for appending");
+  return OkStatus();
+}
+
+std::string MetricsWriter::Header(const MetricsRow& row) {
+  std::string h =
+      "iteration,env_steps,elapsed_s,steps_per_s,version,episodes,observer_return,target_return,"
+      "episode_length,ospa,train_seconds";
+  for (int a = 0; a < kNumAgents; ++a) {
+    const std::string p = std::string(AgentName(static_cast<AgentId>(a))) + "_";
+    for (const char* k : {"policy_loss", "vf_loss", "kl", "kl_coeff", "entropy", "explained_var",
+                          "grad_norm"}) {
+      h += "," + p + k;
+    }
+  }
+  for (const auto& [k, v] : row.extra) h += "," + k;
+  return h;
+}
+
+std::string MetricsWriter::Csv(const MetricsRow& row) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%lld,%lld,%.3f,%.1f,%lld,%lld,%.6g,%.6g,%.6g,%.6g,%.4f",
+                static_cast<long long>(row.iteration), static_cast<long long>(row.env_steps),
+                row.elapsed_s, row.steps_per_s, static_cast<long long>(row.version),
+                static_cast<long long>(row.episodes), row.observer_return, row.target_return,
+                row.episode_length, row.ospa, row.train_seconds);
+  std::string s = buf;
+  for (const auto& a : row.agents) {
+    std::snprintf(buf, sizeof buf, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g", a.policy_loss, a.vf_loss,
+                  a.kl, a.kl_coeff, a.entropy, a.explained_var, a.grad_norm);
+    s += buf;
+  }
+  for (const auto& [k, v] : row.extra) {
+    std::snprintf(buf, sizeof buf, ",%.6g", v);
+    s += buf;
+  }
+  return s;
+}
+
+Status MetricsWriter::Append(const MetricsRow& row) {
+  if (!file_) return FailedPrecondition("MetricsWriter::Append before Open");
+  if (need_header_) {
+    std::fprintf(file_, "%s\n", Header(row).c_str());
+    need_header_ = false;
+  }
+  std::fprintf(file_, "%s\n", Csv(row).c_str());
+  if (std::fflush(file_) != 0) return Internal("writing '" + path_ + "' failed");
+  return OkStatus();
+}
+
+std::string MetricsWriter::FormatProgress(const MetricsRow& r) {
+  char buf[512];
+  std::string s;
+  std::snprintf(buf, sizeof buf, "it %lld | %lld", static_cast<long long>(r.iteration),
+                static_cast<long long>(r.env_steps));
+  s += buf;
+  if (r.total_steps > 0) {
+    std::snprintf(buf, sizeof buf, "/%lld steps (%.1f%%)", static_cast<long long>(r.total_steps),
+                  100.0 * static_cast<double>(r.env_steps) / static_cast<double>(r.total_steps));
+    s += buf;
+  } else {
+    s += " steps";
+  }
+  std::snprintf(buf, sizeof buf, " | %.0f steps/s", r.steps_per_s);
+  s += buf;
+  if (r.total_steps > 0 && r.steps_per_s > 0) {
+    const double eta = std::max<double>(0.0, static_cast<double>(r.total_steps - r.env_steps)) /
+                       r.steps_per_s;
+    std::snprintf(buf, sizeof buf, " | ETA %.0fs", eta);
+    s += buf;
+  }
+  std::snprintf(buf, sizeof buf, " | %.1fs | R_obs %.1f R_tgt %.1f len %.0f ospa %.0f (%lld ep)",
+                r.elapsed_s, r.observer_return, r.target_return, r.episode_length, r.ospa,
+                static_cast<long long>(r.episodes));
+  s += buf;
+  const char* names[kNumAgents] = {"obs", "tgt"};
+  for (int a = 0; a < kNumAgents; ++a) {
+    const AgentTrainStats& t = r.agents[a];
+    std::snprintf(buf, sizeof buf, " | %s: pi %.3f vf %.3g kl %.4f/%.3g H %.2f ev %.2f", names[a],
+                  t.policy_loss, t.vf_loss, t.kl, t.kl_coeff, t.entropy, t.explained_var);
+    s += buf;
+  }
+  for (const auto& [k, v] : r.extra) {
+    std::snprintf(buf, sizeof buf, " | %s %.4g", k.c_str(), v);
+    s += buf;
+  }
+  return s;
+}
+
+}  // namespace cotrain

@@ -1,0 +1,78 @@
+// Per-iteration metrics: one CSV row per iteration in RUN_DIR/metrics.csv and a one-line progress
+// string. Shared by `cotrain train-local` and the cotrain-learner process.
+#pragma once
+
+#include <cstdint>
+#include <cstdio>
+#include <deque>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "common/env/tracking_env.h"
+#include "common/util/status.h"
+#include "learner/co_trainer.h"
+
+namespace cotrain {
+
+struct MetricsRow {
+  int64_t iteration = 0;
+  int64_t env_steps = 0;     // total so far
+  int64_t total_steps = 0;   // budget (0: unknown; no % or ETA)
+  double elapsed_s = 0.0;    // wall time since the run (or resume) started
+  double steps_per_s = 0.0;  // recent throughput
+  int64_t version = 0;
+  int64_t episodes = 0;             // episodes finished so far
+  double observer_return = 0.0;     // mean over the recent episode window (NaN: none yet)
+  double target_return = 0.0;       // = -observer_return
+  double episode_length = 0.0;      // mean over the window
+  double ospa = 0.0;                // mean over the window, m
+  double train_seconds = 0.0;       // time of the last update
+  AgentTrainStats agents[kNumAgents];
+  std::vector<std::pair<std::string, double>> extra;  // optional extra columns, fixed per file
+};
+
+// Mean return, length and OSPA over the last `capacity` finished episodes.
+class EpisodeWindow {
+ public:
+  explicit EpisodeWindow(size_t capacity = 100) : capacity_(capacity) {}
+  void Add(const EpisodeStats& s);
+  void Add(const std::vector<EpisodeStats>& v) {
+    for (const auto& s : v) Add(s);
+  }
+  size_t size() const { return window_.size(); }
+  // Fills observer_return, target_return, episode_length, ospa (NaN when empty).
+  void Fill(MetricsRow* row) const;
+
+ private:
+  size_t capacity_;
+  std::deque<EpisodeStats> window_;
+};
+
+class MetricsWriter {
+ public:
+  MetricsWriter() = default;
+  ~MetricsWriter();
+  MetricsWriter(const MetricsWriter&) = delete;
+  MetricsWriter& operator=(const MetricsWriter&) = delete;
+
+  // Opens RUN_DIR/metrics.csv for appending (creating RUN_DIR); the header is written with the
+  // first row when the file is new or empty.
+  Status Open(const std::string& run_dir);
+  // Appends one row and flushes.
+  Status Append(const MetricsRow& row);
+  const std::string& path() const { return path_; }
+
+  static std::string Header(const MetricsRow& row);
+  static std::string Csv(const MetricsRow& row);
+  // "it 12 | 49152/800000 steps (6.1%) | 41234 steps/s | ETA 18s | R_obs 123.4 R_tgt -123.4 |
+  //  len 512 ospa 301 | obs: pi -0.01 vf 3.2 kl 0.004 H 0.9 | tgt: ..."
+  static std::string FormatProgress(const MetricsRow& row);
+
+ private:
+  std::string path_;
+  std::FILE* file_ = nullptr;
+  bool need_header_ = true;
+};
+
+}  // namespace cotrain

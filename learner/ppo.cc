@@ -1,0 +1,233 @@
+#include "learner/ppo.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "common/util/check.h"
+
+namespace cotrain {
+
+void ComputeGae(const AgentFragment& f, const float* values, const float* truncated_values,
+                const float* last_values, double gamma, double lambda, float* advantages,
+                float* value_targets) {
+  const int E = f.num_envs, L = f.length;
+  // Index of each truncated step's row in truncated_obs, in (t, e) order.
+  thread_local std::vector<int> trunc_row;
+  trunc_row.assign(static_cast<size_t>(L) * E, -1);
+  int k = 0;
+  for (int i = 0; i < L * E; ++i) {
+    if (f.truncated[i] && !f.terminated[i]) trunc_row[i] = k++;
+  }
+  for (int e = 0; e < E; ++e) {
+    double gae = 0.0;
+    for (int t = L - 1; t >= 0; --t) {
+      const int i = t * E + e;
+      double next_value;
+      bool chain;  // whether the next step belongs to the same episode
+      if (f.terminated[i]) {
+        next_value = 0.0;
+        chain = false;
+      } else if (f.truncated[i]) {
+        next_value = truncated_values[trunc_row[i]];
+        chain = false;
+      } else if (t == L - 1) {
+        next_value = last_values[e];
+        chain = false;
+      } else {
+        next_value = values[i + E];
+        chain = true;
+      }
+      const double delta = f.rewards[i] + gamma * next_value - values[i];
+      gae = delta + (chain ? gamma * lambda * gae : 0.0);
+      advantages[i] = static_cast<float>(gae);
+      value_targets[i] = static_cast<float>(gae + values[i]);
+    }
+  }
+}
+
+PpoLossTerms PpoLoss(const torch::Tensor& actions, const torch::Tensor& old_logp,
+                     const torch::Tensor& old_mean, const torch::Tensor& old_log_std,
+                     const torch::Tensor& advantages, const torch::Tensor& value_targets,
+                     const torch::Tensor& mean, const torch::Tensor& log_std,
+                     const torch::Tensor& value, const PpoConfig& ppo, double kl_coeff) {
+  PpoLossTerms t;
+  const torch::Tensor logp = GaussianLogProb(actions, mean, log_std);
+  const torch::Tensor ratio = torch::exp(logp - old_logp);
+  const torch::Tensor surr =
+      torch::min(advantages * ratio,
+                 advantages * torch::clamp(ratio, 1.0 - ppo.clip_param, 1.0 + ppo.clip_param));
+  t.surrogate = surr.mean();
+  t.kl = GaussianKl(old_mean, old_log_std, mean, log_std).mean();
+  const torch::Tensor err = value - value_targets;
+  t.vf_loss = torch::clamp_max(err * err, ppo.vf_clip_param).mean();
+  t.entropy = GaussianEntropy(log_std).mean();
+  t.total = ppo.vf_loss_coeff * t.vf_loss - t.surrogate;
+  if (kl_coeff != 0.0) t.total = t.total + kl_coeff * t.kl;
+  if (ppo.entropy_coeff != 0.0) t.total = t.total - ppo.entropy_coeff * t.entropy;
+  return t;
+}
+
+AgentLearner::AgentLearner(AgentId agent, const Config& config)
+    : agent_(agent), config_(config), obs_dim_(ObsDim(agent)), kl_coeff_(config.ppo.kl_coeff) {
+  model_ = ActorCritic(obs_dim_, config.model);
+  Flatten();
+  adam_.exp_avg = torch::zeros_like(flat_);
+  adam_.exp_avg_sq = torch::zeros_like(flat_);
+}
+
+void AgentLearner::Flatten() {
+  torch::NoGradGuard ng;
+  params_.clear();
+  for (auto& p : model_->parameters(/*recurse=*/true)) params_.push_back(p);
+  int64_t total = 0;
+  for (auto& p : params_) total += p.numel();
+  torch::Tensor flat = torch::empty({total}, torch::kFloat32);
+  torch::Tensor grad = torch::zeros({total}, torch::kFloat32);
+  int64_t off = 0;
+  for (auto& p : params_) {
+    const int64_t n = p.numel();
+    torch::Tensor view = flat.narrow(0, off, n).view(p.sizes());
+    view.copy_(p.detach());
+    p.set_data(view);
+    p.mutable_grad() = grad.narrow(0, off, n).view(p.sizes());
+    off += n;
+  }
+  flat_ = flat;
+  flat_grad_ = grad;
+}
+
+torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& fragments,
+                                      double* explained_var) {
+  torch::NoGradGuard ng;
+  int64_t n = 0;
+  for (const auto* f : fragments) n += static_cast<int64_t>(f->length) * f->num_envs;
+  const int d = obs_dim_;
+  const int cols = d + 6;
+  torch::Tensor packed = torch::empty({n, cols}, torch::kFloat32);
+  float* out = packed.data_ptr<float>();
+  int64_t row = 0;
+  for (const auto* f : fragments) {
+    COTRAIN_CHECK_EQ(f->obs_dim, d);
+    const int64_t m = static_cast<int64_t>(f->length) * f->num_envs;
+    const int64_t nt = static_cast<int64_t>(f->truncated_obs.size()) / d;
+    // One value forward over obs, truncated finals and last obs.
+    torch::Tensor in = torch::empty({m + nt + f->num_envs, d}, torch::kFloat32);
+    float* ip = in.data_ptr<float>();
+    std::memcpy(ip, f->obs.data(), sizeof(float) * m * d);
+    std::memcpy(ip + m * d, f->truncated_obs.data(), sizeof(float) * nt * d);
+    std::memcpy(ip + (m + nt) * d, f->last_obs.data(), sizeof(float) * f->num_envs * d);
+    const torch::Tensor v = model_->vf->forward(in).contiguous();
+    const float* vp = v.data_ptr<float>();
+    adv_.resize(m);
+    vt_.resize(m);
+    ComputeGae(*f, vp, vp + m, vp + m + nt, config_.ppo.gamma, config_.ppo.lambda, adv_.data(),
+               vt_.data());
+    values_.insert(values_.end(), vp, vp + m);
+    for (int64_t i = 0; i < m; ++i) {
+      float* r = out + (row + i) * cols;
+      std::memcpy(r, f->obs.data() + i * d, sizeof(float) * d);
+      r[d] = f->actions[i];
+      r[d + 1] = f->logp[i];
+      r[d + 2] = f->mean[i];
+      r[d + 3] = f->log_std[i];
+      r[d + 4] = adv_[i];
+      r[d + 5] = vt_[i];
+    }
+    row += m;
+  }
+  // Explained variance of the targets by the pre-update values; advantage standardisation.
+  double sum_t = 0, sum_t2 = 0, sum_e = 0, sum_e2 = 0, sum_a = 0, sum_a2 = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const float* r = out + i * cols;
+    const double vt = r[d + 5], e = vt - values_[i], a = r[d + 4];
+    sum_t += vt;
+    sum_t2 += vt * vt;
+    sum_e += e;
+    sum_e2 += e * e;
+    sum_a += a;
+    sum_a2 += a * a;
+  }
+  values_.clear();
+  const double var_t = sum_t2 / n - (sum_t / n) * (sum_t / n);
+  const double var_e = sum_e2 / n - (sum_e / n) * (sum_e / n);
+  if (explained_var) *explained_var = var_t > 1e-12 ? 1.0 - var_e / var_t : 0.0;
+  if (config_.ppo.standardize_advantages) {
+    const double mean_a = sum_a / n;
+    const double std_a = std::sqrt(std::max(0.0, sum_a2 / n - mean_a * mean_a));
+    const double inv = 1.0 / std::max(std_a, 1e-4);
+    for (int64_t i = 0; i < n; ++i) {
+      float& a = out[i * cols + d + 4];
+      a = static_cast<float>((a - mean_a) * inv);
+    }
+  }
+  return packed;
+}
+
+double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossTerms* terms) {
+  const int d = obs_dim_;
+  const torch::Tensor obs = rows.narrow(1, 0, d);
+  auto [mean, log_std] = model_->pi->forward(obs);
+  const torch::Tensor value = model_->vf->net->forward(obs);
+  PpoLossTerms t = PpoLoss(rows.narrow(1, d, 1), rows.narrow(1, d + 1, 1), rows.narrow(1, d + 2, 1),
+                           rows.narrow(1, d + 3, 1), rows.narrow(1, d + 4, 1),
+                           rows.narrow(1, d + 5, 1), mean, log_std, value, config_.ppo, kl_coeff_);
+  flat_grad_.zero_();
+  t.total.backward();
+  torch::NoGradGuard ng;
+  const double gnorm = flat_grad_.norm().item<double>();
+  if (config_.ppo.grad_clip > 0.0 && gnorm > config_.ppo.grad_clip) {
+    flat_grad_.mul_(config_.ppo.grad_clip / (gnorm + 1e-6));
+  }
+  // Adam, as torch::optim::Adam (betas 0.9, 0.999).
+  constexpr double b1 = 0.9, b2 = 0.999;
+  ++adam_.step;
+  adam_.exp_avg.mul_(b1).add_(flat_grad_, 1.0 - b1);
+  adam_.exp_avg_sq.mul_(b2).addcmul_(flat_grad_, flat_grad_, 1.0 - b2);
+  const double bc1 = 1.0 - std::pow(b1, static_cast<double>(adam_.step));
+  const double bc2 = 1.0 - std::pow(b2, static_cast<double>(adam_.step));
+  const torch::Tensor denom = (adam_.exp_avg_sq.sqrt() / std::sqrt(bc2)).add_(config_.ppo.adam_eps);
+  flat_.addcdiv_(adam_.exp_avg, denom, -lr / bc1);
+  if (terms) *terms = std::move(t);
+  return gnorm;
+}
+
+AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fragments, double lr,
+                                    Rng& rng) {
+  AgentTrainStats s;
+  const torch::Tensor packed = PackBatch(fragments, &s.explained_var);
+  const int64_t n = packed.size(0);
+  const int64_t mb = std::min<int64_t>(config_.ppo.sgd_minibatch_size, n);
+  const int64_t num_mb = std::max<int64_t>(1, n / mb);
+  torch::Tensor perm = torch::empty({n}, torch::kInt64);
+  int64_t* pp = perm.data_ptr<int64_t>();
+  for (int64_t i = 0; i < n; ++i) pp[i] = i;
+  double sum_surr = 0, sum_kl = 0, sum_vf = 0, sum_ent = 0, sum_gn = 0;
+  int64_t count = 0;
+  for (int epoch = 0; epoch < config_.ppo.num_sgd_iter; ++epoch) {
+    for (int64_t i = n - 1; i > 0; --i) {  // Fisher-Yates with the trainer's stream
+      const int64_t j = static_cast<int64_t>(rng.NextU64() % static_cast<uint64_t>(i + 1));
+      std::swap(pp[i], pp[j]);
+    }
+    for (int64_t b = 0; b < num_mb; ++b) {
+      const torch::Tensor rows = packed.index_select(0, perm.narrow(0, b * mb, mb));
+      PpoLossTerms t;
+      sum_gn += UpdateMinibatch(rows, lr, &t);
+      sum_surr += t.surrogate.item<double>();
+      sum_kl += t.kl.item<double>();
+      sum_vf += t.vf_loss.item<double>();
+      sum_ent += t.entropy.item<double>();
+      ++count;
+    }
+  }
+  s.policy_loss = -sum_surr / count;
+  s.kl = sum_kl / count;
+  s.vf_loss = sum_vf / count;
+  s.entropy = sum_ent / count;
+  s.grad_norm = sum_gn / count;
+  kl_coeff_ = UpdateKlCoeff(kl_coeff_, s.kl, config_.ppo.kl_target);
+  s.kl_coeff = kl_coeff_;
+  return s;
+}
+
+}  // namespace cotrain

@@ -1,0 +1,114 @@
+// PPO for one agent as RLlib runs it (issue 3): GAE with bootstrapping on truncation and at fragment
+// ends (not on termination), advantage standardisation, clipped surrogate, adaptive KL penalty,
+// RLlib's clipped value loss, entropy bonus, optional global-norm gradient clipping, epochs of
+// shuffled minibatches, optional linear learning-rate schedule.
+//
+// The update is fast on purpose: each agent's parameters live in one flat buffer (every module
+// parameter is a view into it, and so is every gradient), so zeroing, the gradient norm, clipping
+// and the Adam step are a handful of tensor ops per minibatch instead of a handful per parameter.
+// The maths is exactly torch::optim::Adam's (bias-corrected, no weight decay).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "common/config/config.h"
+#include "common/nn/models.h"
+#include "common/rollout/fragment.h"
+#include "common/util/rng.h"
+#include "common/util/status.h"
+
+namespace cotrain {
+
+struct AgentTrainStats {
+  double policy_loss = 0.0;    // mean over minibatches of -mean(clipped surrogate)
+  double vf_loss = 0.0;        // mean clipped squared value error (before vf_loss_coeff)
+  double kl = 0.0;             // mean KL(behaviour || current) over minibatches
+  double kl_coeff = 0.0;       // coefficient after this batch's update of it
+  double entropy = 0.0;        // mean policy entropy
+  double explained_var = 0.0;  // of the value targets by the pre-update value function
+  double grad_norm = 0.0;      // mean global gradient norm (before clipping)
+};
+
+// GAE(gamma, lambda) of one fragment. `values` holds V(obs) for the L*E rows (time-major),
+// `truncated_values` V of f.truncated_obs rows (in (t, e) order), `last_values` V(f.last_obs).
+// Bootstraps from V(final obs) when a step was truncated, from V(last_obs) after the fragment's
+// last step, from 0 when a step terminated. Writes L*E advantages and value targets
+// (advantage + value).
+void ComputeGae(const AgentFragment& f, const float* values, const float* truncated_values,
+                const float* last_values, double gamma, double lambda, float* advantages,
+                float* value_targets);
+
+// The PPO loss terms of one minibatch.
+struct PpoLossTerms {
+  torch::Tensor total;       // scalar to minimise
+  torch::Tensor surrogate;   // mean clipped surrogate (policy loss = -surrogate)
+  torch::Tensor kl;          // mean KL(behaviour || current)
+  torch::Tensor vf_loss;     // mean min((V - V_target)^2, vf_clip_param)
+  torch::Tensor entropy;     // mean entropy
+};
+// All inputs [B, 1] except `value` [B, 1] too.
+PpoLossTerms PpoLoss(const torch::Tensor& actions, const torch::Tensor& old_logp,
+                     const torch::Tensor& old_mean, const torch::Tensor& old_log_std,
+                     const torch::Tensor& advantages, const torch::Tensor& value_targets,
+                     const torch::Tensor& mean, const torch::Tensor& log_std,
+                     const torch::Tensor& value, const PpoConfig& ppo, double kl_coeff);
+
+// RLlib's rule, after each train batch.
+inline double UpdateKlCoeff(double kl_coeff, double mean_kl, double kl_target) {
+  if (mean_kl > 2.0 * kl_target) return kl_coeff * 1.5;
+  if (mean_kl < 0.5 * kl_target) return kl_coeff * 0.5;
+  return kl_coeff;
+}
+
+// Adam on one flat parameter buffer.
+struct FlatAdamState {
+  torch::Tensor exp_avg, exp_avg_sq;
+  int64_t step = 0;
+};
+
+// One agent: model, optimizer state, KL coefficient.
+class AgentLearner {
+ public:
+  AgentLearner(AgentId agent, const Config& config);
+
+  // Trains on every sample of the fragments (one train batch); lr for this batch.
+  AgentTrainStats Train(const std::vector<const AgentFragment*>& fragments, double lr, Rng& rng);
+
+  // One minibatch update from rows of a packed batch (see PackBatch); returns the loss terms and
+  // the gradient norm. Exposed for the benchmark.
+  double UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossTerms* terms);
+
+  // [N, obs_dim + 6] columns: obs, action, logp, mean, log_std, advantage, value target.
+  torch::Tensor PackBatch(const std::vector<const AgentFragment*>& fragments,
+                          double* explained_var);
+
+  AgentId agent() const { return agent_; }
+  ActorCritic& model() { return model_; }
+  const ActorCritic& model() const { return model_; }
+  double kl_coeff() const { return kl_coeff_; }
+  void set_kl_coeff(double k) { kl_coeff_ = k; }
+  FlatAdamState& adam() { return adam_; }
+  const FlatAdamState& adam() const { return adam_; }
+  // Re-points every parameter and gradient into fresh flat buffers (after torch::load replaced
+  // the parameters' storage). Keeps values.
+  void Flatten();
+  const torch::Tensor& flat_params() const { return flat_; }
+
+ private:
+  AgentId agent_;
+  Config config_;
+  int obs_dim_;
+  ActorCritic model_{nullptr};
+  std::vector<torch::Tensor> params_;
+  torch::Tensor flat_, flat_grad_;
+  FlatAdamState adam_;
+  double kl_coeff_;
+  std::vector<int64_t> perm_;
+  // Scratch for PackBatch.
+  std::vector<float> values_, adv_, vt_;
+};
+
+}  // namespace cotrain

@@ -1,0 +1,153 @@
+// Checkpoints: round trip, resume continues counters and determinism, partial saves, mismatches.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "actor/sampler.h"
+#include "common/nn/checkpoint_files.h"
+#include "learner/co_trainer.h"
+
+namespace cotrain {
+namespace {
+
+namespace fs = std::filesystem;
+
+Config SmallConfig() {
+  Config cfg;
+  cfg.seed = 11;
+  cfg.model.hidden = {16, 16};
+  cfg.model.vf_hidden = {16, 16};
+  cfg.train.fragment_length = 16;
+  cfg.ppo.num_sgd_iter = 2;
+  cfg.ppo.sgd_minibatch_size = 64;
+  cfg.ppo.train_batch_size = 128;
+  return cfg;
+}
+
+fs::path TempDir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("cotrain_ckpt_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+std::vector<Fragment> SampleBatch(Sampler& s, int n) {
+  std::vector<Fragment> b(n);
+  for (auto& f : b) s.Sample(&f);
+  return b;
+}
+
+void ExpectSameWeights(const PolicyWeights& a, const PolicyWeights& b) {
+  EXPECT_EQ(a.version, b.version);
+  for (int k = 0; k < kNumAgents; ++k) {
+    ASSERT_EQ(a.agents[k].size(), b.agents[k].size());
+    for (size_t i = 0; i < a.agents[k].size(); ++i) {
+      EXPECT_EQ(a.agents[k][i].name, b.agents[k][i].name);
+      EXPECT_EQ(a.agents[k][i].data, b.agents[k][i].data) << a.agents[k][i].name;
+    }
+  }
+}
+
+TEST(Checkpoint, RoundTripRestoresEverythingAndTrainingContinuesIdentically) {
+  const Config cfg = SmallConfig();
+  const fs::path run = TempDir("roundtrip");
+  Sampler sampler(cfg, 8, 3);
+  CoTrainer a(cfg);
+  a.Train(SampleBatch(sampler, 1));
+  a.Train(SampleBatch(sampler, 1));
+  ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
+  Result<std::string> latest = CoTrainer::LatestCheckpoint(run.string());
+  ASSERT_TRUE(latest.ok()) << latest.status().message();
+  EXPECT_EQ(fs::path(*latest).filename().string(), CheckpointDirName(2));
+
+  Config other = cfg;
+  other.seed = 999;  // different initialisation and streams: all must come from the checkpoint
+  CoTrainer b(other);
+  ASSERT_TRUE(b.LoadCheckpoint(*latest).ok());
+  ExpectSameWeights(a.Weights(), b.Weights());
+  EXPECT_EQ(b.version(), 2);
+  EXPECT_EQ(b.counters().iterations, 2);
+  EXPECT_EQ(b.counters().env_steps, a.counters().env_steps);
+  EXPECT_EQ(b.counters().episodes, a.counters().episodes);
+  for (int k = 0; k < kNumAgents; ++k) {
+    const AgentId id = static_cast<AgentId>(k);
+    EXPECT_EQ(a.learner(id).kl_coeff(), b.learner(id).kl_coeff());
+    EXPECT_EQ(a.learner(id).adam().step, b.learner(id).adam().step);
+    EXPECT_TRUE(torch::equal(a.learner(id).adam().exp_avg, b.learner(id).adam().exp_avg));
+    EXPECT_TRUE(torch::equal(a.learner(id).adam().exp_avg_sq, b.learner(id).adam().exp_avg_sq));
+    const torch::Tensor obs = torch::rand({5, ObsDim(id)});
+    EXPECT_TRUE(torch::equal(a.learner(id).model()->vf->forward(obs),
+                             b.learner(id).model()->vf->forward(obs)));
+  }
+  // Same batch: identical update (optimizer state, KL coefficient and shuffling stream restored).
+  const auto batch = SampleBatch(sampler, 1);
+  a.Train(batch);
+  b.Train(batch);
+  ExpectSameWeights(a.Weights(), b.Weights());
+  EXPECT_EQ(b.counters().iterations, 3);
+  EXPECT_EQ(b.version(), 3);
+  fs::remove_all(run);
+}
+
+TEST(Checkpoint, CrashDuringSaveLeavesPreviousLoadable) {
+  const Config cfg = SmallConfig();
+  const fs::path run = TempDir("crash");
+  Sampler sampler(cfg, 8, 3);
+  CoTrainer a(cfg);
+  a.Train(SampleBatch(sampler, 1));
+  ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
+  const PolicyWeights saved = a.Weights();
+  a.Train(SampleBatch(sampler, 1));
+  ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
+  // Simulate a crash while writing iteration 3: a directory with some files but no marker, and
+  // a leftover temporary directory; then remove the marker of iteration 2 (crash before marker).
+  const fs::path partial = run / "checkpoints" / CheckpointDirName(3);
+  fs::create_directories(partial);
+  fs::copy_file(run / "checkpoints" / CheckpointDirName(2) / "observer_model.pt",
+                partial / "observer_model.pt");
+  std::ofstream(partial / "state.json") << "{\"trunc";
+  fs::create_directories(run / "checkpoints" / ".tmp-ckpt-00000004-1");
+  fs::remove(run / "checkpoints" / CheckpointDirName(2) / kCheckpointMarker);
+
+  Result<std::string> latest = CoTrainer::LatestCheckpoint(run.string());
+  ASSERT_TRUE(latest.ok());
+  EXPECT_EQ(fs::path(*latest).filename().string(), CheckpointDirName(1));
+  CoTrainer b(cfg);
+  const Status bad = b.LoadCheckpoint(partial.string());
+  EXPECT_FALSE(bad.ok());
+  EXPECT_EQ(bad.code(), StatusCode::kDataLoss);
+  EXPECT_NE(bad.message().find("partial"), std::string::npos) << bad.message();
+  ASSERT_TRUE(b.LoadCheckpoint(*latest).ok());
+  ExpectSameWeights(saved, b.Weights());
+  fs::remove_all(run);
+}
+
+TEST(Checkpoint, RejectsMismatchedModelAndCorruptFiles) {
+  const Config cfg = SmallConfig();
+  const fs::path run = TempDir("mismatch");
+  CoTrainer a(cfg);
+  ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
+  const std::string dir = *CoTrainer::LatestCheckpoint(run.string());
+  Config bigger = cfg;
+  bigger.model.hidden = {32, 32};
+  CoTrainer b(bigger);
+  const Status st = b.LoadCheckpoint(dir);
+  EXPECT_EQ(st.code(), StatusCode::kFailedPrecondition) << st.message();
+  EXPECT_NE(st.message().find("different model config"), std::string::npos);
+  // A truncated model file: DataLoss, trainer unchanged.
+  const PolicyWeights before = b.Weights();
+  {
+    std::ofstream(fs::path(dir) / "target_model.pt", std::ios::trunc) << "garbage";
+  }
+  CoTrainer c(cfg);
+  const PolicyWeights c_before = c.Weights();
+  const Status st2 = c.LoadCheckpoint(dir);
+  EXPECT_EQ(st2.code(), StatusCode::kDataLoss) << st2.message();
+  ExpectSameWeights(c_before, c.Weights());
+  EXPECT_FALSE(CoTrainer::LatestCheckpoint((run / "none").string()).ok());
+  fs::remove_all(run);
+}
+
+}  // namespace
+}  // namespace cotrain

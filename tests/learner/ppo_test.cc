@@ -1,0 +1,203 @@
+// PPO maths: GAE, clipped surrogate, KL term and coefficient rule, value clip, one update.
+#include <gtest/gtest.h>
+
+#include "actor/sampler.h"
+#include "learner/ppo.h"
+
+namespace cotrain {
+namespace {
+
+// E = 2 copies, L = 3 steps. Copy 0: no episode end (bootstrap from last_obs). Copy 1: step 1
+// terminates, step 2 is truncated (bootstrap from its final observation).
+TEST(Gae, HandComputedWithTruncationTerminationAndFragmentEnd) {
+  AgentFragment f;
+  f.num_envs = 2;
+  f.length = 3;
+  f.obs_dim = 1;
+  f.rewards = {1.0f, 10.0f, 2.0f, 20.0f, 3.0f, 30.0f};  // (t, e)
+  f.terminated = {0, 0, 0, 1, 0, 0};
+  f.truncated = {0, 0, 0, 0, 0, 1};
+  const float values[6] = {0.5f, 5.0f, 0.6f, 6.0f, 0.7f, 7.0f};
+  const float trunc_values[1] = {9.0f};
+  const float last_values[2] = {0.8f, 8.0f};
+  const double g = 0.9, l = 0.8;
+  float adv[6], vt[6];
+  ComputeGae(f, values, trunc_values, last_values, g, l, adv, vt);
+  // Copy 0.
+  const double d02 = 3.0 + g * 0.8 - 0.7;
+  const double d01 = 2.0 + g * 0.7 - 0.6;
+  const double d00 = 1.0 + g * 0.6 - 0.5;
+  const double a02 = d02, a01 = d01 + g * l * a02, a00 = d00 + g * l * a01;
+  EXPECT_NEAR(adv[4], a02, 1e-5);
+  EXPECT_NEAR(adv[2], a01, 1e-5);
+  EXPECT_NEAR(adv[0], a00, 1e-5);
+  EXPECT_NEAR(vt[0], a00 + 0.5, 1e-5);
+  // Copy 1: t = 2 truncated -> V(final obs) = 9; t = 1 terminated -> no bootstrap, no chaining.
+  const double a12 = 30.0 + g * 9.0 - 7.0;
+  const double a11 = 20.0 - 6.0;
+  const double a10 = (10.0 + g * 6.0 - 5.0) + g * l * a11;
+  EXPECT_NEAR(adv[5], a12, 1e-5);
+  EXPECT_NEAR(adv[3], a11, 1e-5);
+  EXPECT_NEAR(adv[1], a10, 1e-5);
+  EXPECT_NEAR(vt[3], a11 + 6.0, 1e-5);
+}
+
+TEST(Gae, LambdaOneIsDiscountedReturn) {
+  AgentFragment f;
+  f.num_envs = 1;
+  f.length = 4;
+  f.rewards = {1, 1, 1, 1};
+  f.terminated = {0, 0, 0, 1};
+  f.truncated = {0, 0, 0, 0};
+  const float values[4] = {3, -2, 7, 0.5};
+  const float last[1] = {100};
+  float adv[4], vt[4];
+  ComputeGae(f, values, nullptr, last, 0.5, 1.0, adv, vt);
+  EXPECT_NEAR(vt[3], 1.0, 1e-6);
+  EXPECT_NEAR(vt[2], 1.5, 1e-6);
+  EXPECT_NEAR(vt[1], 1.75, 1e-6);
+  EXPECT_NEAR(vt[0], 1.875, 1e-6);
+}
+
+struct LossCase {
+  torch::Tensor act, old_logp, old_mean, old_ls, adv, vt, mean, ls, value;
+};
+
+LossCase MakeCase(double ratio0, double ratio1, double adv0, double adv1) {
+  LossCase c;
+  c.old_mean = torch::zeros({2, 1});
+  c.old_ls = torch::zeros({2, 1});
+  c.act = torch::full({2, 1}, 0.5f);
+  c.mean = torch::zeros({2, 1}).requires_grad_(true);
+  c.ls = torch::zeros({2, 1}).requires_grad_(true);
+  // old_logp chosen so that ratio = exp(logp_new - old_logp) has the given values.
+  const torch::Tensor lp = GaussianLogProb(c.act, c.old_mean, c.old_ls);
+  c.old_logp = lp - torch::log(torch::tensor({ratio0, ratio1}, torch::kFloat32).reshape({2, 1}));
+  c.adv = torch::tensor({adv0, adv1}, torch::kFloat32).reshape({2, 1});
+  c.vt = torch::zeros({2, 1});
+  c.value = torch::zeros({2, 1}).requires_grad_(true);
+  return c;
+}
+
+TEST(PpoLoss, ClippedSurrogateHasZeroGradientWhereClipped) {
+  PpoConfig ppo;
+  ppo.clip_param = 0.2;
+  // Sample 0: A > 0 and ratio 1.5 > 1.2: clipped. Sample 1: ratio 1.1 inside: not clipped.
+  LossCase c = MakeCase(1.5, 1.1, 1.0, 1.0);
+  PpoLossTerms t = PpoLoss(c.act, c.old_logp, c.old_mean, c.old_ls, c.adv, c.vt, c.mean, c.ls,
+                           c.value, ppo, 0.0);
+  (-t.surrogate).backward();
+  EXPECT_EQ(c.mean.grad()[0][0].item<float>(), 0.0f);
+  EXPECT_EQ(c.ls.grad()[0][0].item<float>(), 0.0f);
+  EXPECT_NE(c.mean.grad()[1][0].item<float>(), 0.0f);
+  // Negative advantage and ratio below 1 - clip: clipped too; above 1 + clip: not clipped.
+  LossCase d = MakeCase(0.5, 1.5, -1.0, -1.0);
+  t = PpoLoss(d.act, d.old_logp, d.old_mean, d.old_ls, d.adv, d.vt, d.mean, d.ls, d.value, ppo, 0.0);
+  (-t.surrogate).backward();
+  EXPECT_EQ(d.mean.grad()[0][0].item<float>(), 0.0f);
+  EXPECT_NE(d.mean.grad()[1][0].item<float>(), 0.0f);
+  // Surrogate value: mean(min(r A, clip(r) A)).
+  EXPECT_NEAR(t.surrogate.item<float>(), 0.5 * (-0.8 + -1.5), 1e-5);
+}
+
+TEST(PpoLoss, KlTermAndValueClip) {
+  PpoConfig ppo;
+  ppo.vf_clip_param = 4.0;
+  ppo.vf_loss_coeff = 0.5;
+  LossCase c = MakeCase(1.0, 1.0, 0.0, 0.0);
+  c.old_mean = torch::tensor({0.3f, -0.2f}).reshape({2, 1});
+  c.old_ls = torch::tensor({-0.1f, 0.2f}).reshape({2, 1});
+  c.vt = torch::tensor({1.0f, 10.0f}).reshape({2, 1});  // errors 1 (kept) and 10 (clipped at 4)
+  PpoLossTerms t = PpoLoss(c.act, c.old_logp, c.old_mean, c.old_ls, c.adv, c.vt, c.mean, c.ls,
+                           c.value, ppo, 0.7);
+  const torch::Tensor kl = GaussianKl(c.old_mean, c.old_ls, c.mean.detach(), c.ls.detach()).mean();
+  EXPECT_NEAR(t.kl.item<float>(), kl.item<float>(), 1e-6);
+  EXPECT_NEAR(t.vf_loss.item<float>(), 0.5 * (1.0 + 4.0), 1e-5);
+  EXPECT_NEAR(t.total.item<float>(),
+              0.5 * t.vf_loss.item<float>() - t.surrogate.item<float>() + 0.7 * kl.item<float>(),
+              1e-5);
+  t.total.backward();
+  // The clipped value error passes no gradient: the critic stops learning from such samples.
+  EXPECT_EQ(c.value.grad()[1][0].item<float>(), 0.0f);
+  EXPECT_NE(c.value.grad()[0][0].item<float>(), 0.0f);
+  // The KL gradient pulls the mean toward the behaviour mean.
+  EXPECT_LT(c.mean.grad()[0][0].item<float>(), 0.0f);
+}
+
+TEST(PpoLoss, KlCoefficientRule) {
+  EXPECT_DOUBLE_EQ(UpdateKlCoeff(0.2, 0.021, 0.01), 0.2 * 1.5);
+  EXPECT_DOUBLE_EQ(UpdateKlCoeff(0.2, 0.0049, 0.01), 0.1);
+  EXPECT_DOUBLE_EQ(UpdateKlCoeff(0.2, 0.01, 0.01), 0.2);
+  EXPECT_DOUBLE_EQ(UpdateKlCoeff(0.2, 0.02, 0.01), 0.2);
+  EXPECT_DOUBLE_EQ(UpdateKlCoeff(0.2, 0.005, 0.01), 0.2);
+}
+
+TEST(AgentLearner, TrainReportsStatsAndAppliesKlRule) {
+  Config cfg;
+  cfg.train.fragment_length = 32;
+  cfg.ppo.num_sgd_iter = 2;
+  cfg.ppo.sgd_minibatch_size = 256;
+  Sampler sampler(cfg, 16, 1);
+  Fragment frag;
+  sampler.Sample(&frag);
+  AgentLearner learner(AgentId::kObserver, cfg);
+  const torch::Tensor before = learner.flat_params().clone();
+  Rng rng(5);
+  const double k0 = learner.kl_coeff();
+  AgentTrainStats s = learner.Train({&frag.agents[0]}, cfg.ppo.lr, rng);
+  EXPECT_TRUE(std::isfinite(s.policy_loss));
+  EXPECT_GT(s.vf_loss, 0.0);
+  EXPECT_GE(s.kl, 0.0);
+  EXPECT_GT(s.grad_norm, 0.0);
+  EXPECT_DOUBLE_EQ(s.kl_coeff, UpdateKlCoeff(k0, s.kl, cfg.ppo.kl_target));
+  EXPECT_DOUBLE_EQ(learner.kl_coeff(), s.kl_coeff);
+  EXPECT_FALSE(torch::equal(before, learner.flat_params()));
+  // Parameters and gradients stay views of the flat buffers.
+  for (auto& p : learner.model()->parameters()) {
+    EXPECT_EQ(p.storage().data(), learner.flat_params().storage().data());
+  }
+}
+
+// The flat Adam is torch::optim::Adam.
+TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
+  Config cfg;
+  cfg.train.fragment_length = 16;
+  cfg.ppo.num_sgd_iter = 1;
+  cfg.ppo.sgd_minibatch_size = 64;
+  cfg.ppo.kl_coeff = 0.0;
+  Sampler sampler(cfg, 4, 2);
+  Fragment frag;
+  sampler.Sample(&frag);
+  AgentLearner learner(AgentId::kTarget, cfg);
+  // A copy of the model with the stock optimizer.
+  ActorCritic ref(kTargetObsDim, cfg.model);
+  {
+    torch::NoGradGuard ng;
+    auto src = learner.model()->parameters();
+    auto dst = ref->parameters();
+    for (size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
+  }
+  torch::optim::Adam opt(ref->parameters(), torch::optim::AdamOptions(cfg.ppo.lr).eps(cfg.ppo.adam_eps));
+  const torch::Tensor packed = learner.PackBatch({&frag.agents[1]}, nullptr);
+  for (int step = 0; step < 3; ++step) {
+    const torch::Tensor rows = packed.narrow(0, step * 16, 16);
+    learner.UpdateMinibatch(rows, cfg.ppo.lr, nullptr);
+    const int d = kTargetObsDim;
+    auto [mean, ls] = ref->pi->forward(rows.narrow(1, 0, d));
+    PpoLossTerms t = PpoLoss(rows.narrow(1, d, 1), rows.narrow(1, d + 1, 1), rows.narrow(1, d + 2, 1),
+                             rows.narrow(1, d + 3, 1), rows.narrow(1, d + 4, 1),
+                             rows.narrow(1, d + 5, 1), mean, ls,
+                             ref->vf->net->forward(rows.narrow(1, 0, d)), cfg.ppo, 0.0);
+    opt.zero_grad();
+    t.total.backward();
+    opt.step();
+  }
+  auto a = learner.model()->parameters();
+  auto b = ref->parameters();
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_LT((a[i] - b[i]).abs().max().item<float>(), 1e-6) << i;
+  }
+}
+
+}  // namespace
+}  // namespace cotrain

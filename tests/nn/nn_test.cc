@@ -1,0 +1,181 @@
+// Models, weights, TorchScript export (loaded back in C++ and in /usr/bin/python3), policies.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "common/nn/export.h"
+#include "common/nn/models.h"
+#include "common/nn/torch_policy.h"
+#include "common/nn/weights.h"
+#include "learner/co_trainer.h"
+
+namespace cotrain {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("cotrain_nn_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+TEST(Gaussian, LogProbMatchesClosedForm) {
+  const torch::Tensor a = torch::tensor({0.3, -1.7, 2.5}, torch::kFloat64);
+  const torch::Tensor m = torch::tensor({0.1, 0.5, -0.2}, torch::kFloat64);
+  const torch::Tensor ls = torch::tensor({-0.5, 0.0, 0.7}, torch::kFloat64);
+  const torch::Tensor lp = GaussianLogProb(a, m, ls);
+  for (int i = 0; i < 3; ++i) {
+    const double s = std::exp(ls[i].item<double>());
+    const double x = a[i].item<double>(), mu = m[i].item<double>();
+    const double want = std::log(1.0 / (s * std::sqrt(2.0 * M_PI)) *
+                                 std::exp(-(x - mu) * (x - mu) / (2.0 * s * s)));
+    EXPECT_NEAR(lp[i].item<double>(), want, 1e-12);
+  }
+  EXPECT_NEAR(GaussianEntropy(torch::tensor({0.0}, torch::kFloat64)).item<double>(),
+              0.5 * std::log(2.0 * M_PI * M_E), 1e-12);
+}
+
+TEST(Gaussian, KlClosedFormAndNonNegative) {
+  const double m1 = 0.2, s1 = 0.5, m2 = -0.3, s2 = 1.3;
+  const double want = std::log(s2 / s1) + (s1 * s1 + (m1 - m2) * (m1 - m2)) / (2 * s2 * s2) - 0.5;
+  const auto kl = GaussianKl(torch::tensor({m1}, torch::kFloat64),
+                             torch::tensor({std::log(s1)}, torch::kFloat64),
+                             torch::tensor({m2}, torch::kFloat64),
+                             torch::tensor({std::log(s2)}, torch::kFloat64));
+  EXPECT_NEAR(kl.item<double>(), want, 1e-12);
+  const auto same = GaussianKl(torch::tensor({m1}), torch::tensor({0.1}), torch::tensor({m1}),
+                               torch::tensor({0.1}));
+  EXPECT_NEAR(same.item<float>(), 0.0f, 1e-7);
+}
+
+TEST(Models, ShapesAndFreeLogStd) {
+  ModelConfig mc;
+  mc.hidden = {16, 8};
+  GaussianPolicy pi(6, mc);
+  auto [mean, ls] = pi->forward(torch::randn({5, 6}));
+  EXPECT_EQ(mean.sizes(), (std::vector<int64_t>{5, 1}));
+  EXPECT_EQ(ls.sizes(), (std::vector<int64_t>{5, 1}));
+  mc.free_log_std = true;
+  mc.init_log_std = -0.5;
+  GaussianPolicy pf(4, mc);
+  auto [m2, l2] = pf->forward(torch::randn({3, 4}));
+  EXPECT_EQ(m2.sizes(), (std::vector<int64_t>{3, 1}));
+  EXPECT_FLOAT_EQ(l2[2][0].item<float>(), -0.5f);
+  ValueNet vf(6, mc);
+  EXPECT_EQ(vf->forward(torch::randn({7, 6})).sizes(), (std::vector<int64_t>{7}));
+}
+
+TEST(Weights, RoundTripAndMismatch) {
+  ModelConfig mc;
+  GaussianPolicy a(6, mc), b(6, mc);
+  const auto w = ModuleToNamedTensors(*a);
+  ASSERT_TRUE(NamedTensorsToModule(w, *b, "b").ok());
+  const torch::Tensor x = torch::randn({4, 6});
+  EXPECT_TRUE(torch::equal(a->forward(x).first, b->forward(x).first));
+  auto bad = w;
+  bad[0].shape = {1, 2};
+  const Status st = NamedTensorsToModule(bad, *b, "b");
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("shape"), std::string::npos) << st.message();
+  GaussianPolicy c(4, mc);
+  EXPECT_FALSE(NamedTensorsToModule(w, *c, "c").ok());
+}
+
+// Exported files: C++ jit load matches the module; python3 loads them and matches to 1e-6.
+TEST(Export, TorchScriptMatchesInCppAndPython) {
+  Config cfg;
+  cfg.seed = 3;
+  CoTrainer trainer(cfg);
+  const fs::path dir = TempDir("export");
+  ASSERT_TRUE(trainer.Export(dir.string()).ok());
+  torch::NoGradGuard ng;
+  for (int a = 0; a < kNumAgents; ++a) {
+    const AgentId id = static_cast<AgentId>(a);
+    const int d = ObsDim(id);
+    const fs::path file = dir / (std::string(AgentName(id)) + ".pt");
+    ASSERT_TRUE(fs::exists(file));
+    torch::jit::ExtraFilesMap extra{{"meta.json", ""}};
+    torch::jit::Module m = torch::jit::load(file.string(), c10::nullopt, extra);
+    EXPECT_NE(extra["meta.json"].find(AgentName(id)), std::string::npos);
+    EXPECT_NE(extra["meta.json"].find("observation_names"), std::string::npos);
+    const torch::Tensor obs = torch::rand({9, d}) * 2 - 1;
+    GaussianPolicy pi = trainer.learner(id).model()->pi;
+    auto [mean, ls] = pi->forward(obs);
+    const torch::Tensor fwd = m.forward({obs}).toTensor();
+    EXPECT_EQ(fwd.sizes(), (std::vector<int64_t>{9, 1}));
+    EXPECT_LT((fwd - mean.clamp(-1, 1)).abs().max().item<float>(), 1e-6);
+    auto dist = m.get_method("distribution")({obs}).toTuple();
+    EXPECT_LT((dist->elements()[0].toTensor() - mean).abs().max().item<float>(), 1e-6);
+    EXPECT_LT((dist->elements()[1].toTensor() - ls).abs().max().item<float>(), 1e-6);
+
+    // Python: a fixed observation grid, compared with the C++ module's outputs.
+    const torch::Tensor grid = torch::linspace(-1, 1, 5 * d).reshape({5, d});
+    const torch::Tensor want = pi->forward(grid).first.clamp(-1, 1);
+    std::ostringstream py;
+    py << "import torch, json\n"
+       << "m = torch.jit.load('" << file.string() << "')\n"
+       << "x = torch.linspace(-1, 1, " << 5 * d << ").reshape(5, " << d << ")\n"
+       << "y = m(x)\n"
+       << "assert tuple(y.shape) == (5, 1), y.shape\n"
+       << "want = torch.tensor([";
+    for (int i = 0; i < 5; ++i) py << want[i][0].item<float>() << ",";
+    py << "]).reshape(5, 1)\n"
+       << "assert (y - want).abs().max().item() < 1e-6, (y, want)\n"
+       << "mu, ls = m.distribution(x)\n"
+       << "assert tuple(ls.shape) == (5, 1)\n"
+       << "extra = {'meta.json': ''}\n"
+       << "torch.jit.load('" << file.string() << "', _extra_files=extra)\n"
+       << "meta = json.loads(extra['meta.json'])\n"
+       << "assert meta['agent'] == '" << AgentName(id) << "'\n"
+       << "print('ok', y.shape)\n";
+    const fs::path script = dir / "check.py";
+    std::ofstream(script) << py.str();
+    std::ostringstream os;
+    os.precision(9);
+    const std::string cmd = "/usr/bin/python3 " + script.string() + " > " +
+                            (dir / "py.out").string() + " 2>&1";
+    const int rc = std::system(cmd.c_str());
+    std::ifstream in(dir / "py.out");
+    std::stringstream out;
+    out << in.rdbuf();
+    EXPECT_EQ(rc, 0) << out.str();
+  }
+  fs::remove_all(dir);
+}
+
+TEST(Policies, TsAndCkptSchemes) {
+  RegisterTorchPolicies();
+  Config cfg;
+  CoTrainer trainer(cfg);
+  const fs::path dir = TempDir("schemes");
+  ASSERT_TRUE(trainer.Export((dir / "export").string()).ok());
+  ASSERT_TRUE(trainer.SaveCheckpoint(dir.string()).ok());
+  auto ts = MakePolicy("ts:" + (dir / "export" / "observer.pt").string(), AgentId::kObserver, cfg);
+  ASSERT_TRUE(ts.ok()) << ts.status().message();
+  auto ck = MakePolicy("ckpt:" + dir.string(), AgentId::kObserver, cfg);
+  ASSERT_TRUE(ck.ok()) << ck.status().message();
+  std::vector<float> obs(3 * 6);
+  for (size_t i = 0; i < obs.size(); ++i) obs[i] = std::sin(0.7 * i);
+  ActInput in;
+  in.batch = 3;
+  in.obs = obs.data();
+  float a1[3], a2[3];
+  (*ts)->Act(in, a1);
+  (*ck)->Act(in, a2);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(a1[i], a2[i], 1e-6);
+  // The target's file as an observer: wrong shape, clear error.
+  auto wrong = MakePolicy("ts:" + (dir / "export" / "target.pt").string(), AgentId::kObserver, cfg);
+  EXPECT_FALSE(wrong.ok());
+  auto missing = MakePolicy("ts:/nonexistent.pt", AgentId::kObserver, cfg);
+  EXPECT_FALSE(missing.ok());
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace cotrain
