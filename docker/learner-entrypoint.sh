@@ -1,0 +1,82 @@
+#!/bin/sh
+# Container entrypoint of the learner: runs `cotrain-learner ARGS...`, adding --resume when the run
+# directory already holds a complete checkpoint (the run dir is a persistent volume, so a restarted
+# or rescheduled pod continues the run instead of starting it again).
+#
+#   learner-entrypoint.sh [cotrain-learner flags...]
+# With no flags: --config $COTRAIN_CONFIG --listen $COTRAIN_LISTEN --run-dir $COTRAIN_RUN_DIR.
+# Flags are passed through unchanged; --run-dir is read from them to find the checkpoints.
+#
+# A complete checkpoint is RUN_DIR/checkpoints/ckpt-*/ holding the COMPLETE marker (written last)
+# and every file next to it (common/nn/checkpoint_files.h). The learner itself picks the latest
+# complete one and skips partial ones.
+#
+# When the learner exits 0 with RUN_DIR/export/{observer,target}.pt present (the step budget was
+# reached) this script writes RUN_DIR/DONE; a later start with DONE present exits 0 at once instead
+# of retraining (the orchestrator restarts exited containers). Set COTRAIN_FORCE_START=1, or remove
+# DONE, to start anyway (e.g. after raising the step budget).
+set -eu
+
+if [ "$#" -eq 0 ]; then
+  set -- --config "${COTRAIN_CONFIG:-/opt/cotrain/configs/default.yaml}" \
+         --listen "${COTRAIN_LISTEN:-0.0.0.0:50051}" \
+         --run-dir "${COTRAIN_RUN_DIR:-/var/lib/cotrain/run}"
+fi
+
+run_dir=""
+resume=0
+prev=""
+for a in "$@"; do
+  case "$prev" in --run-dir) run_dir=$a ;; esac
+  case "$a" in
+    --run-dir=*) run_dir=${a#--run-dir=} ;;
+    --resume) resume=1 ;;
+  esac
+  prev=$a
+done
+if [ -z "$run_dir" ]; then
+  echo "learner-entrypoint: no --run-dir given" >&2
+  exit 2
+fi
+
+complete_checkpoint() {
+  for d in "$1"/checkpoints/ckpt-*; do
+    [ -d "$d" ] || continue
+    ok=1
+    for f in COMPLETE state.json config.yaml observer_model.pt observer_optim.pt \
+             target_model.pt target_optim.pt; do
+      [ -s "$d/$f" ] || ok=0
+    done
+    if [ "$ok" = 1 ]; then echo "$d"; return 0; fi
+  done
+  return 1
+}
+
+if [ -e "$run_dir/DONE" ] && [ "${COTRAIN_FORCE_START:-0}" != 1 ]; then
+  echo "learner-entrypoint: run in $run_dir is complete ($run_dir/DONE); exports in $run_dir/export." \
+       "Scale the learner to 0, or set COTRAIN_FORCE_START=1 to start it again." >&2
+  exit 0
+fi
+
+if [ "$resume" = 0 ] && ckpt=$(complete_checkpoint "$run_dir"); then
+  echo "learner-entrypoint: complete checkpoint found ($ckpt...); starting with --resume" >&2
+  set -- "$@" --resume
+fi
+
+echo "learner-entrypoint: cotrain-learner $*" >&2
+# Not exec: the exit status decides DONE. Forward SIGTERM/SIGINT so the learner checkpoints and
+# exits cleanly when the pod is stopped.
+cotrain-learner "$@" &
+child=$!
+trap 'kill -TERM "$child" 2>/dev/null || true' TERM INT
+rc=0
+wait "$child" || rc=$?
+while kill -0 "$child" 2>/dev/null; do
+  rc=0
+  wait "$child" || rc=$?
+done
+if [ "$rc" = 0 ] && [ -s "$run_dir/export/observer.pt" ] && [ -s "$run_dir/export/target.pt" ]; then
+  date -u +%Y-%m-%dT%H:%M:%SZ > "$run_dir/DONE"
+  echo "learner-entrypoint: step budget reached, exports in $run_dir/export" >&2
+fi
+exit "$rc"
