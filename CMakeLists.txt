@@ -11,12 +11,15 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(COTRAIN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
-option(COTRAIN_WITH_TORCH "Build the LibTorch parts (nn, learner, actor)" ON)
+option(COTRAIN_FUZZ "Instrument for libFuzzer (clang; scripts/fuzz.sh)" OFF)
 
 # Warnings apply to our own code only; dependencies come in as SYSTEM includes.
 add_library(cotrain_warnings INTERFACE)
 target_compile_options(cotrain_warnings INTERFACE -Wall -Wextra)
-if(COTRAIN_SANITIZE)
+if(COTRAIN_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+elseif(COTRAIN_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()

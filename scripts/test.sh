@@ -1,9 +1,36 @@
 #!/usr/bin/env bash
 # The whole test suite: installs missing Debian packages, builds Release into build/ with -j2,
 # runs every test with ctest.
+#   ./scripts/test.sh               the whole suite
+#   ./scripts/test.sh --sanitize    environment, config, policy, protocol and validation tests
+#                                   under AddressSanitizer + UndefinedBehaviorSanitizer (build-asan/)
+# Further arguments go to ctest (e.g. -R Ekf).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/deps.sh
+if [ "${1:-}" = "--sanitize" ]; then
+  tests=(env_test config_test policy_test)
+  if [ -f tests/service/CMakeLists.txt ]; then tests+=(service_edge_test); fi
+  fuzzers=(config fragment hello)
+  cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOTRAIN_SANITIZE=ON >/dev/null
+  cmake --build build-asan -j2 --target "${tests[@]}" "${fuzzers[@]/#/fuzz_}"
+  export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
+  export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
+  for t in "${tests[@]}"; do
+    echo "== $t (ASan + UBSan)"
+    build-asan/bin/"$t" --gtest_brief=1
+  done
+  for f in "${fuzzers[@]}"; do
+    echo "== fuzz_$f corpus replay (ASan + UBSan)"
+    build-asan/bin/fuzz_"$f" tests/fuzz/corpus/"$f" tests/fuzz/regressions/"$f"
+  done
+  echo "sanitize: all clean"
+  exit 0
+fi
 ./scripts/build.sh
-cd build
-ctest --output-on-failure -j1 "$@"
+(cd build && ctest --output-on-failure "$@")
+# Every libFuzzer target briefly (longer runs: ./scripts/fuzz.sh SECONDS); skipped when ctest was
+# given a filter, so that `./scripts/test.sh -R Ekf` stays quick.
+if [ $# -eq 0 ]; then
+  ./scripts/fuzz.sh "${COTRAIN_CI_FUZZ_SECONDS:-10}"
+fi

@@ -25,3 +25,5 @@ endforeach()
 add_test(NAME trace_matches_independent_model COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/trace_check.sh
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(trace_matches_independent_model PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin")
+
+add_subdirectory(fuzz)

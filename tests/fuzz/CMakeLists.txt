@@ -1,0 +1,23 @@
+# Fuzz targets. In the normal build each target links replay_main.cc and replays the committed
+# corpus and regression inputs as a CTest test; with -DCOTRAIN_FUZZ=ON (clang, scripts/fuzz.sh) the
+# same sources link libFuzzer instead.
+set(COTRAIN_FUZZ_TARGETS config fragment hello)
+set(fuzz_libs_config cotrain_config)
+set(fuzz_libs_fragment cotrain_learner_service cotrain_wire)
+set(fuzz_libs_hello cotrain_learner_service)
+
+foreach(t ${COTRAIN_FUZZ_TARGETS})
+  if(COTRAIN_FUZZ)
+    add_executable(fuzz_${t} fuzz_${t}.cc)
+    target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
+  else()
+    add_executable(fuzz_${t} fuzz_${t}.cc replay_main.cc)
+    add_test(NAME fuzz_regressions_${t}
+             COMMAND fuzz_${t} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${t}
+                     ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${t})
+  endif()
+  target_link_libraries(fuzz_${t} PRIVATE ${fuzz_libs_${t}} cotrain_warnings)
+endforeach()
+
+add_executable(fuzz_make_seeds make_seeds.cc)
+target_link_libraries(fuzz_make_seeds PRIVATE cotrain_learner_service cotrain_wire)
