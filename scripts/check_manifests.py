@@ -1,0 +1,854 @@
+#!/usr/bin/python3
+"""Static checks of cotrain's deployment files (no Docker engine, no cluster needed).
+
+    scripts/check_manifests.py [--root DIR] [--no-self-test] [-v]
+
+Checks, from the repository root (or --root):
+  docker/Dockerfile   multi-stage, every stage FROM Debian 12; the build stage runs scripts/deps.sh
+                      (so it installs exactly its COTRAIN_PACKAGES) and scripts/build.sh with no extra
+                      CMake options (so the binaries match ./scripts/test.sh); the runtime stage
+                      installs only runtime libraries, covering every library of the build set;
+                      non-root USER; COPYs cotrain-learner, cotrain-actor, cotrain, configs/ and the
+                      entrypoints; .dockerignore keeps build trees and .git out of the context.
+  docker/compose.yaml learner + scalable actor services on the image; flags, volumes, configs and
+                      secrets consistent; non-root; resources; no fixed actor seed.
+  docker/k8s/**       every file parses (multi-document); the kustomization lists every manifest;
+                      learner: one replica, --listen port == containerPort == Service targetPort ==
+                      grpc readiness/liveness probe port, run dir on a PersistentVolumeClaim, config
+                      from the ConfigMap via --config (its keys known to configs/default.yaml), TLS
+                      and token from Secrets by path flags; actors: a Deployment with replicas,
+                      --learner naming the learner Service and its port, per-pod seeds; every pod
+                      non-root with requests and limits; no secret material in git.
+  docker/*.sh         shell syntax; the learner entrypoint adds --resume exactly when a complete
+                      checkpoint exists; the actor entrypoint gives replicas different seeds.
+Then (unless --no-self-test) it runs the same checks on mutated copies in a temp dir and requires
+each of them to fail, so that the checks themselves are known to bite.
+Exit status 0 when everything holds, 1 otherwise; every failure is one line naming file and cause.
+"""
+import argparse
+import os
+import re
+import shutil
+import stat
+import subprocess
+import sys
+import tempfile
+
+try:
+    import yaml
+except ImportError:  # Debian's python3-yaml
+    sys.exit("check_manifests: python3-yaml is missing (apt-get install python3-yaml)")
+
+DEBIAN12 = re.compile(r"^debian:(12|bookworm)(\.\d+)?(-slim)?(@sha256:[0-9a-f]{64})?$")
+BINARIES = ("cotrain-learner", "cotrain-actor", "cotrain")
+
+# Runtime package of each library package of the build set (scripts/deps.sh). A library package
+# added to deps.sh must be added here and to the Dockerfile's runtime stage, or the check fails.
+DEV_TO_RUNTIME = {
+    "libtorch-dev": ["libtorch1.13"],
+    "libopenblas0-pthread": ["libopenblas0-pthread"],
+    "libgrpc++-dev": ["libgrpc++1.51", "libgrpc29", "libabsl20220623", "libre2-9", "libc-ares2",
+                      "libssl3", "zlib1g"],
+    "libprotobuf-dev": ["libprotobuf32"],
+    "libspdlog-dev": ["libspdlog1.10", "libfmt9"],
+    "libyaml-cpp-dev": ["libyaml-cpp0.7"],
+}
+# Build-set packages with nothing to carry into the runtime image.
+BUILD_ONLY = {
+    "cmake", "g++", "gcc", "make", "pkg-config", "protobuf-compiler", "protobuf-compiler-grpc",
+    "libeigen3-dev", "libcli11-dev", "nlohmann-json3-dev",  # header-only
+    "libgtest-dev", "libgmock-dev",                          # tests
+    "openssl",                                               # CLI for scripts/make_certs.sh
+}
+# Compilers and their static runtimes (clang and libFuzzer for the fuzz targets) are build-only too.
+BUILD_ONLY_PATTERN = re.compile(r"^(clang(-\d+)?|llvm(-\d+)?(-dev)?|libclang-rt-\d+-dev|lld(-\d+)?)$")
+RUNTIME_ALLOWED = {p for v in DEV_TO_RUNTIME.values() for p in v} | {
+    "ca-certificates", "libgomp1", "libstdc++6", "libgcc-s1", "tini", "dumb-init"}
+
+
+class Checks:
+    def __init__(self, root, verbose=False):
+        self.root = root
+        self.verbose = verbose
+        self.failures = []
+        self.passed = 0
+
+    def ok(self, cond, where, msg):
+        if cond:
+            self.passed += 1
+        else:
+            self.failures.append(f"{where}: {msg}")
+        return bool(cond)
+
+    def path(self, rel):
+        return os.path.join(self.root, rel)
+
+    def read(self, rel):
+        p = self.path(rel)
+        if not self.ok(os.path.isfile(p), rel, "missing"):
+            return None
+        with open(p, encoding="utf-8") as f:
+            return f.read()
+
+    # ------------------------------------------------------------------ scripts/deps.sh
+    def deps_packages(self):
+        text = self.read("scripts/deps.sh")
+        if text is None:
+            return []
+        m = re.search(r"^\s*COTRAIN_PACKAGES=\((.*?)\)", text, re.S | re.M)
+        if not self.ok(m, "scripts/deps.sh", "no COTRAIN_PACKAGES=( ... ) array"):
+            return []
+        pkgs = []
+        for line in m.group(1).splitlines():
+            pkgs += line.split("#", 1)[0].split()
+        self.ok(pkgs, "scripts/deps.sh", "COTRAIN_PACKAGES is empty")
+        return pkgs
+
+    # ------------------------------------------------------------------ Dockerfile
+    @staticmethod
+    def dockerfile_instructions(text):
+        out, cur = [], ""
+        for raw in text.splitlines():
+            line = raw.rstrip()
+            if not cur and (not line.strip() or line.lstrip().startswith("#")):
+                continue
+            if cur and line.lstrip().startswith("#"):
+                continue  # comment inside a continued instruction
+            if line.endswith("\\"):
+                cur += line[:-1] + " "
+                continue
+            cur += line
+            parts = cur.strip().split(None, 1)
+            out.append((parts[0].upper(), parts[1] if len(parts) > 1 else ""))
+            cur = ""
+        if cur.strip():
+            parts = cur.strip().split(None, 1)
+            out.append((parts[0].upper(), parts[1] if len(parts) > 1 else ""))
+        return out
+
+    @staticmethod
+    def apt_installs(run_args):
+        pkgs = []
+        for cmd in re.split(r"&&|;|\|\|", run_args):
+            words = cmd.split()
+            if "apt-get" in words and "install" in words:
+                for w in words[words.index("install") + 1:]:
+                    if not w.startswith("-"):
+                        pkgs.append(w)
+        return pkgs
+
+    def check_dockerfile(self, deps):
+        rel = "docker/Dockerfile"
+        text = self.read(rel)
+        if text is None:
+            return
+        stages = []
+        for ins, args in self.dockerfile_instructions(text):
+            if ins == "FROM":
+                words = args.split()
+                words = [w for w in words if not w.startswith("--platform")]
+                name = words[2] if len(words) >= 3 and words[1].lower() == "as" else None
+                stages.append({"image": words[0], "name": name, "ins": []})
+            elif stages:
+                stages[-1]["ins"].append((ins, args))
+        if not self.ok(len(stages) >= 2, rel, f"not multi-stage ({len(stages)} FROM lines)"):
+            return
+        for s in stages:
+            self.ok(DEBIAN12.match(s["image"]), rel,
+                    f"stage FROM {s['image']}: every stage must be FROM debian:12 (bookworm)")
+        build, runtime = stages[0], stages[-1]
+        self.ok(build["name"], rel, "the build stage has no name (FROM debian:12 AS build)")
+        b_runs = [a for i, a in build["ins"] if i == "RUN"]
+        b_copies = [a for i, a in build["ins"] if i in ("COPY", "ADD")]
+
+        # Packages: deps.sh itself, or exactly its list.
+        runs_deps = any(re.search(r"(^|[\s/])scripts/deps\.sh\b", a) for a in b_runs)
+        if runs_deps:
+            self.ok(any("scripts/deps.sh" in a or re.search(r"\s\.\s*$", a) for a in b_copies), rel,
+                    "the build stage runs scripts/deps.sh but never COPYs it")
+        else:
+            installed = set(p for a in b_runs for p in self.apt_installs(a))
+            missing, extra = set(deps) - installed, installed - set(deps)
+            self.ok(not missing and not extra, rel,
+                    "the build stage must run scripts/deps.sh or install exactly its COTRAIN_PACKAGES"
+                    f" (missing: {sorted(missing)}, extra: {sorted(extra)})")
+        # Build: scripts/build.sh with no extra CMake options, no cmake of its own.
+        build_runs = [a for a in b_runs if re.search(r"scripts/build\.sh\b", a)]
+        self.ok(build_runs, rel, "the build stage does not run scripts/build.sh (same CMake options "
+                "as ./scripts/test.sh)")
+        for a in build_runs:
+            after = a.split("scripts/build.sh", 1)[1].split("&&", 1)[0]
+            self.ok(not re.search(r"(^|\s)-D", after), rel,
+                    f"scripts/build.sh is given extra CMake options ({after.strip()}): "
+                    "./scripts/test.sh gives none")
+        self.ok(not any(re.search(r"(^|[\s;&])cmake\s", a) for a in b_runs), rel,
+                "the build stage calls cmake itself: use scripts/build.sh only")
+
+        # Runtime stage: only runtime libraries, covering every library of the build set.
+        r_runs = [a for i, a in runtime["ins"] if i == "RUN"]
+        rt = [p for a in r_runs for p in self.apt_installs(a)]
+        for p in rt:
+            self.ok(not p.endswith("-dev") and p not in BUILD_ONLY and not BUILD_ONLY_PATTERN.match(p)
+                    and not p.startswith("python3"),
+                    rel, f"runtime stage installs {p}: only runtime libraries belong there")
+            self.ok(p in RUNTIME_ALLOWED, rel,
+                    f"runtime stage installs {p}, not a known runtime library (DEV_TO_RUNTIME)")
+        self.ok(all("--no-install-recommends" in a for a in r_runs if self.apt_installs(a)), rel,
+                "runtime apt-get install without --no-install-recommends")
+        for p in deps:
+            if p in BUILD_ONLY or BUILD_ONLY_PATTERN.match(p) or p.startswith("python3"):
+                continue
+            if not self.ok(p in DEV_TO_RUNTIME, rel,
+                           f"build package {p} (scripts/deps.sh) has no runtime package: add it to "
+                           "the runtime stage and to DEV_TO_RUNTIME in scripts/check_manifests.py"):
+                continue
+            for need in DEV_TO_RUNTIME[p]:
+                self.ok(need in rt, rel, f"runtime stage lacks {need} (runtime library of {p})")
+        # Non-root.
+        users = [a.strip() for i, a in runtime["ins"] if i == "USER"]
+        self.ok(users, rel, "runtime stage has no USER: the image must not run as root")
+        if users:
+            u = users[-1].split(":")[0]
+            self.ok(u not in ("0", "root"), rel, f"runtime USER {users[-1]} is root")
+        # What the image holds.
+        r_copies = [a for i, a in runtime["ins"] if i == "COPY"]
+        from_build = " ".join(a for a in r_copies if "--from=" in a)
+        for b in BINARIES:
+            self.ok(re.search(rf"(^|[\s/]){re.escape(b)}(\s|$)", from_build), rel,
+                    f"runtime stage does not COPY --from the build stage {b}")
+        self.ok(any(re.match(r"^configs/?\s", a) for a in r_copies), rel,
+                "runtime stage does not COPY configs/")
+        eps = [a for i, a in runtime["ins"] if i == "ENTRYPOINT"]
+        self.ok(eps, rel, "runtime stage has no ENTRYPOINT")
+        for script in ("learner-entrypoint.sh", "actor-entrypoint.sh"):
+            self.ok(any(f"docker/{script}" in a for a in r_copies), rel,
+                    f"runtime stage does not COPY docker/{script}")
+        self.ok(os.path.isfile(self.path(".dockerignore")), ".dockerignore",
+                "missing (the build context is the repository root)")
+        ign = open(self.path(".dockerignore")).read().split() if os.path.isfile(
+            self.path(".dockerignore")) else []
+        for p in (".git", "build/", "build-*/"):
+            self.ok(p in ign or p.rstrip("/") in ign, ".dockerignore", f"does not exclude {p}")
+
+    # ------------------------------------------------------------------ YAML helpers
+    def load_yaml(self, rel):
+        try:
+            with open(self.path(rel), encoding="utf-8") as f:
+                docs = [d for d in yaml.safe_load_all(f) if d is not None]
+        except yaml.YAMLError as e:
+            self.ok(False, rel, f"does not parse as YAML: {str(e).splitlines()[0]}")
+            return []
+        self.ok(docs, rel, "holds no YAML document")
+        return docs
+
+    @staticmethod
+    def flags(argv):
+        out, i = {}, 0
+        argv = [str(a) for a in argv]
+        while i < len(argv):
+            a = argv[i]
+            if a.startswith("--"):
+                if "=" in a:
+                    k, v = a.split("=", 1)
+                    out[k] = v
+                elif i + 1 < len(argv) and not argv[i + 1].startswith("--"):
+                    out[a] = argv[i + 1]
+                    i += 1
+                else:
+                    out[a] = True
+            i += 1
+        return out
+
+    @staticmethod
+    def hostport(addr):
+        m = re.match(r"^(.+):(\d+)$", str(addr))
+        return (m.group(1), int(m.group(2))) if m else (None, None)
+
+    @staticmethod
+    def key_paths(d, prefix=()):
+        if isinstance(d, dict):
+            for k, v in d.items():
+                yield prefix + (k,)
+                yield from Checks.key_paths(v, prefix + (k,))
+
+    def check_config_keys(self, where, text):
+        try:
+            cfg = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            self.ok(False, where, f"the config does not parse: {str(e).splitlines()[0]}")
+            return
+        if cfg is None:
+            return
+        if not self.ok(isinstance(cfg, dict), where, "the config is not a YAML mapping"):
+            return
+        ref_text = self.read("configs/default.yaml")
+        if ref_text is None:
+            return
+        known = set(self.key_paths(yaml.safe_load(ref_text) or {}))
+        for kp in self.key_paths(cfg):
+            self.ok(kp in known, where,
+                    f"unknown key {'.'.join(map(str, kp))} (not in configs/default.yaml)")
+
+    # ------------------------------------------------------------------ compose
+    def check_compose(self):
+        rel = "docker/compose.yaml"
+        if not os.path.isfile(self.path(rel)):
+            self.ok(False, rel, "missing")
+            return
+        docs = self.load_yaml(rel)
+        if not docs:
+            return
+        c = docs[0]
+        svcs = c.get("services") or {}
+        lr, ac = svcs.get("learner"), svcs.get("actor")
+        if not (self.ok(isinstance(lr, dict), rel, "no service 'learner'")
+                and self.ok(isinstance(ac, dict), rel, "no service 'actor'")):
+            return
+        for name, s in (("learner", lr), ("actor", ac)):
+            img = str(s.get("image", ""))
+            self.ok(re.match(r"^(\$\{COTRAIN_IMAGE:-)?([\w.\-/:]*/)?cotrain(:[\w.\-]+)?\}?$", img), rel,
+                    f"service {name}: image '{img}' is not the cotrain image")
+            user = str(s.get("user", ""))
+            self.ok(user and user.split(":")[0] not in ("0", "root"), rel,
+                    f"service {name}: user must be set and non-root (got '{user}')")
+            res = ((s.get("deploy") or {}).get("resources") or {})
+            for k in ("limits", "reservations"):
+                r = res.get(k) or {}
+                self.ok("cpus" in r and "memory" in r, rel,
+                        f"service {name}: deploy.resources.{k} needs cpus and memory")
+        self.ok(lr.get("image") == ac.get("image"), rel, "learner and actor use different images")
+        b = lr.get("build") or {}
+        ctx = os.path.normpath(os.path.join(self.root, "docker", str(b.get("context", "."))))
+        self.ok(ctx == os.path.normpath(self.root), rel, "learner build context is not the repo root")
+        self.ok(os.path.normpath(os.path.join(ctx, str(b.get("dockerfile", "Dockerfile"))))
+                == os.path.normpath(self.path("docker/Dockerfile")), rel,
+                "learner build.dockerfile is not docker/Dockerfile")
+        lf = self.flags((lr.get("entrypoint") or [])[1:] + list(lr.get("command") or []))
+        af = self.flags((ac.get("entrypoint") or [])[1:] + list(ac.get("command") or []))
+        self.ok("learner-entrypoint.sh" in " ".join(lr.get("entrypoint") or []), rel,
+                "learner entrypoint is not learner-entrypoint.sh (decides --resume)")
+        self.ok("actor-entrypoint.sh" in " ".join(ac.get("entrypoint") or []), rel,
+                "actor entrypoint is not actor-entrypoint.sh (derives per-replica seeds)")
+        for f in ("--config", "--listen", "--run-dir"):
+            self.ok(f in lf, rel, f"learner command lacks {f}")
+        _, lport = self.hostport(lf.get("--listen", ""))
+        host, aport = self.hostport(af.get("--learner", ""))
+        aliases = {"learner"} | set(((lr.get("networks") or {}).get("default") or {}).get("aliases")
+                                    or [])
+        self.ok(host in aliases, rel, f"actor --learner host '{host}' is not the learner service "
+                f"or one of its aliases {sorted(aliases)}")
+        self.ok(lport is not None and aport == lport, rel,
+                f"actor --learner port {aport} != learner --listen port {lport}")
+        self.ok("--seed" not in af, rel,
+                "actor command fixes --seed: every `--scale` replica would sample the same episodes")
+        self.ok("container_name" not in ac, rel, "actor has container_name: breaks --scale")
+        self.ok(not ac.get("ports"), rel, "actor publishes ports: breaks --scale")
+        vols = [str(v) for v in lr.get("volumes") or []]
+        rd = lf.get("--run-dir")
+        named = [v.split(":")[0] for v in vols if len(v.split(":")) >= 2 and v.split(":")[1] == rd]
+        self.ok(named and named[0] in (c.get("volumes") or {}), rel,
+                f"learner --run-dir {rd} is not a named volume (top-level volumes)")
+        cfg = lf.get("--config")
+        cfgs = [x for x in lr.get("configs") or [] if isinstance(x, dict) and x.get("target") == cfg]
+        self.ok(cfgs or any(str(v).split(":")[1:2] == [cfg] for v in vols), rel,
+                f"learner --config {cfg} is not mounted (configs: target)")
+        for x in cfgs:
+            src = (c.get("configs") or {}).get(x.get("source")) or {}
+            p = os.path.normpath(os.path.join(self.root, "docker", str(src.get("file", ""))))
+            if self.ok(os.path.isfile(p), rel, f"config {x.get('source')} file {src.get('file')} missing"):
+                self.check_config_keys(rel + f" config {x.get('source')}", open(p).read())
+        top_secrets = c.get("secrets") or {}
+        for who, fl, need in (("learner", lf, ("--tls-cert", "--tls-key", "--token-file")),
+                              ("actor", af, ("--tls-ca", "--token-file"))):
+            s = lr if who == "learner" else ac
+            listed = [x if isinstance(x, str) else x.get("source") for x in s.get("secrets") or []]
+            for f in need:
+                v = str(fl.get(f, ""))
+                if not self.ok(v.startswith("/run/secrets/"), rel,
+                               f"{who} {f} must name a compose secret (/run/secrets/NAME), got '{v}'"):
+                    continue
+                name = v[len("/run/secrets/"):]
+                self.ok(name in listed and name in top_secrets, rel,
+                        f"{who} {f} {v}: secret '{name}' not granted to the service or not declared")
+
+    # ------------------------------------------------------------------ Kubernetes
+    def check_k8s(self):
+        kdir = "docker/k8s"
+        if not self.ok(os.path.isdir(self.path(kdir)), kdir, "missing"):
+            return
+        files = []
+        for dp, dn, fn in os.walk(self.path(kdir)):
+            dn[:] = [d for d in dn if d != "secrets"]
+            for f in sorted(fn):
+                if f.endswith((".yaml", ".yml")):
+                    files.append(os.path.relpath(os.path.join(dp, f), self.root))
+        docs = []  # (file, doc)
+        kust = None
+        for rel in sorted(files):
+            for d in self.load_yaml(rel):
+                if not self.ok(isinstance(d, dict), rel, "a document is not a mapping"):
+                    continue
+                if d.get("kind") == "Kustomization":
+                    kust = (rel, d)
+                    continue
+                md = d.get("metadata") or {}
+                self.ok(d.get("apiVersion") and d.get("kind") and md.get("name"), rel,
+                        "a document lacks apiVersion, kind or metadata.name")
+                if d.get("kind") == "Secret":
+                    self.ok(not d.get("data") and not d.get("stringData"), rel,
+                            f"Secret {md.get('name')} carries secret material: never commit it "
+                            "(secretGenerator from docker/k8s/secrets/ or kubectl create secret)")
+                docs.append((rel, d))
+        if not self.ok(kust, kdir, "no kustomization.yaml"):
+            return
+        krel, k = kust
+        res = k.get("resources") or []
+        for r in res:
+            self.ok(os.path.isfile(os.path.join(self.path(kdir), r)), krel, f"resource {r} missing")
+        for rel in files:
+            sub = os.path.relpath(rel, kdir)
+            if os.path.dirname(sub) == "" and sub != os.path.basename(krel):
+                self.ok(sub in res, krel, f"{sub} is not listed in resources")
+        secrets = {}  # name -> set of keys
+        for g in k.get("secretGenerator") or []:
+            keys = set()
+            for f in g.get("files") or []:
+                key, _, src = str(f).partition("=")
+                keys.add(key if src else os.path.basename(key))
+                src = src or key
+                self.ok(os.path.dirname(src).split("/")[0] == "secrets", krel,
+                        f"secretGenerator {g.get('name')} reads {src} outside docker/k8s/secrets/ "
+                        "(the only directory kept out of git)")
+            for lit in g.get("literals") or []:
+                self.ok(False, krel, f"secretGenerator {g.get('name')} has literal secret material")
+            secrets[g.get("name")] = keys
+        for rel, d in docs:
+            if d.get("kind") == "Secret":
+                secrets[d["metadata"]["name"]] = set()
+        configmaps = {d["metadata"]["name"]: (rel, d) for rel, d in docs if d.get("kind") == "ConfigMap"}
+        pvcs = {d["metadata"]["name"] for rel, d in docs if d.get("kind") == "PersistentVolumeClaim"}
+        services = [(rel, d) for rel, d in docs if d.get("kind") == "Service"]
+        image_names = {str(i.get("name")) for i in k.get("images") or []} | {"cotrain"}
+
+        def pod_spec(d):
+            if d.get("kind") == "Pod":
+                return d.get("spec") or {}
+            return ((d.get("spec") or {}).get("template") or {}).get("spec") or {}
+
+        def pod_labels(d):
+            if d.get("kind") == "Pod":
+                return (d.get("metadata") or {}).get("labels") or {}
+            return (((d.get("spec") or {}).get("template") or {}).get("metadata") or {}).get("labels") or {}
+
+        workloads = [(rel, d) for rel, d in docs if d.get("kind") in ("Deployment", "StatefulSet", "Pod",
+                                                                      "Job", "DaemonSet")]
+        learner = actor = None
+        for rel, d in workloads:
+            name = d["metadata"].get("name")
+            spec = pod_spec(d)
+            psc = spec.get("securityContext") or {}
+            for ctr in spec.get("containers") or []:
+                where = f"{rel} {d['kind']}/{name} container {ctr.get('name')}"
+                img = str(ctr.get("image", ""))
+                self.ok(img.split("@")[0].rsplit(":", 1)[0] in image_names or
+                        img.split("@")[0].rsplit(":", 1)[0].endswith("/cotrain"), where,
+                        f"image '{img}' is not the cotrain image")
+                csc = ctr.get("securityContext") or {}
+                nonroot = (csc.get("runAsNonRoot", psc.get("runAsNonRoot")) is True and
+                           csc.get("runAsUser", psc.get("runAsUser", 1)) != 0)
+                self.ok(nonroot, where, "not non-root (securityContext runAsNonRoot: true, runAsUser != 0)")
+                self.ok(csc.get("allowPrivilegeEscalation") is False, where,
+                        "securityContext.allowPrivilegeEscalation must be false")
+                r = ctr.get("resources") or {}
+                for kind in ("requests", "limits"):
+                    self.ok(all(x in (r.get(kind) or {}) for x in ("cpu", "memory")), where,
+                            f"resources.{kind} needs cpu and memory")
+                argv = [str(x) for x in (ctr.get("command") or []) + (ctr.get("args") or [])]
+                joined = " ".join(argv)
+                for script in ("learner-entrypoint.sh", "actor-entrypoint.sh"):
+                    if script in joined:
+                        self.ok(os.path.isfile(self.path(f"docker/{script}")), where,
+                                f"uses {script}, which is not in docker/")
+                if "learner-entrypoint.sh" in joined or "cotrain-learner" in argv[:1]:
+                    learner = (rel, d, ctr, spec)
+                elif "actor-entrypoint.sh" in joined or "cotrain-actor" in argv[:1]:
+                    actor = (rel, d, ctr, spec)
+
+        def mount_volume(spec, ctr, path, where, what):
+            """The volume (dict) mounted at the directory holding `path` (or at `path`)."""
+            for m in ctr.get("volumeMounts") or []:
+                mp = str(m.get("mountPath", "")).rstrip("/")
+                if mp and (path == mp or os.path.dirname(path) == mp or
+                           (m.get("subPath") and path == mp)):
+                    for v in spec.get("volumes") or []:
+                        if v.get("name") == m.get("name"):
+                            return v, m
+                    return {"name": m.get("name")}, m
+            self.ok(False, where, f"{what} {path} is on no volumeMount")
+            return None, None
+
+        def secret_file(spec, ctr, flags, flag, where):
+            path = flags.get(flag)
+            if not self.ok(isinstance(path, str), where, f"no {flag} (mount the file from a Secret)"):
+                return
+            v, m = mount_volume(spec, ctr, path, where, flag)
+            if v is None:
+                return
+            sname = (v.get("secret") or {}).get("secretName")
+            if not self.ok(sname, where, f"{flag} {path} is not mounted from a Secret"):
+                return
+            if self.ok(sname in secrets, where, f"{flag}: Secret {sname} is not defined "
+                       "(kustomization secretGenerator)"):
+                key = os.path.basename(path)
+                keys = secrets[sname]
+                self.ok(not keys or key in keys, where,
+                        f"{flag} {path}: Secret {sname} has no key {key} (has {sorted(keys)})")
+
+        # --- learner
+        if self.ok(learner, kdir, "no learner workload (a container running learner-entrypoint.sh)"):
+            rel, d, ctr, spec = learner
+            where = f"{rel} {d['kind']}/{d['metadata']['name']}"
+            self.ok(d["kind"] in ("StatefulSet", "Deployment"), where, "learner must be a StatefulSet or Deployment")
+            self.ok((d.get("spec") or {}).get("replicas") == 1, where, "learner needs replicas: 1")
+            if d["kind"] == "Deployment":
+                self.ok(((d["spec"].get("strategy") or {}).get("type")) == "Recreate", where,
+                        "a learner Deployment needs strategy Recreate (never two learners on one run dir)")
+            fl = self.flags(ctr.get("args") or [])
+            for f in ("--config", "--listen", "--run-dir"):
+                self.ok(f in fl, where, f"learner args lack {f}")
+            _, port = self.hostport(fl.get("--listen", ""))
+            cports = [p.get("containerPort") for p in ctr.get("ports") or []]
+            pname = {p.get("name"): p.get("containerPort") for p in ctr.get("ports") or []}
+            self.ok(port is not None and port in cports, where,
+                    f"--listen port {port} is not a containerPort {cports}")
+            for probe in ("readinessProbe", "livenessProbe"):
+                pr = ctr.get(probe)
+                if self.ok(isinstance(pr, dict) and "grpc" in pr, where,
+                           f"no {probe} with grpc: (the learner serves grpc.health.v1)"):
+                    self.ok(pr["grpc"].get("port") == port, where,
+                            f"{probe} grpc port {pr['grpc'].get('port')} != --listen port {port}")
+            sp = ctr.get("startupProbe")
+            if isinstance(sp, dict) and "grpc" in sp:
+                self.ok(sp["grpc"].get("port") == port, where,
+                        f"startupProbe grpc port {sp['grpc'].get('port')} != --listen port {port}")
+            # run dir on a PVC
+            rd = fl.get("--run-dir")
+            vct = {t["metadata"]["name"] for t in (d.get("spec") or {}).get("volumeClaimTemplates") or []
+                   if isinstance(t, dict) and t.get("metadata")}
+            on_pvc = False
+            for m in ctr.get("volumeMounts") or []:
+                if str(m.get("mountPath", "")).rstrip("/") == str(rd).rstrip("/"):
+                    vol = next((v for v in spec.get("volumes") or [] if v.get("name") == m.get("name")), None)
+                    if vol is None:
+                        on_pvc = m.get("name") in vct
+                    else:
+                        claim = (vol.get("persistentVolumeClaim") or {}).get("claimName")
+                        on_pvc = claim in pvcs
+            self.ok(on_pvc, where, f"learner --run-dir {rd} is not mounted from a PersistentVolumeClaim "
+                    "(volumeClaimTemplates or a PersistentVolumeClaim in the kustomization)")
+            # config from the ConfigMap
+            cfg = fl.get("--config")
+            if isinstance(cfg, str):
+                v, m = mount_volume(spec, ctr, cfg, where, "--config")
+                if v is not None:
+                    cm = (v.get("configMap") or {}).get("name")
+                    if self.ok(cm in configmaps, where, f"--config {cfg} is not mounted from a defined "
+                               f"ConfigMap (volume {v.get('name')}: {cm})"):
+                        crel, cmd = configmaps[cm]
+                        key = os.path.basename(cfg)
+                        data = cmd.get("data") or {}
+                        if self.ok(key in data, crel, f"ConfigMap {cm} has no key {key} (--config {cfg})"):
+                            self.check_config_keys(f"{crel} ConfigMap {cm} {key}", data[key])
+            for f in ("--tls-cert", "--tls-key", "--token-file"):
+                secret_file(spec, ctr, fl, f, where)
+            # Services in front of it
+            labels = pod_labels(d)
+            fronts = []
+            for srel, s in services:
+                sel = (s.get("spec") or {}).get("selector") or {}
+                if sel and all(labels.get(a) == b for a, b in sel.items()):
+                    for p in (s.get("spec") or {}).get("ports") or []:
+                        tp = p.get("targetPort", p.get("port"))
+                        tp = pname.get(tp, tp) if isinstance(tp, str) else tp
+                        self.ok(tp == port, srel, f"Service {s['metadata']['name']} targetPort {tp} != "
+                                f"learner --listen port {port}")
+                        fronts.append((s["metadata"]["name"], p.get("port"),
+                                       (s.get("spec") or {}).get("clusterIP")))
+            self.ok(fronts, where, "no Service selects the learner pod")
+            # --- actors
+            if self.ok(actor, kdir, "no actor workload (a container running actor-entrypoint.sh)"):
+                arel, ad, actr, aspec = actor
+                awhere = f"{arel} {ad['kind']}/{ad['metadata']['name']}"
+                self.ok(ad["kind"] == "Deployment", awhere, "actors must be a Deployment")
+                reps = (ad.get("spec") or {}).get("replicas")
+                self.ok(isinstance(reps, int) and reps >= 1, awhere,
+                        f"actor Deployment needs replicas (the number of actors), got {reps}")
+                af = self.flags(actr.get("args") or [])
+                host, aport = self.hostport(af.get("--learner", ""))
+                short = (host or "").split(".")[0]
+                match = [f for f in fronts if f[0] == short and f[2] != "None"]
+                self.ok(match, awhere, f"actor --learner host '{host}' is not a (ClusterIP) Service "
+                        f"selecting the learner ({[f[0] for f in fronts]})")
+                if match:
+                    self.ok(aport == match[0][1], awhere, f"actor --learner port {aport} != Service "
+                            f"{match[0][0]} port {match[0][1]}")
+                self.ok("--seed" not in af, awhere, "actor args fix --seed: every replica would "
+                        "sample the same episodes (the entrypoint derives it from POD_NAME)")
+                envs = {e.get("name"): e for e in actr.get("env") or []}
+                self.ok(((envs.get("POD_NAME") or {}).get("valueFrom") or {}).get("fieldRef", {})
+                        .get("fieldPath") == "metadata.name", awhere,
+                        "actor env POD_NAME must come from the downward API (metadata.name): seeds")
+                for f in ("--tls-ca", "--token-file"):
+                    secret_file(aspec, actr, af, f, awhere)
+
+    # ------------------------------------------------------------------ entrypoints
+    def check_entrypoints(self):
+        for s in ("learner-entrypoint.sh", "actor-entrypoint.sh"):
+            rel = f"docker/{s}"
+            p = self.path(rel)
+            if not self.ok(os.path.isfile(p), rel, "missing"):
+                return
+            self.ok(os.stat(p).st_mode & stat.S_IXUSR, rel, "not executable")
+            r = subprocess.run(["/bin/sh", "-n", p], capture_output=True, text=True)
+            if not self.ok(r.returncode == 0, rel, f"shell syntax error: {r.stderr.strip()}"):
+                return
+        with tempfile.TemporaryDirectory() as t:
+            bindir = os.path.join(t, "bin")
+            os.mkdir(bindir)
+            for b in ("cotrain-learner", "cotrain-actor"):
+                with open(os.path.join(bindir, b), "w") as f:
+                    f.write('#!/bin/sh\necho "ARGV $*"\n')
+                os.chmod(os.path.join(bindir, b), 0o755)
+            env = dict(os.environ, PATH=bindir + ":" + os.environ.get("PATH", "/usr/bin:/bin"))
+
+            def run(script, args, extra=None):
+                e = dict(env, **(extra or {}))
+                r = subprocess.run([self.path(f"docker/{script}")] + args, capture_output=True,
+                                   text=True, env=e, timeout=30)
+                line = [x for x in r.stdout.splitlines() if x.startswith("ARGV ")]
+                return r.returncode, (line[0][5:].split() if line else None), r.stderr
+
+            rd = os.path.join(t, "run")
+            ck = os.path.join(rd, "checkpoints", "ckpt-00000004")
+            os.makedirs(ck)
+            rel = "docker/learner-entrypoint.sh"
+            rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", rd])
+            self.ok(rc == 0 and argv is not None and "--resume" not in argv, rel,
+                    f"with no checkpoint: expected no --resume, got rc={rc} argv={argv} {err.strip()}")
+            for f in ("state.json", "config.yaml", "observer_model.pt", "observer_optim.pt",
+                      "target_model.pt", "target_optim.pt"):
+                with open(os.path.join(ck, f), "w") as fh:
+                    fh.write("x\n")
+            rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", rd])
+            self.ok(rc == 0 and argv is not None and "--resume" not in argv, rel,
+                    f"with a partial checkpoint (no COMPLETE): expected no --resume, got argv={argv}")
+            with open(os.path.join(ck, "COMPLETE"), "w") as fh:
+                fh.write("ckpt-00000004\n")
+            rc, argv, err = run("learner-entrypoint.sh", [f"--run-dir={rd}", "--listen", "0.0.0.0:1"])
+            self.ok(rc == 0 and argv is not None and argv.count("--resume") == 1, rel,
+                    f"with a complete checkpoint: expected one --resume, got rc={rc} argv={argv} {err.strip()}")
+            rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", rd, "--resume"])
+            self.ok(argv is not None and argv.count("--resume") == 1, rel,
+                    f"--resume given: expected it once, got argv={argv}")
+            rel = "docker/actor-entrypoint.sh"
+            seeds = []
+            for pod in ("cotrain-actor-7d9f-abcde", "cotrain-actor-7d9f-fghij", "cotrain-actor-7d9f-abcde"):
+                rc, argv, err = run("actor-entrypoint.sh", ["--envs", "8"], {"POD_NAME": pod})
+                fl = self.flags(argv or [])
+                self.ok(rc == 0 and "--learner" in fl and str(fl.get("--seed", "")).isdigit(), rel,
+                        f"expected --learner and a numeric --seed, got rc={rc} argv={argv} {err.strip()}")
+                seeds.append(fl.get("--seed"))
+            self.ok(seeds[0] != seeds[1] and seeds[0] == seeds[2], rel,
+                    f"seeds must differ between pods and repeat for one pod name, got {seeds}")
+            rc, argv, err = run("actor-entrypoint.sh", ["--seed", "5", "--learner", "x:1"], {"POD_NAME": "p"})
+            self.ok(argv is not None and argv.count("--seed") == 1 and "5" in argv, rel,
+                    f"an explicit --seed must be kept as the only one, got argv={argv}")
+
+    # ------------------------------------------------------------------ apt metadata (optional)
+    def check_apt(self, deps):
+        """Where apt metadata is present: the runtime names really are the libraries behind the -dev
+        packages (catches a Debian soname bump). Skipped without apt-cache."""
+        if not shutil.which("apt-cache"):
+            return "skipped (no apt-cache)"
+        devs = [d for d in DEV_TO_RUNTIME if d in deps and d.endswith("-dev")]
+        r = subprocess.run(["apt-cache", "show", "--no-all-versions"] + devs, capture_output=True,
+                           text=True)
+        depends = {}
+        for stanza in r.stdout.split("\n\n"):
+            fields = dict(re.findall(r"^(Package|Depends): (.*)$", stanza, re.M))
+            if "Package" in fields:
+                depends[fields["Package"]] = {x.strip().split()[0] for x in
+                                              re.split(r"[,|]", fields.get("Depends", "")) if x.strip()}
+        for dev in devs:
+            if dev not in depends:
+                return f"skipped (no apt metadata for {dev})"
+            self.ok(DEV_TO_RUNTIME[dev][0] in depends[dev], "scripts/check_manifests.py",
+                    f"apt: {dev} does not depend on {DEV_TO_RUNTIME[dev][0]} (Depends: "
+                    f"{sorted(depends[dev])}): update DEV_TO_RUNTIME and the Dockerfile's runtime stage")
+        return "checked"
+
+    def run_all(self, apt=True, entrypoints=True):
+        deps = self.deps_packages()
+        self.check_dockerfile(deps)
+        self.check_compose()
+        self.check_k8s()
+        if entrypoints:
+            self.check_entrypoints()
+        return self.check_apt(deps) if apt else "not run"
+
+
+# ---------------------------------------------------------------------- self-tests
+def sub(rel, old, new, count=1):
+    def f(root):
+        p = os.path.join(root, rel)
+        text = open(p, encoding="utf-8").read()
+        if old not in text:
+            raise AssertionError(f"mutation does not apply: '{old}' not in {rel}")
+        with open(p, "w", encoding="utf-8") as fh:
+            fh.write(text.replace(old, new, count))
+    f.rel = rel
+    return f
+
+
+def regex_sub(rel, pattern, new):
+    def f(root):
+        p = os.path.join(root, rel)
+        text = open(p, encoding="utf-8").read()
+        out, n = re.subn(pattern, new, text, count=1, flags=re.M | re.S)
+        if n == 0:
+            raise AssertionError(f"mutation does not apply: /{pattern}/ not in {rel}")
+        with open(p, "w", encoding="utf-8") as fh:
+            fh.write(out)
+    f.rel = rel
+    return f
+
+
+K = "docker/k8s/"
+MUTATIONS = [
+    ("runtime stage not Debian 12", sub("docker/Dockerfile", "FROM debian:12-slim AS runtime",
+                                        "FROM ubuntu:22.04 AS runtime"), "debian:12"),
+    ("single stage", regex_sub("docker/Dockerfile", r"^FROM debian:12-slim AS runtime\n", ""),
+     "multi-stage"),
+    ("no USER", regex_sub("docker/Dockerfile", r"^USER .*\n", ""), "no USER"),
+    ("USER root", regex_sub("docker/Dockerfile", r"^USER .*$", "USER root"), "is root"),
+    ("deps.sh not run", sub("docker/Dockerfile", "RUN ./scripts/deps.sh &&", "RUN true &&"),
+     "COTRAIN_PACKAGES"),
+    ("build.sh with other CMake options", sub("docker/Dockerfile", "./scripts/build.sh",
+                                              "./scripts/build.sh -DCOTRAIN_WITH_TORCH=OFF"),
+     "extra CMake options"),
+    ("-dev package in runtime", sub("docker/Dockerfile", "libtorch1.13 libopenblas0-pthread",
+                                    "libtorch1.13 libtorch-dev libopenblas0-pthread"), "libtorch-dev"),
+    ("runtime library missing", sub("docker/Dockerfile", "libyaml-cpp0.7 \\", "\\"), "libyaml-cpp0.7"),
+    ("new library in deps.sh", sub("scripts/deps.sh", "libyaml-cpp-dev", "libyaml-cpp-dev libzmq3-dev"),
+     "libzmq3-dev"),
+    ("actor binary not copied", sub("docker/Dockerfile", "/out/bin/cotrain-actor /out/bin/cotrain /usr",
+                                    "/out/bin/cotrain /usr"), "cotrain-actor"),
+    ("configs not copied", regex_sub("docker/Dockerfile", r"^COPY configs/.*\n", ""), "configs/"),
+    ("broken YAML", sub(K + "learner-service.yaml", "  type: ClusterIP", "  type: [ClusterIP"), "parse"),
+    ("manifest not in kustomization", sub(K + "kustomization.yaml", "  - networkpolicy.yaml\n", ""),
+     "not listed"),
+    ("Service targetPort differs", sub(K + "learner-service.yaml", "targetPort: 50051", "targetPort: 50052"),
+     "targetPort"),
+    ("readiness probe missing", regex_sub(K + "learner-statefulset.yaml",
+                                          r"^          readinessProbe:\n(            .*\n)+", ""),
+     "readinessProbe"),
+    ("liveness probe on another port", regex_sub(K + "learner-statefulset.yaml",
+                                                 r"(livenessProbe:\n            grpc:\n              port:) 50051",
+                                                 r"\1 50052"), "livenessProbe grpc port"),
+    ("actor dials another port", sub(K + "actor-deployment.yaml", "cotrain-learner:50051",
+                                     "cotrain-learner:50052"), "port"),
+    ("actor dials unknown host", sub(K + "actor-deployment.yaml", "cotrain-learner:50051",
+                                     "learner:50051"), "not a (ClusterIP) Service"),
+    ("actor with a fixed seed", sub(K + "actor-deployment.yaml", '            - "8"\n',
+                                    '            - "8"\n            - --seed\n            - "1"\n'), "--seed"),
+    ("actor replicas missing", regex_sub(K + "actor-deployment.yaml", r"^  replicas: 4\n", ""), "replicas"),
+    ("two learners", sub(K + "learner-statefulset.yaml", "  replicas: 1", "  replicas: 2"), "replicas: 1"),
+    ("run dir not on the PVC", sub(K + "learner-statefulset.yaml", "            - name: run\n"
+                                   "              mountPath: /var/lib/cotrain/run",
+                                   "            - name: run\n              mountPath: /var/lib/cotrain/other"),
+     "PersistentVolumeClaim"),
+    ("config not from the ConfigMap", sub(K + "learner-statefulset.yaml", "name: cotrain-config",
+                                          "name: cotrain-cfg"), "ConfigMap"),
+    ("unknown config key", sub(K + "configmap.yaml", "fov:", "field_of_view:"), "unknown key"),
+    ("token not from a Secret", regex_sub(K + "actor-deployment.yaml",
+                                          r"^            - name: token\n              mountPath: /etc/cotrain/token\n"
+                                          r"              readOnly: true\n", ""), "--token-file"),
+    ("TLS secret undefined", sub(K + "kustomization.yaml", "name: cotrain-learner-tls", "name: tls"),
+     "not defined"),
+    ("secret material committed", lambda r: open(os.path.join(r, K, "leak.yaml"), "w").write(
+        "apiVersion: v1\nkind: Secret\nmetadata:\n  name: leak\nstringData:\n  token: hunter2\n"),
+     "secret material"),
+    ("runs as root", sub(K + "learner-statefulset.yaml", "runAsNonRoot: true", "runAsNonRoot: false"),
+     "non-root"),
+    ("no limits", regex_sub(K + "actor-deployment.yaml", r"^            limits:\n(              .*\n)+", ""),
+     "resources.limits"),
+    ("wrong image", sub(K + "actor-deployment.yaml", "image: cotrain", "image: nginx"), "image"),
+    ("compose actor seed fixed", sub("docker/compose.yaml", '      - "8"\n',
+                                     '      - "8"\n      - --seed\n      - "1"\n'), "--seed"),
+    ("compose port mismatch", sub("docker/compose.yaml", "- cotrain-learner:50051", "- cotrain-learner:9"),
+     "port"),
+    ("compose runs as root", sub("docker/compose.yaml", 'user: "10001:10001"', 'user: "0:0"'), "non-root"),
+    ("compose secret undeclared", sub("docker/compose.yaml", "  cotrain-ca:\n    file:", "  other:\n    file:"),
+     "cotrain-ca"),
+    ("entrypoint never resumes", sub("docker/learner-entrypoint.sh", 'set -- "$@" --resume', "true"),
+     "--resume"),
+    ("entrypoint resumes from partial", sub("docker/learner-entrypoint.sh", "[ -s \"$d/$f\" ] || ok=0", "true"),
+     "partial checkpoint"),
+    ("actor seeds all equal", sub("docker/actor-entrypoint.sh", '"$name" | cksum', '"x" | cksum'),
+     "seeds must differ"),
+]
+
+COPY_PATHS = ["docker", "scripts/deps.sh", "scripts/build.sh", "configs", ".dockerignore"]
+
+
+def self_test(root, verbose):
+    problems = []
+    for name, mutate, expect in MUTATIONS:
+        with tempfile.TemporaryDirectory() as t:
+            for rel in COPY_PATHS:
+                src, dst = os.path.join(root, rel), os.path.join(t, rel)
+                os.makedirs(os.path.dirname(dst), exist_ok=True)
+                if os.path.isdir(src):
+                    shutil.copytree(src, dst, symlinks=True)
+                elif os.path.exists(src):
+                    shutil.copy2(src, dst)
+            try:
+                mutate(t)
+            except (AssertionError, OSError) as e:
+                problems.append(f"self-test '{name}': {e}")
+                continue
+            c = Checks(t)
+            c.run_all(apt=False, entrypoints=getattr(mutate, "rel", "").endswith(".sh"))
+            hits = [f for f in c.failures if expect in f]
+            if not hits:
+                problems.append(f"self-test '{name}': the checks did not fail with '{expect}' "
+                                f"(failures: {c.failures or 'none'})")
+            elif verbose:
+                print(f"  self-test {name}: fails as it must: {hits[0]}")
+    return problems
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--root", default=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    ap.add_argument("--no-self-test", action="store_true")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    a = ap.parse_args()
+    c = Checks(os.path.abspath(a.root), a.verbose)
+    apt = c.run_all()
+    for f in c.failures:
+        print(f"FAIL {f}")
+    print(f"check_manifests: {c.passed} checks passed, {len(c.failures)} failed; apt metadata {apt}")
+    bad = bool(c.failures)
+    if not a.no_self_test:
+        problems = self_test(c.root, a.verbose)
+        for p in problems:
+            print(f"FAIL {p}")
+        print(f"check_manifests: {len(MUTATIONS) - len(problems)}/{len(MUTATIONS)} self-tests "
+              "(mutated copies) failed as they must")
+        bad = bad or bool(problems)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
