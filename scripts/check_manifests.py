@@ -227,7 +227,7 @@ class Checks:
                 "missing (the build context is the repository root)")
         ign = open(self.path(".dockerignore")).read().split() if os.path.isfile(
             self.path(".dockerignore")) else []
-        for p in (".git", "build/", "build-*/"):
+        for p in (".git", "build/", "build-*/", "docker/k8s/secrets/"):
             self.ok(p in ign or p.rstrip("/") in ign, ".dockerignore", f"does not exclude {p}")
 
     # ------------------------------------------------------------------ YAML helpers
@@ -687,14 +687,24 @@ class Checks:
                     f"{sorted(depends[dev])}): update DEV_TO_RUNTIME and the Dockerfile's runtime stage")
         return "checked"
 
+    def guarded(self, fn, *args):
+        """Runs one group of checks; a file so malformed that a check trips over it is a failure
+        with a message, not a traceback."""
+        try:
+            return fn(*args)
+        except Exception as e:  # noqa: BLE001
+            self.ok(False, fn.__name__, f"a file lacks a field the checks expect or has the wrong "
+                    f"type ({type(e).__name__}: {e})")
+            return None
+
     def run_all(self, apt=True, entrypoints=True):
-        deps = self.deps_packages()
-        self.check_dockerfile(deps)
-        self.check_compose()
-        self.check_k8s()
+        deps = self.guarded(self.deps_packages) or []
+        self.guarded(self.check_dockerfile, deps)
+        self.guarded(self.check_compose)
+        self.guarded(self.check_k8s)
         if entrypoints:
-            self.check_entrypoints()
-        return self.check_apt(deps) if apt else "not run"
+            self.guarded(self.check_entrypoints)
+        return (self.guarded(self.check_apt, deps) or "failed") if apt else "not run"
 
 
 # ---------------------------------------------------------------------- self-tests
@@ -782,6 +792,10 @@ MUTATIONS = [
      "non-root"),
     ("no limits", regex_sub(K + "actor-deployment.yaml", r"^            limits:\n(              .*\n)+", ""),
      "resources.limits"),
+    ("manifest without metadata", sub(K + "networkpolicy.yaml", "metadata:\n  name: cotrain-learner\n", ""),
+     "metadata.name"),
+    ("ConfigMap not a mapping", sub(K + "configmap.yaml", "data:\n", "data: 3\nx:\n"), "check_k8s"),
+    ("secrets in the build context", sub(".dockerignore", "docker/k8s/secrets/\n", ""), "docker/k8s/secrets/"),
     ("wrong image", sub(K + "actor-deployment.yaml", "image: cotrain", "image: nginx"), "image"),
     ("compose actor seed fixed", sub("docker/compose.yaml", '      - "8"\n',
                                      '      - "8"\n      - --seed\n      - "1"\n'), "--seed"),
