@@ -670,6 +670,12 @@ class Checks:
         packages (catches a Debian soname bump). Skipped without apt-cache."""
         if not shutil.which("apt-cache"):
             return "skipped (no apt-cache)"
+        try:
+            osr = open("/etc/os-release").read()
+        except OSError:
+            osr = ""
+        if not re.search(r'^VERSION_ID="?12"?$', osr, re.M):
+            return "skipped (this host is not Debian 12, whose package names the image uses)"
         devs = [d for d in DEV_TO_RUNTIME if d in deps and d.endswith("-dev")]
         r = subprocess.run(["apt-cache", "show", "--no-all-versions"] + devs, capture_output=True,
                            text=True)
