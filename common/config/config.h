@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "common/config/fields.h"
+#include "common/config/eval_config.h"
 #include "common/config/ppo_config.h"
 #include "common/config/service_config.h"
 #include "common/util/status.h"
@@ -96,6 +97,7 @@ struct Config {
   PpoConfig ppo;
   TrainConfig train;
   ServiceConfig service;
+  EvalConfig eval;
   unsigned long long seed = 0;  // base seed of the run
 };
 
@@ -107,6 +109,7 @@ void VisitFields(Config& c, V& v) {
   v.Section("ppo", c.ppo);
   v.Section("train", c.train);
   v.Section("service", c.service);
+  v.Section("eval", c.eval);
   v("seed", c.seed, Bounds::Any(), "base seed of the run");
 }
 
