@@ -1,0 +1,116 @@
+#!/usr/bin/python3
+"""Training curve (the paper's learning-curve figure) from the runs' metrics.csv files.
+
+Each run's observer return (the training window mean, column observer_return) is a thin line against
+env steps, the mean over runs bold with its mu +- 2 sigma band; when the eval_* columns of periodic
+evaluation are present (PeriodicEvaluator), the P-controller and random observers against the
+co-trained target are drawn as their mean over runs with 2-sigma bands, and the deterministic
+co-trained observer as a dashed line. Runs are linearly interpolated onto a common step grid (the
+range every run covers).
+
+Usage: plot_training_curve.py --out FILE.png METRICS.csv [METRICS.csv ...]
+"""
+import argparse
+import csv
+import math
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def read_metrics(path):
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError("%s: no rows" % path)
+    if "env_steps" not in rows[0] or "observer_return" not in rows[0]:
+        raise ValueError("%s: needs columns env_steps and observer_return" % path)
+    cols = {}
+    for k in rows[0].keys():
+        vals = []
+        for r in rows:
+            try:
+                vals.append(float(r[k]) if r[k] not in ("", None) else math.nan)
+            except ValueError:
+                vals.append(math.nan)
+        cols[k] = np.array(vals)
+    return cols
+
+
+def on_grid(x, y, grid):
+    ok = ~np.isnan(y)
+    if ok.sum() == 0:
+        return None
+    if ok.sum() == 1:
+        return np.full_like(grid, y[ok][0], dtype=float)
+    return np.interp(grid, x[ok], y[ok])
+
+
+def band(ax, grid, curves, color, label, lw=2.2):
+    arr = np.array(curves)
+    mu = arr.mean(axis=0)
+    s2 = 2.0 * arr.std(axis=0)
+    ax.plot(grid, mu, color=color, lw=lw, label=label)
+    ax.fill_between(grid, mu - s2, mu + s2, color=color, alpha=0.18, lw=0)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--points", type=int, default=200, help="grid points")
+    ap.add_argument("--title", default="Observer learning curves")
+    ap.add_argument("metrics", nargs="+")
+    a = ap.parse_args(argv)
+    try:
+        runs = [read_metrics(p) for p in a.metrics]
+    except (OSError, ValueError) as e:
+        print("plot_training_curve: %s" % e, file=sys.stderr)
+        return 1
+    lo = max(r["env_steps"][0] for r in runs)
+    hi = min(r["env_steps"][-1] for r in runs)
+    if hi <= lo:
+        hi = lo + 1
+    grid = np.linspace(lo, hi, a.points)
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
+    train = []
+    for r in runs:
+        y = on_grid(r["env_steps"], r["observer_return"], grid)
+        if y is None:
+            continue
+        train.append(y)
+        ax.plot(grid, y, color="tab:blue", lw=0.6, alpha=0.35)
+    if train:
+        band(ax, grid, train, "tab:blue", "co-trained observer (training episodes, %d runs)" % len(train))
+    for col, color, label, ls in (
+            ("eval_cotrained_return", "navy", "co-trained observer, deterministic eval", "--"),
+            ("eval_p_return", "tab:green", "P-controller observer vs co-trained target", "-"),
+            ("eval_random_return", "gold", "random observer vs co-trained target", "-")):
+        curves = []
+        for r in runs:
+            if col in r:
+                y = on_grid(r["env_steps"], r[col], grid)
+                if y is not None:
+                    curves.append(y)
+        if not curves:
+            continue
+        if ls == "--":
+            ax.plot(grid, np.mean(curves, axis=0), color=color, lw=1.4, ls="--", label=label)
+        else:
+            band(ax, grid, curves, color, label, lw=1.8)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("observer episode return")
+    ax.set_title(a.title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(a.out)
+    print("plot_training_curve: wrote %s (%d runs, steps %.0f..%.0f)" % (a.out, len(runs), lo, hi))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

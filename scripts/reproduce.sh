@@ -1,0 +1,224 @@
+#!/usr/bin/env bash
+# Reproduces the paper's evaluation over independent training runs (issue 5):
+#   1. R training runs, seeds 1..R, into OUT/runs/run-K (scripts/train.sh when it is there and
+#      works, else `cotrain train-local`), as many at a time as the cores allow;
+#   2. per run the cross-play matrix observers {co-trained, p, random} x targets {co-trained, p,
+#      random} with `cotrain eval --format json` (fixed seed, N episodes per cell);
+#   3. Tables 1-3 (OUT/table{1,2,3}.md, OUT/results.json) by scripts/repro_aggregate.py, the
+#      median-return run, its episode trace (OUT/median_trace.csv) and the figures
+#      OUT/training_curve.png, OUT/episode.png, OUT/crossplay.png.
+# Resumable: a run with an export and an eval JSON is skipped; a run with an export only is
+# evaluated; a partial run is resumed from its latest checkpoint (train-local --resume) or
+# restarted. Parameters are recorded in OUT/params.txt; a rerun with different ones is refused.
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BIN="${COTRAIN_BIN:-$ROOT/build/bin}"
+PY=/usr/bin/python3
+
+usage() {
+  cat <<EOF
+Usage: scripts/reproduce.sh --runs R --steps S --out DIR [options]
+  --runs R          independent training runs, seeds 1..R (required)
+  --steps S         env steps per run (required)
+  --out DIR         output directory (required)
+  --config FILE     training/evaluation config YAML (default: configs/default.yaml)
+  --episodes N      episodes per cross-play cell (default 50)
+  --jobs J          training runs at a time (default: 1 with train.sh, else cores / train.num_threads)
+  --trainer T       auto | service | local (default auto: service when scripts/train.sh works)
+  --eval-seed K     base seed of the evaluation episodes (default 1000003; episode i = K + i)
+  --seed-base B     run k is trained with seed B + k (default 0: seeds 1..R)
+Binaries are taken from \$COTRAIN_BIN (default: build/bin).
+EOF
+}
+
+die() { echo "reproduce: $*" >&2; exit 2; }
+
+RUNS="" STEPS="" OUT="" CONFIG="$ROOT/configs/default.yaml" EPISODES=50 JOBS="" TRAINER=auto
+EVAL_SEED=1000003 SEED_BASE=0
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --runs) RUNS="${2:-}"; shift 2 ;;
+    --steps) STEPS="${2:-}"; shift 2 ;;
+    --out) OUT="${2:-}"; shift 2 ;;
+    --config) CONFIG="${2:-}"; shift 2 ;;
+    --episodes) EPISODES="${2:-}"; shift 2 ;;
+    --jobs) JOBS="${2:-}"; shift 2 ;;
+    --trainer) TRAINER="${2:-}"; shift 2 ;;
+    --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
+    --seed-base) SEED_BASE="${2:-}"; shift 2 ;;
+    -h|--help) usage; exit 0 ;;
+    *) usage >&2; die "unknown argument '$1'" ;;
+  esac
+done
+isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
+[[ -n "$RUNS" && -n "$STEPS" && -n "$OUT" ]] || { usage >&2; die "--runs, --steps and --out are required"; }
+isint "$RUNS" && (( RUNS >= 1 )) || die "--runs must be a positive integer, got '$RUNS'"
+isint "$STEPS" && (( STEPS >= 1 )) || die "--steps must be a positive integer, got '$STEPS'"
+isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive integer, got '$EPISODES'"
+isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVAL_SEED'"
+isint "$SEED_BASE" || die "--seed-base must be a non-negative integer, got '$SEED_BASE'"
+[[ -z "$JOBS" ]] || { isint "$JOBS" && (( JOBS >= 1 )); } || die "--jobs must be a positive integer, got '$JOBS'"
+[[ -f "$CONFIG" ]] || die "config file '$CONFIG' not found"
+CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
+[[ -x "$BIN/cotrain" ]] || die "$BIN/cotrain not found (build first: scripts/build.sh, or set COTRAIN_BIN)"
+mkdir -p "$OUT/runs"
+OUT="$(cd "$OUT" && pwd)"
+
+# Trainer.
+case "$TRAINER" in
+  auto)
+    if [[ -x "$ROOT/scripts/train.sh" && -x "$BIN/cotrain-learner" && -x "$BIN/cotrain-actor" ]] &&
+       "$ROOT/scripts/train.sh" --help >/dev/null 2>&1; then TRAINER=service; else TRAINER=local; fi ;;
+  service)
+    [[ -x "$ROOT/scripts/train.sh" ]] || die "--trainer service: scripts/train.sh not found" ;;
+  local) ;;
+  *) die "--trainer must be auto, service or local, got '$TRAINER'" ;;
+esac
+if [[ "$TRAINER" == local ]]; then
+  "$BIN/cotrain" train-local --help >/dev/null 2>&1 || die "$BIN/cotrain has no train-local command"
+fi
+if [[ -z "$JOBS" ]]; then
+  if [[ "$TRAINER" == service ]]; then JOBS=1
+  else
+    threads="$(sed -n 's/^ *num_threads: *\([0-9]*\).*/\1/p' "$CONFIG" | head -1)"
+    threads="${threads:-1}"; (( threads >= 1 )) || threads=1
+    JOBS=$(( $(nproc) / threads )); (( JOBS >= 1 )) || JOBS=1
+  fi
+fi
+
+# Parameters of this output directory: a rerun must use the same ones.
+PARAMS="runs-steps=$STEPS
+config-sha256=$(sha256sum "$CONFIG" | cut -d' ' -f1)
+seed-base=$SEED_BASE"
+if [[ -f "$OUT/params.txt" ]]; then
+  [[ "$(cat "$OUT/params.txt")" == "$PARAMS" ]] ||
+    die "$OUT was made with other parameters ($(tr '\n' ' ' < "$OUT/params.txt")); use another --out"
+else
+  printf '%s\n' "$PARAMS" > "$OUT/params.txt"
+fi
+
+T0=$(date +%s)
+elapsed() { echo "$(( $(date +%s) - T0 ))s"; }
+echo "reproduce: $RUNS runs x $STEPS steps, trainer $TRAINER, $JOBS at a time, $EPISODES episodes per cell," \
+     "config $CONFIG, out $OUT"
+
+run_dir() { echo "$OUT/runs/run-$1"; }
+exported() { [[ -f "$(run_dir "$1")/export/observer.pt" && -f "$(run_dir "$1")/export/target.pt" ]]; }
+EVAL_NAME="eval-n$EPISODES-s$EVAL_SEED.json"
+
+train_one() {  # runs in a subshell; output to the run's train.log
+  local k="$1" dir seed
+  dir="$(run_dir "$k")"; seed=$(( SEED_BASE + k ))
+  mkdir -p "$dir"
+  if [[ "$TRAINER" == service ]]; then
+    # The service's learner resumes by itself when asked; a partial run dir is restarted.
+    if [[ -d "$dir/checkpoints" ]] && ! exported "$k"; then
+      rm -rf "$dir/checkpoints" "$dir/metrics.csv"
+    fi
+    exec "$ROOT/scripts/train.sh" --steps "$STEPS" --seed "$seed" --run-dir "$dir" --config "$CONFIG"
+  else
+    local resume=()
+    [[ -d "$dir/checkpoints" ]] && resume=(--resume)
+    exec "$BIN/cotrain" train-local --config "$CONFIG" --steps "$STEPS" --seed "$seed" --run-dir "$dir" \
+      "${resume[@]}"
+  fi
+}
+
+# 1. Training, JOBS at a time.
+todo=()
+for (( k = 1; k <= RUNS; k++ )); do
+  if exported "$k"; then echo "reproduce: run-$k already trained, skipped"; else todo+=("$k"); fi
+done
+declare -A PIDS=()
+failed=0
+report_progress() {
+  for k in "${!PIDS[@]}"; do
+    local line
+    line="$(tail -n 1 "$(run_dir "$k")/train.log" 2>/dev/null | cut -c1-150)"
+    echo "reproduce: [$(elapsed)] run-$k: $line"
+  done
+}
+reap() {  # waits for one job to finish
+  local k
+  while true; do
+    for k in "${!PIDS[@]}"; do
+      if ! kill -0 "${PIDS[$k]}" 2>/dev/null; then
+        if wait "${PIDS[$k]}" && exported "$k"; then
+          echo "reproduce: [$(elapsed)] run-$k trained"
+        else
+          echo "reproduce: [$(elapsed)] run-$k FAILED, see $(run_dir "$k")/train.log:" >&2
+          tail -n 5 "$(run_dir "$k")/train.log" >&2 || true
+          failed=1
+        fi
+        unset "PIDS[$k]"
+        return
+      fi
+    done
+    sleep 2
+    (( SECONDS % 30 < 2 )) && report_progress
+  done
+}
+trap 'for p in "${PIDS[@]}"; do kill "$p" 2>/dev/null || true; done' EXIT INT TERM
+for k in "${todo[@]}"; do
+  while (( ${#PIDS[@]} >= JOBS )); do reap; done
+  (( failed == 0 )) || break
+  mkdir -p "$(run_dir "$k")"
+  echo "reproduce: [$(elapsed)] run-$k training (seed $(( SEED_BASE + k )))"
+  ( train_one "$k" ) > "$(run_dir "$k")/train.log" 2>&1 &
+  PIDS[$k]=$!
+done
+while (( ${#PIDS[@]} > 0 )); do reap; done
+trap - EXIT INT TERM
+(( failed == 0 )) || die "training failed; rerun the same command to resume"
+T_TRAIN=$(date +%s)
+
+# 2. Cross-play per run.
+agg_args=()
+for (( k = 1; k <= RUNS; k++ )); do
+  dir="$(run_dir "$k")"
+  ev="$dir/$EVAL_NAME"
+  if [[ ! -s "$ev" ]]; then
+    echo "reproduce: [$(elapsed)] run-$k cross-play, $EPISODES episodes per cell"
+    "$BIN/cotrain" eval --config "$CONFIG" --format json --episodes "$EPISODES" --seed "$EVAL_SEED" \
+      --observer "ts:$dir/export/observer.pt,p,random" --target "ts:$dir/export/target.pt,p,random" \
+      > "$ev.tmp" || die "cotrain eval failed for run-$k"
+    mv "$ev.tmp" "$ev"
+  else
+    echo "reproduce: run-$k cross-play already done, skipped"
+  fi
+  agg_args+=("run-$k=$ev")
+done
+T_EVAL=$(date +%s)
+
+# 3. Tables, median run, figures.
+"$PY" "$ROOT/scripts/repro_aggregate.py" --out "$OUT" "${agg_args[@]}" || die "aggregation failed"
+MEDIAN="$("$PY" -c 'import json,sys; print(json.load(open(sys.argv[1]))["median_run"])' "$OUT/results.json")"
+mdir="$OUT/runs/$MEDIAN"
+echo "reproduce: median-return run $MEDIAN; rollout of its first evaluation episode"
+"$BIN/cotrain" rollout --config "$CONFIG" --observer "ts:$mdir/export/observer.pt" \
+  --target "ts:$mdir/export/target.pt" --episodes 1 --seed "$EVAL_SEED" \
+  --trace "$OUT/median_trace.csv" || die "cotrain rollout failed"
+metrics=()
+for (( k = 1; k <= RUNS; k++ )); do
+  [[ -s "$(run_dir "$k")/metrics.csv" ]] && metrics+=("$(run_dir "$k")/metrics.csv")
+done
+(( ${#metrics[@]} > 0 )) || die "no metrics.csv in any run"
+FOV="$(sed -n 's/^ *fov: *\([0-9.eE+-]*\).*/\1/p' "$CONFIG" | head -1)"
+"$PY" "$ROOT/scripts/plot_training_curve.py" --out "$OUT/training_curve.png" "${metrics[@]}" ||
+  die "plot_training_curve failed"
+"$PY" "$ROOT/scripts/plot_episode.py" --trace "$OUT/median_trace.csv" --out "$OUT/episode.png" \
+  --fov "${FOV:-1.4}" --title "median run $MEDIAN, co-trained vs co-trained" || die "plot_episode failed"
+"$PY" "$ROOT/scripts/plot_crossplay.py" --results "$OUT/results.json" --out "$OUT/crossplay.png" ||
+  die "plot_crossplay failed"
+T_END=$(date +%s)
+cat > "$OUT/timing.txt" <<EOF
+training_s=$(( T_TRAIN - T0 ))
+crossplay_s=$(( T_EVAL - T_TRAIN ))
+tables_figures_s=$(( T_END - T_EVAL ))
+total_s=$(( T_END - T0 ))
+EOF
+echo "reproduce: done in $(elapsed) (this invocation: training $(( T_TRAIN - T0 ))s, cross-play" \
+     "$(( T_EVAL - T_TRAIN ))s, tables+figures $(( T_END - T_EVAL ))s)"
+cat "$OUT/table1.md"
+echo "reproduce: wrote $OUT/{table1.md,table2.md,table3.md,results.json,training_curve.png,episode.png,crossplay.png}"
