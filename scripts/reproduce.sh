@@ -76,7 +76,8 @@ case "$TRAINER" in
   *) die "--trainer must be auto, service or local, got '$TRAINER'" ;;
 esac
 if [[ "$TRAINER" == local ]]; then
-  "$BIN/cotrain" train-local --help >/dev/null 2>&1 || die "$BIN/cotrain has no train-local command"
+  "$BIN/cotrain" --help 2>/dev/null | grep -q '^ *train-local ' ||
+    die "$BIN/cotrain has no train-local command (rebuild, or set COTRAIN_BIN)"
 fi
 if [[ -z "$JOBS" ]]; then
   if [[ "$TRAINER" == service ]]; then JOBS=1
