@@ -63,7 +63,7 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
     next_sequence_ = in_.sequence() + 1;
     if (stopping) {  // keep draining until the actor closes; nothing is queued any more
       std::lock_guard<std::recursive_mutex> l(s_->mu_);
-      if (!finished_) StartRead(&in_);
+      DrainLocked();
       return;
     }
     pending_.fragment = wire::FromProto(in_);
@@ -93,12 +93,19 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
   // --- called by the service under mu_ ---
   void TryPushLocked() {
     if (finished_) return;
+    if (s_->stop_msg_) {  // stopping: the queue is closed
+      DrainLocked();
+      return;
+    }
     const int64_t steps = pending_.fragment.env_steps();
+    const uint64_t sequence = pending_.sequence;
     if (s_->queue_.TryPush(pending_)) {
       parked_ = false;
+      acked_ = static_cast<int64_t>(sequence);
       s_->counters_.fragments_received++;
       s_->counters_.steps_received += steps;
       StartRead(&in_);
+      MaybeWriteLocked();
     } else if (!parked_) {
       parked_ = true;
       s_->parked_.push_back(this);
@@ -116,6 +123,11 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
     } else if (s_->weights_msg_ && s_->weights_msg_->weights().version() > sent_version_) {
       out_ = s_->weights_msg_;
       sent_version_ = out_->weights().version();
+    } else if (acked_ > sent_ack_) {
+      auto ack = std::make_shared<LearnerMessage>();
+      ack->mutable_ack()->set_sequence(static_cast<uint64_t>(acked_));
+      sent_ack_ = acked_;
+      out_ = std::move(ack);
     } else {
       return;
     }
@@ -133,7 +145,7 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
   void DrainLocked() {
     parked_ = false;
     if (finished_) return;
-    s_->counters_.fragments_discarded++;
+    s_->counters_.fragments_after_stop++;
     StartRead(&in_);
   }
 
@@ -148,6 +160,8 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
   uint64_t next_sequence_ = 0;
   std::shared_ptr<const LearnerMessage> out_;  // the message being written
   int64_t sent_version_ = -1;
+  int64_t acked_ = -1;     // highest sequence queued
+  int64_t sent_ack_ = -1;  // highest sequence acknowledged to the actor
   bool writing_ = false;
   bool stop_sent_ = false;
   bool finished_ = false;
@@ -274,6 +288,7 @@ grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx
   reply->set_policy_version(current_version_.load());
   reply->set_sync(options_.config.service.sync);
   reply->set_max_message_mb(options_.config.service.max_message_mb);
+  reply->set_max_unacked_fragments(options_.config.service.max_unacked_fragments);
   if (options_.config.service.sync) {
     // Enough for this actor alone to fill a train batch.
     const int64_t per_fragment = static_cast<int64_t>(s.num_envs) * s.fragment_length;

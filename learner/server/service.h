@@ -44,6 +44,7 @@ struct ServiceCounters {
   std::atomic<int64_t> sequence_gaps{0};         // fragments missing inside a session
   std::atomic<int64_t> backpressure_waits{0};    // times a session stopped reading (queue full)
   std::atomic<int64_t> fragments_discarded{0};   // left in the queue at shutdown
+  std::atomic<int64_t> fragments_after_stop{0};  // valid but arrived after Stop: not queued
 };
 
 class SessionReactor;

@@ -293,11 +293,21 @@ TEST_F(ServiceTest, FullQueueStopsReadingUntilSpaceAndWeightsReachSessions) {
   PolicyWeights w;
   w.version = 1;
   service_->PublishWeights(w);
-  ASSERT_TRUE(stream->Read(&in));
+  int64_t acked = -1;
+  auto read_skipping_acks = [&] {
+    while (stream->Read(&in)) {
+      if (!in.has_ack()) return true;
+      EXPECT_GT(static_cast<int64_t>(in.ack().sequence()), acked);
+      acked = static_cast<int64_t>(in.ack().sequence());
+    }
+    return false;
+  };
+  ASSERT_TRUE(read_skipping_acks());
   EXPECT_EQ(in.weights().version(), 1);
   service_->BeginStop("test over");
-  ASSERT_TRUE(stream->Read(&in));
+  ASSERT_TRUE(read_skipping_acks());
   EXPECT_TRUE(in.has_stop());
+  EXPECT_GE(acked, 0);  // acknowledgements arrive in order (the last may come after Stop)
   EXPECT_EQ(in.stop().reason(), "test over");
   stream->WritesDone();
   while (stream->Read(&in)) {

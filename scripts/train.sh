@@ -1,0 +1,116 @@
+#!/usr/bin/env bash
+# Distributed co-training on this machine (SPEC section 11): one cotrain-learner and N
+# cotrain-actor processes on 127.0.0.1. Builds first when the binaries are missing or older than
+# the sources, shows the learner's progress, stops every process it started on exit or Ctrl-C and
+# returns the learner's exit status.
+# Usage: ./scripts/train.sh [--actors N] [--envs-per-actor E] [--steps S] [--config FILE]
+#                           [--run-dir DIR] [--seed K]
+# Defaults (measured on 2 cores, docs/performance.md): 1 actor with 64 env copies.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+ACTORS=1
+ENVS=64
+STEPS=""
+CONFIG=configs/default.yaml
+RUN_DIR=""
+SEED=""
+usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --actors) ACTORS=$2; shift 2 ;;
+    --envs-per-actor) ENVS=$2; shift 2 ;;
+    --steps) STEPS=$2; shift 2 ;;
+    --config) CONFIG=$2; shift 2 ;;
+    --run-dir) RUN_DIR=$2; shift 2 ;;
+    --seed) SEED=$2; shift 2 ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "train.sh: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
+  esac
+done
+case "$ACTORS" in ''|*[!0-9]*) echo "train.sh: --actors must be a positive integer" >&2; exit 2 ;; esac
+case "$ENVS" in ''|*[!0-9]*) echo "train.sh: --envs-per-actor must be a positive integer" >&2; exit 2 ;; esac
+[ "$ACTORS" -ge 1 ] || { echo "train.sh: --actors must be at least 1" >&2; exit 2; }
+if [ ! -f "$CONFIG" ]; then
+  if [ "$CONFIG" = configs/default.yaml ]; then
+    echo "train.sh: $CONFIG not found; using the built-in defaults" >&2
+    CONFIG=""
+  else
+    echo "train.sh: config file '$CONFIG' not found" >&2
+    exit 2
+  fi
+fi
+RUN_DIR=${RUN_DIR:-runs/$(date +%Y%m%d-%H%M%S)}
+BUILD_DIR=${COTRAIN_BUILD_DIR:-build}
+BIN=$BUILD_DIR/bin
+
+# Build when a binary is missing or any source is newer than it.
+needs_build() {
+  for b in cotrain-learner cotrain-actor cotrain; do
+    [ -x "$BIN/$b" ] || return 0
+  done
+  local newer
+  newer=$(find CMakeLists.txt common proto learner actor tools \
+            \( -name '*.cc' -o -name '*.h' -o -name '*.proto' -o -name CMakeLists.txt \) \
+            -newer "$BIN/cotrain-learner" -print -quit 2>/dev/null || true)
+  [ -n "$newer" ]
+}
+if needs_build; then
+  echo "train.sh: building into $BUILD_DIR (scripts/deps.sh, scripts/build.sh)"
+  ./scripts/deps.sh
+  ./scripts/build.sh
+fi
+
+PORT=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+mkdir -p "$RUN_DIR"
+ADDR=127.0.0.1:$PORT
+
+PIDS=()
+LEARNER_PID=""
+cleanup() {
+  trap - EXIT INT TERM
+  for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  sleep 0.2
+  for p in "${PIDS[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+}
+on_signal() {
+  # Ctrl-C / TERM: the learner checkpoints and stops its actors; then everything else goes.
+  echo "train.sh: stopping (learner checkpoints first)" >&2
+  if [ -n "$LEARNER_PID" ]; then
+    kill -TERM "$LEARNER_PID" 2>/dev/null || true
+    wait "$LEARNER_PID" 2>/dev/null || true
+  fi
+  cleanup
+  exit 130
+}
+trap cleanup EXIT
+trap on_signal INT TERM
+
+LEARNER_ARGS=(--listen "$ADDR" --run-dir "$RUN_DIR")
+[ -n "$CONFIG" ] && LEARNER_ARGS+=(--config "$CONFIG")
+[ -n "$STEPS" ] && LEARNER_ARGS+=(--steps "$STEPS")
+[ -n "$SEED" ] && LEARNER_ARGS+=(--seed "$SEED")
+echo "train.sh: learner on $ADDR, $ACTORS actor(s) x $ENVS envs, run dir $RUN_DIR${CONFIG:+, config $CONFIG}"
+START=$(date +%s.%N)
+"$BIN/cotrain-learner" "${LEARNER_ARGS[@]}" > >(tee "$RUN_DIR/learner.log") 2>&1 &
+LEARNER_PID=$!
+PIDS+=("$LEARNER_PID")
+BASE_SEED=${SEED:-0}
+for i in $(seq 1 "$ACTORS"); do
+  "$BIN/cotrain-actor" --learner "$ADDR" --envs "$ENVS" --seed $((BASE_SEED * 1000 + i * 100003)) \
+    --give-up-after 60 > "$RUN_DIR/actor-$i.log" 2>&1 &
+  PIDS+=("$!")
+done
+
+set +e
+wait "$LEARNER_PID"
+RC=$?
+set -e
+END=$(date +%s.%N)
+# Actors exit by themselves on the learner's Stop; give them a moment, then cleanup() ends them.
+for p in "${PIDS[@]:1}"; do
+  for _ in $(seq 1 50); do kill -0 "$p" 2>/dev/null || break; sleep 0.05; done
+done
+echo "train.sh: learner exited $RC after $(python3 -c "print(f'{$END - $START:.1f}')") s; run dir $RUN_DIR"
+exit "$RC"
