@@ -5,7 +5,8 @@ Each run's observer return (the training window mean, column observer_return) is
 env steps, the mean over runs bold with its mu +- 2 sigma band; when the eval_* columns of periodic
 evaluation are present (PeriodicEvaluator), the P-controller and random observers against the
 co-trained target are drawn as their mean over runs with 2-sigma bands, and the deterministic
-co-trained observer as a dashed line. Runs are linearly interpolated onto a common step grid (the
+co-trained observer as a dashed line. Without eval_* columns, a sibling eval_curve.csv
+(scripts/repro_curve.py: post-hoc evaluation of the run's checkpoints) is used. Runs are linearly interpolated onto a common step grid (the
 range every run covers).
 
 Usage: plot_training_curve.py --out FILE.png METRICS.csv [METRICS.csv ...]
@@ -13,7 +14,9 @@ Usage: plot_training_curve.py --out FILE.png METRICS.csv [METRICS.csv ...]
 import argparse
 import csv
 import math
+import os
 import sys
+import warnings
 
 import matplotlib
 
@@ -27,8 +30,8 @@ def read_metrics(path):
         rows = list(csv.DictReader(f))
     if not rows:
         raise ValueError("%s: no rows" % path)
-    if "env_steps" not in rows[0] or "observer_return" not in rows[0]:
-        raise ValueError("%s: needs columns env_steps and observer_return" % path)
+    if "env_steps" not in rows[0]:
+        raise ValueError("%s: needs the column env_steps" % path)
     cols = {}
     for k in rows[0].keys():
         vals = []
@@ -38,7 +41,25 @@ def read_metrics(path):
             except ValueError:
                 vals.append(math.nan)
         cols[k] = np.array(vals)
-    return cols
+    # A resumed run repeats the iterations after its last checkpoint: keep the last of each.
+    steps = cols["env_steps"]
+    keep = np.array([i for i in range(len(steps)) if i == len(steps) - 1 or steps[i] < steps[i + 1:].min()])
+    return {k: v[keep] for k, v in cols.items()}
+
+
+def eval_series(path, metrics):
+    """{column: (steps, values)} of the eval_* columns: from metrics.csv itself, else from a sibling
+    eval_curve.csv (scripts/repro_curve.py, post-hoc evaluation of checkpoints)."""
+    src = metrics
+    if not any(c.startswith("eval_") and not np.all(np.isnan(v)) for c, v in metrics.items()):
+        side = os.path.join(os.path.dirname(os.path.abspath(path)), "eval_curve.csv")
+        if not os.path.isfile(side):
+            return {}
+        try:
+            src = read_metrics(side)
+        except ValueError:
+            return {}
+    return {c: (src["env_steps"], v) for c, v in src.items() if c.startswith("eval_")}
 
 
 def on_grid(x, y, grid):
@@ -47,13 +68,18 @@ def on_grid(x, y, grid):
         return None
     if ok.sum() == 1:
         return np.full_like(grid, y[ok][0], dtype=float)
-    return np.interp(grid, x[ok], y[ok])
+    out = np.interp(grid, x[ok], y[ok])
+    # No extrapolation: a series that starts later (e.g. the first checkpoint) is blank before.
+    out[(grid < x[ok].min() - 1e-9) | (grid > x[ok].max() + 1e-9)] = np.nan
+    return out
 
 
 def band(ax, grid, curves, color, label, lw=2.2):
     arr = np.array(curves)
-    mu = arr.mean(axis=0)
-    s2 = 2.0 * arr.std(axis=0)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mu = np.nanmean(arr, axis=0)
+        s2 = 2.0 * np.nanstd(arr, axis=0)
     ax.plot(grid, mu, color=color, lw=lw, label=label)
     ax.fill_between(grid, mu - s2, mu + s2, color=color, alpha=0.18, lw=0)
 
@@ -67,6 +93,10 @@ def main(argv=None):
     a = ap.parse_args(argv)
     try:
         runs = [read_metrics(p) for p in a.metrics]
+        for r in runs:
+            if "observer_return" not in r:
+                raise ValueError("a metrics file lacks observer_return")
+        evals = [eval_series(p, r) for p, r in zip(a.metrics, runs)]
     except (OSError, ValueError) as e:
         print("plot_training_curve: %s" % e, file=sys.stderr)
         return 1
@@ -90,15 +120,18 @@ def main(argv=None):
             ("eval_p_return", "tab:green", "P-controller observer vs co-trained target", "-"),
             ("eval_random_return", "gold", "random observer vs co-trained target", "-")):
         curves = []
-        for r in runs:
-            if col in r:
-                y = on_grid(r["env_steps"], r[col], grid)
+        for ev in evals:
+            if col in ev:
+                y = on_grid(ev[col][0], ev[col][1], grid)
                 if y is not None:
                     curves.append(y)
         if not curves:
             continue
         if ls == "--":
-            ax.plot(grid, np.mean(curves, axis=0), color=color, lw=1.4, ls="--", label=label)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                m = np.nanmean(np.array(curves), axis=0)
+            ax.plot(grid, m, color=color, lw=1.4, ls="--", label=label)
         else:
             band(ax, grid, curves, color, label, lw=1.8)
     ax.set_xlabel("environment steps")

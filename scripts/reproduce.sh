@@ -28,6 +28,9 @@ Usage: scripts/reproduce.sh --runs R --steps S --out DIR [options]
   --trainer T       auto | service | local (default auto: service when scripts/train.sh works)
   --eval-seed K     base seed of the evaluation episodes (default 1000003; episode i = K + i)
   --seed-base B     run k is trained with seed B + k (default 0: seeds 1..R)
+  --curve-episodes M  when a run's metrics.csv has no eval_* columns (trainer without periodic
+                    evaluation), evaluate each of its checkpoints with M episodes per observer for
+                    the training curve (scripts/repro_curve.py; default 10, 0 = off)
 Binaries are taken from \$COTRAIN_BIN (default: build/bin).
 EOF
 }
@@ -35,7 +38,7 @@ EOF
 die() { echo "reproduce: $*" >&2; exit 2; }
 
 RUNS="" STEPS="" OUT="" CONFIG="$ROOT/configs/default.yaml" EPISODES=50 JOBS="" TRAINER=auto
-EVAL_SEED=1000003 SEED_BASE=0
+EVAL_SEED=1000003 SEED_BASE=0 CURVE_EPISODES=10
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --runs) RUNS="${2:-}"; shift 2 ;;
@@ -47,6 +50,7 @@ while [[ $# -gt 0 ]]; do
     --trainer) TRAINER="${2:-}"; shift 2 ;;
     --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
     --seed-base) SEED_BASE="${2:-}"; shift 2 ;;
+    --curve-episodes) CURVE_EPISODES="${2:-}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument '$1'" ;;
   esac
@@ -58,6 +62,7 @@ isint "$STEPS" && (( STEPS >= 1 )) || die "--steps must be a positive integer, g
 isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive integer, got '$EPISODES'"
 isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVAL_SEED'"
 isint "$SEED_BASE" || die "--seed-base must be a non-negative integer, got '$SEED_BASE'"
+isint "$CURVE_EPISODES" || die "--curve-episodes must be a non-negative integer, got '$CURVE_EPISODES'"
 [[ -z "$JOBS" ]] || { isint "$JOBS" && (( JOBS >= 1 )); } || die "--jobs must be a positive integer, got '$JOBS'"
 [[ -f "$CONFIG" ]] || die "config file '$CONFIG' not found"
 CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
@@ -117,7 +122,7 @@ train_one() {  # runs in a subshell; output to the run's train.log
     if [[ -d "$dir/checkpoints" ]] && ! exported "$k"; then
       rm -rf "$dir/checkpoints" "$dir/metrics.csv"
     fi
-    exec "$ROOT/scripts/train.sh" --steps "$STEPS" --seed "$seed" --run-dir "$dir" --config "$CONFIG"
+    COTRAIN_BUILD_DIR="$(dirname "$BIN")" exec "$ROOT/scripts/train.sh" --steps "$STEPS" --seed "$seed" --run-dir "$dir" --config "$CONFIG"
   else
     local resume=()
     [[ -d "$dir/checkpoints" ]] && resume=(--resume)
@@ -190,6 +195,17 @@ for (( k = 1; k <= RUNS; k++ )); do
   fi
   agg_args+=("run-$k=$ev")
 done
+# Training curve of the baselines against the co-trained target: from the eval_* columns of
+# metrics.csv (PeriodicEvaluator), else post-hoc from the run's checkpoints.
+if (( CURVE_EPISODES > 0 )); then
+  for (( k = 1; k <= RUNS; k++ )); do
+    dir="$(run_dir "$k")"
+    if head -n 1 "$dir/metrics.csv" 2>/dev/null | grep -q eval_cotrained_return; then continue; fi
+    echo "reproduce: [$(elapsed)] run-$k training curve from its checkpoints ($CURVE_EPISODES episodes per observer)"
+    "$PY" "$ROOT/scripts/repro_curve.py" --run "$dir" --bin "$BIN" --config "$CONFIG" \
+      --episodes "$CURVE_EPISODES" --seed "$EVAL_SEED" || die "repro_curve failed for run-$k"
+  done
+fi
 T_EVAL=$(date +%s)
 
 # 3. Tables, median run, figures.

@@ -1,0 +1,22 @@
+# tests/repro: evaluation during training (PeriodicEvaluator) and the reproduction pipeline
+# (scripts/reproduce.sh, scripts/repro_*.py, scripts/plot_*.py), issue 5.
+if(NOT TARGET cotrain_periodic_eval)
+  # Until learner/CMakeLists.txt adds learner/eval itself.
+  add_subdirectory(${PROJECT_SOURCE_DIR}/learner/eval ${CMAKE_BINARY_DIR}/learner/eval)
+endif()
+
+cotrain_test(periodic_eval_test SOURCES periodic_evaluator_test.cc LIBS cotrain_periodic_eval)
+target_precompile_headers(periodic_eval_test REUSE_FROM cotrain_nn)
+
+# Python: aggregation against hand-computed values, plots headless, the whole pipeline on a tiny
+# budget with `cotrain train-local` (skipped when the binary lacks it).
+add_test(NAME repro_pipeline
+         COMMAND /usr/bin/python3 -m unittest discover -s tests/repro -p "test_*.py" -v
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(repro_pipeline PROPERTIES
+                     ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin;MPLBACKEND=Agg"
+                     TIMEOUT 240)
+if(TARGET cotrain)
+  # The pipeline test runs the cotrain binary.
+  add_dependencies(periodic_eval_test cotrain)
+endif()
