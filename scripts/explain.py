@@ -653,7 +653,7 @@ def cmd_tree(args):
     lines = []
     for side, sign in (("left", "max"), ("right", "min")):
         r = rules[side][0]
-        lines.append("strongest %s turn (%s action): a ~ %+.3f  [%.1f%% of the grid, leaf %d, depth %d]"
+        lines.append("strongest %s turn (%s action): a ~ %+.3f  [%.1f%% of the fitted grid points, leaf %d, depth %d]"
                      % (side, sign, r["action"], 100 * r["share_of_fit_points"], r["leaf"], r["depth"]))
         lines.append("  IF " + r["text"])
     with open(os.path.join(args.out, "rules.txt"), "w") as fh:
