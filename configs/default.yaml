@@ -1,29 +1,66 @@
-# cotrain default configuration. Units: m, s, rad, Hz. Every environment key is listed with its
-# SPEC default (SPEC.md section 2); the training sections are tuned for a 2-core machine.
+# cotrain default configuration: every key of every section. env/baselines are the SPEC values;
+# model/ppo/train are tuned for wall time on a 2-core machine (see docs/training.md).
+seed: 0
 env:
-  fov: 1.4                 # alpha, radar field of view opening, rad
-  sigma_range: 40.0        # range noise sigma_d, m
-  sigma_bearing: 0.005     # bearing noise sigma_theta, rad
-  kappa_base: 1.05         # k in kappa = k^(-dt_z)
-  entropy_max: 50.0        # S_max, nats
-  d_max: 5000.0            # termination distance, m
-  t_max: 1200.0            # episode time limit, s (600 steps)
-  tau: 0.5                 # simulation frequency, Hz (dt = 2 s)
-  sigma_accel: 2.0         # EKF white-acceleration process noise, m/s^2
-  init_pos_sigma: 100.0    # initial track position sigma, m
-  init_vel_sigma: 20.0     # initial track velocity sigma, m/s
-  init_range_min: 1000.0   # initial observer-target range, m
+  fov: 1.4                 # rad
+  sigma_range: 40.0        # m
+  sigma_bearing: 0.005     # rad
+  kappa_base: 1.05
+  entropy_max: 50.0        # nats
+  d_max: 5000.0            # m
+  t_max: 1200.0            # s (600 steps)
+  tau: 0.5                 # Hz
+  sigma_accel: 2.0         # m/s^2
+  init_pos_sigma: 100.0    # m
+  init_vel_sigma: 20.0     # m/s
+  init_range_min: 1000.0   # m
   init_range_max: 3000.0   # m
-  init_heading_jitter: 0.5 # observer heading = toward the target + U(-j, j), rad
-  ospa_cutoff: 500.0       # OSPA cut-off c, m
+  init_heading_jitter: 0.5 # rad
+  ospa_cutoff: 500.0       # m
   observer:
-    omega_min: -0.25       # rad/s at action -1
-    omega_max: 0.25        # rad/s at action +1
-    speed: 50.0            # m/s
+    omega_min: -0.25
+    omega_max: 0.25
+    speed: 50.0
   target:
     omega_min: -0.75
     omega_max: 0.75
     speed: 20.0
 baselines:
-  k_observer: 1.0          # P-controller observer gain K_O
-  k_target: 0.2            # P-controller target gain K_T
+  k_observer: 1.0
+  k_target: 0.2
+model:
+  hidden: [64, 64]
+  vf_hidden: [64, 64]
+  free_log_std: false
+  orthogonal_init: true
+  init_log_std: 0.0
+ppo:
+  gamma: 0.99
+  lambda: 0.95
+  lr: 0.001
+  clip_param: 0.2
+  # Value errors are not clipped in effect: discounted returns reach ~100 (r_O in [0, 1],
+  # gamma 0.99), and RLlib's default 10 would zero the critic's gradient whenever |V - V_t| > 3.2.
+  vf_clip_param: 10000.0
+  vf_loss_coeff: 1.0
+  kl_coeff: 0.2
+  kl_target: 0.01
+  entropy_coeff: 0.0
+  grad_clip: 0.0
+  num_sgd_iter: 4
+  sgd_minibatch_size: 512
+  train_batch_size: 4096
+  adam_eps: 1.0e-05
+  lr_anneal: true
+  standardize_advantages: true
+train:
+  total_steps: 800000
+  num_envs: 64
+  fragment_length: 64
+  num_threads: 2
+  checkpoint_every: 50
+service:
+  max_policy_lag: 1
+  sync: false
+  rollout_queue_fragments: 64
+  max_message_mb: 64

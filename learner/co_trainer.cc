@@ -25,8 +25,15 @@ void SetThreadsOnce(int n) {
   static bool done = false;
   if (done) return;
   done = true;
-  // The two agents train on their own threads; intra-op parallelism stays with LibTorch's pool.
-  at::set_num_threads(std::max(1, n));
+  // num_threads is the process's budget. With 2 or more the two agents train on their own
+  // threads, each with half of it for LibTorch's intra-op pool. (Measured: on a loaded 2-core
+  // machine an intra-op pool of 2 made the small PPO ops ~6x slower through OpenMP spinning.)
+  at::set_num_threads(n >= 2 ? std::max(1, n / 2) : 1);
+  try {
+    at::set_num_interop_threads(1);
+  } catch (const std::exception&) {
+    // Already fixed by earlier parallel work in this process: keep it.
+  }
 }
 
 std::string RngToHex(const Rng& r) {

@@ -1,0 +1,64 @@
+# The RLlib PPO defaults the paper used (issue 3): train batch 4000, minibatch 128, 30 epochs,
+# lr 5e-5, lambda 1.0, clip 0.3, vf clip 10, kl_coeff 0.2, kl_target 0.01, [256, 256] tanh.
+seed: 0
+env:
+  fov: 1.4                 # rad
+  sigma_range: 40.0        # m
+  sigma_bearing: 0.005     # rad
+  kappa_base: 1.05
+  entropy_max: 50.0        # nats
+  d_max: 5000.0            # m
+  t_max: 1200.0            # s (600 steps)
+  tau: 0.5                 # Hz
+  sigma_accel: 2.0         # m/s^2
+  init_pos_sigma: 100.0    # m
+  init_vel_sigma: 20.0     # m/s
+  init_range_min: 1000.0   # m
+  init_range_max: 3000.0   # m
+  init_heading_jitter: 0.5 # rad
+  ospa_cutoff: 500.0       # m
+  observer:
+    omega_min: -0.25
+    omega_max: 0.25
+    speed: 50.0
+  target:
+    omega_min: -0.75
+    omega_max: 0.75
+    speed: 20.0
+baselines:
+  k_observer: 1.0
+  k_target: 0.2
+model:
+  hidden: [256, 256]
+  vf_hidden: [256, 256]
+  free_log_std: false
+  orthogonal_init: false
+  init_log_std: 0.0
+ppo:
+  gamma: 0.99
+  lambda: 1.0
+  lr: 5.0e-05
+  clip_param: 0.3
+  vf_clip_param: 10.0
+  vf_loss_coeff: 1.0
+  kl_coeff: 0.2
+  kl_target: 0.01
+  entropy_coeff: 0.0
+  grad_clip: 0.0
+  num_sgd_iter: 30
+  sgd_minibatch_size: 128
+  train_batch_size: 4000
+  adam_eps: 1.0e-08
+  lr_anneal: false
+  standardize_advantages: true
+train:
+  total_steps: 800000
+  num_envs: 40
+  fragment_length: 100
+  num_threads: 2
+  checkpoint_every: 10
+service:
+  max_policy_lag: 1
+  sync: false
+  rollout_queue_fragments: 64
+  max_message_mb: 64
