@@ -264,6 +264,16 @@ def cmd_saliency(args):
         raise SystemExit("error: episode %d is not in %s (episodes: %s)"
                          % (args.episode, args.trace, episodes))
     obs, mask = trace_observations(cols, pol.agent, args.episode)
+    if args.steps:
+        try:
+            a, b = (int(v) if v else None for v in args.steps.split(":"))
+        except ValueError:
+            raise SystemExit("error: --steps wants START:END (either may be empty), got %r" % args.steps)
+        window = (cols["t"] >= (a if a is not None else -np.inf)) & (cols["t"] < (b if b is not None else np.inf))
+        obs = obs[window[mask]]
+        mask = mask & window
+        if not mask.any():
+            raise SystemExit("error: no step of episode %d in --steps %s" % (args.episode, args.steps))
     t = cols["t"][mask]
     means, grads = pol.mean_gradients(obs)
     sal = normalise_saliency(grads)
@@ -320,7 +330,8 @@ def plot_saliency(path, agent, t, sal, acts, cols, mask, args):
                    interpolation="nearest")
     ax.set_yticks(range(sal.shape[1]))
     ax.set_yticklabels(OBS_LABELS[agent])
-    ax.set_title("%s policy: normalised saliency |da/do| / max (episode %d)" % (agent, args.episode))
+    ax.set_title("%s policy: normalised saliency |da/do| / max (episode %d%s)"
+                 % (agent, args.episode, ", steps %s" % args.steps if args.steps else ""))
     cax = fig.add_subplot(gs[0, 1])
     fig.colorbar(im, cax=cax)
     ax2 = fig.add_subplot(gs[1, 0], sharex=ax)
@@ -700,6 +711,7 @@ def main(argv=None):
     s = sub.add_parser("saliency", parents=[common], help="gradient of the action mean along an episode")
     s.add_argument("--trace", required=True, help="SPEC 9 trace CSV (cotrain rollout --trace)")
     s.add_argument("--episode", type=int, default=0)
+    s.add_argument("--steps", help="only steps START <= t < END of the episode, as START:END (default all)")
     t = sub.add_parser("tree", parents=[common], help="pruned regression tree of the policy on a grid")
     t.add_argument("--grid", type=int, default=21, help="points per dimension (default 21)")
     t.add_argument("--grid-angle", type=int, default=None, help="points on the angle axis (default --grid)")

@@ -165,6 +165,11 @@ class SaliencyTest(TmpCase):
             np.testing.assert_allclose([float(r["sal_" + n]) for n in explain.OBS_NAMES["target"]],
                                        np.abs(w) / 1.2, atol=1e-6)
         self.assertEqual(summary["ranking"][0], "cos_theta_O")
+        part = explain.main(["saliency", "--policy", path, "--trace", trace, "--episode", "1", "--steps", "5:15",
+                             "--out", os.path.join(self.tmp, "sal2")])
+        self.assertEqual(part["steps"], 10)
+        with open(os.path.join(self.tmp, "sal2", "saliency.csv")) as fh:
+            self.assertEqual([int(r["t"]) for r in csv.DictReader(fh)], list(range(5, 15)))
 
 
 class TreeTest(TmpCase):
