@@ -136,6 +136,21 @@ class DimensionTest(TmpCase):
         self.assertEqual(p.agent, "observer")
 
 
+    def test_env_parameters_from_meta(self):
+        m = P.meta("observer")
+        m["env"].update({"d_max": 8000.0, "kappa_base": 1.1, "entropy_max": 40.0})
+        m["env"]["observer"]["omega_max"] = 0.5
+        path = os.path.join(self.tmp, "e.pt")
+        torch.jit.save(torch.jit.script(P.Mlp(6)), path, _extra_files={"meta.json": json.dumps(m)})
+        pol = explain.Policy(path)
+        feats = explain.features_for(pol)
+        axes = explain.grid_axes(feats, 3)
+        _, phys = explain.grid_points(feats, axes, 6, 0, explain.grid_size(axes))
+        np.testing.assert_allclose(phys.max(axis=0)[[0, 2, 4]], [0.5, 8000.0, 40.0])
+        text = explain.describe_interval(feats[1], None, 0.5, pol)
+        self.assertIn("steps since last measurement >= %.1f" % (math.log(2) / math.log(1.1)), text)
+
+
 class SaliencyTest(TmpCase):
     def test_linear_policy_saliency_is_its_weights(self):
         w = [0.5, -2.0, 0.25, 1.0, -0.1, 0.8]
