@@ -266,7 +266,8 @@ class PipelineTest(unittest.TestCase):
                 f.write(TINY_CONFIG)
             out = os.path.join(d, "r")
             cmd = [os.path.join(ROOT, "scripts", "reproduce.sh"), "--runs", "2", "--steps", "2048",
-                   "--out", out, "--config", cfg, "--episodes", "3", "--trainer", "local"]
+                   "--out", out, "--config", cfg, "--episodes", "3", "--trainer", "local",
+                   "--curve-episodes", "2"]
             env = dict(os.environ, COTRAIN_BIN=cotrain_bin())
             p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
             self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
@@ -293,6 +294,16 @@ class PipelineTest(unittest.TestCase):
             for k in (1, 2):
                 self.assertTrue(os.path.isfile(os.path.join(out, "runs", "run-%d" % k, "export",
                                                             "observer.pt")))
+                # The baselines' training curve: eval_* columns (PeriodicEvaluator wired into
+                # train-local) or the post-hoc curve from the checkpoints.
+                rd = os.path.join(out, "runs", "run-%d" % k)
+                with open(os.path.join(rd, "metrics.csv")) as f:
+                    header = f.readline()
+                if "eval_p_return" not in header:
+                    with open(os.path.join(rd, "eval_curve.csv")) as f:
+                        lines = f.read().splitlines()
+                    self.assertTrue(lines[0].startswith("iteration,env_steps,eval_cotrained_return"))
+                    self.assertGreaterEqual(len(lines), 2)
             # Rerun: everything is skipped, same tables.
             with open(os.path.join(out, "table1.md")) as f:
                 before = f.read()
