@@ -98,14 +98,11 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
       return;
     }
     const int64_t steps = pending_.fragment.env_steps();
-    const uint64_t sequence = pending_.sequence;
     if (s_->queue_.TryPush(pending_)) {
       parked_ = false;
-      acked_ = static_cast<int64_t>(sequence);
       s_->counters_.fragments_received++;
       s_->counters_.steps_received += steps;
       StartRead(&in_);
-      MaybeWriteLocked();
     } else if (!parked_) {
       parked_ = true;
       s_->parked_.push_back(this);
@@ -149,6 +146,12 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
     StartRead(&in_);
   }
 
+  void AckLocked(uint64_t sequence) {
+    if (static_cast<int64_t>(sequence) > acked_) acked_ = static_cast<int64_t>(sequence);
+    MaybeWriteLocked();
+  }
+  const std::string& actor_id() const { return actor_id_; }
+
   bool parked_ = false;
 
  private:
@@ -160,7 +163,7 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
   uint64_t next_sequence_ = 0;
   std::shared_ptr<const LearnerMessage> out_;  // the message being written
   int64_t sent_version_ = -1;
-  int64_t acked_ = -1;     // highest sequence queued
+  int64_t acked_ = -1;     // highest sequence the trainer is done with
   int64_t sent_ack_ = -1;  // highest sequence acknowledged to the actor
   bool writing_ = false;
   bool stop_sent_ = false;
@@ -188,6 +191,13 @@ void LearnerService::PublishWeights(const PolicyWeights& w) {
   current_version_ = w.version;
   weights_msg_ = std::move(msg);
   for (SessionReactor* r : sessions_) r->MaybeWriteLocked();
+}
+
+void LearnerService::Ack(const std::string& actor_id, uint64_t sequence) {
+  std::lock_guard<std::recursive_mutex> l(mu_);
+  for (SessionReactor* r : sessions_) {
+    if (r->actor_id() == actor_id) r->AckLocked(sequence);
+  }
 }
 
 void LearnerService::BeginStop(const std::string& reason) {

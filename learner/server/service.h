@@ -59,6 +59,10 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
   // Makes `w` the current version and starts sending it to every session.
   void PublishWeights(const PolicyWeights& w);
   int64_t current_version() const { return current_version_.load(); }
+  // The trainer is done with the fragments of `actor_id` up to `sequence` (batched without
+  // completing a batch, dropped, or trained on and the new weights published): lets that actor
+  // sample its next fragment (flow control, HelloReply.max_unacked_fragments).
+  void Ack(const std::string& actor_id, uint64_t sequence);
   // Sends Stop to every session (and to sessions opened later) and stops queueing fragments.
   void BeginStop(const std::string& reason);
   // Ends every remaining session (after BeginStop and a grace period).

@@ -304,10 +304,14 @@ TEST_F(ServiceTest, FullQueueStopsReadingUntilSpaceAndWeightsReachSessions) {
   };
   ASSERT_TRUE(read_skipping_acks());
   EXPECT_EQ(in.weights().version(), 1);
+  service_->Ack(r.actor_id(), 4);
+  while (acked < 4 && stream->Read(&in)) {
+    if (in.has_ack()) acked = static_cast<int64_t>(in.ack().sequence());
+  }
+  EXPECT_EQ(acked, 4);
   service_->BeginStop("test over");
   ASSERT_TRUE(read_skipping_acks());
   EXPECT_TRUE(in.has_stop());
-  EXPECT_GE(acked, 0);  // acknowledgements arrive in order (the last may come after Stop)
   EXPECT_EQ(in.stop().reason(), "test over");
   stream->WritesDone();
   while (stream->Read(&in)) {

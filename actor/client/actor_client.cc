@@ -1,0 +1,297 @@
+#include "actor/client/actor_client.h"
+
+#include <grpcpp/grpcpp.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "actor/sampler.h"
+#include "common/config/config.h"
+#include "cotrain/v1/learner.grpc.pb.h"
+#include "proto/wire/convert.h"
+#include "proto/wire/protocol.h"
+
+namespace cotrain::actor {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+namespace v1 = cotrain::v1;
+
+bool Stopped(const ActorOptions& o) { return o.stop != nullptr && o.stop->load(); }
+
+// Sleeps up to `seconds`, waking early when stopped.
+void Nap(const ActorOptions& o, double seconds) {
+  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
+  while (!Stopped(o) && Clock::now() < end) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+}
+
+std::shared_ptr<grpc::Channel> MakeChannel(const ActorOptions& o) {
+  grpc::ChannelArguments args;
+  const int bytes = o.max_message_mb * (1 << 20);
+  args.SetMaxReceiveMessageSize(bytes);
+  args.SetMaxSendMessageSize(bytes);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 5000);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
+  args.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, static_cast<int>(o.max_backoff_s * 1000));
+  return grpc::CreateCustomChannel(o.learner, grpc::InsecureChannelCredentials(), args);
+}
+
+enum class SessionEnd { kStop, kLocalStop, kBroken, kRefused };
+
+// State shared by the session's writer (the calling thread) and its reader thread.
+struct Inbox {
+  std::mutex mu;
+  std::condition_variable cv;
+  std::optional<v1::WeightsUpdate> weights;  // newest unapplied version, guarded by mu
+  bool stop = false;                         // Stop received, guarded by mu
+  std::string stop_reason;                   // guarded by mu
+  bool reader_done = false;                  // the stream's read side ended, guarded by mu
+  int64_t acked = -1;                        // highest acknowledged sequence, guarded by mu
+};
+
+class Actor {
+ public:
+  explicit Actor(const ActorOptions& o, ActorStats* stats) : o_(o), stats_(stats) {
+    if (o_.name.empty()) {
+      char host[256] = {0};
+      gethostname(host, sizeof(host) - 1);
+      o_.name = std::string(host) + ":" + std::to_string(getpid());
+    }
+  }
+
+  int Run() {
+    channel_ = MakeChannel(o_);
+    stub_ = v1::Learner::NewStub(channel_);
+    double backoff = 0.1;
+    auto unconnected_since = Clock::now();
+    int failures = 0;
+    while (!Stopped(o_)) {
+      v1::HelloReply reply;
+      const grpc::Status st = Hello(&reply);
+      if (!st.ok()) {
+        if (st.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
+            st.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
+          spdlog::error("actor {}: the learner refused Hello: {}", o_.name, st.error_message());
+          return kExitRefused;
+        }
+        if (failures++ % 10 == 0) {
+          spdlog::info("actor {}: learner {} not reachable ({}); retrying", o_.name, o_.learner,
+                       st.error_message());
+        }
+        if (o_.give_up_s > 0 &&
+            std::chrono::duration<double>(Clock::now() - unconnected_since).count() > o_.give_up_s)
+          return kExitGaveUp;
+        Nap(o_, backoff);
+        backoff = std::min(2 * backoff, o_.max_backoff_s);
+        continue;
+      }
+      failures = 0;
+      backoff = 0.1;
+      const Status ready = Prepare(reply);
+      if (!ready.ok()) {
+        spdlog::error("actor {}: cannot use the learner's config: {}", o_.name, ready.message());
+        return kExitRefused;
+      }
+      const SessionEnd end = Session(reply);
+      unconnected_since = Clock::now();
+      if (end == SessionEnd::kStop || end == SessionEnd::kLocalStop) return kExitOk;
+      Nap(o_, backoff);
+    }
+    return kExitOk;
+  }
+
+ private:
+  grpc::Status Hello(v1::HelloReply* reply) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() +
+                     std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                         std::chrono::duration<double>(o_.hello_deadline_s)));
+    ctx.set_wait_for_ready(true);
+    v1::HelloRequest req;
+    req.set_protocol_version(wire::kProtocolVersion);
+    req.set_actor_name(o_.name);
+    req.set_num_envs(o_.envs);
+    req.set_seed(o_.seed);
+    req.set_build(std::string("cotrain-actor ") + __DATE__ + " " + __TIME__);
+    return stub_->Hello(&ctx, req, reply);
+  }
+
+  // Loads the learner's config and (re)creates the sampler when it changed.
+  Status Prepare(const v1::HelloReply& reply) {
+    if (reply.protocol_version() != wire::kProtocolVersion) {
+      return FailedPrecondition("learner speaks protocol " + std::to_string(reply.protocol_version()));
+    }
+    Result<Config> cfg = LoadConfigFromString(reply.config_yaml(), "<learner config>");
+    if (!cfg.ok()) return cfg.status();
+    const v1::Shapes& s = reply.shapes();
+    if (s.num_envs() != o_.envs || s.fragment_length() != cfg->train.fragment_length ||
+        s.obs_dim_size() != kNumAgents || s.obs_dim(0) != ObsDim(AgentId::kObserver) ||
+        s.obs_dim(1) != ObsDim(AgentId::kTarget)) {
+      return FailedPrecondition("the learner's shapes do not match this actor's build");
+    }
+    if (!sampler_ || reply.config_yaml() != config_yaml_) {
+      sampler_ = std::make_unique<Sampler>(*cfg, o_.envs, o_.seed);
+      config_yaml_ = reply.config_yaml();
+    }
+    spdlog::info("actor {}: registered as {} in run {} ({} envs x {} steps per fragment{})", o_.name,
+                 reply.actor_id(), reply.run_id(), o_.envs, s.fragment_length(),
+                 reply.sync() ? ", sync" : "");
+    return OkStatus();
+  }
+
+  // Sync mode: this actor has sent its share for the current version and waits for a newer one.
+  bool SyncWait(const v1::HelloReply& reply) const {
+    return reply.fragments_per_version() > 0 && sent_this_version_ >= reply.fragments_per_version();
+  }
+
+  SessionEnd Session(const v1::HelloReply& reply) {
+    if (stats_) stats_->sessions++;
+    have_weights_ = false;
+    version_of_count_ = -1;
+    sent_this_version_ = 0;
+    grpc::ClientContext ctx;
+    std::unique_ptr<grpc::ClientReaderWriter<v1::RolloutFragment, v1::LearnerMessage>> stream =
+        stub_->Session(&ctx);
+    Inbox inbox;
+    std::thread reader([&] {
+      v1::LearnerMessage m;
+      while (stream->Read(&m)) {
+        std::lock_guard<std::mutex> l(inbox.mu);
+        if (m.has_weights()) {
+          inbox.weights = std::move(*m.mutable_weights());
+        } else if (m.has_ack()) {
+          inbox.acked = static_cast<int64_t>(m.ack().sequence());
+        } else if (m.has_stop()) {
+          inbox.stop = true;
+          inbox.stop_reason = m.stop().reason();
+        }
+        inbox.cv.notify_all();
+      }
+      std::lock_guard<std::mutex> l(inbox.mu);
+      inbox.reader_done = true;
+      inbox.cv.notify_all();
+    });
+    // Cancels the call when a local stop arrives while we are blocked in Write (flow control) or
+    // when the learner does not finish the stream after we closed our side.
+    std::atomic<bool> session_over{false};
+    std::atomic<int64_t> cancel_at_ns{0};
+    std::thread watcher([&] {
+      while (!session_over.load()) {
+        const int64_t at = cancel_at_ns.load();
+        if (Stopped(o_) || (at != 0 && Clock::now().time_since_epoch().count() > at)) {
+          ctx.TryCancel();
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+    });
+
+    SessionEnd end = SessionEnd::kBroken;
+    uint64_t sequence = 0;
+    Fragment frag;
+    v1::RolloutFragment msg;
+    while (true) {
+      std::optional<v1::WeightsUpdate> w;
+      {
+        std::unique_lock<std::mutex> l(inbox.mu);
+        // Wait for the first weights; in sync mode also for a version newer than the last fragment's.
+        auto need_wait = [&] {
+          if (inbox.stop || inbox.reader_done || Stopped(o_)) return false;
+          if (inbox.weights) return false;
+          if (!have_weights_) return true;
+          // Flow control: too many fragments sent and not yet queued by the learner.
+          const int64_t unacked = static_cast<int64_t>(sequence) - 1 - inbox.acked;
+          if (unacked >= std::max(1, reply.max_unacked_fragments())) return true;
+          return SyncWait(reply);
+        };
+        while (need_wait()) inbox.cv.wait_for(l, std::chrono::milliseconds(50));
+        if (inbox.stop) {
+          spdlog::info("actor {}: learner says stop ({})", o_.name, inbox.stop_reason);
+          end = SessionEnd::kStop;
+          break;
+        }
+        if (Stopped(o_)) {
+          end = SessionEnd::kLocalStop;
+          break;
+        }
+        if (inbox.reader_done) break;
+        w.swap(inbox.weights);
+      }
+      if (w) {
+        const Status st = sampler_->SetWeights(wire::FromProto(*w));
+        if (!st.ok()) {
+          spdlog::error("actor {}: cannot apply weights version {}: {}", o_.name, w->version(),
+                        st.message());
+          break;
+        }
+        have_weights_ = true;
+        if (stats_) stats_->weight_updates++;
+        if (sampler_->policy_version() != version_of_count_) {
+          version_of_count_ = sampler_->policy_version();
+          sent_this_version_ = 0;
+        }
+        if (SyncWait(reply)) continue;
+      }
+      const auto t0 = Clock::now();
+      sampler_->Sample(&frag);
+      wire::ToProto(frag, reply.actor_id(), sequence++, &msg);
+      msg.set_sample_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
+      if (!stream->Write(msg)) break;  // the learner went away or refused: see Finish below
+      sent_this_version_++;
+      if (stats_) {
+        stats_->fragments_sent++;
+        stats_->steps_sent += frag.env_steps();
+      }
+    }
+    stream->WritesDone();
+    cancel_at_ns = (Clock::now() + std::chrono::seconds(3)).time_since_epoch().count();
+    reader.join();
+    const grpc::Status st = stream->Finish();
+    session_over = true;
+    watcher.join();
+    if (end == SessionEnd::kBroken) {
+      if (Stopped(o_)) return SessionEnd::kLocalStop;
+      if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
+          st.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
+        spdlog::warn("actor {}: the learner refused a fragment: {}", o_.name, st.error_message());
+        end = SessionEnd::kRefused;
+      } else {
+        spdlog::warn("actor {}: session ended ({}: {}); reconnecting", o_.name,
+                     static_cast<int>(st.error_code()), st.error_message());
+      }
+    }
+    return end;
+  }
+
+  ActorOptions o_;
+  ActorStats* stats_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Learner::Stub> stub_;
+  std::unique_ptr<Sampler> sampler_;
+  std::string config_yaml_;
+  // Per session:
+  bool have_weights_ = false;
+  int64_t version_of_count_ = -1;  // version the count below refers to
+  int sent_this_version_ = 0;      // fragments sent with that version
+};
+
+}  // namespace
+
+int RunActor(const ActorOptions& options, ActorStats* stats) {
+  // The Actor (and its Sampler) is deliberately not destroyed: ~Sampler crashes after weights were
+  // applied (reported to the PPO work, actor/sampler.h); the process ends right after anyway.
+  Actor* a = new Actor(options, stats);
+  return a->Run();
+}
+
+}  // namespace cotrain::actor

@@ -1,0 +1,296 @@
+#include "learner/server/learner_run.h"
+
+#include <ATen/Parallel.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <sstream>
+#include <thread>
+
+#include "learner/co_trainer.h"
+#include "learner/metrics.h"
+#include "learner/server/service.h"
+
+namespace cotrain::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+namespace fs = std::filesystem;
+
+constexpr const char* kServiceState = "service_state.json";
+
+std::string MakeRunId() {
+  std::random_device rd;
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "run-%lld-%d-%04x",
+                static_cast<long long>(std::chrono::duration_cast<std::chrono::seconds>(
+                                           std::chrono::system_clock::now().time_since_epoch())
+                                           .count()),
+                static_cast<int>(getpid()), rd() & 0xffff);
+  return buf;
+}
+
+// Counters that survive a restart with --resume (written next to each checkpoint).
+struct PersistentState {
+  int64_t iteration = 0;
+  int64_t trained_steps = 0;
+  int64_t dropped_steps = 0;
+  int64_t dropped_fragments = 0;
+  int64_t received_steps = 0;
+};
+
+void SaveState(const std::string& dir, const PersistentState& s) {
+  nlohmann::json j = {{"iteration", s.iteration},
+                      {"trained_steps", s.trained_steps},
+                      {"dropped_steps", s.dropped_steps},
+                      {"dropped_fragments", s.dropped_fragments},
+                      {"received_steps", s.received_steps}};
+  std::ofstream(fs::path(dir) / kServiceState) << j.dump(2) << "\n";
+}
+
+PersistentState LoadState(const std::string& dir) {
+  PersistentState s;
+  std::ifstream in(fs::path(dir) / kServiceState);
+  if (!in) return s;
+  try {
+    nlohmann::json j = nlohmann::json::parse(in);
+    s.iteration = j.value("iteration", int64_t{0});
+    s.trained_steps = j.value("trained_steps", int64_t{0});
+    s.dropped_steps = j.value("dropped_steps", int64_t{0});
+    s.dropped_fragments = j.value("dropped_fragments", int64_t{0});
+    s.received_steps = j.value("received_steps", int64_t{0});
+  } catch (const std::exception& e) {
+    spdlog::warn("ignoring unreadable {}: {}", (fs::path(dir) / kServiceState).string(), e.what());
+  }
+  return s;
+}
+
+}  // namespace
+
+int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
+  LearnerSummary summary;
+  const Config& cfg = o.config;
+  const auto start = Clock::now();
+  std::error_code ec;
+  fs::create_directories(o.run_dir, ec);
+  if (ec) {
+    spdlog::error("cannot create run dir {}: {}", o.run_dir, ec.message());
+    return 1;
+  }
+  at::set_num_threads(cfg.train.num_threads);
+
+  CoTrainer trainer(cfg);
+  PersistentState state;
+  if (o.resume) {
+    Result<std::string> latest = CoTrainer::LatestCheckpoint(o.run_dir);
+    if (latest.ok()) {
+      const Status st = trainer.LoadCheckpoint(*latest);
+      if (!st.ok()) {
+        spdlog::error("cannot resume from {}: {}", *latest, st.message());
+        return 1;
+      }
+      state = LoadState(*latest);
+      spdlog::info("resumed from {} (iteration {}, {} env steps trained, version {})", *latest,
+                   state.iteration, state.trained_steps, trainer.version());
+    } else {
+      spdlog::warn("--resume: no checkpoint in {} ({}); starting fresh", o.run_dir,
+                   latest.status().message());
+    }
+  }
+  const int64_t budget = cfg.train.total_steps;
+
+  ServiceOptions so;
+  so.config = cfg;
+  so.run_id = MakeRunId();
+  so.queue_capacity = static_cast<size_t>(cfg.service.rollout_queue_fragments);
+  LearnerService service(so);
+  service.PublishWeights(trainer.Weights());
+  int port = 0;
+  std::unique_ptr<grpc::Server> server =
+      StartServer(&service, o.listen, cfg.service.max_message_mb, &port);
+  if (!server || port == 0) {
+    spdlog::error("cannot listen on {}", o.listen);
+    return 1;
+  }
+  spdlog::info("learner {} listening on {} (port {}), budget {} env steps, batch {}, {} mode", so.run_id,
+               o.listen, port, budget, cfg.ppo.train_batch_size,
+               cfg.service.sync ? "sync (on-policy)"
+                                : "async, max policy lag " + std::to_string(cfg.service.max_policy_lag));
+  if (o.on_listening) o.on_listening(port);
+
+  // Iterations and trained steps are the trainer's counters (persisted in its checkpoints).
+  state.iteration = trainer.counters().iterations;
+  state.trained_steps = trainer.counters().env_steps;
+  MetricsWriter metrics;
+  if (!o.resume) fs::remove(fs::path(o.run_dir) / "metrics.csv", ec);
+  if (const Status st = metrics.Open(o.run_dir); !st.ok()) {
+    spdlog::error("cannot open metrics: {}", st.message());
+    return 1;
+  }
+  const int max_lag = cfg.service.sync ? 0 : cfg.service.max_policy_lag;
+  std::vector<Fragment> batch;
+  int64_t batch_steps = 0;
+  EpisodeWindow window;
+  int64_t episodes_total = 0;
+  // Lag statistics of the fragments of the current batch.
+  int64_t lag_sum = 0, lag_n = 0, lag_max = 0;
+  auto last_report = Clock::now();
+  int64_t last_received = 0;
+  std::string stop_reason;
+
+  auto checkpoint = [&]() -> bool {
+    const Status st = trainer.SaveCheckpoint(o.run_dir);
+    if (!st.ok()) {
+      spdlog::error("checkpoint failed: {}", st.message());
+      return false;
+    }
+    Result<std::string> dir = CoTrainer::LatestCheckpoint(o.run_dir);
+    if (dir.ok()) SaveState(*dir, state);
+    return true;
+  };
+
+  while (true) {
+    if (o.stop != nullptr && o.stop->load()) {
+      stop_reason = "learner interrupted";
+      break;
+    }
+    if (state.trained_steps >= budget) {
+      stop_reason = "step budget reached";
+      summary.budget_reached = true;
+      break;
+    }
+    QueuedFragment q;
+    if (!service.PopFragment(&q, std::chrono::milliseconds(100))) continue;
+    const int64_t steps = q.fragment.env_steps();
+    state.received_steps += steps;
+    summary.steps_received += steps;
+    summary.fragments_received++;
+    for (const EpisodeStats& e : q.fragment.episodes) {
+      window.Add(e);
+      episodes_total++;
+    }
+    const int64_t lag = trainer.version() - q.fragment.policy_version;
+    if (lag > max_lag) {
+      service.Ack(q.actor_id, q.sequence);
+      state.dropped_fragments++;
+      state.dropped_steps += steps;
+      summary.fragments_dropped_lag++;
+      summary.steps_dropped_lag += steps;
+      continue;
+    }
+    lag_sum += lag;
+    lag_n++;
+    lag_max = std::max(lag_max, lag);
+    batch.push_back(std::move(q.fragment));
+    batch_steps += steps;
+    if (batch_steps < cfg.ppo.train_batch_size) {
+      service.Ack(q.actor_id, q.sequence);
+      continue;
+    }
+
+    // --- one training iteration ---
+    const TrainReport r = trainer.Train(batch);
+    state.iteration = trainer.counters().iterations;
+    state.trained_steps = trainer.counters().env_steps;
+    summary.iterations++;
+    summary.fragments_trained += static_cast<int64_t>(batch.size());
+    summary.steps_trained += batch_steps;
+    service.PublishWeights(trainer.Weights());
+    service.Ack(q.actor_id, q.sequence);  // after the weights: its next fragment uses them
+
+    const auto now = Clock::now();
+    const double dt = std::chrono::duration<double>(now - last_report).count();
+    const double elapsed = std::chrono::duration<double>(now - start).count();
+    const auto& c = service.counters();
+    const int64_t received = c.steps_received.load();
+    MetricsRow row;
+    row.iteration = state.iteration;
+    row.env_steps = state.trained_steps;
+    row.total_steps = budget;
+    row.elapsed_s = elapsed;
+    row.steps_per_s = summary.steps_trained / std::max(elapsed, 1e-9);  // trained, since start
+    row.version = r.version;
+    row.episodes = episodes_total;
+    window.Fill(&row);
+    row.train_seconds = r.seconds;
+    for (int a = 0; a < kNumAgents; ++a) row.agents[a] = r.agents[a];
+    row.extra = {
+        {"sampled_sps", (received - last_received) / std::max(dt, 1e-9)},
+        {"trained_sps", batch_steps / std::max(dt, 1e-9)},
+        {"lag_mean", lag_n ? double(lag_sum) / lag_n : 0.0},
+        {"lag_max", double(lag_max)},
+        {"dropped_fragments", double(state.dropped_fragments)},
+        {"dropped_steps", double(state.dropped_steps)},
+        {"refused", double(c.fragments_refused.load() + c.hellos_refused.load())},
+        {"sessions", double(service.NumSessions())},
+        {"sessions_lost", double(c.sessions_lost.load())},
+        {"queue", double(service.QueueSize())},
+    };
+    last_report = now;
+    last_received = received;
+    if (!o.quiet) {
+      std::printf("%s\n", MetricsWriter::FormatProgress(row).c_str());
+      std::fflush(stdout);
+    }
+    if (const Status st = metrics.Append(row); !st.ok()) spdlog::warn("metrics: {}", st.message());
+
+    batch.clear();
+    batch_steps = 0;
+    lag_sum = lag_n = lag_max = 0;
+    if (state.iteration % cfg.train.checkpoint_every == 0) checkpoint();
+  }
+
+  // --- the end: checkpoint, export, stop the actors ---
+  summary.fragments_unused += static_cast<int64_t>(batch.size());
+  summary.steps_unused += batch_steps;
+  service.BeginStop(stop_reason);
+  bool ok = checkpoint();
+  if (summary.budget_reached) {
+    const std::string out = (fs::path(o.run_dir) / "export").string();
+    const Status st = trainer.Export(out);
+    if (st.ok()) {
+      summary.exported = true;
+      spdlog::info("exported {}/observer.pt and target.pt", out);
+    } else {
+      spdlog::error("export failed: {}", st.message());
+      ok = false;
+    }
+  }
+  const auto grace_end = Clock::now() + std::chrono::duration<double>(o.stop_grace_s);
+  while (service.NumSessions() > 0 && Clock::now() < grace_end)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(500));
+  server->Wait();
+
+  const auto& c = service.counters();
+  summary.version = trainer.version();
+  summary.fragments_refused = c.fragments_refused.load();
+  summary.fragments_queued = c.fragments_received.load();
+  summary.fragments_discarded = c.fragments_discarded.load();
+  summary.sessions_lost = c.sessions_lost.load();
+  summary.total_trained_steps = state.trained_steps;
+  const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  spdlog::info(
+      "learner done ({}): {} iterations, version {}, {} env steps trained in {:.1f} s ({:.0f}/s); "
+      "received {} fragments / {} steps: trained {}, dropped for policy lag {} ({} steps), unused "
+      "at the end {} ({} steps); refused {} messages; {} actor sessions lost (at most one fragment "
+      "in flight each), {} closed",
+      stop_reason, summary.iterations, summary.version, summary.steps_trained, elapsed,
+      summary.steps_trained / std::max(elapsed, 1e-9), summary.fragments_received,
+      summary.steps_received, summary.fragments_trained, summary.fragments_dropped_lag,
+      summary.steps_dropped_lag, summary.fragments_unused, summary.steps_unused,
+      summary.fragments_refused + c.hellos_refused.load(), summary.sessions_lost,
+      c.sessions_closed.load());
+  if (summary_out) *summary_out = summary;
+  return ok ? 0 : 1;
+}
+
+}  // namespace cotrain::server

@@ -1,0 +1,51 @@
+// The cotrain-learner process as a function: serves cotrain.v1, trains with CoTrainer (the one
+// training loop, learner/co_trainer.h) whenever train_batch_size env steps are assembled, publishes
+// every new weight version, logs progress and metrics, checkpoints, exports at the step budget and
+// stops the actors. In-process callable for tests.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "common/config/config.h"
+
+namespace cotrain::server {
+
+struct LearnerOptions {
+  Config config;
+  std::string listen = "127.0.0.1:0";  // HOST:PORT; port 0 picks a free port
+  std::string run_dir;                 // checkpoints, metrics.csv, export/
+  bool resume = false;                 // continue from the latest checkpoint of run_dir
+  const std::atomic<bool>* stop = nullptr;  // SIGINT/SIGTERM: checkpoint, stop actors, return 0
+  std::function<void(int port)> on_listening;  // called once the server is up
+  double stop_grace_s = 3.0;  // after Stop, wait this long for actors to close their streams, s
+  bool quiet = false;         // no progress lines on stdout (tests)
+};
+
+// Totals of one run; every env step received is exactly one of trained, dropped_lag, unused.
+struct LearnerSummary {
+  int64_t iterations = 0;       // training iterations of this process (not counting a resumed run)
+  int64_t version = 0;          // final weight version
+  int64_t steps_received = 0;   // env steps taken off the queue by the trainer
+  int64_t steps_trained = 0;    // env steps that went into a training batch
+  int64_t steps_dropped_lag = 0;  // env steps of fragments older than max_policy_lag
+  int64_t steps_unused = 0;     // env steps received but neither trained nor dropped (left over)
+  int64_t fragments_queued = 0;     // accepted at the edge (= received + discarded)
+  int64_t fragments_discarded = 0;  // still queued at the stop, never taken off
+  int64_t fragments_received = 0;   // taken off the queue by the trainer
+  int64_t fragments_trained = 0;
+  int64_t fragments_dropped_lag = 0;
+  int64_t fragments_unused = 0;
+  int64_t fragments_refused = 0;
+  int64_t sessions_lost = 0;
+  int64_t total_trained_steps = 0;  // including a resumed run's earlier steps
+  bool budget_reached = false;
+  bool exported = false;
+};
+
+// Returns the process exit code: 0 on the budget or on *stop, 1 on an error (logged).
+int RunLearner(const LearnerOptions& options, LearnerSummary* summary = nullptr);
+
+}  // namespace cotrain::server

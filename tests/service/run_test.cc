@@ -1,0 +1,295 @@
+// The learner with actors: in-process (two RunActor threads against RunLearner), and end to end
+// with the cotrain-learner and cotrain-actor binaries (COTRAIN_BIN), including an actor killed
+// with SIGKILL mid-run and a --resume.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <future>
+#include <sstream>
+#include <thread>
+
+#include "actor/client/actor_client.h"
+#include "common/config/config.h"
+#include "learner/server/learner_run.h"
+
+extern char** environ;
+
+namespace cotrain {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+Config TinyConfig(long long steps) {
+  Config c;
+  c.train.fragment_length = 16;
+  c.train.total_steps = steps;
+  c.train.checkpoint_every = 3;
+  c.train.num_threads = 1;
+  c.ppo.train_batch_size = 512;
+  c.ppo.sgd_minibatch_size = 256;
+  c.ppo.num_sgd_iter = 2;
+  c.service.rollout_queue_fragments = 2;
+  return c;
+}
+
+fs::path TempDir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("cotrain_service_" + name + "_" + std::to_string(getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+std::vector<std::vector<std::string>> ReadCsv(const fs::path& p) {
+  std::vector<std::vector<std::string>> rows;
+  std::ifstream in(p);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) cells.push_back(cell);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+int Column(const std::vector<std::string>& header, const std::string& name) {
+  for (size_t i = 0; i < header.size(); ++i)
+    if (header[i] == name) return static_cast<int>(i);
+  return -1;
+}
+
+TEST(LearnerInProcessTest, TwoActorsTrainToTheBudgetAndTotalsAddUp) {
+  const fs::path dir = TempDir("inproc");
+  server::LearnerOptions o;
+  o.config = TinyConfig(4096);
+  o.run_dir = dir.string();
+  o.quiet = true;
+  std::promise<int> port_promise;
+  o.on_listening = [&](int port) { port_promise.set_value(port); };
+  server::LearnerSummary sum;
+  int learner_rc = -1;
+  std::thread learner([&] { learner_rc = server::RunLearner(o, &sum); });
+  const int port = port_promise.get_future().get();
+
+  std::atomic<bool> stop_actors{false};
+  actor::ActorStats stats[2];
+  int actor_rc[2] = {-1, -1};
+  std::vector<std::thread> actors;
+  for (int i = 0; i < 2; ++i) {
+    actors.emplace_back([&, i] {
+      actor::ActorOptions a;
+      a.learner = "127.0.0.1:" + std::to_string(port);
+      a.envs = 16;
+      a.seed = 100 * i;
+      a.give_up_s = 5;
+      a.stop = &stop_actors;
+      actor_rc[i] = actor::RunActor(a, &stats[i]);
+    });
+  }
+  learner.join();
+  for (auto& t : actors) t.join();
+
+  EXPECT_EQ(learner_rc, 0);
+  EXPECT_EQ(actor_rc[0], 0);  // stopped by the learner's Stop
+  EXPECT_EQ(actor_rc[1], 0);
+  EXPECT_TRUE(sum.budget_reached);
+  EXPECT_TRUE(sum.exported);
+  EXPECT_GE(sum.steps_trained, 4096);
+  EXPECT_GE(sum.iterations, 8);
+  EXPECT_EQ(sum.version, sum.iterations);  // one version per update, starting at 0
+  // Every env step taken off the queue was trained, dropped for lag, or left over at the end.
+  EXPECT_EQ(sum.steps_received, sum.steps_trained + sum.steps_dropped_lag + sum.steps_unused);
+  EXPECT_EQ(sum.fragments_received,
+            sum.fragments_trained + sum.fragments_dropped_lag + sum.fragments_unused);
+  // What the edge queued was popped or discarded at the stop.
+  EXPECT_EQ(sum.fragments_queued, sum.fragments_received + sum.fragments_discarded);
+  // What the actors sent reached the queue, except what was still in flight at the stop.
+  const int64_t sent = stats[0].fragments_sent + stats[1].fragments_sent;
+  EXPECT_GE(sent, sum.fragments_queued);
+  EXPECT_LE(sent - sum.fragments_queued, 40);
+  EXPECT_EQ(sum.fragments_refused, 0);
+  // Both actors got newer weights than the initial ones.
+  EXPECT_GE(stats[0].weight_updates, 2);
+  EXPECT_GE(stats[1].weight_updates, 2);
+  EXPECT_GT(stats[0].fragments_sent, 0);
+  EXPECT_GT(stats[1].fragments_sent, 0);
+
+  EXPECT_TRUE(fs::exists(dir / "export" / "observer.pt"));
+  EXPECT_TRUE(fs::exists(dir / "export" / "target.pt"));
+  const auto rows = ReadCsv(dir / "metrics.csv");
+  ASSERT_EQ(static_cast<int64_t>(rows.size()), sum.iterations + 1);
+  const int vcol = Column(rows[0], "version");
+  ASSERT_GE(vcol, 0);
+  for (size_t i = 2; i < rows.size(); ++i)
+    EXPECT_GT(std::stoll(rows[i][vcol]), std::stoll(rows[i - 1][vcol]));  // versions increase
+  fs::remove_all(dir);
+}
+
+// ---- end to end with the binaries ----
+
+std::string Bin(const std::string& name) {
+  const char* b = std::getenv("COTRAIN_BIN");
+  return (fs::path(b ? b : "build/bin") / name).string();
+}
+
+int FreePort() {
+  int s = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  bind(s, reinterpret_cast<sockaddr*>(&a), sizeof(a));
+  socklen_t len = sizeof(a);
+  getsockname(s, reinterpret_cast<sockaddr*>(&a), &len);
+  close(s);
+  return ntohs(a.sin_port);
+}
+
+pid_t Spawn(const std::vector<std::string>& args, const fs::path& log) {
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&fa, 1, 2);
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  return rc == 0 ? pid : -1;
+}
+
+// Waits for `pid` up to `seconds`; kills it (SIGKILL) after that. Returns the exit code, or 128 +
+// signal, or -1 on timeout.
+int WaitFor(pid_t pid, double seconds) {
+  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
+  int status = 0;
+  while (Clock::now() < end) {
+    const pid_t r = waitpid(pid, &status, WNOHANG);
+    if (r == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  kill(pid, SIGKILL);
+  waitpid(pid, &status, 0);
+  return -1;
+}
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+struct RunFiles {
+  fs::path dir;
+  int port = 0;
+  fs::path config;
+};
+
+RunFiles PrepareRun(const std::string& name) {
+  RunFiles r;
+  r.dir = TempDir(name);
+  r.port = FreePort();
+  r.config = r.dir / "config.yaml";
+  std::ofstream(r.config) << DumpConfig(TinyConfig(4096));
+  return r;
+}
+
+pid_t StartActor(const RunFiles& r, int i) {
+  return Spawn({Bin("cotrain-actor"), "--learner", "127.0.0.1:" + std::to_string(r.port), "--envs",
+                "16", "--seed", std::to_string(i), "--give-up-after", "20"},
+               r.dir / ("actor" + std::to_string(i) + ".log"));
+}
+
+pid_t StartLearner(const RunFiles& r, long long steps, bool resume, const std::string& log) {
+  std::vector<std::string> args = {Bin("cotrain-learner"), "--config", r.config.string(),
+                                   "--listen", "127.0.0.1:" + std::to_string(r.port), "--run-dir",
+                                   (r.dir / "run").string(), "--steps", std::to_string(steps)};
+  if (resume) args.push_back("--resume");
+  return Spawn(args, r.dir / log);
+}
+
+TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
+  const RunFiles r = PrepareRun("e2e");
+  // Actors first: they must wait and retry until the learner is up.
+  const pid_t a0 = StartActor(r, 0), a1 = StartActor(r, 1);
+  ASSERT_GT(a0, 0);
+  ASSERT_GT(a1, 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const pid_t l = StartLearner(r, 3072, false, "learner.log");
+  ASSERT_GT(l, 0);
+  EXPECT_EQ(WaitFor(l, 60), 0) << Slurp(r.dir / "learner.log");
+  EXPECT_EQ(WaitFor(a0, 10), 0) << Slurp(r.dir / "actor0.log");
+  EXPECT_EQ(WaitFor(a1, 10), 0) << Slurp(r.dir / "actor1.log");
+  EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "observer.pt"));
+  EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "target.pt"));
+  auto rows = ReadCsv(r.dir / "run" / "metrics.csv");
+  ASSERT_GE(rows.size(), 7u);  // header + 6 iterations of 512 steps
+  const size_t first = rows.size() - 1;
+  const std::string log = Slurp(r.dir / "learner.log");
+  EXPECT_NE(log.find("step budget reached"), std::string::npos) << log;
+  EXPECT_NE(log.find("it 1 |"), std::string::npos) << log;
+
+  // Resume with a larger budget: continues the iterations, appends to metrics.csv.
+  const pid_t a2 = StartActor(r, 2);
+  const pid_t l2 = StartLearner(r, 5120, true, "learner2.log");
+  EXPECT_EQ(WaitFor(l2, 60), 0) << Slurp(r.dir / "learner2.log");
+  EXPECT_EQ(WaitFor(a2, 10), 0) << Slurp(r.dir / "actor2.log");
+  const std::string log2 = Slurp(r.dir / "learner2.log");
+  EXPECT_NE(log2.find("resumed from"), std::string::npos) << log2;
+  rows = ReadCsv(r.dir / "run" / "metrics.csv");
+  EXPECT_GE(rows.size(), first + 1 + 4);
+  EXPECT_EQ(std::stoll(rows[first + 1][0]), std::stoll(rows[first][0]) + 1);  // iteration continues
+  fs::remove_all(r.dir);
+}
+
+TEST(EndToEndTest, AnActorKilledMidRunDoesNotStopTraining) {
+  const RunFiles r = PrepareRun("kill");
+  const pid_t l = StartLearner(r, 8192, false, "learner.log");
+  const pid_t a0 = StartActor(r, 0), a1 = StartActor(r, 1);
+  // Wait for two iterations, then SIGKILL one actor.
+  const auto end = Clock::now() + std::chrono::seconds(30);
+  while (Clock::now() < end && ReadCsv(r.dir / "run" / "metrics.csv").size() < 3)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_GE(ReadCsv(r.dir / "run" / "metrics.csv").size(), 3u) << Slurp(r.dir / "learner.log");
+  kill(a1, SIGKILL);
+  EXPECT_EQ(WaitFor(a1, 5), 128 + SIGKILL);
+  EXPECT_EQ(WaitFor(l, 60), 0) << Slurp(r.dir / "learner.log");
+  EXPECT_EQ(WaitFor(a0, 10), 0) << Slurp(r.dir / "actor0.log");
+  const std::string log = Slurp(r.dir / "learner.log");
+  EXPECT_NE(log.find("1 actor sessions lost"), std::string::npos) << log;
+  EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "target.pt"));
+  fs::remove_all(r.dir);
+}
+
+TEST(EndToEndTest, SigtermCheckpointsStopsActorsAndExitsZero) {
+  const RunFiles r = PrepareRun("term");
+  const pid_t l = StartLearner(r, 10000000, false, "learner.log");
+  const pid_t a0 = StartActor(r, 0);
+  const auto end = Clock::now() + std::chrono::seconds(30);
+  while (Clock::now() < end && ReadCsv(r.dir / "run" / "metrics.csv").size() < 2)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  kill(l, SIGTERM);
+  EXPECT_EQ(WaitFor(l, 30), 0) << Slurp(r.dir / "learner.log");
+  EXPECT_EQ(WaitFor(a0, 10), 0) << Slurp(r.dir / "actor0.log");
+  EXPECT_TRUE(fs::exists(r.dir / "run" / "checkpoints"));
+  EXPECT_FALSE(fs::exists(r.dir / "run" / "export"));
+  fs::remove_all(r.dir);
+}
+
+}  // namespace
+}  // namespace cotrain
