@@ -116,6 +116,10 @@ std::string ModelSection(const Config& c) {
 
 CoTrainer::CoTrainer(const Config& config) : config_(config) {
   SetThreadsOnce(config.train.num_threads);
+  // RLlib's KL rule halves kl_coeff on every batch whose KL stays below kl_target / 2; after ~150
+  // batches it is denormal and every op touching it runs ~10x slower (measured: a 800k-step run
+  // slowed from 6000 to 3250 steps/s). Flushing denormals to zero keeps the rule and the speed.
+  at::globalContext().setFlushDenormal(true);
   torch::manual_seed(config.seed);
   for (int a = 0; a < kNumAgents; ++a) {
     learners_[a] = std::make_unique<AgentLearner>(static_cast<AgentId>(a), config_);
