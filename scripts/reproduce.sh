@@ -231,11 +231,11 @@ FOV="$(sed -n 's/^ *fov: *\([0-9.eE+-]*\).*/\1/p' "$CONFIG" | head -1)"
 T_END=$(date +%s)
 cat > "$OUT/timing.txt" <<EOF
 training_s=$(( T_TRAIN - T0 ))
-crossplay_s=$(( T_EVAL - T_TRAIN ))
+crossplay_and_curves_s=$(( T_EVAL - T_TRAIN ))
 tables_figures_s=$(( T_END - T_EVAL ))
 total_s=$(( T_END - T0 ))
 EOF
-echo "reproduce: done in $(elapsed) (this invocation: training $(( T_TRAIN - T0 ))s, cross-play" \
+echo "reproduce: done in $(elapsed) (this invocation: training $(( T_TRAIN - T0 ))s, cross-play + curves" \
      "$(( T_EVAL - T_TRAIN ))s, tables+figures $(( T_END - T_EVAL ))s)"
 cat "$OUT/table1.md"
 echo "reproduce: wrote $OUT/{table1.md,table2.md,table3.md,results.json,training_curve.png,episode.png,crossplay.png}"
