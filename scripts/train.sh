@@ -6,6 +6,7 @@
 # Usage: ./scripts/train.sh [--actors N] [--envs-per-actor E] [--steps S] [--config FILE]
 #                           [--run-dir DIR] [--seed K]
 # Defaults (measured on 2 cores, docs/performance.md): 1 actor with 64 env copies.
+# Environment: COTRAIN_BUILD_DIR (default build), COTRAIN_SKIP_BUILD=1 to never build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -15,7 +16,7 @@ STEPS=""
 CONFIG=configs/default.yaml
 RUN_DIR=""
 SEED=""
-usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) ACTORS=$2; shift 2 ;;
@@ -46,7 +47,8 @@ BIN=$BUILD_DIR/bin
 
 # Build when a binary is missing or any source is newer than it.
 needs_build() {
-  for b in cotrain-learner cotrain-actor cotrain; do
+  [ "${COTRAIN_SKIP_BUILD:-0}" = 1 ] && return 1
+  for b in cotrain-learner cotrain-actor; do
     [ -x "$BIN/$b" ] || return 0
   done
   local newer
