@@ -80,7 +80,7 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
   std::printf("bench learner: PPO update of the observer (obs dim %d), batch %d x %d = %d samples, "
               "minibatch %d, %d epochs, one thread, best of %d\n",
               kObserverObsDim, o.envs, o.length, o.envs * o.length, o.minibatch, o.epochs, o.repeats);
-  std::printf("| model | project samples/s/epoch | bare loop samples/s/epoch | ratio |\n");
+  std::printf("| model | project samples/s | bare loop samples/s | ratio |\n");
   std::printf("|---|---|---|---|\n");
   for (int h : {64, 256}) {
     Config cfg;
@@ -109,12 +109,12 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
       best_bare = std::min(best_bare, BareLoop(packed, kObserverObsDim, h, cfg.ppo, cfg.ppo.kl_coeff,
                                                o.epochs, o.minibatch, rng2));
     }
-    const double sp = used * o.epochs / best_project / o.epochs;
-    const double sb = used * o.epochs / best_bare / o.epochs;
-    std::printf("| %dx%d | %.0f | %.0f | %.2f |\n", h, h, sp * o.epochs, sb * o.epochs, sp / sb);
+    const double sp = static_cast<double>(used) * o.epochs / best_project;
+    const double sb = static_cast<double>(used) * o.epochs / best_bare;
+    std::printf("| %dx%d | %.0f | %.0f | %.2f |\n", h, h, sp, sb, sp / sb);
   }
-  std::printf("(samples/s/epoch = samples per epoch x epochs / wall time; the project's time includes "
-              "GAE, packing and statistics)\n");
+  std::printf("(samples/s = samples per epoch x epochs / wall time, i.e. one epoch over N samples "
+              "takes N / (samples/s) s; the project's time includes GAE, packing and statistics)\n");
   return 0;
 }
 
