@@ -69,6 +69,7 @@ ADDR=127.0.0.1:$PORT
 
 PIDS=()
 LEARNER_PID=""
+alive() { [ -e "/proc/$1/stat" ] && ! grep -q '^[0-9]* (.*) Z' "/proc/$1/stat" 2>/dev/null; }
 cleanup() {
   trap - EXIT INT TERM
   for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
@@ -78,7 +79,8 @@ cleanup() {
 }
 on_signal() {
   # Ctrl-C / TERM: the learner checkpoints and stops its actors; then everything else goes.
-  echo "train.sh: stopping (learner checkpoints first)" >&2
+  trap '' INT TERM  # a second signal (e.g. to the whole process group) must not cut this short
+  echo "train.sh: stopping (the learner checkpoints first)" >&2
   if [ -n "$LEARNER_PID" ]; then
     kill -TERM "$LEARNER_PID" 2>/dev/null || true
     wait "$LEARNER_PID" 2>/dev/null || true
@@ -112,7 +114,7 @@ set -e
 END=$(date +%s.%N)
 # Actors exit by themselves on the learner's Stop; give them a moment, then cleanup() ends them.
 for p in "${PIDS[@]:1}"; do
-  for _ in $(seq 1 50); do kill -0 "$p" 2>/dev/null || break; sleep 0.05; done
+  for _ in $(seq 1 50); do alive "$p" || break; sleep 0.05; done
 done
 echo "train.sh: learner exited $RC after $(python3 -c "print(f'{$END - $START:.1f}')") s; run dir $RUN_DIR"
 exit "$RC"

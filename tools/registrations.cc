@@ -9,6 +9,8 @@ namespace cotrain {
 void AddTrainLocalCommand(CLI::App& app, int* exit_code);
 void AddExportCommand(CLI::App& app, int* exit_code);
 void AddBenchLearnerCommand(CLI::App& bench, int* exit_code);
+// Service (tools/bench_rollout_command.cc).
+void AddBenchRolloutCommand(CLI::App& bench, int* exit_code);
 
 void RegisterAll(CLI::App& app, int* exit_code) {
   RegisterTorchPolicies();
@@ -19,6 +21,7 @@ void RegisterAll(CLI::App& app, int* exit_code) {
   CLI::App* bench = AddBenchCommand(app);
   AddBenchEnvCommand(*bench, exit_code);
   AddBenchLearnerCommand(*bench, exit_code);
+  AddBenchRolloutCommand(*bench, exit_code);
 }
 
 }  // namespace cotrain

@@ -288,10 +288,8 @@ class Actor {
 }  // namespace
 
 int RunActor(const ActorOptions& options, ActorStats* stats) {
-  // The Actor (and its Sampler) is deliberately not destroyed: ~Sampler crashes after weights were
-  // applied (reported to the PPO work, actor/sampler.h); the process ends right after anyway.
-  Actor* a = new Actor(options, stats);
-  return a->Run();
+  Actor a(options, stats);
+  return a.Run();
 }
 
 }  // namespace cotrain::actor

@@ -7,6 +7,7 @@
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
+#include <sys/resource.h>
 
 #include "actor/client/actor_client.h"
 
@@ -42,5 +43,9 @@ int main(int argc, char** argv) {
   const int rc = cotrain::actor::RunActor(o, &stats);
   spdlog::info("actor exits {}: {} fragments, {} env steps sent, {} weight updates, {} sessions", rc,
                stats.fragments_sent, stats.steps_sent, stats.weight_updates, stats.sessions);
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  spdlog::info("actor CPU time: {:.1f} s user + {:.1f} s system",
+               u.ru_utime.tv_sec + u.ru_utime.tv_usec * 1e-6, u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
   return rc;
 }

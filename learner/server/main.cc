@@ -6,6 +6,7 @@
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
+#include <sys/resource.h>
 
 #include "common/config/config.h"
 #include "learner/server/learner_run.h"
@@ -45,5 +46,10 @@ int main(int argc, char** argv) {
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGPIPE, SIG_IGN);
   o.stop = &g_stop;
-  return cotrain::server::RunLearner(o);
+  const int rc = cotrain::server::RunLearner(o);
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  spdlog::info("learner CPU time: {:.1f} s user + {:.1f} s system",
+               u.ru_utime.tv_sec + u.ru_utime.tv_usec * 1e-6, u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
+  return rc;
 }
