@@ -198,13 +198,21 @@ done
 # Training curve of the baselines against the co-trained target: from the eval_* columns of
 # metrics.csv (PeriodicEvaluator), else post-hoc from the run's checkpoints.
 if (( CURVE_EPISODES > 0 )); then
+  curve_pids=()
   for (( k = 1; k <= RUNS; k++ )); do
     dir="$(run_dir "$k")"
     if head -n 1 "$dir/metrics.csv" 2>/dev/null | grep -q eval_cotrained_return; then continue; fi
+    while (( $(jobs -rp | wc -l) >= JOBS )); do sleep 1; done
     echo "reproduce: [$(elapsed)] run-$k training curve from its checkpoints ($CURVE_EPISODES episodes per observer)"
     "$PY" "$ROOT/scripts/repro_curve.py" --run "$dir" --bin "$BIN" --config "$CONFIG" \
-      --episodes "$CURVE_EPISODES" --seed "$EVAL_SEED" || die "repro_curve failed for run-$k"
+      --episodes "$CURVE_EPISODES" --seed "$EVAL_SEED" > "$dir/curve.log" 2>&1 &
+    curve_pids+=("$!")
   done
+  for p in "${curve_pids[@]}"; do wait "$p" || curve_failed=1; done
+  if [[ -n "${curve_failed:-}" ]]; then
+    cat "$OUT"/runs/run-*/curve.log >&2 2>/dev/null || true
+    die "repro_curve failed (see OUT/runs/run-*/curve.log)"
+  fi
 fi
 T_EVAL=$(date +%s)
 
