@@ -216,6 +216,18 @@ class PlotTest(unittest.TestCase):
                         "--out", out)
         self.assert_png(out)
 
+    def test_compare_with_paper(self):
+        args = []
+        for k in (1, 2, 3):
+            p = os.path.join(self.d, "c%d.json" % k)
+            write_eval(p, "run-%d" % k, synthetic(k))
+            args.append("run-%d=%s" % (k, p))
+        self.assertEqual(agg.main(["--out", self.d] + args), 0)
+        p = self.run_script("repro_compare.py", "--results", os.path.join(self.d, "results.json"))
+        self.assertIn("| Co-Training | 316.00 ± 20.4 | 146.34 ± 15.1 |", p.stdout)
+        self.assertIn("| run-2 (median) |", p.stdout)
+        self.assertIn("return in 9 of 9 run/target pairs, OSPA in 9 of 9; exceptions (bold): none", p.stdout)
+
     def test_bad_input_is_a_clear_error(self):
         p = os.path.join(self.d, "empty.csv")
         with open(p, "w") as f:
