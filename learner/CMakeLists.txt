@@ -4,6 +4,5 @@ target_link_libraries(cotrain_learner PUBLIC cotrain_nn PRIVATE nlohmann_json::n
                       cotrain_warnings)
 target_precompile_headers(cotrain_learner REUSE_FROM cotrain_nn)
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server/CMakeLists.txt)
-  add_subdirectory(server)
-endif()
+add_subdirectory(eval)
+add_subdirectory(server)

@@ -8,6 +8,7 @@
 
 #include "actor/sampler.h"
 #include "learner/co_trainer.h"
+#include "learner/eval/periodic_evaluator.h"
 #include "learner/metrics.h"
 #include "tools/commands.h"
 
@@ -67,6 +68,7 @@ int RunTrainLocal(const TrainLocalOptions& o) {
   const int64_t start_steps = trainer.counters().env_steps;
   std::vector<Fragment> batch(fragments_per_batch);
   EpisodeWindow window(100);
+  PeriodicEvaluator evaluator(cfg);
   double sample_s = 0.0, train_s = 0.0;
   while (trainer.counters().env_steps < cfg.train.total_steps) {
     const auto t0 = Clock::now();
@@ -94,9 +96,14 @@ int RunTrainLocal(const TrainLocalOptions& o) {
     window.Fill(&row);
     row.extra = {{"sample_seconds", std::chrono::duration<double>(t1 - t0).count()},
                  {"lr", trainer.CurrentLr()}};
+    st = evaluator.Update(row.iteration, trainer, &row);
+    if (!st.ok()) std::fprintf(stderr, "train-local: evaluation skipped: %s\n", st.message().c_str());
     st = metrics.Append(row);
     if (!st.ok()) return CommandError(cmd, st.message());
-    if (!o.quiet) std::printf("%s\n", MetricsWriter::FormatProgress(row).c_str());
+    if (!o.quiet) {
+      std::printf("%s%s\n", MetricsWriter::FormatProgress(row).c_str(),
+                  evaluator.ProgressSuffix().c_str());
+    }
     std::fflush(stdout);
     if (row.iteration % cfg.train.checkpoint_every == 0) {
       st = trainer.SaveCheckpoint(o.run_dir);
