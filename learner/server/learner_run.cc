@@ -276,19 +276,20 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   summary.fragments_queued = c.fragments_received.load();
   summary.fragments_discarded = c.fragments_discarded.load();
   summary.sessions_lost = c.sessions_lost.load();
+  summary.sessions_ended_early = c.sessions_ended_early.load();
   summary.total_trained_steps = state.trained_steps;
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
   spdlog::info(
       "learner done ({}): {} iterations, version {}, {} env steps trained in {:.1f} s ({:.0f}/s); "
       "received {} fragments / {} steps: trained {}, dropped for policy lag {} ({} steps), unused "
-      "at the end {} ({} steps); refused {} messages; {} actor sessions lost (at most one fragment "
-      "in flight each), {} closed",
+      "at the end {} ({} steps); refused {} messages; {} actor sessions ended before the stop, {} "
+      "broken (each loses at most its one unacknowledged fragment in flight)",
       stop_reason, summary.iterations, summary.version, summary.steps_trained, elapsed,
       summary.steps_trained / std::max(elapsed, 1e-9), summary.fragments_received,
       summary.steps_received, summary.fragments_trained, summary.fragments_dropped_lag,
       summary.steps_dropped_lag, summary.fragments_unused, summary.steps_unused,
-      summary.fragments_refused + c.hellos_refused.load(), summary.sessions_lost,
-      c.sessions_closed.load());
+      summary.fragments_refused + c.hellos_refused.load(), summary.sessions_ended_early,
+      summary.sessions_lost);
   if (summary_out) *summary_out = summary;
   return ok ? 0 : 1;
 }

@@ -40,6 +40,7 @@ struct LearnerSummary {
   int64_t fragments_unused = 0;
   int64_t fragments_refused = 0;
   int64_t sessions_lost = 0;
+  int64_t sessions_ended_early = 0;  // actor sessions that ended before the Stop (killed, ...)
   int64_t total_trained_steps = 0;  // including a resumed run's earlier steps
   bool budget_reached = false;
   bool exported = false;

@@ -243,6 +243,11 @@ void LearnerService::Unregister(SessionReactor* r, bool lost) {
   std::lock_guard<std::recursive_mutex> l(mu_);
   sessions_.erase(r);
   parked_.erase(std::remove(parked_.begin(), parked_.end(), r), parked_.end());
+  if (!stop_msg_) {
+    counters_.sessions_ended_early++;
+    spdlog::warn("actor session '{}' ended before the stop ({}); training goes on with the others",
+                 r->actor_id(), lost ? "cancelled or broken" : "closed by the actor");
+  }
   if (lost) {
     counters_.sessions_lost++;
     spdlog::warn("an actor session was lost (cancelled or broken connection); "

@@ -36,6 +36,7 @@ struct ServiceCounters {
   std::atomic<int64_t> sessions_opened{0};
   std::atomic<int64_t> sessions_closed{0};       // ended cleanly by the actor or by Stop
   std::atomic<int64_t> sessions_lost{0};         // cancelled or broken (actor killed, network)
+  std::atomic<int64_t> sessions_ended_early{0};  // ended before the learner's Stop (any reason)
   std::atomic<int64_t> fragments_received{0};    // accepted by validation and queued
   std::atomic<int64_t> steps_received{0};        // env steps of those
   std::atomic<int64_t> fragments_refused{0};     // refused by validation (session ended)

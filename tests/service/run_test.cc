@@ -121,6 +121,7 @@ TEST(LearnerInProcessTest, TwoActorsTrainToTheBudgetAndTotalsAddUp) {
   EXPECT_GE(sent, sum.fragments_queued);
   EXPECT_LE(sent - sum.fragments_queued, 40);
   EXPECT_EQ(sum.fragments_refused, 0);
+  EXPECT_EQ(sum.sessions_ended_early, 0);
   // Both actors got newer weights than the initial ones.
   EXPECT_GE(stats[0].weight_updates, 2);
   EXPECT_GE(stats[1].weight_updates, 2);
@@ -135,6 +136,49 @@ TEST(LearnerInProcessTest, TwoActorsTrainToTheBudgetAndTotalsAddUp) {
   ASSERT_GE(vcol, 0);
   for (size_t i = 2; i < rows.size(); ++i)
     EXPECT_GT(std::stoll(rows[i][vcol]), std::stoll(rows[i - 1][vcol]));  // versions increase
+  fs::remove_all(dir);
+}
+
+TEST(LearnerInProcessTest, SyncModeTrainsOnlyOnCurrentVersionFragments) {
+  const fs::path dir = TempDir("sync");
+  server::LearnerOptions o;
+  o.config = TinyConfig(2048);
+  o.config.service.sync = true;
+  o.run_dir = dir.string();
+  o.quiet = true;
+  std::promise<int> port_promise;
+  o.on_listening = [&](int port) { port_promise.set_value(port); };
+  server::LearnerSummary sum;
+  int learner_rc = -1;
+  std::thread learner([&] { learner_rc = server::RunLearner(o, &sum); });
+  const int port = port_promise.get_future().get();
+  std::atomic<bool> stop_actors{false};
+  std::vector<std::thread> actors;
+  int actor_rc[2] = {-1, -1};
+  for (int i = 0; i < 2; ++i) {
+    actors.emplace_back([&, i] {
+      actor::ActorOptions a;
+      a.learner = "127.0.0.1:" + std::to_string(port);
+      a.envs = 16;
+      a.seed = 7 + i;
+      a.give_up_s = 5;
+      a.stop = &stop_actors;
+      actor_rc[i] = actor::RunActor(a);
+    });
+  }
+  learner.join();
+  for (auto& t : actors) t.join();
+  EXPECT_EQ(learner_rc, 0);
+  EXPECT_EQ(actor_rc[0], 0);
+  EXPECT_EQ(actor_rc[1], 0);
+  EXPECT_TRUE(sum.budget_reached);
+  EXPECT_EQ(sum.version, sum.iterations);
+  EXPECT_EQ(sum.steps_received, sum.steps_trained + sum.steps_dropped_lag + sum.steps_unused);
+  const auto rows = ReadCsv(dir / "metrics.csv");
+  ASSERT_GE(rows.size(), 2u);
+  const int lag = Column(rows[0], "lag_max");
+  ASSERT_GE(lag, 0);
+  for (size_t i = 1; i < rows.size(); ++i) EXPECT_EQ(std::stod(rows[i][lag]), 0.0);  // on-policy
   fs::remove_all(dir);
 }
 
@@ -259,19 +303,23 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
 
 TEST(EndToEndTest, AnActorKilledMidRunDoesNotStopTraining) {
   const RunFiles r = PrepareRun("kill");
-  const pid_t l = StartLearner(r, 8192, false, "learner.log");
+  const pid_t l = StartLearner(r, 40960, false, "learner.log");  // ~3 s: the kill lands mid-run
   const pid_t a0 = StartActor(r, 0), a1 = StartActor(r, 1);
   // Wait for two iterations, then SIGKILL one actor.
   const auto end = Clock::now() + std::chrono::seconds(30);
-  while (Clock::now() < end && ReadCsv(r.dir / "run" / "metrics.csv").size() < 3)
+  // ... and until both actors are registered and streaming.
+  while (Clock::now() < end && (ReadCsv(r.dir / "run" / "metrics.csv").size() < 3 ||
+                                Slurp(r.dir / "learner.log").find("registered as actor-2") ==
+                                    std::string::npos))
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
   ASSERT_GE(ReadCsv(r.dir / "run" / "metrics.csv").size(), 3u) << Slurp(r.dir / "learner.log");
   kill(a1, SIGKILL);
   EXPECT_EQ(WaitFor(a1, 5), 128 + SIGKILL);
   EXPECT_EQ(WaitFor(l, 60), 0) << Slurp(r.dir / "learner.log");
   EXPECT_EQ(WaitFor(a0, 10), 0) << Slurp(r.dir / "actor0.log");
   const std::string log = Slurp(r.dir / "learner.log");
-  EXPECT_NE(log.find("1 actor sessions lost"), std::string::npos) << log;
+  EXPECT_NE(log.find("1 actor sessions ended before the stop"), std::string::npos) << log;
   EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "target.pt"));
   fs::remove_all(r.dir);
 }
