@@ -252,10 +252,18 @@ Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir) {
       const AgentId id = static_cast<AgentId>(a);
       const char* n = AgentName(id);
       fresh[a] = std::make_unique<AgentLearner>(id, config_);
-      torch::load(fresh[a]->model(), (dir / CheckpointModelFile(id)).string());
+      LoadModuleChecked(*fresh[a]->model(), (dir / CheckpointModelFile(id)).string());
       fresh[a]->Flatten();
       LoadAdam(&fresh[a]->adam(), (dir / CheckpointOptimFile(id)).string());
-      fresh[a]->set_kl_coeff(j.at("kl_coeff").at(n).get<double>());
+      const double kl_coeff = j.at("kl_coeff").at(n).get<double>();
+      if (!std::isfinite(kl_coeff) || kl_coeff < 0.0) {
+        return DataLoss("checkpoint '" + ckpt_dir + "': kl_coeff of the " + n + " is " +
+                        std::to_string(kl_coeff));
+      }
+      if (fresh[a]->adam().step < 0) {
+        return DataLoss("checkpoint '" + ckpt_dir + "': negative Adam step of the " + n);
+      }
+      fresh[a]->set_kl_coeff(kl_coeff);
       if (!RngFromHex(j.at("rng").at(n).get<std::string>(), &rngs[a])) {
         return DataLoss("checkpoint '" + ckpt_dir + "': bad RNG state of the " + n);
       }

@@ -1,5 +1,9 @@
 #include "common/nn/checkpoint_files.h"
 
+#include <charconv>
+#include <map>
+#include <stdexcept>
+
 #include <cstdio>
 #include <filesystem>
 
@@ -44,10 +48,12 @@ Result<std::string> LatestCheckpointDir(const std::string& run_dir) {
   std::string best_dir;
   for (const auto& entry : fs::directory_iterator(root, ec)) {
     const std::string name = entry.path().filename().string();
-    if (name.rfind(kCheckpointPrefix, 0) != 0 || !entry.is_directory()) continue;
+    std::error_code dir_ec;
+    if (name.rfind(kCheckpointPrefix, 0) != 0 || !entry.is_directory(dir_ec)) continue;
     const std::string num = name.substr(std::string(kCheckpointPrefix).size());
-    if (num.empty() || num.find_first_not_of("0123456789") != std::string::npos) continue;
-    const long long it = std::stoll(num);
+    long long it = -1;
+    const auto [end, err] = std::from_chars(num.data(), num.data() + num.size(), it);
+    if (num.empty() || err != std::errc() || end != num.data() + num.size() || it < 0) continue;
     if (it <= best) continue;
     if (!CheckCheckpointComplete(entry.path().string()).ok()) continue;  // partial: skip
     best = it;
@@ -67,6 +73,38 @@ Result<std::string> ResolveCheckpointDir(const std::string& dir) {
 
 Result<Config> LoadCheckpointConfig(const std::string& dir) {
   return LoadConfigFromFile((fs::path(dir) / kCheckpointConfig).string());
+}
+
+}  // namespace cotrain
+
+namespace cotrain {
+
+void LoadModuleChecked(torch::nn::Module& module, const std::string& path) {
+  std::vector<std::pair<std::string, std::vector<int64_t>>> expected;
+  for (const auto& p : module.named_parameters(/*recurse=*/true)) {
+    expected.emplace_back(p.key(), p.value().sizes().vec());
+  }
+  for (const auto& b : module.named_buffers(/*recurse=*/true)) {
+    expected.emplace_back(b.key(), b.value().sizes().vec());
+  }
+  torch::serialize::InputArchive archive;
+  archive.load_from(path);
+  module.load(archive);
+  std::map<std::string, torch::Tensor> loaded;
+  for (const auto& p : module.named_parameters(true)) loaded[p.key()] = p.value();
+  for (const auto& b : module.named_buffers(true)) loaded[b.key()] = b.value();
+  for (const auto& [name, shape] : expected) {
+    auto it = loaded.find(name);
+    if (it == loaded.end()) throw std::runtime_error("'" + path + "' lacks tensor " + name);
+    if (it->second.sizes().vec() != shape) {
+      throw std::runtime_error("'" + path + "': tensor " + name + " has shape " +
+                               c10::str(it->second.sizes()) + ", the model expects " +
+                               c10::str(c10::IntArrayRef(shape)));
+    }
+    if (it->second.scalar_type() != torch::kFloat32) {
+      throw std::runtime_error("'" + path + "': tensor " + name + " is not float32");
+    }
+  }
 }
 
 }  // namespace cotrain

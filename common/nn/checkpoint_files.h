@@ -7,6 +7,8 @@
 //     COMPLETE     marker, written last; a directory without it is a partial checkpoint
 #pragma once
 
+#include <torch/torch.h>
+
 #include <string>
 
 #include "common/config/config.h"
@@ -36,5 +38,10 @@ Result<std::string> ResolveCheckpointDir(const std::string& dir);
 
 // The config stored in a checkpoint.
 Result<Config> LoadCheckpointConfig(const std::string& dir);
+
+// torch::load into `module`, then checks that every parameter and buffer kept its name, shape and
+// float32 dtype (torch::load itself does not: a model file of another shape would load and crash
+// the first forward). Throws std::runtime_error naming the first mismatch.
+void LoadModuleChecked(torch::nn::Module& module, const std::string& path);
 
 }  // namespace cotrain

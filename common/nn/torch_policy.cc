@@ -34,10 +34,11 @@ Result<std::unique_ptr<Policy>> LoadScriptPolicy(const std::string& file, AgentI
     torch::NoGradGuard ng;
     const torch::Tensor probe = torch::zeros({2, ObsDim(agent)});
     const torch::Tensor out = m.forward({probe}).toTensor();
-    if (out.dim() != 2 || out.size(0) != 2 || out.size(1) != 1) {
+    if (out.scalar_type() != torch::kFloat32 || out.dim() != 2 || out.size(0) != 2 ||
+        out.size(1) != 1) {
       return InvalidArgument("TorchScript policy '" + file + "' maps [2, " +
                              std::to_string(ObsDim(agent)) +
-                             "] observations to a tensor of the wrong shape (not the " +
+                             "] observations to a tensor of the wrong shape or dtype (not a float32 [2, 1]; not the " +
                              AgentName(agent) + "'s policy?)");
     }
     return std::unique_ptr<Policy>(new ScriptPolicy(std::move(m), agent, "ts:" + file));
@@ -54,7 +55,7 @@ Result<GaussianPolicy> LoadCheckpointPolicyNet(const std::string& dir, AgentId a
   if (!cfg.ok()) return cfg.status();
   ActorCritic ac(ObsDim(agent), cfg->model);
   try {
-    torch::load(ac, (std::filesystem::path(*resolved) / CheckpointModelFile(agent)).string());
+    LoadModuleChecked(*ac, (std::filesystem::path(*resolved) / CheckpointModelFile(agent)).string());
   } catch (const std::exception& e) {
     return DataLoss("checkpoint '" + *resolved + "': cannot load the " + AgentName(agent) +
                     " model: " + std::string(e.what()).substr(0, 400));

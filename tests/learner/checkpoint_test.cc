@@ -6,6 +6,8 @@
 
 #include "actor/sampler.h"
 #include "common/nn/checkpoint_files.h"
+#include "common/nn/torch_policy.h"
+#include "common/policy/policy.h"
 #include "learner/co_trainer.h"
 
 namespace cotrain {
@@ -146,6 +148,30 @@ TEST(Checkpoint, RejectsMismatchedModelAndCorruptFiles) {
   EXPECT_EQ(st2.code(), StatusCode::kDataLoss) << st2.message();
   ExpectSameWeights(c_before, c.Weights());
   EXPECT_FALSE(CoTrainer::LatestCheckpoint((run / "none").string()).ok());
+  fs::remove_all(run);
+}
+
+// A model file of the other agent (other input width) loads without complaint in torch::load; the
+// checked loader must refuse it instead of letting the first forward abort.
+TEST(Checkpoint, RejectsSwappedModelFilesAndOverflowingNames) {
+  const Config cfg = SmallConfig();
+  const fs::path run = TempDir("swapped");
+  CoTrainer a(cfg);
+  ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
+  const std::string dir = *CoTrainer::LatestCheckpoint(run.string());
+  fs::copy_file(fs::path(dir) / "target_model.pt", fs::path(dir) / "observer_model.pt",
+                fs::copy_options::overwrite_existing);
+  CoTrainer b(cfg);
+  const Status st = b.LoadCheckpoint(dir);
+  EXPECT_EQ(st.code(), StatusCode::kDataLoss) << st.message();
+  EXPECT_NE(st.message().find("shape"), std::string::npos) << st.message();
+  auto policy = LoadCheckpointPolicy(dir, AgentId::kObserver);
+  EXPECT_FALSE(policy.ok());
+  // A directory name whose number overflows is skipped, not fatal.
+  fs::create_directories(run / "checkpoints" / "ckpt-99999999999999999999999");
+  Result<std::string> latest = CoTrainer::LatestCheckpoint(run.string());
+  ASSERT_TRUE(latest.ok()) << latest.status().message();
+  EXPECT_EQ(*latest, dir);
   fs::remove_all(run);
 }
 
