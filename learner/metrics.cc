@@ -125,6 +125,7 @@ std::string MetricsWriter::FormatProgress(const MetricsRow& r) {
     s += buf;
   }
   for (const auto& [k, v] : r.extra) {
+    if (std::isnan(v)) continue;  // e.g. evaluation columns on iterations without evaluation
     std::snprintf(buf, sizeof buf, " | %s %.4g", k.c_str(), v);
     s += buf;
   }

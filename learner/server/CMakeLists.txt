@@ -9,6 +9,7 @@ if(NOT EXISTS ${PROJECT_SOURCE_DIR}/learner/co_trainer.h)
 endif()
 add_library(cotrain_learner_server STATIC learner_run.cc)
 target_link_libraries(cotrain_learner_server PUBLIC cotrain_learner_service cotrain_learner
+                      cotrain_periodic_eval
                       PRIVATE cotrain_warnings)
 
 add_executable(cotrain-learner main.cc)

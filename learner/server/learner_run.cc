@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "learner/co_trainer.h"
+#include "learner/eval/periodic_evaluator.h"
 #include "learner/metrics.h"
 #include "learner/server/service.h"
 
@@ -139,6 +140,7 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   std::vector<Fragment> batch;
   int64_t batch_steps = 0;
   EpisodeWindow window;
+  PeriodicEvaluator evaluator(cfg);
   int64_t episodes_total = 0;
   // Lag statistics of the fragments of the current batch.
   int64_t lag_sum = 0, lag_n = 0, lag_max = 0;
@@ -234,6 +236,9 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
         {"sessions_lost", double(c.sessions_lost.load())},
         {"queue", double(service.QueueSize())},
     };
+    if (const Status st = evaluator.Update(row.iteration, trainer, &row); !st.ok()) {
+      spdlog::warn("evaluation skipped: {}", st.message());
+    }
     last_report = now;
     last_received = received;
     if (!o.quiet) {
