@@ -35,7 +35,8 @@ GaussianPolicyImpl::GaussianPolicyImpl(int obs_dim_, const ModelConfig& config)
                                    config.orthogonal_init, 0.01));
   if (free_log_std) {
     log_std = register_parameter("log_std", torch::full({1, 1}, config.init_log_std));
-  } else if (config.orthogonal_init) {
+  } else {
+    // The initial log-std is the output bias whatever the weight initialisation.
     torch::NoGradGuard ng;
     net->layers.back()->bias[1].fill_(config.init_log_std);
   }

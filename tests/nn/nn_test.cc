@@ -54,6 +54,19 @@ TEST(Gaussian, KlClosedFormAndNonNegative) {
   EXPECT_NEAR(same.item<float>(), 0.0f, 1e-7);
 }
 
+// The initial log-std (the output bias) follows init_log_std with either weight initialisation;
+// configs/paper.yaml runs without orthogonal initialisation.
+TEST(Models, InitLogStdWithAndWithoutOrthogonalInit) {
+  for (bool ortho : {true, false}) {
+    ModelConfig mc;
+    mc.hidden = {16, 8};
+    mc.orthogonal_init = ortho;
+    mc.init_log_std = -0.7;
+    GaussianPolicy pi(6, mc);
+    EXPECT_FLOAT_EQ(pi->net->layers.back()->bias[1].item<float>(), -0.7f) << "orthogonal " << ortho;
+  }
+}
+
 TEST(Models, ShapesAndFreeLogStd) {
   ModelConfig mc;
   mc.hidden = {16, 8};
@@ -118,6 +131,7 @@ TEST(Export, TorchScriptMatchesInCppAndPython) {
     const torch::Tensor grid = torch::linspace(-1, 1, 5 * d).reshape({5, d});
     const torch::Tensor want = pi->forward(grid).first.clamp(-1, 1);
     std::ostringstream py;
+    py.precision(9);  // the reference values must carry float32's full precision
     py << "import torch, json\n"
        << "m = torch.jit.load('" << file.string() << "')\n"
        << "x = torch.linspace(-1, 1, " << 5 * d << ").reshape(5, " << d << ")\n"
