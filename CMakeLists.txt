@@ -15,10 +15,10 @@ option(COTRAIN_FUZZ "Instrument for libFuzzer (clang; scripts/fuzz.sh)" OFF)
 
 # Warnings apply to our own code only; dependencies come in as SYSTEM includes.
 add_library(cotrain_warnings INTERFACE)
-# -Wno-stringop-overflow -Wno-array-bounds: GCC 12 false positives inside libstdc++'s char_traits (std::string copies
+# -Wno-stringop-overflow -Wno-array-bounds -Wno-restrict: GCC 12 false positives inside libstdc++'s char_traits (std::string copies
 # inlined at -O2/-O3, GCC bug 105651), not a finding in our code.
 target_compile_options(cotrain_warnings INTERFACE -Wall -Wextra
-                       $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-array-bounds>)
+                       $<$<CXX_COMPILER_ID:GNU>:-Wno-stringop-overflow -Wno-array-bounds -Wno-restrict>)
 if(COTRAIN_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
