@@ -63,7 +63,7 @@ if needs_build; then
   ./scripts/build.sh
 fi
 
-PORT=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+PORT=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 mkdir -p "$RUN_DIR"
 ADDR=127.0.0.1:$PORT
 
@@ -116,5 +116,5 @@ END=$(date +%s.%N)
 for p in "${PIDS[@]:1}"; do
   for _ in $(seq 1 50); do alive "$p" || break; sleep 0.05; done
 done
-echo "train.sh: learner exited $RC after $(python3 -c "print(f'{$END - $START:.1f}')") s; run dir $RUN_DIR"
+echo "train.sh: learner exited $RC after $(/usr/bin/python3 -c "print(f'{$END - $START:.1f}')") s; run dir $RUN_DIR"
 exit "$RC"
