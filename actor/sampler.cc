@@ -1,5 +1,6 @@
 #include "actor/sampler.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -109,11 +110,13 @@ void Sampler::Sample(Fragment* out) {
       Forward(a);
       const float* o = act_[a].back().data_ptr<float>();
       const int stride = pi_[a]->free_log_std ? 1 : 2;
-      const float free_ls = pi_[a]->free_log_std ? log_std_free_[a].data_ptr<float>()[0] : 0.0f;
+      const float cap = static_cast<float>(std::min(pi_[a]->log_std_max, 1e30));
+      const float free_ls =
+          std::min(pi_[a]->free_log_std ? log_std_free_[a].data_ptr<float>()[0] : 0.0f, cap);
       Rng* rngs = env_.policy_rngs(id);
       for (int e = 0; e < E; ++e) {
         const float mean = o[e * stride];
-        const float ls = pi_[a]->free_log_std ? free_ls : o[e * stride + 1];
+        const float ls = pi_[a]->free_log_std ? free_ls : std::min(o[e * stride + 1], cap);
         const double eps = rngs[e].Normal();
         const float action = static_cast<float>(mean + std::exp(ls) * eps);
         // logp of the float action actually stored, so that training recomputes the same value.

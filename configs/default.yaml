@@ -34,6 +34,7 @@ model:
   free_log_std: false
   orthogonal_init: true
   init_log_std: 0.0
+  log_std_max: 0.0        # cap of the action log-std (std <= 1): see docs/training.md
 ppo:
   gamma: 0.99
   lambda: 0.95

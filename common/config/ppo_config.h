@@ -14,7 +14,11 @@ struct ModelConfig {
   std::vector<int> vf_hidden = {64, 64};  // value MLP hidden sizes, tanh
   bool free_log_std = false;  // true: state-independent log-std parameter
   bool orthogonal_init = true;
-  double init_log_std = 0.0;  // initial log-std (bias of the log-std output, or the free parameter)
+  double init_log_std = 0.0;
+  // Upper bound of the action log-std, applied wherever the policy produces it (training, sampling,
+  // export). Actions are clipped to [-1, 1] by the env, so beyond std ~1 more noise only turns the
+  // policy into a random bang-bang one; the target's log-std was seen to drift there. 1e9 = off.
+  double log_std_max = 1e9;  // initial log-std (bias of the log-std output, or the free parameter)
 };
 
 template <class V>
@@ -24,6 +28,7 @@ void VisitFields(ModelConfig& c, V& v) {
   v("free_log_std", c.free_log_std, Bounds::Any(), "state-independent log-std");
   v("orthogonal_init", c.orthogonal_init, Bounds::Any(), "orthogonal weight initialisation");
   v("init_log_std", c.init_log_std, Bounds::Closed(-10.0, 2.0), "initial action log-std");
+  v("log_std_max", c.log_std_max, Bounds::Closed(-10.0, 1e9), "cap of the action log-std, 1e9 = off");
 }
 
 struct PpoConfig {

@@ -1,11 +1,26 @@
 #include "common/nn/export.h"
 
+#include <cstdio>
+
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "common/env/vector_env.h"
 
 namespace cotrain {
+
+namespace {
+
+// The cap as a TorchScript float literal with full precision.
+std::string LogStdMaxLiteral(const GaussianPolicy& pi) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", pi->log_std_max);
+  std::string s = buf;
+  if (s.find_first_of(".e") == std::string::npos) s += ".0";
+  return s;
+}
+
+}  // namespace
 
 std::vector<std::string> ObservationNames(AgentId agent) {
   if (agent == AgentId::kObserver) {
@@ -32,9 +47,11 @@ torch::jit::Module BuildScriptModule(GaussianPolicy& pi, AgentId agent) {
   }
   if (pi->free_log_std) {
     m.register_parameter("log_std", pi->log_std.detach().clone(), false);
-    src << "    return h, self.log_std.expand_as(h)\n";
+    src << "    return h, torch.clamp(self.log_std.expand_as(h), max=" << LogStdMaxLiteral(pi)
+        << ")\n";
   } else {
-    src << "    return h.narrow(1, 0, 1), h.narrow(1, 1, 1)\n";
+    src << "    return h.narrow(1, 0, 1), torch.clamp(h.narrow(1, 1, 1), max="
+        << LogStdMaxLiteral(pi) << ")\n";
   }
   src << "\n";
   src << "def forward(self, obs: Tensor) -> Tensor:\n";

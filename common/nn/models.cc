@@ -30,7 +30,7 @@ torch::Tensor MlpImpl::forward(torch::Tensor x) {
 }
 
 GaussianPolicyImpl::GaussianPolicyImpl(int obs_dim_, const ModelConfig& config)
-    : obs_dim(obs_dim_), free_log_std(config.free_log_std) {
+    : obs_dim(obs_dim_), free_log_std(config.free_log_std), log_std_max(config.log_std_max) {
   net = register_module("net", Mlp(obs_dim, config.hidden, free_log_std ? 1 : 2,
                                    config.orthogonal_init, 0.01));
   if (free_log_std) {
@@ -44,8 +44,8 @@ GaussianPolicyImpl::GaussianPolicyImpl(int obs_dim_, const ModelConfig& config)
 
 std::pair<torch::Tensor, torch::Tensor> GaussianPolicyImpl::forward(torch::Tensor obs) {
   torch::Tensor out = net->forward(obs);
-  if (free_log_std) return {out, log_std.expand_as(out)};
-  return {out.narrow(1, 0, 1), out.narrow(1, 1, 1)};
+  if (free_log_std) return {out, log_std.expand_as(out).clamp_max(log_std_max)};
+  return {out.narrow(1, 0, 1), out.narrow(1, 1, 1).clamp_max(log_std_max)};
 }
 
 ValueNetImpl::ValueNetImpl(int obs_dim, const ModelConfig& config) {

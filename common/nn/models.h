@@ -28,6 +28,7 @@ struct GaussianPolicyImpl : torch::nn::Module {
   std::pair<torch::Tensor, torch::Tensor> forward(torch::Tensor obs);
   int obs_dim;
   bool free_log_std;
+  double log_std_max;  // cap of the log-std output (ModelConfig::log_std_max)
   Mlp net{nullptr};
   torch::Tensor log_std;  // [1, 1], only with free_log_std
 };

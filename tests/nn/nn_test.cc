@@ -67,6 +67,25 @@ TEST(Models, InitLogStdWithAndWithoutOrthogonalInit) {
   }
 }
 
+// The log-std cap holds in the module's forward and in the exported TorchScript.
+TEST(Models, LogStdCapInForwardAndExport) {
+  for (bool free : {false, true}) {
+    ModelConfig mc;
+    mc.hidden = {8};
+    mc.free_log_std = free;
+    mc.init_log_std = 1.5;
+    mc.log_std_max = -0.25;
+    GaussianPolicy pi(4, mc);
+    const torch::Tensor obs = torch::randn({7, 4});
+    auto [mean, ls] = pi->forward(obs);
+    EXPECT_LE(ls.max().item<float>(), -0.25f) << "free " << free;
+    torch::jit::Module m = BuildScriptModule(pi, AgentId::kTarget);
+    auto out = m.get_method("distribution")({obs}).toTuple();
+    EXPECT_LE(out->elements()[1].toTensor().max().item<float>(), -0.25f) << "free " << free;
+    EXPECT_TRUE(torch::allclose(out->elements()[1].toTensor(), ls));
+  }
+}
+
 TEST(Models, ShapesAndFreeLogStd) {
   ModelConfig mc;
   mc.hidden = {16, 8};
