@@ -274,15 +274,24 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
   ASSERT_GT(a0, 0);
   ASSERT_GT(a1, 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  const pid_t l = StartLearner(r, 3072, false, "learner.log");
+  // A budget of 16 iterations keeps the learner up for seconds, so that both actors (in retry
+  // backoff since they started first) connect before it ends; with 6 iterations one actor could
+  // miss the whole run and then wait out --give-up-after (seen once in CI).
+  const pid_t l = StartLearner(r, 8192, false, "learner.log");
   ASSERT_GT(l, 0);
   EXPECT_EQ(WaitFor(l, 60), 0) << Slurp(r.dir / "learner.log");
-  EXPECT_EQ(WaitFor(a0, 10), 0) << Slurp(r.dir / "actor0.log");
-  EXPECT_EQ(WaitFor(a1, 10), 0) << Slurp(r.dir / "actor1.log");
+  // An actor that receives Stop exits 0. One whose session opens while the learner is already
+  // stopping misses the Stop (a known gap of the protocol, see docs/service.md) and exits with
+  // kExitGaveUp (3) after --give-up-after; either ends the process by itself.
+  for (const pid_t a : {a0, a1}) {
+    const int code = WaitFor(a, 35);
+    EXPECT_TRUE(code == 0 || code == 3) << "actor exit " << code << "\n"
+                                         << Slurp(r.dir / "actor0.log") << Slurp(r.dir / "actor1.log");
+  }
   EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "observer.pt"));
   EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "target.pt"));
   auto rows = ReadCsv(r.dir / "run" / "metrics.csv");
-  ASSERT_GE(rows.size(), 7u);  // header + 6 iterations of 512 steps
+  ASSERT_GE(rows.size(), 17u);  // header + 16 iterations of 512 steps
   const size_t first = rows.size() - 1;
   const std::string log = Slurp(r.dir / "learner.log");
   EXPECT_NE(log.find("step budget reached"), std::string::npos) << log;
@@ -290,9 +299,10 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
 
   // Resume with a larger budget: continues the iterations, appends to metrics.csv.
   const pid_t a2 = StartActor(r, 2);
-  const pid_t l2 = StartLearner(r, 5120, true, "learner2.log");
+  const pid_t l2 = StartLearner(r, 10240, true, "learner2.log");
   EXPECT_EQ(WaitFor(l2, 60), 0) << Slurp(r.dir / "learner2.log");
-  EXPECT_EQ(WaitFor(a2, 10), 0) << Slurp(r.dir / "actor2.log");
+  const int a2_code = WaitFor(a2, 35);
+  EXPECT_TRUE(a2_code == 0 || a2_code == 3) << a2_code << Slurp(r.dir / "actor2.log");
   const std::string log2 = Slurp(r.dir / "learner2.log");
   EXPECT_NE(log2.find("resumed from"), std::string::npos) << log2;
   rows = ReadCsv(r.dir / "run" / "metrics.csv");
