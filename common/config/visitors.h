@@ -57,7 +57,12 @@ class YamlLoader {
   void CheckUnknownKeys() {
     if (!status_.ok()) return;
     for (auto it = node_.begin(); it != node_.end(); ++it) {
-      const std::string k = it->first.as<std::string>();
+      if (!it->first.IsScalar()) {  // e.g. "? {a: 1}": a mapping used as a key
+        status_ = InvalidArgument("a key under '" + (prefix_.empty() ? std::string("<top>") : prefix_) +
+                                  "' is not a plain name");
+        return;
+      }
+      const std::string k = it->first.Scalar();
       if (!seen_.count(k)) {
         status_ = InvalidArgument("unknown key '" + prefix_ + k + "'");
         return;

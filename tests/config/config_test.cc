@@ -73,6 +73,8 @@ TEST(Config, WrongTypesNameKeyAndValue) {
   EXPECT_THAT(ErrorOf("env:\n  fov: .nan\n"), HasSubstr("env.fov"));
   EXPECT_THAT(ErrorOf("- 1\n- 2\n"), HasSubstr("top level must be a mapping"));
   EXPECT_THAT(ErrorOf("env: {fov: 1.0\n"), HasSubstr("not valid YAML"));
+  // Found by fuzz_config: a mapping as a key threw inside yaml-cpp.
+  EXPECT_THAT(ErrorOf("env:\n ? fov: 1.0\n: 30\n"), HasSubstr("not a plain name"));
 }
 
 TEST(Config, ImpossibleValuesNameKeyAndValue) {

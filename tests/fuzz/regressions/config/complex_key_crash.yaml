@@ -1,0 +1,4 @@
+env:
+ ? fov: 1.0
+: 30}
+pdden_dummy: 1}
