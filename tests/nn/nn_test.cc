@@ -119,7 +119,7 @@ TEST(Weights, RoundTripAndMismatch) {
   EXPECT_FALSE(NamedTensorsToModule(w, *c, "c").ok());
 }
 
-// Exported files: C++ jit load matches the module; python3 loads them and matches to 1e-6.
+// Exported files: C++ jit load matches the module; /usr/bin/python3 (Debian torch) loads them and matches to 1e-6.
 TEST(Export, TorchScriptMatchesInCppAndPython) {
   Config cfg;
   cfg.seed = 3;
