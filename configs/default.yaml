@@ -60,6 +60,11 @@ train:
   fragment_length: 64
   num_threads: 2
   checkpoint_every: 50
+eval:                    # evaluation during training (docs/results.md): deterministic episodes of
+  every: 10              # the current, P-controller and random observers vs the current target
+  episodes: 20           # per observer, episode i seeded seed + i
+  seed: 1000003
+  num_envs: 16
 service:
   max_policy_lag: 1
   sync: false

@@ -57,6 +57,11 @@ train:
   fragment_length: 100
   num_threads: 2
   checkpoint_every: 10
+eval:
+  every: 10
+  episodes: 20
+  seed: 1000003
+  num_envs: 16
 service:
   max_policy_lag: 1
   sync: false

@@ -1,0 +1,221 @@
+#!/usr/bin/env bash
+# Multi-host test on one machine (issue 8): three network namespaces, a learner host and two actor
+# hosts, each joined to a bridge in the root namespace by a veth pair (10.213.0.1 learner,
+# .2 and .3 actors). The learner serves TLS with a token on its own address; the actors verify it
+# against the CA of scripts/make_certs.sh and present the token from a file. Mid-run the first
+# actor's link is cut for --cut seconds and restored: that actor must reconnect by itself and
+# training must go on. At the end: learner and both actors exited 0, the export exists, and the
+# bytes on each actor's link per env step and per weight update are printed.
+# Also checked: the learner refuses a plaintext non-loopback listen, and an actor with a wrong
+# token is refused with UNAUTHENTICATED and gives up with a nonzero exit.
+# Everything it made (namespaces, links, processes) is removed on exit, also on failure.
+# Needs root (ip netns) and openssl. Exit 0 = passed, 77 = cannot run here (not root / no ip).
+# Usage: scripts/cluster_test.sh [--steps S] [--envs E] [--cut SECONDS] [--out DIR]
+#        [--config FILE]
+# Environment: COTRAIN_BIN (default build/bin).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BIN="${COTRAIN_BIN:-$ROOT/build/bin}"
+[[ "$BIN" = /* ]] || BIN="$ROOT/$BIN"
+STEPS=300000
+ENVS=32
+CUT=15
+OUT=""
+CONFIG="$ROOT/configs/default.yaml"
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --steps) STEPS=$2; shift 2 ;;
+    --envs) ENVS=$2; shift 2 ;;
+    --cut) CUT=$2; shift 2 ;;
+    --out) OUT=$2; shift 2 ;;
+    --config) CONFIG=$2; shift 2 ;;
+    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "cluster_test: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+for v in "$STEPS" "$ENVS" "$CUT"; do
+  [[ "$v" =~ ^[0-9]+$ ]] || { echo "cluster_test: '$v' is not a non-negative integer" >&2; exit 2; }
+done
+if [[ $(id -u) -ne 0 ]] || ! command -v ip >/dev/null; then
+  echo "cluster_test: needs root and iproute2 (ip netns); not run" >&2
+  exit 77
+fi
+for b in cotrain-learner cotrain-actor cotrain; do
+  [[ -x "$BIN/$b" ]] || { echo "cluster_test: $BIN/$b missing (build first)" >&2; exit 2; }
+done
+
+P="ct$$"                 # prefix of every name made here (interface names are <= 15 chars)
+NET=10.213.0
+PORT=50051
+OUT=${OUT:-$(mktemp -d /tmp/cotrain-cluster.XXXXXX)}
+mkdir -p "$OUT"
+RUN="$OUT/run"
+rm -rf "$RUN"
+PIDS=()
+
+log() { echo "cluster_test: $*"; }
+fail() { echo "cluster_test: FAIL: $*" >&2; exit 1; }
+
+teardown() {
+  local rc=$?
+  trap - EXIT INT TERM
+  for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  sleep 0.3
+  for p in "${PIDS[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+  for h in l a1 a2; do
+    ip link del "${P}$h" 2>/dev/null || true
+    ip netns del "${P}-$h" 2>/dev/null || true
+  done
+  ip link del "${P}br" 2>/dev/null || true
+  if [[ $rc -ne 0 ]]; then
+    echo "cluster_test: logs in $OUT" >&2
+    for f in "$OUT"/*.log; do
+      [[ -f "$f" ]] || continue
+      echo "--- tail $f" >&2
+      tail -n 15 "$f" >&2
+    done
+  fi
+  exit $rc
+}
+trap teardown EXIT
+trap 'exit 130' INT TERM
+
+# --- the network: a bridge and one namespace per host -------------------------------------------
+ip link add "${P}br" type bridge
+ip link set "${P}br" up
+i=1
+for h in l a1 a2; do
+  ns="${P}-$h"
+  ip netns add "$ns"
+  ip link add "${P}$h" type veth peer name "${P}${h}p"
+  ip link set "${P}${h}p" netns "$ns"
+  ip -n "$ns" link set "${P}${h}p" name eth0
+  ip -n "$ns" addr add "$NET.$i/24" dev eth0
+  ip -n "$ns" link set eth0 up
+  ip -n "$ns" link set lo up
+  ip link set "${P}$h" master "${P}br"
+  ip link set "${P}$h" up
+  i=$((i + 1))
+done
+LADDR="$NET.1:$PORT"
+log "namespaces ${P}-{l,a1,a2} on $NET.0/24, learner at $LADDR"
+
+# --- certificates and token ----------------------------------------------------------------------
+"$ROOT/scripts/make_certs.sh" "$OUT/certs" --ips "$NET.1" >"$OUT/make_certs.log" 2>&1 \
+  || fail "make_certs.sh failed (see $OUT/make_certs.log)"
+CERTS="$OUT/certs"
+for f in ca.pem server.pem server.key token; do
+  [[ -s "$CERTS/$f" ]] || fail "make_certs.sh did not write $CERTS/$f"
+done
+
+in_ns() { local h=$1; shift; ip netns exec "${P}-$h" "$@"; }
+
+# --- a plaintext non-loopback listen is refused ----------------------------------------------------
+set +e
+in_ns l timeout 20 "$BIN/cotrain-learner" --config "$CONFIG" --listen "$NET.1:$((PORT + 1))" \
+  --run-dir "$OUT/refused-run" --steps 1000 >"$OUT/insecure.log" 2>&1
+rc=$?
+set -e
+[[ $rc -ne 0 && $rc -ne 124 ]] || fail "learner listened in plaintext on $NET.1 (exit $rc)"
+grep -q -- "--insecure" "$OUT/insecure.log" || fail "the refusal does not name --insecure"
+log "plaintext listen on $NET.1 refused (exit $rc)"
+
+# --- the run ---------------------------------------------------------------------------------------
+in_ns l "$BIN/cotrain-learner" --config "$CONFIG" --listen "$LADDR" --run-dir "$RUN" \
+  --steps "$STEPS" --tls-cert "$CERTS/server.pem" --tls-key "$CERTS/server.key" \
+  --token-file "$CERTS/token" >"$OUT/learner.log" 2>&1 &
+LPID=$!
+PIDS+=("$LPID")
+start_actor() {  # host seed
+  in_ns "$1" "$BIN/cotrain-actor" --learner "$LADDR" --envs "$ENVS" --seed "$2" --name "$1" \
+    --tls-ca "$CERTS/ca.pem" --token-file "$CERTS/token" --give-up-after 120 \
+    >"$OUT/actor-$1.log" 2>&1 &
+  PIDS+=("$!")
+}
+start_actor a1 1000
+A1=$!
+start_actor a2 2000
+A2=$!
+
+steps_done() {  # env steps of the learner's latest metrics row, 0 before the first
+  [[ -f "$RUN/metrics.csv" ]] || { echo 0; return; }
+  tail -n 1 "$RUN/metrics.csv" | awk -F, 'NR == 1 && $2 ~ /^[0-9]+$/ { print $2; next } { print 0 }'
+}
+wait_steps() {  # target seconds
+  local t0=$SECONDS
+  while (( $(steps_done) < $1 )); do
+    kill -0 "$LPID" 2>/dev/null || fail "learner exited early"
+    (( SECONDS - t0 < $2 )) || fail "no progress to $1 env steps within $2 s"
+    sleep 0.5
+  done
+}
+
+# --- a wrong token is refused ----------------------------------------------------------------------
+echo "not-the-token" >"$OUT/bad_token"
+chmod 600 "$OUT/bad_token"
+set +e
+in_ns a2 timeout 60 "$BIN/cotrain-actor" --learner "$LADDR" --envs 2 --seed 9 --name intruder \
+  --tls-ca "$CERTS/ca.pem" --token-file "$OUT/bad_token" --give-up-after 20 \
+  >"$OUT/intruder.log" 2>&1
+rc=$?
+set -e
+[[ $rc -ne 0 && $rc -ne 124 ]] || fail "an actor with a wrong token was not refused (exit $rc)"
+grep -qi "unauthenticated" "$OUT/intruder.log" || fail "the intruder's log does not say UNAUTHENTICATED"
+grep -qi "unauthenticated" "$OUT/learner.log" || fail "the learner did not log the refused call"
+log "actor with a wrong token refused (exit $rc)"
+
+# --- cut the first actor's link mid-run ------------------------------------------------------------
+wait_steps $((STEPS / 4)) 300
+before=$(steps_done)
+log "cutting a1's link at $before env steps for $CUT s"
+ip link set "${P}a1" down
+sleep "$CUT"
+during=$(steps_done)
+ip link set "${P}a1" up
+a1_up_restored=$(cat "/sys/class/net/${P}a1/statistics/rx_bytes")
+log "link restored at $during env steps"
+(( during > before )) || fail "training stopped while a1 was cut off ($before -> $during)"
+
+wait "$LPID" && lrc=0 || lrc=$?
+wait "$A1" && a1rc=0 || a1rc=$?
+wait "$A2" && a2rc=0 || a2rc=$?
+PIDS=()
+log "exit codes: learner $lrc, a1 $a1rc, a2 $a2rc"
+[[ $lrc -eq 0 ]] || fail "learner exited $lrc"
+[[ $a1rc -eq 0 ]] || fail "actor a1 exited $a1rc"
+[[ $a2rc -eq 0 ]] || fail "actor a2 exited $a2rc"
+[[ -s "$RUN/export/observer.pt" && -s "$RUN/export/target.pt" ]] || fail "no export in $RUN/export"
+
+# a1 must have reconnected: the cut outlasts the actor's keepalive (ping every 5 s, 5 s timeout),
+# so its stream broke and it opened a second session; and it sent data after the link came back.
+a1_sessions=$(sed -n 's/.*weight updates, \([0-9]*\) sessions.*/\1/p' "$OUT/actor-a1.log" | tail -n 1)
+[[ -n "$a1_sessions" ]] || fail "no summary line in actor-a1.log"
+(( a1_sessions >= 2 )) || fail "a1 did not reconnect after the cut ($a1_sessions session)"
+a1_up_end=$(cat "/sys/class/net/${P}a1/statistics/rx_bytes")
+(( a1_up_end - a1_up_restored > 100000 )) \
+  || fail "a1 sent only $((a1_up_end - a1_up_restored)) bytes after the link came back"
+final=$(steps_done)
+(( final >= STEPS )) || fail "final env steps $final below the budget $STEPS"
+
+# --- bytes on the wire ------------------------------------------------------------------------------
+stats() { cat "/sys/class/net/${P}$1/statistics/$2_bytes"; }
+# Root-side veth ends: rx = bytes the host sent (actor -> learner), tx = bytes it received.
+a1_up=$(stats a1 rx) a1_down=$(stats a1 tx) a2_up=$(stats a2 rx) a2_down=$(stats a2 tx)
+sent() { sed -n 's/.* fragments, \([0-9]*\) env steps sent, \([0-9]*\) weight updates.*/\1 \2/p' "$1" | tail -n 1; }
+read -r a1_steps a1_updates <<<"$(sent "$OUT/actor-a1.log")"
+read -r a2_steps a2_updates <<<"$(sent "$OUT/actor-a2.log")"
+[[ -n "$a1_steps" && -n "$a2_steps" ]] || fail "no 'env steps sent' summary in the actor logs"
+/usr/bin/python3 - "$a1_up" "$a1_down" "$a1_steps" "$a1_updates" "$a2_up" "$a2_down" "$a2_steps" \
+  "$a2_updates" "$ENVS" <<'EOF' | tee "$OUT/bytes.md"
+import sys
+v = [int(x) for x in sys.argv[1:]]
+envs = v[8]
+print("| actor | env steps sent | weight updates | up bytes / env step | down bytes / weight update |")
+print("|---|---|---|---|---|")
+for name, (up, down, steps, upd) in (("a1", v[0:4]), ("a2", v[4:8])):
+    print(f"| {name} ({envs} envs) | {steps} | {upd} | {up / max(steps, 1):.1f} | {down / max(upd, 1):.0f} |")
+EOF
+log "a1: $a1_sessions session(s); final $final env steps"
+grep -q "learner done" "$OUT/learner.log" || fail "the learner's log has no final summary"
+log "PASS ($OUT)"
