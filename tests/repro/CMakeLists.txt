@@ -9,13 +9,13 @@ cotrain_test(periodic_eval_test SOURCES periodic_evaluator_test.cc LIBS cotrain_
 target_precompile_headers(periodic_eval_test REUSE_FROM cotrain_nn)
 
 # Python: aggregation against hand-computed values, plots headless, the whole pipeline on a tiny
-# budget with `cotrain train-local` (skipped when the binary lacks it).
+# budget with `cotrain train-local` and with the service (scripts/train.sh: learner + actor).
 add_test(NAME repro_pipeline
          COMMAND /usr/bin/python3 -m unittest discover -s tests/repro -p "test_*.py" -v
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(repro_pipeline PROPERTIES
                      ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin;MPLBACKEND=Agg"
-                     TIMEOUT 240)
+                     TIMEOUT 480)
 if(TARGET cotrain)
   # The pipeline test runs the cotrain binary.
   add_dependencies(periodic_eval_test cotrain)

@@ -330,6 +330,38 @@ class PipelineTest(unittest.TestCase):
             self.assertEqual(p3.returncode, 2)
             self.assertIn("other parameters", p3.stderr)
 
+    def test_tiny_pipeline_service(self):
+        """The default trainer path: scripts/train.sh (cotrain-learner + cotrain-actor) per run."""
+        for exe in ("cotrain-learner", "cotrain-actor", "cotrain"):
+            self.assertTrue(os.access(os.path.join(cotrain_bin(), exe), os.X_OK), exe)
+        with tempfile.TemporaryDirectory() as d:
+            cfg = os.path.join(d, "tiny.yaml")
+            with open(cfg, "w") as f:
+                f.write(TINY_CONFIG)
+            out = os.path.join(d, "r")
+            cmd = [os.path.join(ROOT, "scripts", "reproduce.sh"), "--runs", "2", "--steps", "4096",
+                   "--out", out, "--config", cfg, "--episodes", "2", "--trainer", "service",
+                   "--curve-episodes", "2"]
+            env = dict(os.environ, COTRAIN_BIN=cotrain_bin(), COTRAIN_SKIP_BUILD="1")
+            p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+            self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
+            self.assertIn("trainer service", p.stdout)
+            with open(os.path.join(out, "results.json")) as f:
+                r = json.load(f)
+            self.assertEqual(r["runs"], ["run-1", "run-2"])
+            for k in (1, 2):
+                rd = os.path.join(out, "runs", "run-%d" % k)
+                # The learner process wrote these, not train-local.
+                self.assertTrue(os.path.isfile(os.path.join(rd, "learner.log")), rd)
+                self.assertTrue(os.path.isfile(os.path.join(rd, "export", "target.pt")), rd)
+                with open(os.path.join(rd, "metrics.csv")) as f:
+                    rows = f.read().splitlines()
+                self.assertIn("eval_p_return", rows[0])
+                self.assertGreaterEqual(len(rows), 2)
+            for name in ("table1.md", "table2.md", "table3.md", "training_curve.png", "episode.png",
+                         "crossplay.png"):
+                self.assertTrue(os.path.getsize(os.path.join(out, name)) > 0, name)
+
     def test_bad_arguments(self):
         sh = os.path.join(ROOT, "scripts", "reproduce.sh")
         p = subprocess.run([sh, "--runs", "0", "--steps", "10", "--out", "/tmp/x"], capture_output=True,
