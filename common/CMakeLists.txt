@@ -13,10 +13,16 @@ target_link_libraries(cotrain_env PUBLIC cotrain_config Eigen3::Eigen PRIVATE co
 add_library(cotrain_policy STATIC policy/policy.cc policy/evaluate.cc)
 target_link_libraries(cotrain_policy PUBLIC cotrain_env PRIVATE cotrain_warnings)
 
+# The checkpoint layout without LibTorch (marker, scan, state.json, config.yaml): also built with
+# clang for the checkpoint fuzzer, which cannot compile LibTorch's headers (tests/fuzz).
+add_library(cotrain_checkpoint_layout STATIC nn/checkpoint_layout.cc)
+target_link_libraries(cotrain_checkpoint_layout PUBLIC cotrain_env
+                      PRIVATE nlohmann_json::nlohmann_json cotrain_warnings)
+
 # nn/: actor-critic modules, weights, TorchScript export, trained policies (LibTorch).
 add_library(cotrain_nn STATIC nn/models.cc nn/weights.cc nn/export.cc nn/checkpoint_files.cc
             nn/torch_policy.cc)
-target_link_libraries(cotrain_nn PUBLIC cotrain_policy ${TORCH_LIBRARIES}
+target_link_libraries(cotrain_nn PUBLIC cotrain_policy cotrain_checkpoint_layout ${TORCH_LIBRARIES}
                       PRIVATE nlohmann_json::nlohmann_json cotrain_warnings)
 # LibTorch headers are heavy: one precompiled header, reused by the learner, actor and tests.
 target_precompile_headers(cotrain_nn PRIVATE <torch/torch.h> <torch/script.h>)

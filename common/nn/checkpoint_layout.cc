@@ -1,0 +1,256 @@
+#include "common/nn/checkpoint_layout.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <vector>
+
+namespace cotrain {
+
+namespace fs = std::filesystem;
+
+std::string CheckpointModelFile(AgentId agent) { return std::string(AgentName(agent)) + "_model.pt"; }
+std::string CheckpointOptimFile(AgentId agent) { return std::string(AgentName(agent)) + "_optim.pt"; }
+
+std::string CheckpointDirName(int64_t iteration) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%s%08lld", kCheckpointPrefix, static_cast<long long>(iteration));
+  return buf;
+}
+
+namespace {
+
+std::vector<std::string> CheckpointFiles() {
+  std::vector<std::string> files = {kCheckpointState, kCheckpointConfig};
+  for (int a = 0; a < kNumAgents; ++a) {
+    files.push_back(CheckpointModelFile(static_cast<AgentId>(a)));
+    files.push_back(CheckpointOptimFile(static_cast<AgentId>(a)));
+  }
+  return files;
+}
+
+// Limits of a model a checkpoint may describe (LoadCheckpointConfig).
+constexpr size_t kMaxCheckpointLayers = 32;
+constexpr double kMaxCheckpointParams = 64e6;
+
+// FNV-1a, 64 bit, of a whole file: detects damaged bytes before LibTorch parses them (its
+// TorchScript importer can crash on a damaged archive, docs/reliability.md). Not cryptographic.
+Result<uint64_t> HashFile(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  if (!in) return DataLoss("cannot read '" + p.string() + "'");
+  uint64_t h = 14695981039346656037ull;
+  char buf[1 << 16];
+  while (in) {
+    in.read(buf, sizeof buf);
+    const std::streamsize n = in.gcount();
+    for (std::streamsize i = 0; i < n; ++i) {
+      h ^= static_cast<unsigned char>(buf[i]);
+      h *= 1099511628211ull;
+    }
+  }
+  if (in.bad()) return DataLoss("reading '" + p.string() + "' failed");
+  return h;
+}
+
+std::string Hex(uint64_t v) {
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(v));
+  return buf;
+}
+
+// Upper bound of a marker we read: 6 short lines; anything longer is not ours.
+constexpr std::uintmax_t kMaxMarkerBytes = 4096;
+
+}  // namespace
+
+Result<std::string> MakeCheckpointMarker(const std::string& dir, const std::string& name) {
+  std::string text = name + "\n";
+  for (const auto& f : CheckpointFiles()) {
+    std::error_code ec;
+    const std::uintmax_t size = fs::file_size(fs::path(dir) / f, ec);
+    if (ec) return Internal("cannot stat '" + (fs::path(dir) / f).string() + "': " + ec.message());
+    Result<uint64_t> hash = HashFile(fs::path(dir) / f);
+    if (!hash.ok()) return Internal(hash.status().message());
+    text += f + " " + std::to_string(size) + " " + Hex(*hash) + "\n";
+  }
+  return text;
+}
+
+Status CheckCheckpointComplete(const std::string& dir) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return NotFound("checkpoint '" + dir + "' is not a directory");
+  const fs::path marker = fs::path(dir) / kCheckpointMarker;
+  if (!fs::exists(marker, ec)) {
+    return DataLoss("checkpoint '" + dir + "' is partial: no " + kCheckpointMarker +
+                    " marker (a save was interrupted)");
+  }
+  for (const auto& f : CheckpointFiles()) {
+    if (!fs::exists(fs::path(dir) / f, ec)) {
+      return DataLoss("checkpoint '" + dir + "' lacks " + f);
+    }
+  }
+  const std::uintmax_t marker_size = fs::file_size(marker, ec);
+  if (ec || marker_size > kMaxMarkerBytes) {
+    return DataLoss("checkpoint '" + dir + "': unreadable or oversized " + kCheckpointMarker);
+  }
+  std::ifstream in(marker);
+  std::string line;
+  std::getline(in, line);  // the directory name
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    // "FILE SIZE" or "FILE SIZE HASH" (16 hex digits).
+    std::vector<std::string> fields;
+    for (size_t at = 0; at <= line.size();) {
+      const size_t sp = std::min(line.find(' ', at), line.size());
+      fields.push_back(line.substr(at, sp - at));
+      at = sp + 1;
+    }
+    unsigned long long want = 0, want_hash = 0;
+    bool ok = (fields.size() == 2 || fields.size() == 3) && !fields[0].empty();
+    for (size_t i = 1; ok && i < fields.size(); ++i) {
+      const std::string& f = fields[i];
+      unsigned long long* out = i == 1 ? &want : &want_hash;
+      const auto [end, err] =
+          std::from_chars(f.data(), f.data() + f.size(), *out, i == 1 ? 10 : 16);
+      ok = !f.empty() && err == std::errc() && end == f.data() + f.size();
+    }
+    if (!ok) {
+      return DataLoss("checkpoint '" + dir + "': malformed " + kCheckpointMarker + " line '" +
+                      line.substr(0, 80) + "'");
+    }
+    const std::string& file = fields[0];
+    if (file.find('/') != std::string::npos || file == "." || file == "..") {
+      return DataLoss("checkpoint '" + dir + "': " + kCheckpointMarker + " names '" +
+                      file.substr(0, 80) + "', not a file of the checkpoint");
+    }
+    const std::uintmax_t have = fs::file_size(fs::path(dir) / file, ec);
+    if (ec) return DataLoss("checkpoint '" + dir + "' lacks " + file + " named by its marker");
+    if (have != want) {
+      return DataLoss("checkpoint '" + dir + "': " + file + " has " + std::to_string(have) +
+                      " bytes, the marker recorded " + std::to_string(want) +
+                      " (truncated or overwritten)");
+    }
+    if (fields.size() == 3) {
+      Result<uint64_t> hash = HashFile(fs::path(dir) / file);
+      if (!hash.ok()) return DataLoss("checkpoint '" + dir + "': " + hash.status().message());
+      if (*hash != want_hash) {
+        return DataLoss("checkpoint '" + dir + "': " + file + " has checksum " + Hex(*hash) +
+                        ", the marker recorded " + Hex(want_hash) + " (damaged file)");
+      }
+    }
+  }
+  return OkStatus();
+}
+
+CheckpointScan ScanCheckpoints(const std::string& run_dir) {
+  CheckpointScan scan;
+  const fs::path root = fs::path(run_dir) / "checkpoints";
+  std::error_code ec;
+  if (!fs::is_directory(root, ec)) return scan;
+  std::vector<std::pair<long long, std::string>> found;
+  for (const auto& entry : fs::directory_iterator(root, ec)) {
+    const std::string name = entry.path().filename().string();
+    std::error_code dir_ec;
+    if (name.rfind(kCheckpointPrefix, 0) != 0 || !entry.is_directory(dir_ec)) continue;
+    const std::string num = name.substr(std::string(kCheckpointPrefix).size());
+    long long it = -1;
+    const auto [end, err] = std::from_chars(num.data(), num.data() + num.size(), it);
+    if (num.empty() || err != std::errc() || end != num.data() + num.size() || it < 0) {
+      scan.skipped.push_back(entry.path().string() + ": not a checkpoint name");
+      continue;
+    }
+    found.emplace_back(it, entry.path().string());
+  }
+  std::sort(found.begin(), found.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (const auto& [it, path] : found) {
+    const Status st = CheckCheckpointComplete(path);
+    if (st.ok()) {
+      scan.complete.push_back(path);
+    } else {
+      scan.skipped.push_back(st.message());
+    }
+  }
+  return scan;
+}
+
+Result<std::string> LatestCheckpointDir(const std::string& run_dir) {
+  const fs::path root = fs::path(run_dir) / "checkpoints";
+  std::error_code ec;
+  if (!fs::is_directory(root, ec)) return NotFound("no checkpoints directory in '" + run_dir + "'");
+  CheckpointScan scan = ScanCheckpoints(run_dir);
+  if (scan.complete.empty()) return NotFound("no complete checkpoint in '" + root.string() + "'");
+  return scan.complete.front();
+}
+
+Result<std::string> ResolveCheckpointDir(const std::string& dir) {
+  Status st = CheckCheckpointComplete(dir);
+  if (st.ok()) return dir;
+  std::error_code ec;
+  if (fs::is_directory(fs::path(dir) / "checkpoints", ec)) return LatestCheckpointDir(dir);
+  return st;
+}
+
+Result<CheckpointState> ParseCheckpointState(const std::string& text) {
+  try {
+    const nlohmann::json j = nlohmann::json::parse(text);
+    CheckpointState s;
+    s.version = j.at("version").get<int64_t>();
+    const auto& c = j.at("counters");
+    s.env_steps = c.at("env_steps").get<int64_t>();
+    s.iterations = c.at("iterations").get<int64_t>();
+    s.episodes = c.at("episodes").get<int64_t>();
+    s.fragments = c.at("fragments").get<int64_t>();
+    s.stale_fragments = c.at("stale_fragments").get<int64_t>();
+    if (s.version < 0 || s.env_steps < 0 || s.iterations < 0 || s.episodes < 0 ||
+        s.fragments < 0 || s.stale_fragments < 0) {
+      return DataLoss(std::string("a negative counter or version in ") + kCheckpointState);
+    }
+    for (int a = 0; a < kNumAgents; ++a) {
+      const char* n = AgentName(static_cast<AgentId>(a));
+      s.kl_coeff[a] = j.at("kl_coeff").at(n).get<double>();
+      if (!std::isfinite(s.kl_coeff[a]) || s.kl_coeff[a] < 0.0) {
+        return DataLoss(std::string("kl_coeff of the ") + n + " is " + std::to_string(s.kl_coeff[a]));
+      }
+      s.rng_hex[a] = j.at("rng").at(n).get<std::string>();
+    }
+    if (j.contains("extra")) {
+      for (const auto& [k, v] : j.at("extra").items()) s.extra[k] = v.get<int64_t>();
+    }
+    return s;
+  } catch (const std::exception& e) {
+    return DataLoss(std::string("unreadable ") + kCheckpointState + ": " +
+                    std::string(e.what()).substr(0, 300));
+  }
+}
+
+Result<Config> LoadCheckpointConfig(const std::string& dir) {
+  Result<Config> cfg = LoadConfigFromFile((fs::path(dir) / kCheckpointConfig).string());
+  if (!cfg.ok()) return cfg;
+  // The config's bounds limit each layer's width, not the number of layers: a damaged config.yaml
+  // could ask the loader to allocate a model of many GiB before any file is checked. Refuse models
+  // far beyond anything this project trains.
+  for (const std::vector<int>* layers : {&cfg->model.hidden, &cfg->model.vf_hidden}) {
+    double params = 0.0;
+    int width = 64;  // about the widest observation
+    for (const int h : *layers) {
+      params += static_cast<double>(width + 1) * h;
+      width = h;
+    }
+    if (layers->size() > kMaxCheckpointLayers || params > kMaxCheckpointParams) {
+      return DataLoss("checkpoint '" + dir + "': " + kCheckpointConfig + " describes a model of " +
+                      std::to_string(layers->size()) + " hidden layers and ~" +
+                      std::to_string(static_cast<long long>(params)) +
+                      " parameters, beyond the loader's limit of " +
+                      std::to_string(kMaxCheckpointLayers) + " layers and " +
+                      std::to_string(static_cast<long long>(kMaxCheckpointParams)) +
+                      " parameters (damaged file?)");
+    }
+  }
+  return cfg;
+}
+
+}  // namespace cotrain

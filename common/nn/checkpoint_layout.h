@@ -1,0 +1,74 @@
+// The on-disk layout of a training checkpoint (written by learner/CoTrainer), shared with the
+// policy loaders so that `ckpt:DIR` works without the learner library. LibTorch-free (the marker,
+// the scan, state.json and config.yaml), so that it builds with clang for libFuzzer
+// (tests/fuzz/fuzz_checkpoint.cc); the tensor files are read in checkpoint_files.h.
+//   RUN_DIR/checkpoints/ckpt-<iteration, 8 digits>/
+//     observer_model.pt observer_optim.pt target_model.pt target_optim.pt   (torch::save)
+//     state.json   counters, version, KL coefficients, RNG state
+//     config.yaml  DumpConfig of the run
+//     COMPLETE     marker, written last; a directory without it is a partial checkpoint. Its first
+//                  line is the directory name, then one line "FILE SIZE HASH" per other file
+//                  (bytes; FNV-1a 64 of the content, 16 hex digits), so that a file truncated or
+//                  damaged after the save is refused before LibTorch parses it. Markers of older
+//                  builds (name only, or "FILE SIZE") are checked as far as they go.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "common/config/config.h"
+#include "common/env/vector_env.h"
+#include "common/util/status.h"
+
+namespace cotrain {
+
+inline constexpr const char* kCheckpointMarker = "COMPLETE";
+inline constexpr const char* kCheckpointState = "state.json";
+inline constexpr const char* kCheckpointConfig = "config.yaml";
+inline constexpr const char* kCheckpointPrefix = "ckpt-";
+
+std::string CheckpointModelFile(AgentId agent);  // "observer_model.pt"
+std::string CheckpointOptimFile(AgentId agent);  // "observer_optim.pt"
+std::string CheckpointDirName(int64_t iteration);  // "ckpt-00000012"
+
+// OK iff `dir` holds a complete checkpoint: marker and every file present, and every file the
+// marker lists has the size (and checksum) recorded there. DataLoss naming the problem otherwise.
+Status CheckCheckpointComplete(const std::string& dir);
+
+// The marker text for the files in `dir` (written by the saver once every file is on disk).
+Result<std::string> MakeCheckpointMarker(const std::string& dir, const std::string& name);
+
+// The checkpoints of RUN_DIR/checkpoints, newest (highest iteration) first.
+struct CheckpointScan {
+  std::vector<std::string> complete;  // directories that pass CheckCheckpointComplete
+  std::vector<std::string> skipped;   // "DIR: reason" for each ckpt-* directory that does not
+};
+CheckpointScan ScanCheckpoints(const std::string& run_dir);
+
+// The complete checkpoint of RUN_DIR/checkpoints with the highest iteration; partial ones (no
+// marker, missing or truncated files) are skipped. NotFound when there is none.
+Result<std::string> LatestCheckpointDir(const std::string& run_dir);
+
+// `dir` itself if it is a complete checkpoint, else the latest one under it taken as a run dir.
+Result<std::string> ResolveCheckpointDir(const std::string& dir);
+
+// The config stored in a checkpoint. DataLoss for a model config beyond 32 hidden layers or ~64M
+// parameters per network (a damaged file; the config's own bounds limit only each layer's width).
+Result<Config> LoadCheckpointConfig(const std::string& dir);
+
+// The parsed state.json of a checkpoint (what CoTrainer saves besides the tensors).
+struct CheckpointState {
+  int64_t version = 0;
+  int64_t env_steps = 0, iterations = 0, episodes = 0, fragments = 0, stale_fragments = 0;
+  double kl_coeff[kNumAgents] = {0.0, 0.0};  // finite, >= 0
+  std::string rng_hex[kNumAgents];           // as saved; decoded by the trainer
+  std::map<std::string, int64_t> extra;      // the caller's counters ("extra"; may be absent)
+};
+
+// Parses and checks state.json text: every field present with its type, counters and version
+// >= 0, KL coefficients finite and >= 0. DataLoss naming the first problem; never throws.
+Result<CheckpointState> ParseCheckpointState(const std::string& text);
+
+}  // namespace cotrain
