@@ -7,6 +7,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -20,6 +21,9 @@ namespace cotrain {
 namespace fs = std::filesystem;
 
 namespace {
+
+// state.json holds a few counters and two RNG states (~1 KiB); anything far larger is not ours.
+constexpr std::uintmax_t kMaxStateBytes = 1 << 20;
 
 void SetThreadsOnce(int n) {
   static bool done = false;
@@ -101,6 +105,12 @@ void LoadAdam(FlatAdamState* a, const std::string& path) {
     throw std::runtime_error("optimizer state has " + std::to_string(m.numel()) +
                              " values, the model " + std::to_string(a->exp_avg.numel()));
   }
+  if (m.scalar_type() != torch::kFloat32 || v.scalar_type() != torch::kFloat32) {
+    throw std::runtime_error("optimizer moments in '" + path + "' are not float32");
+  }
+  if (step.numel() != 1 || !c10::isIntegralType(step.scalar_type(), /*includeBool=*/false)) {
+    throw std::runtime_error("optimizer step in '" + path + "' is not one integer");
+  }
   a->exp_avg = m.clone();
   a->exp_avg_sq = v.clone();
   a->step = step.item<int64_t>();
@@ -173,7 +183,7 @@ PolicyWeights CoTrainer::Weights() const {
   return w;
 }
 
-Status CoTrainer::SaveCheckpoint(const std::string& run_dir) const {
+Status CoTrainer::SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra) const {
   const fs::path root = fs::path(run_dir) / "checkpoints";
   const std::string name = CheckpointDirName(counters_.iterations);
   const fs::path final_dir = root / name;
@@ -206,13 +216,17 @@ Status CoTrainer::SaveCheckpoint(const std::string& run_dir) const {
     j["rng"][n] = RngToHex(rngs_[a]);
     j["num_parameters"][n] = learners_[a]->flat_params().numel();
   }
+  j["extra"] = nlohmann::json::object();
+  for (const auto& [k, v] : extra) j["extra"][k] = v;
   COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointState, j.dump(2)));
   COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointConfig, DumpConfig(config_)));
   for (const auto& entry : fs::directory_iterator(tmp)) {
     COTRAIN_RETURN_IF_ERROR(FsyncPath(entry.path(), false));
   }
   // The marker goes last: a directory without it is never loaded.
-  COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointMarker, name + "\n"));
+  Result<std::string> marker = MakeCheckpointMarker(tmp.string(), name);
+  if (!marker.ok()) return marker.status();
+  COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointMarker, *marker));
   COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp / kCheckpointMarker, false));
   COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp, true));
   if (fs::exists(final_dir, ec)) fs::remove_all(final_dir, ec);
@@ -226,7 +240,7 @@ Result<std::string> CoTrainer::LatestCheckpoint(const std::string& run_dir) {
   return LatestCheckpointDir(run_dir);
 }
 
-Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir) {
+Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* extra) {
   COTRAIN_RETURN_IF_ERROR(CheckCheckpointComplete(ckpt_dir));
   const fs::path dir(ckpt_dir);
   Result<Config> saved = LoadCheckpointConfig(ckpt_dir);
@@ -236,14 +250,16 @@ Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir) {
                               "' was written with a different model config:\n" +
                               ModelSection(*saved) + "this run has:\n" + ModelSection(config_));
   }
-  nlohmann::json j;
-  try {
-    std::ifstream in(dir / kCheckpointState);
-    j = nlohmann::json::parse(in);
-  } catch (const std::exception& e) {
-    return DataLoss("checkpoint '" + ckpt_dir + "': unreadable " + kCheckpointState + ": " +
-                    e.what());
+  std::error_code size_ec;
+  const std::uintmax_t state_size = fs::file_size(dir / kCheckpointState, size_ec);
+  if (size_ec || state_size > kMaxStateBytes) {
+    return DataLoss("checkpoint '" + ckpt_dir + "': " + kCheckpointState +
+                    " is unreadable or larger than " + std::to_string(kMaxStateBytes) + " bytes");
   }
+  std::ifstream in(dir / kCheckpointState, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)), {});
+  Result<CheckpointState> state = ParseCheckpointState(text);
+  if (!state.ok()) return DataLoss("checkpoint '" + ckpt_dir + "': " + state.status().message());
   // Load into fresh learners first, so that a failure leaves this trainer unchanged.
   std::unique_ptr<AgentLearner> fresh[kNumAgents];
   Rng rngs[kNumAgents];
@@ -255,37 +271,29 @@ Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir) {
       LoadModuleChecked(*fresh[a]->model(), (dir / CheckpointModelFile(id)).string());
       fresh[a]->Flatten();
       LoadAdam(&fresh[a]->adam(), (dir / CheckpointOptimFile(id)).string());
-      const double kl_coeff = j.at("kl_coeff").at(n).get<double>();
-      if (!std::isfinite(kl_coeff) || kl_coeff < 0.0) {
-        return DataLoss("checkpoint '" + ckpt_dir + "': kl_coeff of the " + n + " is " +
-                        std::to_string(kl_coeff));
-      }
       if (fresh[a]->adam().step < 0) {
         return DataLoss("checkpoint '" + ckpt_dir + "': negative Adam step of the " + n);
       }
-      fresh[a]->set_kl_coeff(kl_coeff);
-      if (!RngFromHex(j.at("rng").at(n).get<std::string>(), &rngs[a])) {
+      fresh[a]->set_kl_coeff(state->kl_coeff[a]);
+      if (!RngFromHex(state->rng_hex[a], &rngs[a])) {
         return DataLoss("checkpoint '" + ckpt_dir + "': bad RNG state of the " + n);
       }
     }
-    const auto& c = j.at("counters");
-    Counters counters;
-    counters.env_steps = c.at("env_steps").get<int64_t>();
-    counters.iterations = c.at("iterations").get<int64_t>();
-    counters.episodes = c.at("episodes").get<int64_t>();
-    counters.fragments = c.at("fragments").get<int64_t>();
-    counters.stale_fragments = c.at("stale_fragments").get<int64_t>();
-    const int64_t version = j.at("version").get<int64_t>();
-    for (int a = 0; a < kNumAgents; ++a) {
-      learners_[a] = std::move(fresh[a]);
-      rngs_[a] = rngs[a];
-    }
-    counters_ = counters;
-    version_ = version;
   } catch (const std::exception& e) {
     return DataLoss("checkpoint '" + ckpt_dir + "' does not match this model or is corrupt: " +
                     std::string(e.what()).substr(0, 400));
   }
+  for (int a = 0; a < kNumAgents; ++a) {
+    learners_[a] = std::move(fresh[a]);
+    rngs_[a] = rngs[a];
+  }
+  counters_.env_steps = state->env_steps;
+  counters_.iterations = state->iterations;
+  counters_.episodes = state->episodes;
+  counters_.fragments = state->fragments;
+  counters_.stale_fragments = state->stale_fragments;
+  version_ = state->version;
+  if (extra) *extra = state->extra;
   return OkStatus();
 }
 

@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -51,14 +52,20 @@ class CoTrainer {
   const Config& config() const { return config_; }
   double CurrentLr() const;
 
+  // Counters of the caller (e.g. the learner service's dropped steps) stored in state.json under
+  // "extra", so that they are saved and restored atomically with the trainer's own.
+  using ExtraCounters = std::map<std::string, int64_t>;
+
   // RUN_DIR/checkpoints/ckpt-<iteration>/ written atomically (temporary directory, fsync, marker
-  // last, rename).
-  Status SaveCheckpoint(const std::string& run_dir) const;
+  // with the file sizes last, rename).
+  Status SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra = {}) const;
   // The latest complete checkpoint directory under RUN_DIR (partial ones are skipped).
   static Result<std::string> LatestCheckpoint(const std::string& run_dir);
-  // Restores models, optimizers, KL coefficients, counters, version and RNG state. Rejects a
-  // partial checkpoint or one whose model config differs from this trainer's.
-  Status LoadCheckpoint(const std::string& ckpt_dir);
+  // Restores models, optimizers, KL coefficients, counters, version and RNG state; `extra` (if
+  // given) receives the saved extra counters (empty for a checkpoint without any). Rejects a
+  // partial or corrupt checkpoint (DataLoss) or one whose model config differs from this
+  // trainer's (FailedPrecondition); on any error this trainer is unchanged.
+  Status LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* extra = nullptr);
   // out_dir/observer.pt and out_dir/target.pt (SPEC section 10).
   Status Export(const std::string& out_dir) const;
 
