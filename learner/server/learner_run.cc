@@ -12,9 +12,11 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <charconv>
 #include <sstream>
 #include <thread>
 
+#include "common/nn/checkpoint_files.h"
 #include "learner/co_trainer.h"
 #include "learner/eval/periodic_evaluator.h"
 #include "learner/metrics.h"
@@ -25,8 +27,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 namespace fs = std::filesystem;
-
-constexpr const char* kServiceState = "service_state.json";
 
 std::string MakeRunId() {
   std::random_device rd;
@@ -39,39 +39,102 @@ std::string MakeRunId() {
   return buf;
 }
 
-// Counters that survive a restart with --resume (written next to each checkpoint).
+// Counters that survive a restart with --resume (saved in each checkpoint's state.json "extra",
+// atomically with the trainer's own counters).
 struct PersistentState {
   int64_t iteration = 0;
   int64_t trained_steps = 0;
   int64_t dropped_steps = 0;
   int64_t dropped_fragments = 0;
   int64_t received_steps = 0;
+  int64_t episodes = 0;      // finished episodes received (trained or dropped)
+  int64_t elapsed_ms = 0;    // wall time of the earlier processes of this run, ms
 };
 
-void SaveState(const std::string& dir, const PersistentState& s) {
-  nlohmann::json j = {{"iteration", s.iteration},
-                      {"trained_steps", s.trained_steps},
-                      {"dropped_steps", s.dropped_steps},
-                      {"dropped_fragments", s.dropped_fragments},
-                      {"received_steps", s.received_steps}};
-  std::ofstream(fs::path(dir) / kServiceState) << j.dump(2) << "\n";
+CoTrainer::ExtraCounters ToExtra(const PersistentState& s, int64_t elapsed_ms) {
+  return {{"dropped_steps", s.dropped_steps},
+          {"dropped_fragments", s.dropped_fragments},
+          {"received_steps", s.received_steps},
+          {"episodes", s.episodes},
+          {"elapsed_ms", elapsed_ms}};
 }
 
-PersistentState LoadState(const std::string& dir) {
+PersistentState FromExtra(const CoTrainer::ExtraCounters& e) {
+  auto get = [&](const char* k) {
+    auto it = e.find(k);
+    return it == e.end() ? int64_t{0} : std::max<int64_t>(0, it->second);
+  };
   PersistentState s;
-  std::ifstream in(fs::path(dir) / kServiceState);
-  if (!in) return s;
-  try {
-    nlohmann::json j = nlohmann::json::parse(in);
-    s.iteration = j.value("iteration", int64_t{0});
-    s.trained_steps = j.value("trained_steps", int64_t{0});
-    s.dropped_steps = j.value("dropped_steps", int64_t{0});
-    s.dropped_fragments = j.value("dropped_fragments", int64_t{0});
-    s.received_steps = j.value("received_steps", int64_t{0});
-  } catch (const std::exception& e) {
-    spdlog::warn("ignoring unreadable {}: {}", (fs::path(dir) / kServiceState).string(), e.what());
-  }
+  s.dropped_steps = get("dropped_steps");
+  s.dropped_fragments = get("dropped_fragments");
+  s.received_steps = get("received_steps");
+  s.episodes = get("episodes");
+  s.elapsed_ms = get("elapsed_ms");
   return s;
+}
+
+// Keeps the header and the rows of metrics.csv up to `iteration` (the checkpoint resumed from):
+// later rows describe iterations lost with the crash and are redone, so that the file stays one
+// row per iteration, in order. Rewrites the file atomically; returns the number of rows removed.
+Result<int> TrimMetrics(const fs::path& path, int64_t iteration) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return 0;
+  std::ifstream in(path);
+  if (!in) return Internal("cannot read '" + path.string() + "'");
+  std::string line, kept;
+  int removed = 0;
+  bool header = true;
+  while (std::getline(in, line)) {
+    if (header) {
+      kept += line + "\n";
+      header = false;
+      continue;
+    }
+    long long it = -1;
+    const auto [end, err] = std::from_chars(line.data(), line.data() + line.size(), it);
+    // A row cut short by the crash (no full first cell or no newline) is dropped as well.
+    if (err != std::errc() || end == line.data() + line.size() || *end != ',' || it > iteration ||
+        in.eof()) {
+      ++removed;
+      continue;
+    }
+    kept += line + "\n";
+  }
+  in.close();
+  if (removed == 0) return 0;
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << kept;
+    out.close();
+    if (!out) return Internal("cannot write '" + tmp.string() + "'");
+  }
+  fs::rename(tmp, path, ec);
+  if (ec) return Internal("cannot rename '" + tmp.string() + "': " + ec.message());
+  return removed;
+}
+
+// --resume: loads the newest checkpoint that is complete and loads; newer ones that are partial
+// or corrupt are skipped with a warning. NotFound/DataLoss when none can be loaded.
+Result<std::string> ResumeFrom(const std::string& run_dir, CoTrainer* trainer,
+                               CoTrainer::ExtraCounters* extra) {
+  const CheckpointScan scan = ScanCheckpoints(run_dir);
+  for (const std::string& why : scan.skipped) spdlog::warn("--resume: skipping {}", why);
+  std::string errors;
+  for (const std::string& dir : scan.complete) {
+    const Status st = trainer->LoadCheckpoint(dir, extra);
+    if (st.ok()) return dir;
+    if (st.code() == StatusCode::kFailedPrecondition) return st;  // another model: not a fault
+    spdlog::warn("--resume: skipping {}: {}", dir, st.message());
+    errors += "\n  " + st.message();
+  }
+  if (scan.complete.empty() && scan.skipped.empty()) {
+    return NotFound("no checkpoint in '" + (fs::path(run_dir) / "checkpoints").string() +
+                    "' to resume from (start without --resume for a new run)");
+  }
+  return DataLoss("no loadable checkpoint in '" + (fs::path(run_dir) / "checkpoints").string() +
+                  "': " + std::to_string(scan.skipped.size()) + " partial or corrupt, " +
+                  std::to_string(scan.complete.size()) + " failed to load" + errors);
 }
 
 }  // namespace
@@ -91,19 +154,27 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   CoTrainer trainer(cfg);
   PersistentState state;
   if (o.resume) {
-    Result<std::string> latest = CoTrainer::LatestCheckpoint(o.run_dir);
-    if (latest.ok()) {
-      const Status st = trainer.LoadCheckpoint(*latest);
-      if (!st.ok()) {
-        spdlog::error("cannot resume from {}: {}", *latest, st.message());
-        return 1;
-      }
-      state = LoadState(*latest);
-      spdlog::info("resumed from {} (iteration {}, {} env steps trained, version {})", *latest,
-                   state.iteration, state.trained_steps, trainer.version());
-    } else {
-      spdlog::warn("--resume: no checkpoint in {} ({}); starting fresh", o.run_dir,
-                   latest.status().message());
+    CoTrainer::ExtraCounters extra;
+    Result<std::string> from = ResumeFrom(o.run_dir, &trainer, &extra);
+    if (!from.ok()) {
+      spdlog::error("cannot resume: {}", from.status().message());
+      return 1;
+    }
+    state = FromExtra(extra);
+    spdlog::info("resumed from {} (iteration {}, {} env steps trained, version {}, {} steps "
+                 "dropped for lag so far)",
+                 *from, trainer.counters().iterations, trainer.counters().env_steps,
+                 trainer.version(), state.dropped_steps);
+    Result<int> trimmed =
+        TrimMetrics(fs::path(o.run_dir) / "metrics.csv", trainer.counters().iterations);
+    if (!trimmed.ok()) {
+      spdlog::error("cannot resume: {}", trimmed.status().message());
+      return 1;
+    }
+    if (*trimmed > 0) {
+      spdlog::warn("--resume: removed {} metrics.csv rows of iterations after {} (lost with the "
+                   "interrupted run; they are trained again)",
+                   *trimmed, trainer.counters().iterations);
     }
   }
   const int64_t budget = cfg.train.total_steps;
@@ -141,21 +212,24 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   int64_t batch_steps = 0;
   EpisodeWindow window;
   PeriodicEvaluator evaluator(cfg);
-  int64_t episodes_total = 0;
+  int64_t& episodes_total = state.episodes;
   // Lag statistics of the fragments of the current batch.
   int64_t lag_sum = 0, lag_n = 0, lag_max = 0;
   auto last_report = Clock::now();
   int64_t last_received = 0;
   std::string stop_reason;
 
+  // Wall time of the whole run, over resumes, ms.
+  auto run_elapsed_ms = [&] {
+    return state.elapsed_ms +
+           std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - start).count();
+  };
   auto checkpoint = [&]() -> bool {
-    const Status st = trainer.SaveCheckpoint(o.run_dir);
+    const Status st = trainer.SaveCheckpoint(o.run_dir, ToExtra(state, run_elapsed_ms()));
     if (!st.ok()) {
       spdlog::error("checkpoint failed: {}", st.message());
       return false;
     }
-    Result<std::string> dir = CoTrainer::LatestCheckpoint(o.run_dir);
-    if (dir.ok()) SaveState(*dir, state);
     return true;
   };
 
@@ -200,6 +274,9 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
 
     // --- one training iteration ---
     const TrainReport r = trainer.Train(batch);
+    if (o.debug_train_delay_ms > 0) {  // testing only: a slow learner
+      std::this_thread::sleep_for(std::chrono::milliseconds(o.debug_train_delay_ms));
+    }
     state.iteration = trainer.counters().iterations;
     state.trained_steps = trainer.counters().env_steps;
     summary.iterations++;
@@ -217,7 +294,7 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     row.iteration = state.iteration;
     row.env_steps = state.trained_steps;
     row.total_steps = budget;
-    row.elapsed_s = elapsed;
+    row.elapsed_s = static_cast<double>(run_elapsed_ms()) / 1000.0;  // over resumes
     row.steps_per_s = summary.steps_trained / std::max(elapsed, 1e-9);  // trained, since start
     row.version = r.version;
     row.episodes = episodes_total;
@@ -287,13 +364,14 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   spdlog::info(
       "learner done ({}): {} iterations, version {}, {} env steps trained in {:.1f} s ({:.0f}/s); "
       "received {} fragments / {} steps: trained {}, dropped for policy lag {} ({} steps), unused "
-      "at the end {} ({} steps); refused {} messages; {} actor sessions ended before the stop, {} "
-      "broken (each loses at most its one unacknowledged fragment in flight)",
+      "at the end {} ({} steps); {} fragments discarded from the queue at the stop; refused {} "
+      "messages; {} actor sessions ended before the stop, {} broken (each loses at most its one "
+      "unacknowledged fragment in flight)",
       stop_reason, summary.iterations, summary.version, summary.steps_trained, elapsed,
       summary.steps_trained / std::max(elapsed, 1e-9), summary.fragments_received,
       summary.steps_received, summary.fragments_trained, summary.fragments_dropped_lag,
       summary.steps_dropped_lag, summary.fragments_unused, summary.steps_unused,
-      summary.fragments_refused + c.hellos_refused.load(), summary.sessions_ended_early,
+      summary.fragments_discarded, summary.fragments_refused + c.hellos_refused.load(), summary.sessions_ended_early,
       summary.sessions_lost);
   if (summary_out) *summary_out = summary;
   return ok ? 0 : 1;

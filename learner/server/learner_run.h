@@ -17,11 +17,16 @@ struct LearnerOptions {
   Config config;
   std::string listen = "127.0.0.1:0";  // HOST:PORT; port 0 picks a free port
   std::string run_dir;                 // checkpoints, metrics.csv, export/
-  bool resume = false;                 // continue from the latest checkpoint of run_dir
+  // Continue from the newest loadable checkpoint of run_dir (newer partial or corrupt ones are
+  // skipped with a warning); an error (exit 1) when there is none.
+  bool resume = false;
   const std::atomic<bool>* stop = nullptr;  // SIGINT/SIGTERM: checkpoint, stop actors, return 0
   std::function<void(int port)> on_listening;  // called once the server is up
   double stop_grace_s = 3.0;  // after Stop, wait this long for actors to close their streams, s
   bool quiet = false;         // no progress lines on stdout (tests)
+  // Testing only (--debug-train-delay-ms): sleep this long after every training iteration, to
+  // make a slow learner for the backpressure and memory tests, ms.
+  int debug_train_delay_ms = 0;
 };
 
 // Totals of one run; every env step received is exactly one of trained, dropped_lag, unused.

@@ -1,4 +1,5 @@
 // cotrain-learner --config FILE --listen HOST:PORT --run-dir DIR [--resume] [--steps S]
+//                 [--debug-train-delay-ms MS (testing only)]
 // Serves cotrain.v1 to the actors and trains both agents; exits 0 at the step budget (after
 // exporting RUN_DIR/export/{observer,target}.pt) or on SIGINT/SIGTERM (after a checkpoint).
 #include <spdlog/spdlog.h>
@@ -25,11 +26,17 @@ int main(int argc, char** argv) {
   app.add_option("--config", config_path, "config YAML (default: built-in defaults)");
   app.add_option("--listen", o.listen, "address to serve on, HOST:PORT")->capture_default_str();
   app.add_option("--run-dir", o.run_dir, "checkpoints, metrics.csv, export/")->required();
-  app.add_flag("--resume", o.resume, "continue from the latest checkpoint in --run-dir");
+  app.add_flag("--resume", o.resume,
+               "continue from the newest loadable checkpoint in --run-dir (error if none)");
   app.add_option("--steps", steps, "environment step budget (overrides train.total_steps)")
       ->check(CLI::PositiveNumber);
   unsigned long long seed = 0;
   CLI::Option* seed_opt = app.add_option("--seed", seed, "base seed of the run (overrides seed)");
+  // Hidden, for tests only (tests/service/bounded_test.cc): a deliberately slow learner.
+  app.add_option("--debug-train-delay-ms", o.debug_train_delay_ms,
+                 "testing: sleep this long after every training iteration, ms")
+      ->check(CLI::Range(0, 600000))
+      ->group("");
   CLI11_PARSE(app, argc, argv);
 
   cotrain::Result<cotrain::Config> cfg =
