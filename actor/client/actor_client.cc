@@ -240,7 +240,9 @@ class Actor {
           version_of_count_ = sampler_->policy_version();
           sent_this_version_ = 0;
         }
-        if (SyncWait(reply)) continue;
+        // Back to the wait: new weights end it early, but the unacknowledged-fragment limit (and
+        // in sync mode the per-version share) still applies before the next fragment.
+        continue;
       }
       const auto t0 = Clock::now();
       sampler_->Sample(&frag);
