@@ -4,7 +4,9 @@
 # the sources, shows the learner's progress, stops every process it started on exit or Ctrl-C and
 # returns the learner's exit status.
 # Usage: ./scripts/train.sh [--actors N] [--envs-per-actor E] [--steps S] [--config FILE]
-#                           [--run-dir DIR] [--seed K]
+#                           [--run-dir DIR] [--seed K] [--resume RUN_DIR]
+#   --resume RUN_DIR  continue the run in RUN_DIR from its newest loadable checkpoint (the learner
+#                     exits 1 with a message when there is none); give the same --steps/--config.
 # Defaults (measured on 2 cores, docs/performance.md): 1 actor with 64 env copies.
 # Environment: COTRAIN_BUILD_DIR (default build), COTRAIN_SKIP_BUILD=1 to never build.
 set -euo pipefail
@@ -16,7 +18,8 @@ STEPS=""
 CONFIG=configs/default.yaml
 RUN_DIR=""
 SEED=""
-usage() { sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; }
+RESUME=0
+usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) ACTORS=$2; shift 2 ;;
@@ -25,6 +28,8 @@ while [ $# -gt 0 ]; do
     --config) CONFIG=$2; shift 2 ;;
     --run-dir) RUN_DIR=$2; shift 2 ;;
     --seed) SEED=$2; shift 2 ;;
+    --resume) [ $# -ge 2 ] || { echo "train.sh: --resume needs RUN_DIR" >&2; exit 2; }
+              RUN_DIR=$2; RESUME=1; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "train.sh: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
   esac
@@ -42,6 +47,10 @@ if [ ! -f "$CONFIG" ]; then
   fi
 fi
 RUN_DIR=${RUN_DIR:-runs/$(date +%Y%m%d-%H%M%S)}
+if [ "$RESUME" = 1 ] && [ ! -d "$RUN_DIR" ]; then
+  echo "train.sh: --resume: run dir '$RUN_DIR' does not exist" >&2
+  exit 2
+fi
 BUILD_DIR=${COTRAIN_BUILD_DIR:-build}
 BIN=$BUILD_DIR/bin
 
@@ -95,15 +104,21 @@ LEARNER_ARGS=(--listen "$ADDR" --run-dir "$RUN_DIR")
 [ -n "$CONFIG" ] && LEARNER_ARGS+=(--config "$CONFIG")
 [ -n "$STEPS" ] && LEARNER_ARGS+=(--steps "$STEPS")
 [ -n "$SEED" ] && LEARNER_ARGS+=(--seed "$SEED")
+TEE_ARGS=()
+if [ "$RESUME" = 1 ]; then
+  LEARNER_ARGS+=(--resume)
+  TEE_ARGS=(-a)  # keep the interrupted run's log
+fi
 echo "train.sh: learner on $ADDR, $ACTORS actor(s) x $ENVS envs, run dir $RUN_DIR${CONFIG:+, config $CONFIG}"
 START=$(date +%s.%N)
-"$BIN/cotrain-learner" "${LEARNER_ARGS[@]}" > >(tee "$RUN_DIR/learner.log") 2>&1 &
+"$BIN/cotrain-learner" "${LEARNER_ARGS[@]}" > >(tee "${TEE_ARGS[@]}" "$RUN_DIR/learner.log") 2>&1 &
 LEARNER_PID=$!
 PIDS+=("$LEARNER_PID")
 BASE_SEED=${SEED:-0}
+[ "$RESUME" = 1 ] || rm -f "$RUN_DIR"/actor-*.log
 for i in $(seq 1 "$ACTORS"); do
   "$BIN/cotrain-actor" --learner "$ADDR" --envs "$ENVS" --seed $((BASE_SEED * 1000 + i * 100003)) \
-    --give-up-after 60 > "$RUN_DIR/actor-$i.log" 2>&1 &
+    --give-up-after 60 >> "$RUN_DIR/actor-$i.log" 2>&1 &
   PIDS+=("$!")
 done
 
