@@ -12,7 +12,7 @@ if ! command -v clang++ >/dev/null; then
   exit 2
 fi
 CC=clang CXX=clang++ cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOTRAIN_FUZZ=ON >/dev/null
-targets=(config fragment hello)
+targets=(config fragment hello checkpoint)
 cmake --build "$BUILD" -j2 --target "${targets[@]/#/fuzz_}" fuzz_make_seeds >/dev/null
 status=0
 for t in "${targets[@]}"; do

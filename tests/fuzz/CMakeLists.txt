@@ -1,10 +1,11 @@
 # Fuzz targets. In the normal build each target links replay_main.cc and replays the committed
 # corpus and regression inputs as a CTest test; with -DCOTRAIN_FUZZ=ON (clang, scripts/fuzz.sh) the
 # same sources link libFuzzer instead.
-set(COTRAIN_FUZZ_TARGETS config fragment hello)
+set(COTRAIN_FUZZ_TARGETS config fragment hello checkpoint)
 set(fuzz_libs_config cotrain_config)
 set(fuzz_libs_fragment cotrain_learner_service cotrain_wire)
 set(fuzz_libs_hello cotrain_learner_service)
+set(fuzz_libs_checkpoint cotrain_checkpoint_layout)  # no LibTorch: see fuzz_checkpoint.cc
 
 foreach(t ${COTRAIN_FUZZ_TARGETS})
   if(COTRAIN_FUZZ)
