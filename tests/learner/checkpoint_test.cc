@@ -161,6 +161,9 @@ TEST(Checkpoint, RejectsSwappedModelFilesAndOverflowingNames) {
   const std::string dir = *CoTrainer::LatestCheckpoint(run.string());
   fs::copy_file(fs::path(dir) / "target_model.pt", fs::path(dir) / "observer_model.pt",
                 fs::copy_options::overwrite_existing);
+  // The marker's size and checksum would refuse the swapped file first; a name-only marker (older
+  // builds) lets it reach the shape check.
+  std::ofstream(fs::path(dir) / kCheckpointMarker, std::ios::trunc) << CheckpointDirName(0) << "\n";
   CoTrainer b(cfg);
   const Status st = b.LoadCheckpoint(dir);
   EXPECT_EQ(st.code(), StatusCode::kDataLoss) << st.message();
