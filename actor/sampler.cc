@@ -4,10 +4,27 @@
 #include <cmath>
 #include <cstring>
 
+#include "common/nn/torch_policy.h"
 #include "common/nn/weights.h"
 #include "common/util/check.h"
 
 namespace cotrain {
+
+const std::string& FrozenSpec(const Config& config, AgentId agent) {
+  return agent == AgentId::kObserver ? config.frozen.observer : config.frozen.target;
+}
+
+Result<std::unique_ptr<Policy>> MakeFrozenPolicy(const Config& config, AgentId agent) {
+  const std::string& spec = FrozenSpec(config, agent);
+  if (spec.empty()) return std::unique_ptr<Policy>();
+  RegisterTorchPolicies();
+  Result<std::unique_ptr<Policy>> p = MakePolicy(spec, agent, config);
+  if (!p.ok()) {
+    return Status(p.status().code(), std::string("frozen.") + AgentName(agent) + " = '" + spec +
+                                         "': " + p.status().message());
+  }
+  return p;
+}
 
 Sampler::Sampler(const Config& config, int num_envs, uint64_t seed)
     : config_(config), length_(config.train.fragment_length), env_(config.env, num_envs, seed) {
@@ -20,6 +37,12 @@ Sampler::Sampler(const Config& config, int num_envs, uint64_t seed)
     obs_[a] = torch::from_blob(const_cast<float*>(env_.obs(static_cast<AgentId>(a))),
                                {num_envs, ObsDim(static_cast<AgentId>(a))}, torch::kFloat32);
     PrepareInference(a);
+    Result<std::unique_ptr<Policy>> frozen = MakeFrozenPolicy(config, static_cast<AgentId>(a));
+    if (frozen.ok()) {
+      frozen_[a] = std::move(frozen).value();
+    } else if (init_status_.ok()) {
+      init_status_ = frozen.status();
+    }
   }
 }
 
@@ -107,6 +130,21 @@ void Sampler::Sample(Fragment* out) {
       AgentFragment& f = out->agents[a];
       const int d = f.obs_dim;
       std::memcpy(&f.obs[base * d], env_.obs(id), sizeof(float) * E * d);
+      if (frozen_[a]) {
+        ActInput in;
+        in.batch = E;
+        in.obs = env_.obs(id);
+        in.true_bearing = env_.true_bearing(id);
+        in.rngs = env_.policy_rngs(id);
+        float* act = &f.actions[base];
+        frozen_[a]->Act(in, act);
+        for (int e = 0; e < E; ++e) {
+          f.mean[base + e] = act[e];
+          f.log_std[base + e] = 0.0f;
+          f.logp[base + e] = static_cast<float>(-kHalfLog2PiD);
+        }
+        continue;
+      }
       Forward(a);
       const float* o = act_[a].back().data_ptr<float>();
       const int stride = pi_[a]->free_log_std ? 1 : 2;

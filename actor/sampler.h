@@ -6,22 +6,38 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "common/config/config.h"
 #include "common/env/vector_env.h"
 #include "common/nn/models.h"
+#include "common/policy/policy.h"
 #include "common/rollout/fragment.h"
 #include "common/util/status.h"
 
 namespace cotrain {
+
+// The spec an agent is frozen to (config.frozen, issue 9), or "" when the agent trains.
+const std::string& FrozenSpec(const Config& config, AgentId agent);
+// The frozen agent's policy (MakePolicy with the ts:/ckpt: schemes registered), or nullptr when
+// the agent trains. Errors name the config key and the spec.
+Result<std::unique_ptr<Policy>> MakeFrozenPolicy(const Config& config, AgentId agent);
 
 class Sampler {
  public:
   // Copies are seeded seed + i (VectorEnv, kPerCopy); the action noise of copy i comes from the
   // copy's per-agent policy stream (VectorEnv::policy_rngs), so a run is deterministic. Until the
   // first SetWeights the policies are freshly initialised from a generator seeded by `seed`.
+  //
+  // A frozen agent (config.frozen.observer / .target set) acts with that policy, deterministically
+  // as in `cotrain eval` ("random" draws from the copy's policy stream), and its weights from
+  // SetWeights are ignored. Its fragment arrays are filled as for a trained agent, with
+  // mean = action, log_std = 0 and logp the matching Gaussian density, and are never trained on.
+  // If the frozen policy cannot be made, init_status() says why and Sample() must not be called.
   Sampler(const Config& config, int num_envs, uint64_t seed);
+  const Status& init_status() const { return init_status_; }
+  bool frozen(AgentId a) const { return frozen_[static_cast<int>(a)] != nullptr; }
 
   // Validates names and shapes against this sampler's model; on success copies the weights and
   // adopts w.version. On failure nothing changes.
@@ -48,6 +64,8 @@ class Sampler {
   GaussianPolicy pi_[kNumAgents]{GaussianPolicy{nullptr}, GaussianPolicy{nullptr}};
   int64_t version_ = 0;
   int64_t env_steps_ = 0;
+  std::unique_ptr<Policy> frozen_[kNumAgents];  // nullptr = the agent acts with pi_
+  Status init_status_;
   // Preallocated inference: obs views the VectorEnv buffer; hidden activations and outputs are
   // written with addmm_out; transposed weight views are made once per SetWeights.
   torch::Tensor obs_[kNumAgents];

@@ -4,7 +4,7 @@ target_include_directories(cotrain_util PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(cotrain_util PRIVATE cotrain_warnings)
 
 add_library(cotrain_config STATIC config/config.cc config/components.cc config/ppo_config.cc
-            config/service_config.cc)
+            config/service_config.cc config/frozen_config.cc)
 target_link_libraries(cotrain_config PUBLIC cotrain_util yaml-cpp PRIVATE cotrain_warnings)
 
 add_library(cotrain_env STATIC env/ekf.cc env/tracking_env.cc env/vector_env.cc)

@@ -147,15 +147,20 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     if (f.policy_version < version_) ++counters_.stale_fragments;
   }
   const double lr = CurrentLr();
+  // A frozen agent (config.frozen, issue 9) acts with a fixed policy in the samplers and is never
+  // updated: its learner, optimizer and RNG stream stay as they are and its stats stay zero.
+  const bool train[kNumAgents] = {config_.frozen.observer.empty(), config_.frozen.target.empty()};
   if (r.trained_steps > 0) {
-    if (config_.train.num_threads >= 2) {
+    if (config_.train.num_threads >= 2 && train[0] && train[1]) {
       std::thread other([&] {
         r.agents[1] = learners_[1]->Train(frags[1], lr, rngs_[1]);
       });
       r.agents[0] = learners_[0]->Train(frags[0], lr, rngs_[0]);
       other.join();
     } else {
-      for (int a = 0; a < kNumAgents; ++a) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a]);
+      for (int a = 0; a < kNumAgents; ++a) {
+        if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a]);
+      }
     }
   }
   counters_.env_steps += r.trained_steps;
@@ -295,6 +300,10 @@ Status CoTrainer::Export(const std::string& out_dir) const {
   if (ec) return Internal("cannot create '" + out_dir + "': " + ec.message());
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentId id = static_cast<AgentId>(a);
+    // A frozen agent's network was never trained: exporting it would pass it off as a policy.
+    if (!(id == AgentId::kObserver ? config_.frozen.observer : config_.frozen.target).empty()) {
+      continue;
+    }
     GaussianPolicy pi = learners_[a]->model()->pi;
     const fs::path file = fs::path(out_dir) / (std::string(AgentName(id)) + ".pt");
     const fs::path tmp = fs::path(out_dir) / (std::string(".") + AgentName(id) + ".pt.tmp");

@@ -16,7 +16,7 @@ cotrain_test(tools_test SOURCES tools/trace_test.cc tools/cli_test.cc LIBS cotra
 add_dependencies(tools_test cotrain)
 
 # Folders owned by later work add their own CMakeLists.txt.
-foreach(dir nn learner actor service explain deploy repro)
+foreach(dir nn learner actor service explain deploy repro frozen)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()

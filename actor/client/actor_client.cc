@@ -141,6 +141,11 @@ class Actor {
     }
     if (!sampler_ || reply.config_yaml() != config_yaml_) {
       sampler_ = std::make_unique<Sampler>(*cfg, o_.envs, o_.seed);
+      if (!sampler_->init_status().ok()) {  // a frozen agent's policy file it cannot load
+        const Status st = sampler_->init_status();
+        sampler_.reset();
+        return st;
+      }
       config_yaml_ = reply.config_yaml();
     }
     spdlog::info("actor {}: registered as {} in run {} ({} envs x {} steps per fragment{})", o_.name,

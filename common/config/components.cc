@@ -14,7 +14,8 @@ std::string FormatNumber(double v) {
 
 Status ValidateComponents(const Config& c) {
   COTRAIN_RETURN_IF_ERROR(ValidatePpoConfig(c));
-  return ValidateServiceConfig(c);
+  COTRAIN_RETURN_IF_ERROR(ValidateServiceConfig(c));
+  return ValidateFrozenConfig(c);
 }
 
 }  // namespace cotrain

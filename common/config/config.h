@@ -11,6 +11,7 @@
 
 #include "common/config/fields.h"
 #include "common/config/eval_config.h"
+#include "common/config/frozen_config.h"
 #include "common/config/ppo_config.h"
 #include "common/config/service_config.h"
 #include "common/util/status.h"
@@ -98,6 +99,7 @@ struct Config {
   TrainConfig train;
   ServiceConfig service;
   EvalConfig eval;
+  FrozenConfig frozen;  // issue 9: an agent fixed to a policy spec, never trained
   unsigned long long seed = 0;  // base seed of the run
 };
 
@@ -110,6 +112,7 @@ void VisitFields(Config& c, V& v) {
   v.Section("train", c.train);
   v.Section("service", c.service);
   v.Section("eval", c.eval);
+  v.Section("frozen", c.frozen);
   v("seed", c.seed, Bounds::Any(), "base seed of the run");
 }
 

@@ -17,6 +17,7 @@
 
 #include "learner/co_trainer.h"
 #include "learner/eval/periodic_evaluator.h"
+#include "learner/frozen_agents.h"
 #include "learner/metrics.h"
 #include "learner/server/service.h"
 
@@ -87,6 +88,10 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     return 1;
   }
   at::set_num_threads(cfg.train.num_threads);
+  if (const Status st = CheckFrozenAgents(cfg); !st.ok()) {  // issue 9: the actors load it too
+    spdlog::error("bad config: {}", st.message());
+    return 2;
+  }
 
   CoTrainer trainer(cfg);
   PersistentState state;
