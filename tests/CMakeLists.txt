@@ -12,7 +12,8 @@ cotrain_test(config_test SOURCES config/config_test.cc LIBS cotrain_config)
 cotrain_test(env_test SOURCES env/geometry_test.cc env/ekf_test.cc env/tracking_env_test.cc
              env/vector_env_test.cc LIBS cotrain_env)
 cotrain_test(policy_test SOURCES policy/policy_test.cc LIBS cotrain_policy)
-cotrain_test(tools_test SOURCES tools/trace_test.cc tools/cli_test.cc LIBS cotrain_tools)
+cotrain_test(tools_test SOURCES tools/trace_test.cc tools/cli_test.cc tools/exploit_test.cc
+             LIBS cotrain_tools)
 add_dependencies(tools_test cotrain)
 
 # Folders owned by later work add their own CMakeLists.txt.

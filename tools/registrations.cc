@@ -9,6 +9,8 @@ namespace cotrain {
 void AddTrainLocalCommand(CLI::App& app, int* exit_code);
 void AddExportCommand(CLI::App& app, int* exit_code);
 void AddBenchLearnerCommand(CLI::App& bench, int* exit_code);
+// Issue 9 (tools/exploit_command.cc).
+void AddExploitCommand(CLI::App& app, int* exit_code);
 // Service (tools/bench_rollout_command.cc).
 void AddBenchRolloutCommand(CLI::App& bench, int* exit_code);
 
@@ -16,6 +18,7 @@ void RegisterAll(CLI::App& app, int* exit_code) {
   RegisterTorchPolicies();
   AddTrainLocalCommand(app, exit_code);
   AddExportCommand(app, exit_code);
+  AddExploitCommand(app, exit_code);
   AddEvalCommand(app, exit_code);
   AddRolloutCommand(app, exit_code);
   CLI::App* bench = AddBenchCommand(app);
