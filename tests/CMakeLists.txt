@@ -17,7 +17,7 @@ cotrain_test(tools_test SOURCES tools/trace_test.cc tools/cli_test.cc tools/expl
 add_dependencies(tools_test cotrain)
 
 # Folders owned by later work add their own CMakeLists.txt.
-foreach(dir nn learner actor service explain deploy repro frozen)
+foreach(dir nn learner actor service explain deploy repro frozen pool)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()

@@ -1,0 +1,33 @@
+// Opponent pool (prioritised fictitious self-play, issue 9): snapshots of both agents kept by the
+// learner; an episode of an env copy plays either both latest policies or one learning agent
+// against a snapshot of the other. Disabled by default (today's behaviour).
+#pragma once
+
+#include "common/config/fields.h"
+
+namespace cotrain {
+
+struct PoolConfig {
+  bool enabled = false;        // off: every episode plays both latest policies
+  int snapshot_every = 10;     // iterations between snapshots of both agents
+  int capacity = 8;            // snapshots kept per agent; the oldest is evicted
+  double probability = 0.5;    // p: chance that an episode plays a pool snapshot
+  double priority_power = 2.0; // weight of a snapshot = (1 - learner's score vs it)^power
+  double score_decay = 0.9;    // EMA factor of a snapshot's score per recorded episode
+};
+
+template <class V>
+void VisitFields(PoolConfig& c, V& v) {
+  v("enabled", c.enabled, Bounds::Any(), "use the opponent pool");
+  v("snapshot_every", c.snapshot_every, Bounds::Closed(1, 1000000),
+    "iterations between snapshots of both agents");
+  v("capacity", c.capacity, Bounds::Closed(1, 1000), "snapshots kept per agent (oldest evicted)");
+  v("probability", c.probability, Bounds::Closed(0.0, 1.0),
+    "chance that an episode of an env copy plays a pool snapshot");
+  v("priority_power", c.priority_power, Bounds::NonNegative(),
+    "snapshot weight (1 - learner score)^power; 0 = uniform");
+  v("score_decay", c.score_decay, Bounds::Closed(0.0, 1.0),
+    "EMA factor of a snapshot's score per recorded episode");
+}
+
+}  // namespace cotrain

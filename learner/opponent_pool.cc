@@ -1,0 +1,290 @@
+#include "learner/opponent_pool.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+namespace cotrain {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kPoolFile = "opponent_pool.json";
+constexpr const char* kPoolDir = "opponent_pool";
+constexpr uint32_t kMagic = 0x4c4f4f50;  // "POOL"
+
+AgentId Other(AgentId a) { return a == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver; }
+
+std::string SnapshotFile(AgentId a, int64_t id) {
+  return std::string(AgentName(a)) + "-" + std::to_string(id) + ".bin";
+}
+
+template <class T>
+void Put(std::ofstream& out, const T& v) {
+  out.write(reinterpret_cast<const char*>(&v), sizeof(T));
+}
+template <class T>
+bool Get(std::ifstream& in, T* v) {
+  return static_cast<bool>(in.read(reinterpret_cast<char*>(v), sizeof(T)));
+}
+
+Status WriteTensors(const fs::path& file, const std::vector<NamedTensor>& ts) {
+  std::ofstream out(file, std::ios::binary);
+  Put(out, kMagic);
+  Put(out, static_cast<uint64_t>(ts.size()));
+  for (const NamedTensor& t : ts) {
+    Put(out, static_cast<uint64_t>(t.name.size()));
+    out.write(t.name.data(), static_cast<std::streamsize>(t.name.size()));
+    Put(out, static_cast<uint64_t>(t.shape.size()));
+    for (int64_t d : t.shape) Put(out, d);
+    Put(out, static_cast<uint64_t>(t.data.size()));
+    out.write(reinterpret_cast<const char*>(t.data.data()),
+              static_cast<std::streamsize>(t.data.size() * sizeof(float)));
+  }
+  out.close();
+  if (!out) return Internal("cannot write '" + file.string() + "'");
+  return OkStatus();
+}
+
+Result<std::vector<NamedTensor>> ReadTensors(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return DataLoss("cannot read '" + file.string() + "'");
+  const auto bad = [&](const std::string& what) {
+    return DataLoss("'" + file.string() + "' is corrupt: " + what);
+  };
+  uint32_t magic = 0;
+  uint64_t n = 0;
+  if (!Get(in, &magic) || magic != kMagic) return bad("not an opponent pool snapshot");
+  if (!Get(in, &n) || n > 4096) return bad("tensor count");
+  std::vector<NamedTensor> ts(n);
+  for (NamedTensor& t : ts) {
+    uint64_t len = 0, dims = 0, count = 0;
+    if (!Get(in, &len) || len > 4096) return bad("name length");
+    t.name.resize(len);
+    if (!in.read(t.name.data(), static_cast<std::streamsize>(len))) return bad("name");
+    if (!Get(in, &dims) || dims > 8) return bad("rank");
+    t.shape.resize(dims);
+    int64_t product = 1;
+    for (int64_t& d : t.shape) {
+      if (!Get(in, &d) || d < 0 || d > (int64_t{1} << 30)) return bad("shape");
+      product *= d;
+    }
+    if (!Get(in, &count) || static_cast<int64_t>(count) != product) return bad("element count");
+    t.data.resize(count);
+    if (!in.read(reinterpret_cast<char*>(t.data.data()),
+                 static_cast<std::streamsize>(count * sizeof(float)))) {
+      return bad("data");
+    }
+    for (float x : t.data) {
+      if (!std::isfinite(x)) return bad("non-finite weight in '" + t.name + "'");
+    }
+  }
+  return ts;
+}
+
+std::string RngHex(const Rng& r) {
+  unsigned char buf[sizeof(Rng)];
+  std::memcpy(buf, &r, sizeof(Rng));
+  static const char* kHex = "0123456789abcdef";
+  std::string s;
+  for (unsigned char c : buf) {
+    s += kHex[c >> 4];
+    s += kHex[c & 15];
+  }
+  return s;
+}
+
+bool RngFromHex(const std::string& s, Rng* r) {
+  if (s.size() != 2 * sizeof(Rng)) return false;
+  unsigned char buf[sizeof(Rng)];
+  for (size_t i = 0; i < sizeof(Rng); ++i) {
+    auto nib = [](char c) -> int {
+      if (c >= '0' && c <= '9') return c - '0';
+      if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+      return -1;
+    };
+    const int hi = nib(s[2 * i]), lo = nib(s[2 * i + 1]);
+    if (hi < 0 || lo < 0) return false;
+    buf[i] = static_cast<unsigned char>(hi * 16 + lo);
+  }
+  std::memcpy(static_cast<void*>(r), buf, sizeof(Rng));
+  return true;
+}
+
+}  // namespace
+
+OpponentPool::OpponentPool(const PoolConfig& config, uint64_t seed) : config_(config), rng_(seed) {}
+
+bool OpponentPool::MaybeSnapshot(int64_t iteration, const PolicyWeights& w) {
+  if (!config_.enabled || iteration <= 0 || iteration % config_.snapshot_every != 0) return false;
+  for (int a = 0; a < kNumAgents; ++a) {
+    PoolSnapshot s;
+    s.id = next_id_[a]++;
+    s.iteration = iteration;
+    s.weights = w.agents[a];
+    snapshots_[a].push_back(std::move(s));
+    while (static_cast<int>(snapshots_[a].size()) > config_.capacity) snapshots_[a].pop_front();
+  }
+  return true;
+}
+
+std::vector<double> OpponentPool::Weights(AgentId opponent) const {
+  const auto& list = snapshots(opponent);
+  std::vector<double> w(list.size());
+  double sum = 0.0;
+  for (size_t i = 0; i < list.size(); ++i) {
+    w[i] = std::pow(std::max(0.0, 1.0 - list[i].score), config_.priority_power);
+    sum += w[i];
+  }
+  if (!(sum > 0.0)) {  // every snapshot beaten completely: uniform
+    std::fill(w.begin(), w.end(), 1.0);
+    sum = static_cast<double>(w.size());
+  }
+  for (double& x : w) x /= sum;
+  return w;
+}
+
+double OpponentPool::BothLatestProbability() const {
+  const bool any = !snapshots_[0].empty() || !snapshots_[1].empty();
+  return (config_.enabled && any) ? 1.0 - config_.probability : 1.0;
+}
+
+std::vector<double> OpponentPool::SnapshotProbabilities(AgentId opponent) const {
+  std::vector<double> w = Weights(opponent);
+  const int with = (snapshots_[0].empty() ? 0 : 1) + (snapshots_[1].empty() ? 0 : 1);
+  const double mass = (1.0 - BothLatestProbability()) / std::max(with, 1);
+  for (double& x : w) x *= mass;
+  return w;
+}
+
+PoolChoice OpponentPool::Choose() {
+  PoolChoice c;
+  ++chosen_episodes_;
+  if (rng_.Uniform() >= 1.0 - BothLatestProbability()) return c;  // both latest
+  // The learning agent: uniform among those whose opponent has snapshots.
+  std::vector<AgentId> learners;
+  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+    if (!snapshots(Other(a)).empty()) learners.push_back(a);
+  }
+  const size_t k = std::min(learners.size() - 1,
+                            static_cast<size_t>(rng_.Uniform() * static_cast<double>(learners.size())));
+  const AgentId learner = learners[k];
+  const std::vector<double> w = Weights(Other(learner));
+  const double u = rng_.Uniform();
+  double acc = 0.0;
+  size_t pick = w.size() - 1;
+  for (size_t i = 0; i < w.size(); ++i) {
+    acc += w[i];
+    if (u < acc) {
+      pick = i;
+      break;
+    }
+  }
+  c.both_latest = false;
+  c.learner = learner;
+  c.snapshot_id = snapshots(Other(learner))[pick].id;
+  ++pool_episodes_;
+  return c;
+}
+
+const PoolSnapshot* OpponentPool::Find(AgentId agent, int64_t id) const {
+  for (const PoolSnapshot& s : snapshots(agent)) {
+    if (s.id == id) return &s;
+  }
+  return nullptr;
+}
+
+void OpponentPool::Record(AgentId learner, int64_t snapshot_id, double score) {
+  for (PoolSnapshot& s : snapshots_[static_cast<int>(Other(learner))]) {
+    if (s.id != snapshot_id) continue;
+    const double x = std::isfinite(score) ? std::clamp(score, 0.0, 1.0) : 0.0;
+    s.score = config_.score_decay * s.score + (1.0 - config_.score_decay) * x;
+    ++s.episodes;
+    return;
+  }
+}
+
+Status OpponentPool::Save(const std::string& ckpt_dir) const {
+  const fs::path dir = fs::path(ckpt_dir) / kPoolDir;
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) return Internal("cannot create '" + dir.string() + "': " + ec.message());
+  nlohmann::json j;
+  j["rng"] = RngHex(rng_);
+  j["pool_episodes"] = pool_episodes_;
+  j["chosen_episodes"] = chosen_episodes_;
+  for (int a = 0; a < kNumAgents; ++a) {
+    const AgentId id = static_cast<AgentId>(a);
+    const char* n = AgentName(id);
+    j["next_id"][n] = next_id_[a];
+    j["snapshots"][n] = nlohmann::json::array();
+    for (const PoolSnapshot& s : snapshots_[a]) {
+      j["snapshots"][n].push_back({{"id", s.id},
+                                   {"iteration", s.iteration},
+                                   {"score", s.score},
+                                   {"episodes", s.episodes},
+                                   {"file", std::string(kPoolDir) + "/" + SnapshotFile(id, s.id)}});
+      COTRAIN_RETURN_IF_ERROR(WriteTensors(dir / SnapshotFile(id, s.id), s.weights));
+    }
+  }
+  std::ofstream out(fs::path(ckpt_dir) / kPoolFile);
+  out << j.dump(2) << "\n";
+  out.close();
+  if (!out) return Internal("cannot write '" + (fs::path(ckpt_dir) / kPoolFile).string() + "'");
+  return OkStatus();
+}
+
+Status OpponentPool::Load(const std::string& ckpt_dir) {
+  const fs::path file = fs::path(ckpt_dir) / kPoolFile;
+  std::ifstream in(file);
+  if (!in) return NotFound("checkpoint '" + ckpt_dir + "' has no " + kPoolFile);
+  OpponentPool fresh(config_, 0);
+  try {
+    const nlohmann::json j = nlohmann::json::parse(in);
+    if (!RngFromHex(j.at("rng").get<std::string>(), &fresh.rng_)) {
+      return DataLoss("'" + file.string() + "': bad RNG state");
+    }
+    fresh.pool_episodes_ = j.at("pool_episodes").get<int64_t>();
+    fresh.chosen_episodes_ = j.at("chosen_episodes").get<int64_t>();
+    for (int a = 0; a < kNumAgents; ++a) {
+      const AgentId id = static_cast<AgentId>(a);
+      const char* n = AgentName(id);
+      fresh.next_id_[a] = j.at("next_id").at(n).get<int64_t>();
+      for (const auto& s : j.at("snapshots").at(n)) {
+        PoolSnapshot snap;
+        snap.id = s.at("id").get<int64_t>();
+        snap.iteration = s.at("iteration").get<int64_t>();
+        snap.score = s.at("score").get<double>();
+        snap.episodes = s.at("episodes").get<int64_t>();
+        if (snap.id < 0 || snap.id >= fresh.next_id_[a] || !(snap.score >= 0.0 && snap.score <= 1.0)) {
+          return DataLoss("'" + file.string() + "': bad snapshot " + std::to_string(snap.id) +
+                          " of the " + n);
+        }
+        Result<std::vector<NamedTensor>> w =
+            ReadTensors(fs::path(ckpt_dir) / kPoolDir / SnapshotFile(id, snap.id));
+        if (!w.ok()) return w.status();
+        snap.weights = std::move(w).value();
+        fresh.snapshots_[a].push_back(std::move(snap));
+      }
+      while (static_cast<int>(fresh.snapshots_[a].size()) > config_.capacity) {
+        fresh.snapshots_[a].pop_front();
+      }
+    }
+  } catch (const std::exception& e) {
+    return DataLoss("'" + file.string() + "' is unreadable: " + std::string(e.what()).substr(0, 300));
+  }
+  rng_ = fresh.rng_;
+  for (int a = 0; a < kNumAgents; ++a) {
+    snapshots_[a] = std::move(fresh.snapshots_[a]);
+    next_id_[a] = fresh.next_id_[a];
+  }
+  pool_episodes_ = fresh.pool_episodes_;
+  chosen_episodes_ = fresh.chosen_episodes_;
+  return OkStatus();
+}
+
+}  // namespace cotrain

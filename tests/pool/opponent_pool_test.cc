@@ -1,0 +1,156 @@
+// OpponentPool (issue 9): snapshots every K iterations with eviction, the per-episode choice
+// follows its configured probabilities (binomial tolerance, fixed seed), scores steer the
+// weighting, and the pool survives Save + Load into a checkpoint directory.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+
+#include "learner/opponent_pool.h"
+
+namespace cotrain {
+namespace {
+
+namespace fs = std::filesystem;
+
+PolicyWeights FakeWeights(float v) {
+  PolicyWeights w;
+  for (int a = 0; a < kNumAgents; ++a) {
+    w.agents[a].push_back({"net.0.weight", {2, 3}, {v, v + 1, v + 2, v + 3, v + 4, v + a}});
+    w.agents[a].push_back({"net.0.bias", {2}, {-v, 0.5f}});
+  }
+  return w;
+}
+
+PoolConfig Enabled() {
+  PoolConfig c;
+  c.enabled = true;
+  c.snapshot_every = 5;
+  c.capacity = 3;
+  c.probability = 0.4;
+  c.priority_power = 2.0;
+  return c;
+}
+
+TEST(OpponentPool, SnapshotsEveryKIterationsAndEvictsTheOldest) {
+  OpponentPool pool(Enabled(), 1);
+  for (int it = 1; it <= 22; ++it) pool.MaybeSnapshot(it, FakeWeights(static_cast<float>(it)));
+  // Snapshots at 5, 10, 15, 20; capacity 3 keeps 10, 15, 20.
+  ASSERT_EQ(pool.snapshots(AgentId::kTarget).size(), 3u);
+  EXPECT_EQ(pool.snapshots(AgentId::kTarget).front().iteration, 10);
+  EXPECT_EQ(pool.snapshots(AgentId::kTarget).back().iteration, 20);
+  EXPECT_EQ(pool.snapshots(AgentId::kObserver).front().id, 1);
+  EXPECT_EQ(pool.snapshots(AgentId::kObserver).back().weights[0].data[0], 20.0f);
+  PoolConfig off = Enabled();
+  off.enabled = false;
+  OpponentPool disabled(off, 1);
+  for (int it = 1; it <= 22; ++it) disabled.MaybeSnapshot(it, FakeWeights(1));
+  EXPECT_TRUE(disabled.snapshots(AgentId::kTarget).empty());
+  EXPECT_EQ(disabled.BothLatestProbability(), 1.0);
+  EXPECT_TRUE(disabled.Choose().both_latest);
+}
+
+TEST(OpponentPool, ChoicesFollowTheConfiguredProbabilities) {
+  OpponentPool pool(Enabled(), 12345);
+  for (int it = 5; it <= 15; it += 5) pool.MaybeSnapshot(it, FakeWeights(1));
+  // Scores against the target's snapshots 0, 1, 2: weights (1-s)^2 = 0.81, 0.25, 0.01.
+  for (int k = 0; k < 200; ++k) {
+    pool.Record(AgentId::kObserver, 0, 0.1);
+    pool.Record(AgentId::kObserver, 1, 0.5);
+    pool.Record(AgentId::kObserver, 2, 0.9);
+  }
+  EXPECT_NEAR(pool.snapshots(AgentId::kTarget)[0].score, 0.1, 1e-6);
+  const double p_latest = pool.BothLatestProbability();
+  EXPECT_DOUBLE_EQ(p_latest, 0.6);
+  const std::vector<double> pt = pool.SnapshotProbabilities(AgentId::kTarget);
+  const std::vector<double> po = pool.SnapshotProbabilities(AgentId::kObserver);
+  const double sum_w = 0.81 + 0.25 + 0.01;
+  EXPECT_NEAR(pt[0], 0.4 * 0.5 * 0.81 / sum_w, 1e-6);
+  EXPECT_NEAR(pt[2], 0.4 * 0.5 * 0.01 / sum_w, 1e-6);
+  EXPECT_NEAR(po[0], 0.4 * 0.5 / 3.0, 1e-12);  // untouched scores 0.5: uniform
+  double total = p_latest;
+  for (double x : pt) total += x;
+  for (double x : po) total += x;
+  EXPECT_NEAR(total, 1.0, 1e-12);
+
+  constexpr int kN = 200000;
+  int latest = 0;
+  std::map<std::pair<int, int64_t>, int> counts;  // (opponent agent, snapshot id)
+  for (int i = 0; i < kN; ++i) {
+    const PoolChoice c = pool.Choose();
+    if (c.both_latest) {
+      ++latest;
+      continue;
+    }
+    const int opponent = c.learner == AgentId::kObserver ? 1 : 0;
+    ++counts[{opponent, c.snapshot_id}];
+  }
+  // Each count is binomial(kN, q): within 5 sigma (a false alarm ~1 in 1.7 million per check).
+  auto expect_binomial = [&](int count, double q, const std::string& what) {
+    const double sigma = std::sqrt(kN * q * (1 - q));
+    EXPECT_NEAR(count, kN * q, 5 * sigma + 1e-9) << what << " q=" << q;
+  };
+  expect_binomial(latest, p_latest, "both latest");
+  for (int k = 0; k < 3; ++k) {
+    expect_binomial(counts[{1, k}], pt[k], "target snapshot " + std::to_string(k));
+    expect_binomial(counts[{0, k}], po[k], "observer snapshot " + std::to_string(k));
+  }
+  EXPECT_EQ(pool.chosen_episodes(), kN);
+  EXPECT_EQ(pool.pool_episodes(), kN - latest);
+}
+
+TEST(OpponentPool, SurvivesSaveAndLoad) {
+  const fs::path dir = fs::temp_directory_path() / ("cotrain_pool_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  OpponentPool a(Enabled(), 7);
+  for (int it = 1; it <= 20; ++it) a.MaybeSnapshot(it, FakeWeights(0.25f * it));
+  a.Record(AgentId::kTarget, 2, 0.8);
+  for (int i = 0; i < 17; ++i) a.Choose();
+  ASSERT_TRUE(a.Save(dir.string()).ok());
+  OpponentPool b(Enabled(), 999);
+  ASSERT_TRUE(b.Load(dir.string()).ok());
+  for (AgentId ag : {AgentId::kObserver, AgentId::kTarget}) {
+    ASSERT_EQ(a.snapshots(ag).size(), b.snapshots(ag).size());
+    for (size_t i = 0; i < a.snapshots(ag).size(); ++i) {
+      const PoolSnapshot &x = a.snapshots(ag)[i], &y = b.snapshots(ag)[i];
+      EXPECT_EQ(x.id, y.id);
+      EXPECT_EQ(x.iteration, y.iteration);
+      EXPECT_EQ(x.score, y.score);
+      ASSERT_EQ(x.weights.size(), y.weights.size());
+      for (size_t t = 0; t < x.weights.size(); ++t) {
+        EXPECT_EQ(x.weights[t].name, y.weights[t].name);
+        EXPECT_EQ(x.weights[t].shape, y.weights[t].shape);
+        EXPECT_EQ(x.weights[t].data, y.weights[t].data);
+      }
+    }
+  }
+  EXPECT_EQ(a.chosen_episodes(), b.chosen_episodes());
+  // The same stream continues: the next choices agree, and so do later snapshots' ids.
+  for (int i = 0; i < 50; ++i) {
+    const PoolChoice ca = a.Choose(), cb = b.Choose();
+    EXPECT_EQ(ca.both_latest, cb.both_latest);
+    EXPECT_EQ(ca.snapshot_id, cb.snapshot_id);
+  }
+  a.MaybeSnapshot(25, FakeWeights(9));
+  b.MaybeSnapshot(25, FakeWeights(9));
+  EXPECT_EQ(a.snapshots(AgentId::kTarget).back().id, b.snapshots(AgentId::kTarget).back().id);
+
+  // A corrupt snapshot file is an error and leaves the pool as it was.
+  const fs::path bin = dir / "opponent_pool" / "observer-3.bin";
+  ASSERT_TRUE(fs::exists(bin));
+  { std::ofstream(bin, std::ios::binary | std::ios::trunc) << "junk"; }
+  OpponentPool c(Enabled(), 1);
+  const Status st = c.Load(dir.string());
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("observer-3.bin"), std::string::npos) << st.message();
+  EXPECT_TRUE(c.snapshots(AgentId::kObserver).empty());
+  EXPECT_FALSE(OpponentPool(Enabled(), 1).Load((dir / "missing").string()).ok());
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace cotrain
