@@ -15,6 +15,7 @@ cotrain_test(policy_test SOURCES policy/policy_test.cc LIBS cotrain_policy)
 cotrain_test(tools_test SOURCES tools/trace_test.cc tools/cli_test.cc tools/exploit_test.cc
              LIBS cotrain_tools)
 add_dependencies(tools_test cotrain)
+target_precompile_headers(tools_test REUSE_FROM cotrain_nn)  # exploit_test includes LibTorch
 
 # Folders owned by later work add their own CMakeLists.txt.
 foreach(dir nn learner actor service explain deploy repro frozen pool)

@@ -103,10 +103,15 @@ int TrainInProcess(const Config& config, const InProcessTrainOptions& o) {
   st = trainer.Export(export_dir);
   if (!st.ok()) return CommandError(cmd, st.message());
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
+  // A frozen agent is not exported (CoTrainer::Export).
+  const char* exported = IsFrozen(cfg, AgentId::kObserver) ? "target.pt"
+                         : IsFrozen(cfg, AgentId::kTarget) ? "observer.pt"
+                                                           : "{observer,target}.pt";
   std::printf("%s: done: %lld env steps in %.1f s wall (sampling %.1f s, training %.1f s), "
-              "%lld iterations; exported %s/{observer,target}.pt\n",
+              "%lld iterations; exported %s/%s\n",
               cmd.c_str(), static_cast<long long>(trainer.counters().env_steps - start_steps), wall, sample_s,
-              train_s, static_cast<long long>(trainer.counters().iterations), export_dir.c_str());
+              train_s, static_cast<long long>(trainer.counters().iterations), export_dir.c_str(),
+              exported);
   return 0;
 }
 
