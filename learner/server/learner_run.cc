@@ -19,6 +19,7 @@
 #include "common/nn/checkpoint_files.h"
 #include "learner/co_trainer.h"
 #include "learner/eval/periodic_evaluator.h"
+#include "learner/frozen_agents.h"
 #include "learner/metrics.h"
 #include "learner/server/service.h"
 
@@ -150,6 +151,10 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     return 1;
   }
   at::set_num_threads(cfg.train.num_threads);
+  if (const Status st = CheckFrozenAgents(cfg); !st.ok()) {  // issue 9: the actors load it too
+    spdlog::error("bad config: {}", st.message());
+    return 2;
+  }
 
   CoTrainer trainer(cfg);
   PersistentState state;
