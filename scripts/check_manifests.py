@@ -13,8 +13,9 @@ Checks, from the repository root (or --root):
   docker/compose.yaml learner + scalable actor services on the image; flags, volumes, configs and
                       secrets consistent; non-root; resources; no fixed actor seed.
   docker/k8s/**       every file parses (multi-document); the kustomization lists every manifest;
-                      learner: one replica, --listen port == containerPort == Service targetPort ==
-                      grpc readiness/liveness probe port, run dir on a PersistentVolumeClaim, config
+                      learner: one replica, --listen port == containerPort == Service targetPort,
+                      grpc readiness/liveness probes on --health-addr's port when TLS is on (else
+                      --listen's), run dir on a PersistentVolumeClaim, config
                       from the ConfigMap via --config (its keys known to configs/default.yaml), TLS
                       and token from Secrets by path flags; actors: a Deployment with replicas,
                       --learner naming the learner Service and its port, per-pod seeds; every pod
@@ -521,16 +522,26 @@ class Checks:
             pname = {p.get("name"): p.get("containerPort") for p in ctr.get("ports") or []}
             self.ok(port is not None and port in cports, where,
                     f"--listen port {port} is not a containerPort {cports}")
+            # Probes: the kubelet's grpc probe speaks neither TLS nor tokens, so with --tls-cert
+            # they must target the plaintext health-only port (--health-addr), else --listen.
+            probe_port = port
+            if "--tls-cert" in fl:
+                if self.ok("--health-addr" in fl, where,
+                           "learner with --tls-cert needs --health-addr (kubelet probes are plaintext)"):
+                    _, probe_port = self.hostport(fl.get("--health-addr", ""))
+                    self.ok(probe_port is not None and probe_port in cports, where,
+                            f"--health-addr port {probe_port} is not a containerPort {cports}")
+                    self.ok(probe_port != port, where, "--health-addr must differ from --listen")
             for probe in ("readinessProbe", "livenessProbe"):
                 pr = ctr.get(probe)
                 if self.ok(isinstance(pr, dict) and "grpc" in pr, where,
                            f"no {probe} with grpc: (the learner serves grpc.health.v1)"):
-                    self.ok(pr["grpc"].get("port") == port, where,
-                            f"{probe} grpc port {pr['grpc'].get('port')} != --listen port {port}")
+                    self.ok(pr["grpc"].get("port") == probe_port, where,
+                            f"{probe} grpc port {pr['grpc'].get('port')} != health port {probe_port}")
             sp = ctr.get("startupProbe")
             if isinstance(sp, dict) and "grpc" in sp:
-                self.ok(sp["grpc"].get("port") == port, where,
-                        f"startupProbe grpc port {sp['grpc'].get('port')} != --listen port {port}")
+                self.ok(sp["grpc"].get("port") == probe_port, where,
+                        f"startupProbe grpc port {sp['grpc'].get('port')} != health port {probe_port}")
             # run dir on a PVC
             rd = fl.get("--run-dir")
             vct = {t["metadata"]["name"] for t in (d.get("spec") or {}).get("volumeClaimTemplates") or []
@@ -769,8 +780,10 @@ MUTATIONS = [
                                           r"^          readinessProbe:\n(            .*\n)+", ""),
      "readinessProbe"),
     ("liveness probe on another port", regex_sub(K + "learner-statefulset.yaml",
-                                                 r"(livenessProbe:\n            grpc:\n              port:) 50051",
-                                                 r"\1 50052"), "livenessProbe grpc port"),
+                                                 r"(livenessProbe:\n            grpc:\n              port:) 8081",
+                                                 r"\1 50051"), "livenessProbe grpc port"),
+    ("TLS without a health port", sub(K + "learner-statefulset.yaml", "            - --health-addr\n            - 0.0.0.0:8081\n", ""),
+     "needs --health-addr"),
     ("actor dials another port", sub(K + "actor-deployment.yaml", "cotrain-learner:50051",
                                      "cotrain-learner:50052"), "port"),
     ("actor dials unknown host", sub(K + "actor-deployment.yaml", "cotrain-learner:50051",

@@ -46,35 +46,40 @@ spec:
             - 0.0.0.0:50051
             - --run-dir
             - /var/lib/cotrain/run
-            # The flags below come with the reliability and security work (issue 7).
+            # TLS and the shared token (docs/service.md, "Security").
             - --tls-cert
             - /etc/cotrain/tls/tls.crt
             - --tls-key
             - /etc/cotrain/tls/tls.key
             - --token-file
             - /etc/cotrain/token/token
+            # grpc.health.v1 only, plaintext and without the token, for the kubelet's probes.
+            - --health-addr
+            - 0.0.0.0:8081
           ports:
             - name: grpc
               containerPort: 50051
               protocol: TCP
-          # grpc.health.v1 on the listen port. Kubelet's built-in gRPC probe speaks plaintext
-          # only: once TLS is on (issue 7) the learner must answer these probes without TLS (e.g. a
-          # plaintext health-only port) and without the token. See docs/cluster.md, "Probes".
+            - name: health
+              containerPort: 8081
+              protocol: TCP
+          # The kubelet's gRPC probe speaks neither TLS nor tokens: it checks the plaintext
+          # health-only port (--health-addr), which serves grpc.health.v1 and nothing else.
           startupProbe:           # loading a checkpoint on --resume may take a while
             grpc:
-              port: 50051
+              port: 8081
             periodSeconds: 5
             failureThreshold: 60
           readinessProbe:
             grpc:
-              port: 50051
+              port: 8081
               service: cotrain.v1.Learner
             periodSeconds: 10
             timeoutSeconds: 5
             failureThreshold: 3
           livenessProbe:
             grpc:
-              port: 50051
+              port: 8081
             periodSeconds: 20
             timeoutSeconds: 10
             failureThreshold: 6
