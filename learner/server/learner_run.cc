@@ -80,6 +80,12 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   LearnerSummary summary;
   const Config& cfg = o.config;
   const auto start = Clock::now();
+  if (const Status st = CheckListenPolicy(o.listen, o.security.tls(), !o.security.token.empty(),
+                                          o.insecure);
+      !st.ok()) {
+    spdlog::error("{}", st.message());
+    return 1;
+  }
   std::error_code ec;
   fs::create_directories(o.run_dir, ec);
   if (ec) {
@@ -112,14 +118,29 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   so.config = cfg;
   so.run_id = MakeRunId();
   so.queue_capacity = static_cast<size_t>(cfg.service.rollout_queue_fragments);
+  so.token = o.security.token;
   LearnerService service(so);
   service.PublishWeights(trainer.Weights());
   int port = 0;
   std::unique_ptr<grpc::Server> server =
-      StartServer(&service, o.listen, cfg.service.max_message_mb, &port);
+      StartServer(&service, o.listen, cfg.service.max_message_mb, &port, &o.security);
   if (!server || port == 0) {
     spdlog::error("cannot listen on {}", o.listen);
     return 1;
+  }
+  spdlog::info("transport: {}, {}", o.security.tls() ? "TLS" : "plaintext",
+               o.security.token.empty() ? "no token" : "token required");
+  std::unique_ptr<grpc::Server> health_server;
+  if (!o.health_addr.empty()) {
+    int health_port = 0;
+    health_server = StartHealthServer(o.health_addr, &health_port);
+    if (!health_server || health_port == 0) {
+      spdlog::error("cannot serve health on --health-addr {}", o.health_addr);
+      server->Shutdown();
+      server->Wait();
+      return 1;
+    }
+    spdlog::info("health service (plaintext, no token) on {} (port {})", o.health_addr, health_port);
   }
   spdlog::info("learner {} listening on {} (port {}), budget {} env steps, batch {}, {} mode", so.run_id,
                o.listen, port, budget, cfg.ppo.train_batch_size,
@@ -270,10 +291,14 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     }
   }
   const auto grace_end = Clock::now() + std::chrono::duration<double>(o.stop_grace_s);
-  while (service.NumSessions() > 0 && Clock::now() < grace_end)
+  while (!service.AllActorsStopped() && Clock::now() < grace_end)
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(500));
   server->Wait();
+  if (health_server) {
+    health_server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(100));
+    health_server->Wait();
+  }
 
   const auto& c = service.counters();
   summary.version = trainer.version();
@@ -283,6 +308,12 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   summary.sessions_lost = c.sessions_lost.load();
   summary.sessions_ended_early = c.sessions_ended_early.load();
   summary.total_trained_steps = state.trained_steps;
+  summary.calls_unauthenticated = c.calls_unauthenticated.load();
+  summary.hellos_after_stop = c.hellos_after_stop.load();
+  if (summary.calls_unauthenticated > 0 || summary.hellos_after_stop > 0) {
+    spdlog::info("refused {} calls without the right token; told {} late actors the run had finished",
+                 summary.calls_unauthenticated, summary.hellos_after_stop);
+  }
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
   spdlog::info(
       "learner done ({}): {} iterations, version {}, {} env steps trained in {:.1f} s ({:.0f}/s); "

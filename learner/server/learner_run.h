@@ -10,6 +10,7 @@
 #include <string>
 
 #include "common/config/config.h"
+#include "learner/server/security.h"
 
 namespace cotrain::server {
 
@@ -20,7 +21,13 @@ struct LearnerOptions {
   bool resume = false;                 // continue from the latest checkpoint of run_dir
   const std::atomic<bool>* stop = nullptr;  // SIGINT/SIGTERM: checkpoint, stop actors, return 0
   std::function<void(int port)> on_listening;  // called once the server is up
-  double stop_grace_s = 3.0;  // after Stop, wait this long for actors to close their streams, s
+  // After Stop, keep serving up to this long, s: open sessions close, and late actors (a Hello
+  // or a Session arriving now) are told the run finished. Ends early once every actor registered
+  // in this run has received Stop and closed its stream (LearnerService::AllActorsStopped).
+  double stop_grace_s = 3.0;
+  ServerSecurity security;  // TLS certificate and token (LoadServerSecurity); empty = plaintext
+  bool insecure = false;    // allow a non-loopback listen address without TLS and a token
+  std::string health_addr;  // HOST:PORT of a plaintext health-only server; "" = none
   bool quiet = false;         // no progress lines on stdout (tests)
 };
 
@@ -42,6 +49,8 @@ struct LearnerSummary {
   int64_t sessions_lost = 0;
   int64_t sessions_ended_early = 0;  // actor sessions that ended before the Stop (killed, ...)
   int64_t total_trained_steps = 0;  // including a resumed run's earlier steps
+  int64_t calls_unauthenticated = 0;  // Hello/Session calls refused for a missing or wrong token
+  int64_t hellos_after_stop = 0;      // late actors told at Hello that the run had finished
   bool budget_reached = false;
   bool exported = false;
 };

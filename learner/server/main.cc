@@ -1,11 +1,14 @@
 // cotrain-learner --config FILE --listen HOST:PORT --run-dir DIR [--resume] [--steps S]
+//                 [--tls-cert F --tls-key F] [--token-file F] [--insecure] [--health-addr H:P]
 // Serves cotrain.v1 to the actors and trains both agents; exits 0 at the step budget (after
-// exporting RUN_DIR/export/{observer,target}.pt) or on SIGINT/SIGTERM (after a checkpoint).
+// exporting RUN_DIR/export/{observer,target}.pt) or on SIGINT/SIGTERM (after a checkpoint); 2 on
+// bad flags, config or security files (docs/service.md, "Security").
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
+#include <cstdlib>
 #include <sys/resource.h>
 
 #include "common/config/config.h"
@@ -22,6 +25,10 @@ int main(int argc, char** argv) {
   cotrain::server::LearnerOptions o;
   o.listen = "127.0.0.1:50051";
   CLI::App app{"cotrain-learner: PPO co-training of observer and target for N cotrain-actors"};
+  app.footer("Exit codes: 0 step budget reached (exported) or SIGINT/SIGTERM (checkpointed); "
+             "1 runtime error (cannot listen, checkpoint/export failed); 2 bad flags, config, "
+             "certificate/key/token files, or a non-loopback --listen without TLS and a token "
+             "(and no --insecure).\nSee docs/service.md, section Security.");
   app.add_option("--config", config_path, "config YAML (default: built-in defaults)");
   app.add_option("--listen", o.listen, "address to serve on, HOST:PORT")->capture_default_str();
   app.add_option("--run-dir", o.run_dir, "checkpoints, metrics.csv, export/")->required();
@@ -30,7 +37,49 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   unsigned long long seed = 0;
   CLI::Option* seed_opt = app.add_option("--seed", seed, "base seed of the run (overrides seed)");
+  cotrain::server::SecurityFlags sec;
+  app.add_option("--tls-cert", sec.tls_cert_file,
+                 "serve TLS with this PEM certificate (chain); needs --tls-key")
+      ->group("Security");
+  app.add_option("--tls-key", sec.tls_key_file, "PEM private key of --tls-cert")->group("Security");
+  app.add_option("--token-file", sec.token_file,
+                 "require this shared token (file, one line) on every actor call; without it the "
+                 "environment variable COTRAIN_TOKEN is used if set. Never on the command line.")
+      ->group("Security");
+  app.add_flag("--insecure", sec.insecure,
+               "allow a non-loopback --listen address without TLS and a token (loopback "
+               "127.0.0.0/8, ::1, localhost is always allowed)")
+      ->group("Security");
+  app.add_option("--health-addr", o.health_addr,
+                 "also serve only grpc.health.v1.Health on this HOST:PORT in plaintext, for probes "
+                 "without TLS or token (default: off; on --listen health needs no token)")
+      ->group("Security");
+  std::string token_on_cli;
+  app.add_option("--token", token_on_cli, "refused: use --token-file or COTRAIN_TOKEN")
+      ->group("");  // hidden: only to explain the refusal
   CLI11_PARSE(app, argc, argv);
+  if (!token_on_cli.empty() || app.count("--token") > 0) {
+    spdlog::error("--token is not accepted: a token on the command line is visible to every user "
+                  "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in the "
+                  "environment variable COTRAIN_TOKEN");
+    return 2;
+  }
+  sec.listen = o.listen;
+  sec.env_token = std::getenv("COTRAIN_TOKEN");
+  cotrain::Result<cotrain::server::ServerSecurity> security = cotrain::server::LoadServerSecurity(sec);
+  if (!security.ok()) {
+    spdlog::error("{}", security.status().message());
+    return 2;
+  }
+  o.security = std::move(*security);
+  o.insecure = sec.insecure;
+  if (sec.insecure) {
+    spdlog::warn("--insecure: {} {}", o.listen,
+                 o.security.tls() && !o.security.token.empty()
+                     ? "(TLS and token are set anyway)"
+                     : "accepts actors without TLS and/or a token; anyone who can reach it can "
+                       "feed the run");
+  }
 
   cotrain::Result<cotrain::Config> cfg =
       config_path.empty() ? cotrain::Result<cotrain::Config>(cotrain::Config{})

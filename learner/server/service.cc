@@ -4,7 +4,9 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <string_view>
 
+#include "proto/wire/auth.h"
 #include "proto/wire/convert.h"
 
 namespace cotrain::server {
@@ -18,6 +20,12 @@ using cotrain::v1::RolloutFragment;
 class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, LearnerMessage> {
  public:
   SessionReactor(LearnerService* s, grpc::CallbackServerContext* ctx) : s_(s), ctx_(ctx) {
+    // The actor id from the call metadata (newer actors send it), so that a session that gets
+    // Stop before its first fragment is still known to belong to its actor. Fragments must carry
+    // the same id (checked in OnReadDone).
+    const auto& md = ctx_->client_metadata();
+    const auto it = md.find(wire::kActorIdMetadataKey);
+    if (it != md.end()) actor_id_.assign(it->second.data(), it->second.size());
     std::lock_guard<std::recursive_mutex> l(s_->mu_);
     s_->sessions_.insert(this);
     s_->counters_.sessions_opened++;
@@ -75,6 +83,7 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
 
   void OnWriteDone(bool ok) override {
     std::lock_guard<std::recursive_mutex> l(s_->mu_);
+    if (ok && out_ && out_->has_stop()) stop_delivered_ = true;
     writing_ = false;
     out_.reset();
     if (ok) MaybeWriteLocked();
@@ -151,6 +160,7 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
     MaybeWriteLocked();
   }
   const std::string& actor_id() const { return actor_id_; }
+  bool stop_delivered() const { return stop_delivered_; }
 
   bool parked_ = false;
 
@@ -167,7 +177,15 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
   int64_t sent_ack_ = -1;  // highest sequence acknowledged to the actor
   bool writing_ = false;
   bool stop_sent_ = false;
+  bool stop_delivered_ = false;  // the Stop message was written to the transport
   bool finished_ = false;
+};
+
+// A Session refused before anything is read (missing or wrong token).
+class RefusedSession final : public grpc::ServerBidiReactor<RolloutFragment, LearnerMessage> {
+ public:
+  explicit RefusedSession(const grpc::Status& status) { Finish(status); }
+  void OnDone() override { delete this; }
 };
 
 LearnerService::LearnerService(ServiceOptions options)
@@ -229,6 +247,44 @@ size_t LearnerService::NumSessions() const {
   return sessions_.size();
 }
 
+bool LearnerService::AllActorsStopped() const {
+  std::lock_guard<std::recursive_mutex> l(mu_);
+  if (!stop_msg_ || !sessions_.empty()) return false;
+  for (const auto& [id, info] : actors_) {
+    if (!info.stopped) return false;
+  }
+  return true;
+}
+
+grpc::Status LearnerService::CheckToken(grpc::CallbackServerContext* ctx, const char* rpc) {
+  if (options_.token.empty()) return grpc::Status::OK;
+  const auto& md = ctx->client_metadata();
+  const auto it = md.find(wire::kAuthMetadataKey);
+  bool present = false;
+  std::string_view given;
+  if (it != md.end()) {
+    const std::string_view v(it->second.data(), it->second.size());
+    const std::string_view prefix(wire::kBearerPrefix);
+    if (v.substr(0, prefix.size()) == prefix) {
+      present = true;
+      given = v.substr(prefix.size());
+    }
+  }
+  if (present && wire::ConstantTimeEquals(given, options_.token)) return grpc::Status::OK;
+  counters_.calls_unauthenticated++;
+  int64_t suppressed = 0;
+  if (auth_log_limiter_.Allow(LogLimiter::Clock::now(), &suppressed)) {
+    spdlog::warn("refused {} from {}: {} (UNAUTHENTICATED){}", rpc, ctx->peer(),
+                 present ? "wrong token" : "no token", suppressed > 0
+                     ? " [" + std::to_string(suppressed) + " more refused calls were not logged]"
+                     : std::string());
+  }
+  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                      present ? "wrong token: the actor's token differs from the learner's"
+                              : "this learner requires a token (metadata 'authorization: Bearer "
+                                "TOKEN'); give the actor --token-file FILE or COTRAIN_TOKEN");
+}
+
 void LearnerService::OnQueueSpace() {
   std::lock_guard<std::recursive_mutex> l(mu_);
   if (parked_.empty()) return;
@@ -243,6 +299,10 @@ void LearnerService::Unregister(SessionReactor* r, bool lost) {
   std::lock_guard<std::recursive_mutex> l(mu_);
   sessions_.erase(r);
   parked_.erase(std::remove(parked_.begin(), parked_.end(), r), parked_.end());
+  if (r->stop_delivered()) {
+    auto it = actors_.find(r->actor_id());
+    if (it != actors_.end()) it->second.stopped = true;
+  }
   if (!stop_msg_) {
     counters_.sessions_ended_early++;
     spdlog::warn("actor session '{}' ended before the stop ({}); training goes on with the others",
@@ -267,6 +327,10 @@ grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx
                                                 const cotrain::v1::HelloRequest* req,
                                                 cotrain::v1::HelloReply* reply) {
   grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  if (grpc::Status auth = CheckToken(ctx, "Hello"); !auth.ok()) {
+    reactor->Finish(auth);
+    return reactor;
+  }
   const Status st = ValidateHello(*req, options_.config, max_message_bytes_);
   if (!st.ok()) {
     spdlog::warn("refused Hello from {} ({}): {}", ctx->peer(), req->actor_name(), st.message());
@@ -279,6 +343,17 @@ grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx
   std::string id;
   {
     std::lock_guard<std::recursive_mutex> l(mu_);
+    if (stop_msg_) {  // the run is over: not registered, told to exit (HelloReply.finished_reason)
+      counters_.hellos_after_stop++;
+      spdlog::info("hello from {} ({}) after the run finished: told to stop", ctx->peer(),
+                   req->actor_name());
+      reply->set_run_id(options_.run_id);
+      reply->set_protocol_version(kProtocolVersion);
+      reply->set_finished_reason(stop_msg_->stop().reason().empty() ? "run finished"
+                                                                    : stop_msg_->stop().reason());
+      reactor->Finish(grpc::Status::OK);
+      return reactor;
+    }
     id = "actor-" + std::to_string(++next_actor_);
     ActorInfo info;
     info.name = req->actor_name();
@@ -316,14 +391,22 @@ grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx
 
 grpc::ServerBidiReactor<RolloutFragment, LearnerMessage>* LearnerService::Session(
     grpc::CallbackServerContext* ctx) {
+  if (grpc::Status auth = CheckToken(ctx, "Session"); !auth.ok()) return new RefusedSession(auth);
   return new SessionReactor(this, ctx);
 }
 
 std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::string& listen,
-                                          int max_message_mb, int* bound_port) {
+                                          int max_message_mb, int* bound_port,
+                                          const ServerSecurity* security) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder b;
-  b.AddListeningPort(listen, grpc::InsecureServerCredentials(), bound_port);
+  std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();
+  if (security != nullptr && security->tls()) {
+    grpc::SslServerCredentialsOptions opts(GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
+    opts.pem_key_cert_pairs.push_back({security->tls_key_pem, security->tls_cert_pem});
+    creds = grpc::SslServerCredentials(opts);
+  }
+  b.AddListeningPort(listen, creds, bound_port);
   b.RegisterService(service);
   const int bytes = max_message_mb * (1 << 20);
   b.SetMaxReceiveMessageSize(bytes);
@@ -337,6 +420,27 @@ std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::st
   b.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
   std::unique_ptr<grpc::Server> server = b.BuildAndStart();
   if (server) {
+    server->GetHealthCheckService()->SetServingStatus("cotrain.v1.Learner", true);
+  }
+  return server;
+}
+
+}  // namespace cotrain::server
+
+namespace cotrain::server {
+
+std::unique_ptr<grpc::Server> StartHealthServer(const std::string& addr, int* bound_port) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder b;
+  b.AddListeningPort(addr, grpc::InsecureServerCredentials(), bound_port);
+  b.SetMaxReceiveMessageSize(64 << 10);  // health requests are a service name
+  // The base Learner service answers every method with UNIMPLEMENTED; registering it makes this a
+  // callback server (gRPC refuses a server without services and without a polled completion
+  // queue). One small object per health server, alive as long as the process (a server must not
+  // outlive its services).
+  b.RegisterService(new cotrain::v1::Learner::CallbackService());
+  std::unique_ptr<grpc::Server> server = b.BuildAndStart();
+  if (server && server->GetHealthCheckService() != nullptr) {
     server->GetHealthCheckService()->SetServingStatus("cotrain.v1.Learner", true);
   }
   return server;

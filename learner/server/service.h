@@ -19,6 +19,7 @@
 #include "common/rollout/fragment.h"
 #include "cotrain/v1/learner.grpc.pb.h"
 #include "learner/server/rollout_queue.h"
+#include "learner/server/security.h"
 #include "learner/server/validate.h"
 
 namespace cotrain::server {
@@ -27,6 +28,10 @@ struct ServiceOptions {
   Config config;              // the run's config; sent to actors as YAML
   std::string run_id;         // identity of this learner run
   size_t queue_capacity = 8;  // fragments
+  // Shared token every Hello and Session must carry ("authorization: Bearer TOKEN"); "" = none.
+  // Calls without it end with UNAUTHENTICATED before anything is read. The health service is
+  // not part of this service and needs no token.
+  std::string token;
 };
 
 // Monotonic counters, readable at any time.
@@ -46,6 +51,8 @@ struct ServiceCounters {
   std::atomic<int64_t> backpressure_waits{0};    // times a session stopped reading (queue full)
   std::atomic<int64_t> fragments_discarded{0};   // left in the queue at shutdown
   std::atomic<int64_t> fragments_after_stop{0};  // valid but arrived after Stop: not queued
+  std::atomic<int64_t> calls_unauthenticated{0};  // Hello/Session refused for a missing/wrong token
+  std::atomic<int64_t> hellos_after_stop{0};      // Hello answered "run finished" (after Stop)
 };
 
 class SessionReactor;
@@ -69,6 +76,11 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
   // Ends every remaining session (after BeginStop and a grace period).
   void CancelAllSessions();
   size_t NumSessions() const;
+  // After BeginStop: true when no session is open and every actor registered by Hello in this
+  // run has had Stop delivered on a session that then closed. False while some registered actor
+  // might still come back (its session broke, or it has not opened one yet): the learner then
+  // keeps answering for its grace period, so that a late actor is told to stop.
+  bool AllActorsStopped() const;
   size_t QueueSize() const { return queue_.size(); }
   const ServiceCounters& counters() const { return counters_; }
   size_t max_message_bytes() const { return max_message_bytes_; }
@@ -86,12 +98,16 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
     std::string name;
     ExpectedShapes shapes;
     uint64_t seed = 0;
+    bool stopped = false;  // Stop was delivered on one of its sessions, which then ended
   };
 
   // Called by the queue after a pop: lets parked sessions retry their push.
   void OnQueueSpace();
   void Unregister(SessionReactor* r, bool lost);
   void CountRefusal(const Status& s);
+  // OK when the call carries the right token (or no token is configured); else UNAUTHENTICATED,
+  // counted and logged (rate-limited) with the peer address.
+  grpc::Status CheckToken(grpc::CallbackServerContext* ctx, const char* rpc);
 
   const ServiceOptions options_;
   const std::string config_yaml_;
@@ -110,11 +126,20 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
   std::shared_ptr<const cotrain::v1::LearnerMessage> weights_msg_;  // guarded by mu_
   std::shared_ptr<const cotrain::v1::LearnerMessage> stop_msg_;     // guarded by mu_
   int next_actor_ = 0;                                              // guarded by mu_
+  LogLimiter auth_log_limiter_{10, std::chrono::seconds(60)};        // refused-token log lines
 };
 
 // Starts a server on `listen` (HOST:PORT; port 0 picks a free one) with the limits of the config:
-// max message sizes, keepalive, the health service. `*bound_port` receives the port.
+// max message sizes, keepalive, the health service. `*bound_port` receives the port. With
+// `security` and security->tls(), the port speaks TLS with that certificate (no client
+// certificates); the token is LearnerService's (ServiceOptions::token).
 std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::string& listen,
-                                          int max_message_mb, int* bound_port);
+                                          int max_message_mb, int* bound_port,
+                                          const ServerSecurity* security = nullptr);
+
+// Starts a plaintext server on `addr` that serves only the standard grpc.health.v1.Health service
+// (for probes that speak neither TLS nor tokens, e.g. a kubelet grpc probe); "cotrain.v1.Learner"
+// and "" are SERVING. `*bound_port` receives the port.
+std::unique_ptr<grpc::Server> StartHealthServer(const std::string& addr, int* bound_port);
 
 }  // namespace cotrain::server
