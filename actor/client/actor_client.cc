@@ -14,6 +14,7 @@
 #include "actor/sampler.h"
 #include "common/config/config.h"
 #include "cotrain/v1/learner.grpc.pb.h"
+#include "proto/wire/auth.h"
 #include "proto/wire/convert.h"
 #include "proto/wire/protocol.h"
 
@@ -43,10 +44,46 @@ std::shared_ptr<grpc::Channel> MakeChannel(const ActorOptions& o) {
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, static_cast<int>(o.max_backoff_s * 1000));
-  return grpc::CreateCustomChannel(o.learner, grpc::InsecureChannelCredentials(), args);
+  if (o.tls_ca_pem.empty()) {
+    return grpc::CreateCustomChannel(o.learner, grpc::InsecureChannelCredentials(), args);
+  }
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = o.tls_ca_pem;
+  if (!o.tls_server_name.empty()) args.SetSslTargetNameOverride(o.tls_server_name);
+  return grpc::CreateCustomChannel(o.learner, grpc::SslCredentials(ssl), args);
 }
 
-enum class SessionEnd { kStop, kLocalStop, kBroken, kRefused };
+// "host:port" -> "host", "[v6]:port" -> "v6" (the name TLS checks by default).
+std::string HostOf(const std::string& target) {
+  std::string t = target;
+  const size_t scheme = t.find("://");
+  if (scheme != std::string::npos) t = t.substr(scheme + 3);
+  if (!t.empty() && t[0] == '[') {
+    const size_t close = t.find(']');
+    return close == std::string::npos ? t : t.substr(1, close - 1);
+  }
+  const size_t colon = t.rfind(':');
+  return colon == std::string::npos ? t : t.substr(0, colon);
+}
+
+// Adds the token (if any) to a call.
+void Authorize(const ActorOptions& o, grpc::ClientContext* ctx) {
+  if (!o.token.empty()) ctx->AddMetadata(wire::kAuthMetadataKey, wire::kBearerPrefix + o.token);
+}
+
+// A failed TLS handshake because the learner's certificate does not verify against our CA or does
+// not carry the expected name: retrying cannot help. (gRPC reports it as UNAVAILABLE with the TLS
+// library's reason in the message.)
+bool IsCertificateFailure(const grpc::Status& st) {
+  const std::string& m = st.error_message();
+  for (const char* needle : {"CERTIFICATE_VERIFY_FAILED", "certificate verify failed",
+                             "Peer name", "not in peer certificate", "Hostname Verification"}) {
+    if (m.find(needle) != std::string::npos) return true;
+  }
+  return false;
+}
+
+enum class SessionEnd { kStop, kLocalStop, kBroken, kRefused, kUnauthenticated };
 
 // State shared by the session's writer (the calling thread) and its reader thread.
 struct Inbox {
@@ -77,8 +114,29 @@ class Actor {
     int failures = 0;
     while (!Stopped(o_)) {
       v1::HelloReply reply;
-      const grpc::Status st = Hello(&reply);
+      grpc::Status st = Hello(&reply, /*wait_for_ready=*/true);
+      if (!st.ok() && !o_.tls_ca_pem.empty() &&
+          (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
+           st.error_code() == grpc::StatusCode::UNAVAILABLE)) {
+        // A call that waits for the channel reports only its deadline; one that fails fast
+        // carries the connection's last error, e.g. the TLS handshake's reason.
+        reply.Clear();
+        st = Hello(&reply, /*wait_for_ready=*/false);
+      }
       if (!st.ok()) {
+        if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
+          spdlog::error("actor {}: the learner refused our token: {} (exit {})", o_.name,
+                        st.error_message(), kExitUnauthenticated);
+          return kExitUnauthenticated;
+        }
+        if (!o_.tls_ca_pem.empty() && IsCertificateFailure(st)) {
+          spdlog::error("actor {}: the learner {} is not trusted: its TLS certificate does not verify "
+                        "against --tls-ca or does not name '{}' (--tls-server-name): {} (exit {})",
+                        o_.name, o_.learner,
+                        o_.tls_server_name.empty() ? HostOf(o_.learner) : o_.tls_server_name,
+                        st.error_message(), kExitTlsFailed);
+          return kExitTlsFailed;
+        }
         if (st.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
             st.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
           spdlog::error("actor {}: the learner refused Hello: {}", o_.name, st.error_message());
@@ -97,6 +155,11 @@ class Actor {
       }
       failures = 0;
       backoff = 0.1;
+      if (!reply.finished_reason().empty()) {
+        spdlog::info("actor {}: the learner's run has finished ({}); exiting", o_.name,
+                     reply.finished_reason());
+        return kExitOk;
+      }
       const Status ready = Prepare(reply);
       if (!ready.ok()) {
         spdlog::error("actor {}: cannot use the learner's config: {}", o_.name, ready.message());
@@ -105,18 +168,20 @@ class Actor {
       const SessionEnd end = Session(reply);
       unconnected_since = Clock::now();
       if (end == SessionEnd::kStop || end == SessionEnd::kLocalStop) return kExitOk;
+      if (end == SessionEnd::kUnauthenticated) return kExitUnauthenticated;
       Nap(o_, backoff);
     }
     return kExitOk;
   }
 
  private:
-  grpc::Status Hello(v1::HelloReply* reply) {
+  grpc::Status Hello(v1::HelloReply* reply, bool wait_for_ready) {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() +
                      std::chrono::duration_cast<std::chrono::system_clock::duration>(
                          std::chrono::duration<double>(o_.hello_deadline_s)));
-    ctx.set_wait_for_ready(true);
+    ctx.set_wait_for_ready(wait_for_ready);
+    Authorize(o_, &ctx);
     v1::HelloRequest req;
     req.set_protocol_version(wire::kProtocolVersion);
     req.set_actor_name(o_.name);
@@ -160,6 +225,8 @@ class Actor {
     version_of_count_ = -1;
     sent_this_version_ = 0;
     grpc::ClientContext ctx;
+    Authorize(o_, &ctx);
+    ctx.AddMetadata(wire::kActorIdMetadataKey, reply.actor_id());
     std::unique_ptr<grpc::ClientReaderWriter<v1::RolloutFragment, v1::LearnerMessage>> stream =
         stub_->Session(&ctx);
     Inbox inbox;
@@ -261,6 +328,11 @@ class Actor {
     watcher.join();
     if (end == SessionEnd::kBroken) {
       if (Stopped(o_)) return SessionEnd::kLocalStop;
+      if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
+        spdlog::error("actor {}: the learner refused our token: {} (exit {})", o_.name,
+                      st.error_message(), kExitUnauthenticated);
+        return SessionEnd::kUnauthenticated;
+      }
       if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
           st.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
         spdlog::warn("actor {}: the learner refused a fragment: {}", o_.name, st.error_message());

@@ -1,15 +1,20 @@
-// cotrain-actor --learner HOST:PORT --envs E --seed K
+// cotrain-actor --learner HOST:PORT --envs E --seed K [--tls-ca F [--tls-server-name N]]
+//               [--token-file F]
 // Steps E environment copies with both agents' current policies and streams fragments to the
-// learner until it says stop (exit 0) or SIGINT/SIGTERM arrives (exit 0).
+// learner until it says stop (exit 0) or SIGINT/SIGTERM arrives (exit 0). Other exit codes:
+// 1 bad flags or files, 2 refused by the learner, 3 gave up (--give-up-after), 4 token refused,
+// 5 the learner's TLS certificate did not verify (docs/service.md).
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
+#include <cstdlib>
 #include <sys/resource.h>
 
 #include "actor/client/actor_client.h"
+#include "proto/wire/auth.h"
 
 namespace {
 std::atomic<bool> g_stop{false};
@@ -19,6 +24,11 @@ void OnSignal(int) { g_stop.store(true); }
 int main(int argc, char** argv) {
   cotrain::actor::ActorOptions o;
   CLI::App app{"cotrain-actor: samples episodes for a cotrain-learner"};
+  app.footer("Exit codes: 0 the learner said stop (or its run had finished) or SIGINT/SIGTERM; "
+             "1 bad flags or unreadable --tls-ca/--token-file; 2 refused by the learner (protocol, "
+             "shapes); 3 --give-up-after expired; 4 the learner refused the token "
+             "(UNAUTHENTICATED); 5 the learner's TLS certificate did not verify.\n"
+             "See docs/service.md, section Security.");
   app.add_option("--learner", o.learner, "learner address HOST:PORT")->required();
   app.add_option("--envs", o.envs, "environment copies E")->capture_default_str()->check(
       CLI::Range(1, 65536));
@@ -33,7 +43,50 @@ int main(int argc, char** argv) {
   int threads = 1;
   app.add_option("--threads", threads, "LibTorch threads")->capture_default_str()->check(
       CLI::Range(1, 256));
+  std::string ca_file;
+  app.add_option("--tls-ca", ca_file,
+                 "connect with TLS and verify the learner's certificate against these PEM CA "
+                 "certificates (e.g. ca.pem of scripts/make_certs.sh)")
+      ->group("Security");
+  app.add_option("--tls-server-name", o.tls_server_name,
+                 "name to check in the learner's certificate instead of the host of --learner")
+      ->group("Security");
+  std::string token_file;
+  app.add_option("--token-file", token_file,
+                 "send the shared token in this file with every call; without it the environment "
+                 "variable COTRAIN_TOKEN is used if set. Never on the command line.")
+      ->group("Security");
+  std::string token_on_cli;
+  app.add_option("--token", token_on_cli, "refused: use --token-file or COTRAIN_TOKEN")->group("");
   CLI11_PARSE(app, argc, argv);
+  if (!token_on_cli.empty() || app.count("--token") > 0) {
+    spdlog::error("--token is not accepted: a token on the command line is visible to every user "
+                  "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in the "
+                  "environment variable COTRAIN_TOKEN");
+    return 1;
+  }
+  if (!o.tls_server_name.empty() && ca_file.empty()) {
+    spdlog::error("--tls-server-name needs --tls-ca");
+    return 1;
+  }
+  if (!ca_file.empty()) {
+    cotrain::Result<std::string> ca = cotrain::wire::ReadCertificatesPem(ca_file, "--tls-ca");
+    if (!ca.ok()) {
+      spdlog::error("{}", ca.status().message());
+      return 1;
+    }
+    o.tls_ca_pem = std::move(*ca);
+  }
+  cotrain::Result<std::string> token = cotrain::wire::LoadToken(token_file, std::getenv("COTRAIN_TOKEN"));
+  if (!token.ok()) {
+    spdlog::error("{}", token.status().message());
+    return 1;
+  }
+  o.token = std::move(*token);
+  if (!o.token.empty() && o.tls_ca_pem.empty() && o.learner.rfind("127.", 0) != 0 &&
+      o.learner.rfind("localhost:", 0) != 0 && o.learner.rfind("[::1]:", 0) != 0) {
+    spdlog::warn("the token goes to {} in plaintext (no --tls-ca)", o.learner);
+  }
   at::set_num_threads(threads);
   at::set_num_interop_threads(1);
   std::signal(SIGINT, OnSignal);
