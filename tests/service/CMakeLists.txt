@@ -6,3 +6,26 @@ if(TARGET cotrain_learner_server AND TARGET cotrain_actor_client)
   cotrain_test(service_run_test SOURCES run_test.cc LIBS cotrain_learner_server cotrain_actor_client)
   add_dependencies(service_run_test cotrain-learner cotrain-actor)
 endif()
+
+# Transport security (TLS, token, listen rule, health port) and the stop grace period. Certificates
+# are made at test time by scripts/make_certs.sh. The health client uses its own copy of the
+# standard health proto (Debian's gRPC does not install the generated code).
+add_library(cotrain_test_health_proto STATIC health/health.proto)
+protobuf_generate(TARGET cotrain_test_health_proto LANGUAGE cpp
+                  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
+                  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+protobuf_generate(TARGET cotrain_test_health_proto LANGUAGE grpc
+                  GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
+                  PLUGIN protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>
+                  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
+                  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+target_include_directories(cotrain_test_health_proto SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(cotrain_test_health_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+cotrain_test(service_auth_test SOURCES auth_test.cc
+             LIBS cotrain_learner_service cotrain_test_health_proto)
+
+if(TARGET cotrain_learner_server AND TARGET cotrain_actor_client)
+  cotrain_test(service_secure_run_test SOURCES secure_run_test.cc
+               LIBS cotrain_learner_server cotrain_actor_client)
+  add_dependencies(service_secure_run_test cotrain-learner cotrain-actor)
+endif()

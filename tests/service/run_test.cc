@@ -280,13 +280,12 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
   const pid_t l = StartLearner(r, 8192, false, "learner.log");
   ASSERT_GT(l, 0);
   EXPECT_EQ(WaitFor(l, 60), 0) << Slurp(r.dir / "learner.log");
-  // An actor that receives Stop exits 0. One whose session opens while the learner is already
-  // stopping misses the Stop (a known gap of the protocol, see docs/service.md) and exits with
-  // kExitGaveUp (3) after --give-up-after; either ends the process by itself.
+  // Both actors exit 0: on Stop, or, when one arrives while the learner is stopping, because
+  // the learner's grace period tells it the run finished (docs/service.md).
   for (const pid_t a : {a0, a1}) {
     const int code = WaitFor(a, 35);
-    EXPECT_TRUE(code == 0 || code == 3) << "actor exit " << code << "\n"
-                                         << Slurp(r.dir / "actor0.log") << Slurp(r.dir / "actor1.log");
+    EXPECT_EQ(code, 0) << "actor exit " << code << "\n"
+                       << Slurp(r.dir / "actor0.log") << Slurp(r.dir / "actor1.log");
   }
   EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "observer.pt"));
   EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "target.pt"));
@@ -301,8 +300,7 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
   const pid_t a2 = StartActor(r, 2);
   const pid_t l2 = StartLearner(r, 10240, true, "learner2.log");
   EXPECT_EQ(WaitFor(l2, 60), 0) << Slurp(r.dir / "learner2.log");
-  const int a2_code = WaitFor(a2, 35);
-  EXPECT_TRUE(a2_code == 0 || a2_code == 3) << a2_code << Slurp(r.dir / "actor2.log");
+  EXPECT_EQ(WaitFor(a2, 35), 0) << Slurp(r.dir / "actor2.log");
   const std::string log2 = Slurp(r.dir / "learner2.log");
   EXPECT_NE(log2.find("resumed from"), std::string::npos) << log2;
   rows = ReadCsv(r.dir / "run" / "metrics.csv");
