@@ -2,8 +2,8 @@
 //               [--token-file F]
 // Steps E environment copies with both agents' current policies and streams fragments to the
 // learner until it says stop (exit 0) or SIGINT/SIGTERM arrives (exit 0). Other exit codes:
-// 1 bad flags or files, 2 refused by the learner, 3 gave up (--give-up-after), 4 token refused,
-// 5 the learner's TLS certificate did not verify (docs/service.md).
+// 1 bad security files or --token, 2 refused by the learner, 3 gave up (--give-up-after),
+// 4 token refused, 5 the learner's TLS certificate did not verify (docs/service.md).
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
@@ -25,8 +25,8 @@ int main(int argc, char** argv) {
   cotrain::actor::ActorOptions o;
   CLI::App app{"cotrain-actor: samples episodes for a cotrain-learner"};
   app.footer("Exit codes: 0 the learner said stop (or its run had finished) or SIGINT/SIGTERM; "
-             "1 bad flags or unreadable --tls-ca/--token-file; 2 refused by the learner (protocol, "
-             "shapes); 3 --give-up-after expired; 4 the learner refused the token "
+             "1 unreadable or invalid --tls-ca/--token-file, or --token given; 2 refused by the "
+             "learner (protocol, shapes); 3 --give-up-after expired; 4 the learner refused the token "
              "(UNAUTHENTICATED); 5 the learner's TLS certificate did not verify.\n"
              "See docs/service.md, section Security.");
   app.add_option("--learner", o.learner, "learner address HOST:PORT")->required();
