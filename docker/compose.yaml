@@ -35,7 +35,7 @@ services:
       - 0.0.0.0:50051
       - --run-dir
       - /var/lib/cotrain/run
-      # The flags below come with the reliability and security work (issue 7).
+      # TLS and the shared token (docs/service.md, "Security").
       - --tls-cert
       - /run/secrets/cotrain-tls-cert
       - --tls-key
@@ -80,7 +80,7 @@ services:
       - "8"
       - --threads
       - "1"
-      # The flags below come with the reliability and security work (issue 7).
+      # TLS and the shared token (docs/service.md, "Security").
       - --tls-ca
       - /run/secrets/cotrain-ca
       - --token-file

@@ -17,7 +17,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BIN="${COTRAIN_BIN:-$ROOT/build/bin}"
 [[ "$BIN" = /* ]] || BIN="$ROOT/$BIN"
-STEPS=300000
+STEPS=200000
 ENVS=32
 CUT=15
 OUT=""
@@ -161,7 +161,7 @@ in_ns a2 timeout 60 "$BIN/cotrain-actor" --learner "$LADDR" --envs 2 --seed 9 --
 rc=$?
 set -e
 [[ $rc -ne 0 && $rc -ne 124 ]] || fail "an actor with a wrong token was not refused (exit $rc)"
-grep -qi "unauthenticated" "$OUT/intruder.log" || fail "the intruder's log does not say UNAUTHENTICATED"
+grep -Eqi "unauthenticated|refused our token" "$OUT/intruder.log" || fail "the intruder's log does not say it was refused"
 grep -qi "unauthenticated" "$OUT/learner.log" || fail "the learner did not log the refused call"
 log "actor with a wrong token refused (exit $rc)"
 

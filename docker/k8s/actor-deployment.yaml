@@ -44,7 +44,7 @@ spec:
             - "8"
             - --threads
             - "1"
-            # The flags below come with the reliability and security work (issue 7).
+            # TLS and the shared token (docs/service.md, "Security").
             - --tls-ca
             - /etc/cotrain/ca/ca.crt
             - --token-file
