@@ -324,8 +324,9 @@ TEST(EndToEndTest, AnActorKilledMidRunDoesNotStopTraining) {
   ASSERT_GE(ReadCsv(r.dir / "run" / "metrics.csv").size(), 3u) << Slurp(r.dir / "learner.log");
   kill(a1, SIGKILL);
   EXPECT_EQ(WaitFor(a1, 5), 128 + SIGKILL);
-  EXPECT_EQ(WaitFor(l, 60), 0) << Slurp(r.dir / "learner.log");
-  EXPECT_EQ(WaitFor(a0, 10), 0) << Slurp(r.dir / "actor0.log");
+  // Hang guards, not speed targets: the run takes ~5 s alone but >60 s at load average ~30.
+  EXPECT_EQ(WaitFor(l, 240), 0) << Slurp(r.dir / "learner.log");
+  EXPECT_EQ(WaitFor(a0, 30), 0) << Slurp(r.dir / "actor0.log");
   const std::string log = Slurp(r.dir / "learner.log");
   EXPECT_NE(log.find("1 actor sessions ended before the stop"), std::string::npos) << log;
   EXPECT_TRUE(fs::exists(r.dir / "run" / "export" / "target.pt"));
