@@ -17,7 +17,8 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BIN="${COTRAIN_BIN:-$ROOT/build/bin}"
 [[ "$BIN" = /* ]] || BIN="$ROOT/$BIN"
-STEPS=200000
+STEPS=300000
+DELAY_MS=250
 ENVS=32
 CUT=15
 OUT=""
@@ -122,25 +123,30 @@ grep -q -- "--insecure" "$OUT/insecure.log" || fail "the refusal does not name -
 log "plaintext listen on $NET.1 refused (exit $rc)"
 
 # --- the run ---------------------------------------------------------------------------------------
-in_ns l "$BIN/cotrain-learner" --config "$CONFIG" --listen "$LADDR" --run-dir "$RUN" \
+# Background processes are started by `ip netns exec` itself (it execs the binary), never through
+# a shell function, so that $! is the binary's pid and the teardown can kill it.
+# --debug-train-delay-ms stretches the run (~0.25 s per iteration) so that it outlasts the cut
+# and the reconnection whatever the machine's speed.
+ip netns exec "${P}-l" "$BIN/cotrain-learner" --config "$CONFIG" --listen "$LADDR" --run-dir "$RUN" \
   --steps "$STEPS" --tls-cert "$CERTS/server.pem" --tls-key "$CERTS/server.key" \
-  --token-file "$CERTS/token" >"$OUT/learner.log" 2>&1 &
+  --token-file "$CERTS/token" --debug-train-delay-ms "$DELAY_MS" >"$OUT/learner.log" 2>&1 &
 LPID=$!
 PIDS+=("$LPID")
-start_actor() {  # host seed
-  in_ns "$1" "$BIN/cotrain-actor" --learner "$LADDR" --envs "$ENVS" --seed "$2" --name "$1" \
-    --tls-ca "$CERTS/ca.pem" --token-file "$CERTS/token" --give-up-after 120 \
-    >"$OUT/actor-$1.log" 2>&1 &
-  PIDS+=("$!")
-}
-start_actor a1 1000
+ip netns exec "${P}-a1" "$BIN/cotrain-actor" --learner "$LADDR" --envs "$ENVS" --seed 1000 \
+  --name a1 --tls-ca "$CERTS/ca.pem" --token-file "$CERTS/token" --give-up-after 120 \
+  >"$OUT/actor-a1.log" 2>&1 &
 A1=$!
-start_actor a2 2000
+PIDS+=("$A1")
+ip netns exec "${P}-a2" "$BIN/cotrain-actor" --learner "$LADDR" --envs "$ENVS" --seed 2000 \
+  --name a2 --tls-ca "$CERTS/ca.pem" --token-file "$CERTS/token" --give-up-after 120 \
+  >"$OUT/actor-a2.log" 2>&1 &
 A2=$!
+PIDS+=("$A2")
 
 steps_done() {  # env steps of the learner's latest metrics row, 0 before the first
-  [[ -f "$RUN/metrics.csv" ]] || { echo 0; return; }
-  tail -n 1 "$RUN/metrics.csv" | awk -F, 'NR == 1 && $2 ~ /^[0-9]+$/ { print $2; next } { print 0 }'
+  local v=""
+  [[ -f "$RUN/metrics.csv" ]] && v=$(tail -n 1 "$RUN/metrics.csv" | awk -F, '$2 ~ /^[0-9]+$/ { print $2 }')
+  echo "${v:-0}"
 }
 wait_steps() {  # target seconds
   local t0=$SECONDS
@@ -152,7 +158,7 @@ wait_steps() {  # target seconds
 }
 
 # --- a wrong token is refused ----------------------------------------------------------------------
-echo "not-the-token" >"$OUT/bad_token"
+printf "%064d\n" 0 >"$OUT/bad_token"   # well-formed (64 characters), but not the token
 chmod 600 "$OUT/bad_token"
 set +e
 in_ns a2 timeout 60 "$BIN/cotrain-actor" --learner "$LADDR" --envs 2 --seed 9 --name intruder \
@@ -166,7 +172,7 @@ grep -qi "unauthenticated" "$OUT/learner.log" || fail "the learner did not log t
 log "actor with a wrong token refused (exit $rc)"
 
 # --- cut the first actor's link mid-run ------------------------------------------------------------
-wait_steps $((STEPS / 4)) 300
+wait_steps $((STEPS / 10)) 300
 before=$(steps_done)
 log "cutting a1's link at $before env steps for $CUT s"
 ip link set "${P}a1" down
