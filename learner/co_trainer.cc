@@ -15,6 +15,7 @@
 #include "common/nn/checkpoint_files.h"
 #include "common/nn/export.h"
 #include "common/nn/weights.h"
+#include "common/util/rng_hex.h"
 
 namespace cotrain {
 
@@ -40,34 +41,6 @@ void SetThreadsOnce(int n) {
   }
 }
 
-std::string RngToHex(const Rng& r) {
-  unsigned char buf[sizeof(Rng)];
-  std::memcpy(buf, &r, sizeof(Rng));
-  static const char* kHex = "0123456789abcdef";
-  std::string s;
-  for (unsigned char c : buf) {
-    s += kHex[c >> 4];
-    s += kHex[c & 15];
-  }
-  return s;
-}
-
-bool RngFromHex(const std::string& s, Rng* r) {
-  if (s.size() != 2 * sizeof(Rng)) return false;
-  unsigned char buf[sizeof(Rng)];
-  for (size_t i = 0; i < sizeof(Rng); ++i) {
-    auto nib = [](char c) -> int {
-      if (c >= '0' && c <= '9') return c - '0';
-      if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-      return -1;
-    };
-    const int hi = nib(s[2 * i]), lo = nib(s[2 * i + 1]);
-    if (hi < 0 || lo < 0) return false;
-    buf[i] = static_cast<unsigned char>(hi * 16 + lo);
-  }
-  std::memcpy(static_cast<void*>(r), buf, sizeof(Rng));
-  return true;
-}
 
 Status FsyncPath(const fs::path& p, bool directory) {
   const int fd = ::open(p.c_str(), directory ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include "common/util/rng_hex.h"
 
 namespace cotrain {
 
@@ -86,34 +87,6 @@ Result<std::vector<NamedTensor>> ReadTensors(const fs::path& file) {
   return ts;
 }
 
-std::string RngHex(const Rng& r) {
-  unsigned char buf[sizeof(Rng)];
-  std::memcpy(buf, &r, sizeof(Rng));
-  static const char* kHex = "0123456789abcdef";
-  std::string s;
-  for (unsigned char c : buf) {
-    s += kHex[c >> 4];
-    s += kHex[c & 15];
-  }
-  return s;
-}
-
-bool RngFromHex(const std::string& s, Rng* r) {
-  if (s.size() != 2 * sizeof(Rng)) return false;
-  unsigned char buf[sizeof(Rng)];
-  for (size_t i = 0; i < sizeof(Rng); ++i) {
-    auto nib = [](char c) -> int {
-      if (c >= '0' && c <= '9') return c - '0';
-      if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-      return -1;
-    };
-    const int hi = nib(s[2 * i]), lo = nib(s[2 * i + 1]);
-    if (hi < 0 || lo < 0) return false;
-    buf[i] = static_cast<unsigned char>(hi * 16 + lo);
-  }
-  std::memcpy(static_cast<void*>(r), buf, sizeof(Rng));
-  return true;
-}
 
 }  // namespace
 
@@ -214,7 +187,7 @@ Status OpponentPool::Save(const std::string& ckpt_dir) const {
   fs::create_directories(dir, ec);
   if (ec) return Internal("cannot create '" + dir.string() + "': " + ec.message());
   nlohmann::json j;
-  j["rng"] = RngHex(rng_);
+  j["rng"] = RngToHex(rng_);
   j["pool_episodes"] = pool_episodes_;
   j["chosen_episodes"] = chosen_episodes_;
   for (int a = 0; a < kNumAgents; ++a) {
