@@ -22,14 +22,22 @@
 #include "actor/client/actor_client.h"
 #include "common/config/config.h"
 #include "learner/server/learner_run.h"
+#include "tests/service/proc_util.h"
 
-extern char** environ;
 
 namespace cotrain {
 namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
+using testproc::Bin;
+using testproc::Column;
+using testproc::FreePort;
+using testproc::ReadCsv;
+using testproc::Slurp;
+using testproc::Spawn;
+using testproc::TempDir;
+using testproc::WaitFor;
 
 Config TinyConfig(long long steps) {
   Config c;
@@ -42,33 +50,6 @@ Config TinyConfig(long long steps) {
   c.ppo.num_sgd_iter = 2;
   c.service.rollout_queue_fragments = 2;
   return c;
-}
-
-fs::path TempDir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cotrain_service_" + name + "_" + std::to_string(getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
-}
-
-std::vector<std::vector<std::string>> ReadCsv(const fs::path& p) {
-  std::vector<std::vector<std::string>> rows;
-  std::ifstream in(p);
-  std::string line;
-  while (std::getline(in, line)) {
-    std::vector<std::string> cells;
-    std::stringstream ss(line);
-    std::string cell;
-    while (std::getline(ss, cell, ',')) cells.push_back(cell);
-    rows.push_back(cells);
-  }
-  return rows;
-}
-
-int Column(const std::vector<std::string>& header, const std::string& name) {
-  for (size_t i = 0; i < header.size(); ++i)
-    if (header[i] == name) return static_cast<int>(i);
-  return -1;
 }
 
 TEST(LearnerInProcessTest, TwoActorsTrainToTheBudgetAndTotalsAddUp) {
@@ -183,60 +164,6 @@ TEST(LearnerInProcessTest, SyncModeTrainsOnlyOnCurrentVersionFragments) {
 }
 
 // ---- end to end with the binaries ----
-
-std::string Bin(const std::string& name) {
-  const char* b = std::getenv("COTRAIN_BIN");
-  return (fs::path(b ? b : "build/bin") / name).string();
-}
-
-int FreePort() {
-  int s = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  bind(s, reinterpret_cast<sockaddr*>(&a), sizeof(a));
-  socklen_t len = sizeof(a);
-  getsockname(s, reinterpret_cast<sockaddr*>(&a), &len);
-  close(s);
-  return ntohs(a.sin_port);
-}
-
-pid_t Spawn(const std::vector<std::string>& args, const fs::path& log) {
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  posix_spawn_file_actions_adddup2(&fa, 1, 2);
-  std::vector<char*> argv;
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&fa);
-  return rc == 0 ? pid : -1;
-}
-
-// Waits for `pid` up to `seconds`; kills it (SIGKILL) after that. Returns the exit code, or 128 +
-// signal, or -1 on timeout.
-int WaitFor(pid_t pid, double seconds) {
-  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
-  int status = 0;
-  while (Clock::now() < end) {
-    const pid_t r = waitpid(pid, &status, WNOHANG);
-    if (r == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, &status, 0);
-  return -1;
-}
-
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 struct RunFiles {
   fs::path dir;
