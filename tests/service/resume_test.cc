@@ -18,6 +18,11 @@ using namespace testproc;  // NOLINT: test helpers
 constexpr long long kBudget = 12288;   // 24 iterations of 512 env steps
 constexpr int kCheckpointEvery = 2;    // iterations
 constexpr int kDelayMs = 40;           // --debug-train-delay-ms: the kill lands mid-run
+// The resumed learner's delay: its 14 remaining iterations take at least 7 s, so that an actor
+// that is between two reconnect attempts (up to 2 s backoff plus a 5 s Hello deadline) when it
+// starts still registers before the budget is reached. With 40 ms a loaded CI machine lost that
+// race: the run finished on one actor while the other was still napping.
+constexpr int kResumeDelayMs = 500;
 
 Config ResumeConfig() {
   Config c;
@@ -49,11 +54,12 @@ RunFiles PrepareRun(const std::string& name) {
   return r;
 }
 
-pid_t StartLearner(const RunFiles& r, long long steps, bool resume, const std::string& log) {
+pid_t StartLearner(const RunFiles& r, long long steps, bool resume, const std::string& log,
+                   int delay_ms = kDelayMs) {
   std::vector<std::string> args = {Bin("cotrain-learner"), "--config", r.config.string(),
                                    "--listen", "127.0.0.1:" + std::to_string(r.port), "--run-dir",
                                    r.run.string(), "--steps", std::to_string(steps),
-                                   "--debug-train-delay-ms", std::to_string(kDelayMs)};
+                                   "--debug-train-delay-ms", std::to_string(delay_ms)};
   if (resume) args.push_back("--resume");
   return Spawn(args, r.dir / log);
 }
@@ -133,7 +139,7 @@ TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
   EXPECT_EQ(Poll(actors[0]), -1) << Slurp(r.dir / "actor1.log");
   EXPECT_EQ(Poll(actors[1]), -1) << Slurp(r.dir / "actor2.log");
 
-  const pid_t learner2 = StartLearner(r, kBudget, true, "learner2.log");
+  const pid_t learner2 = StartLearner(r, kBudget, true, "learner2.log", kResumeDelayMs);
   ASSERT_GT(learner2, 0);
   EXPECT_EQ(WaitFor(learner2, 60), 0) << Slurp(r.dir / "learner2.log");
   for (int i = 0; i < 2; ++i) {
