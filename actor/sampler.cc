@@ -26,8 +26,21 @@ Result<std::unique_ptr<Policy>> MakeFrozenPolicy(const Config& config, AgentId a
   return p;
 }
 
+namespace {
+
+AgentId Other(AgentId a) { return a == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver; }
+
+}  // namespace
+
 Sampler::Sampler(const Config& config, int num_envs, uint64_t seed)
-    : config_(config), length_(config.train.fragment_length), env_(config.env, num_envs, seed) {
+    : config_(config),
+      length_(config.train.fragment_length),
+      env_(config.env, num_envs, seed),
+      choice_(static_cast<size_t>(num_envs)),
+      pool_rng_(StreamSeed(seed, 4243)),
+      played_by_snapshot_(static_cast<size_t>(num_envs), 0),
+      snap_mean_(static_cast<size_t>(num_envs), 0.0f),
+      snap_log_std_(static_cast<size_t>(num_envs), 0.0f) {
   env_.Reset();
   // Initial weights from a local generator state so that the global one is left as it was.
   torch::manual_seed(StreamSeed(seed, 991));
@@ -60,32 +73,120 @@ void Sampler::PrepareInference(int a) {
   if (pi_[a]->free_log_std) log_std_free_[a] = pi_[a]->log_std;
 }
 
+Status Sampler::CheckAgentWeights(int a, const std::vector<NamedTensor>& v,
+                                  const std::string& what) {
+  const auto params = pi_[a]->named_parameters(true);
+  if (v.size() != params.size()) {
+    return InvalidArgument(what + " weights: " + std::to_string(v.size()) + " tensors, expected " +
+                           std::to_string(params.size()));
+  }
+  for (size_t i = 0; i < v.size(); ++i) {
+    std::vector<int64_t> want(params[i].value().sizes().begin(), params[i].value().sizes().end());
+    if (v[i].name != params[i].key() || v[i].shape != want ||
+        static_cast<int64_t>(v[i].data.size()) != params[i].value().numel()) {
+      return InvalidArgument(what + " weights: tensor " + std::to_string(i) + " '" + v[i].name +
+                             "' does not match the model's '" + params[i].key() + "'");
+    }
+  }
+  return OkStatus();
+}
+
 Status Sampler::SetWeights(const PolicyWeights& w) {
-  // Validate both agents before changing either.
+  // Validate everything before changing anything.
   for (int a = 0; a < kNumAgents; ++a) {
-    const auto params = pi_[a]->named_parameters(true);
-    const auto& v = w.agents[a];
-    if (v.size() != params.size()) {
-      return InvalidArgument(std::string(AgentName(static_cast<AgentId>(a))) + " weights: " +
-                             std::to_string(v.size()) + " tensors, expected " +
-                             std::to_string(params.size()));
+    COTRAIN_RETURN_IF_ERROR(
+        CheckAgentWeights(a, w.agents[a], AgentName(static_cast<AgentId>(a))));
+  }
+  if (!w.pool.empty() && !config_.pool.enabled) {
+    return InvalidArgument("the weights carry " + std::to_string(w.pool.size()) +
+                           " opponent-pool snapshots but this run's pool.enabled is false");
+  }
+  double total = 0.0;
+  for (const PoolEntry& e : w.pool) {
+    const std::string what = std::string("pool snapshot ") + AgentName(e.agent) + "-" +
+                             std::to_string(e.id);
+    if (e.id < 0 || !(e.probability >= 0.0 && e.probability <= 1.0)) {
+      return InvalidArgument(what + ": id must be >= 0 and probability in [0, 1], got " +
+                             std::to_string(e.probability));
     }
-    for (size_t i = 0; i < v.size(); ++i) {
-      std::vector<int64_t> want(params[i].value().sizes().begin(), params[i].value().sizes().end());
-      if (v[i].name != params[i].key() || v[i].shape != want ||
-          static_cast<int64_t>(v[i].data.size()) != params[i].value().numel()) {
-        return InvalidArgument(std::string(AgentName(static_cast<AgentId>(a))) +
-                               " weights: tensor " + std::to_string(i) + " '" + v[i].name +
-                               "' does not match the model's '" + params[i].key() + "'");
-      }
+    total += e.probability;
+    if (!snapshot_nets_.count({static_cast<int>(e.agent), e.id})) {
+      COTRAIN_RETURN_IF_ERROR(CheckAgentWeights(static_cast<int>(e.agent), e.weights, what));
     }
+  }
+  if (total > 1.0 + 1e-9) {
+    return InvalidArgument("opponent-pool probabilities sum to " + std::to_string(total) + " > 1");
   }
   for (int a = 0; a < kNumAgents; ++a) {
     COTRAIN_RETURN_IF_ERROR(
         NamedTensorsToModule(w.agents[a], *pi_[a], AgentName(static_cast<AgentId>(a))));
   }
   version_ = w.version;
+  if (!config_.pool.enabled) return OkStatus();
+  // The pool: new snapshots get a network (snapshots are immutable: a known id is not reloaded),
+  // those gone from the pool are dropped unless a copy still plays them.
+  pool_.clear();
+  for (const PoolEntry& e : w.pool) {
+    const std::pair<int, int64_t> key{static_cast<int>(e.agent), e.id};
+    if (!snapshot_nets_.count(key)) {
+      GaussianPolicy net(ObsDim(e.agent), config_.model);
+      net->eval();
+      COTRAIN_RETURN_IF_ERROR(NamedTensorsToModule(e.weights, *net, "pool snapshot"));
+      snapshot_nets_.emplace(key, net);
+    }
+    PoolEntry light = e;
+    light.weights.clear();
+    pool_.push_back(std::move(light));
+  }
+  for (auto it = snapshot_nets_.begin(); it != snapshot_nets_.end();) {
+    bool keep = false;
+    for (const PoolEntry& e : pool_) keep |= (static_cast<int>(e.agent) == it->first.first && e.id == it->first.second);
+    for (const PoolChoice& c : choice_) {
+      keep |= !c.both_latest && static_cast<int>(Other(c.learner)) == it->first.first &&
+              c.snapshot_id == it->first.second;
+    }
+    it = keep ? std::next(it) : snapshot_nets_.erase(it);
+  }
   return OkStatus();
+}
+
+void Sampler::DrawChoice(int e) {
+  choice_[e] = config_.pool.enabled ? DrawPoolChoice(pool_, pool_rng_.Uniform()) : PoolChoice{};
+}
+
+void Sampler::ForwardSnapshots(int a) {
+  const int E = env_.size();
+  std::fill(played_by_snapshot_.begin(), played_by_snapshot_.end(), 0);
+  if (!config_.pool.enabled) return;
+  const int d = ObsDim(static_cast<AgentId>(a));
+  const float* obs = env_.obs(static_cast<AgentId>(a));
+  for (auto& [key, net] : snapshot_nets_) {
+    if (key.first != a) continue;
+    std::vector<int> copies;
+    for (int e = 0; e < E; ++e) {
+      const PoolChoice& c = choice_[e];
+      if (!c.both_latest && static_cast<int>(Other(c.learner)) == a && c.snapshot_id == key.second) {
+        copies.push_back(e);
+      }
+    }
+    if (copies.empty()) continue;
+    const int64_t k = static_cast<int64_t>(copies.size());
+    torch::Tensor x = torch::empty({k, d}, torch::kFloat32);
+    float* xp = x.data_ptr<float>();
+    for (int64_t i = 0; i < k; ++i) {
+      std::memcpy(xp + i * d, obs + static_cast<size_t>(copies[i]) * d, sizeof(float) * d);
+    }
+    auto [mean, log_std] = net->forward(x);
+    mean = mean.contiguous();
+    log_std = log_std.contiguous();
+    const float* mp = mean.data_ptr<float>();
+    const float* lp = log_std.data_ptr<float>();
+    for (int64_t i = 0; i < k; ++i) {
+      snap_mean_[copies[i]] = mp[i];
+      snap_log_std_[copies[i]] = lp[i];
+      played_by_snapshot_[copies[i]] = 1;
+    }
+  }
 }
 
 void Sampler::Forward(int a) {
@@ -121,7 +222,13 @@ void Sampler::Sample(Fragment* out) {
     f.truncated.resize(LE);
     f.truncated_obs.clear();
     f.last_obs.resize(static_cast<size_t>(E) * d);
+    if (config_.pool.enabled) {
+      f.trainable.resize(LE);
+    } else {
+      f.trainable.clear();
+    }
   }
+  out->pool_episodes.clear();
   constexpr double kHalfLog2PiD = 0.91893853320467274178;
   for (int t = 0; t < L; ++t) {
     const size_t base = static_cast<size_t>(t) * E;
@@ -146,6 +253,7 @@ void Sampler::Sample(Fragment* out) {
         continue;
       }
       Forward(a);
+      ForwardSnapshots(a);
       const float* o = act_[a].back().data_ptr<float>();
       const int stride = pi_[a]->free_log_std ? 1 : 2;
       const float cap = static_cast<float>(std::min(pi_[a]->log_std_max, 1e30));
@@ -153,8 +261,11 @@ void Sampler::Sample(Fragment* out) {
           std::min(pi_[a]->free_log_std ? log_std_free_[a].data_ptr<float>()[0] : 0.0f, cap);
       Rng* rngs = env_.policy_rngs(id);
       for (int e = 0; e < E; ++e) {
-        const float mean = o[e * stride];
-        const float ls = pi_[a]->free_log_std ? free_ls : std::min(o[e * stride + 1], cap);
+        const bool snapshot = played_by_snapshot_[e] != 0;
+        const float mean = snapshot ? snap_mean_[e] : o[e * stride];
+        const float ls = snapshot ? snap_log_std_[e]
+                                  : (pi_[a]->free_log_std ? free_ls : std::min(o[e * stride + 1], cap));
+        if (!f.trainable.empty()) f.trainable[base + e] = snapshot ? 0 : 1;
         const double eps = rngs[e].Normal();
         const float action = static_cast<float>(mean + std::exp(ls) * eps);
         // logp of the float action actually stored, so that training recomputes the same value.
@@ -182,7 +293,15 @@ void Sampler::Sample(Fragment* out) {
         }
       }
     }
-    for (const auto& fe : env_.finished()) out->episodes.push_back(fe.stats);
+    for (const auto& fe : env_.finished()) {
+      const PoolChoice& c = choice_[fe.env_index];
+      if (c.both_latest) {
+        out->episodes.push_back(fe.stats);
+      } else {
+        out->pool_episodes.push_back({c.learner, c.snapshot_id, fe.stats});
+      }
+      DrawChoice(fe.env_index);
+    }
   }
   for (int a = 0; a < kNumAgents; ++a) {
     AgentFragment& f = out->agents[a];

@@ -6,7 +6,9 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <map>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "common/config/config.h"
@@ -41,6 +43,15 @@ class Sampler {
 
   // Validates names and shapes against this sampler's model; on success copies the weights and
   // adopts w.version. On failure nothing changes.
+  //
+  // Opponent pool (config.pool.enabled, issue 9): w.pool replaces this sampler's pool (each
+  // snapshot's tensors are checked like the agent's own; probabilities in [0, 1], sum <= 1).
+  // Every copy draws at each episode start (from its own stream, seed-derived) whether it plays
+  // both latest policies or one learning agent against a snapshot of the other (DrawPoolChoice);
+  // a snapshot in use keeps acting until its episode ends even if the pool dropped it. The
+  // snapshot-played agent's steps get trainable = 0, its episodes go to Fragment::pool_episodes.
+  // Snapshot inference runs one forward per snapshot in use over the copies that play it (this
+  // allocates; with the pool off the loop stays allocation-free).
   Status SetWeights(const PolicyWeights& w);
   int64_t policy_version() const { return version_; }
 
@@ -54,9 +65,17 @@ class Sampler {
   int64_t env_steps() const { return env_steps_; }
   // The sampler's policy network of one agent (for tests).
   GaussianPolicy& policy(AgentId a) { return pi_[static_cast<int>(a)]; }
+  // What copy e's current episode plays (both latest unless the pool is on).
+  const PoolChoice& choice(int e) const { return choice_[e]; }
+  // Snapshot networks held (in the pool or still in use by a copy).
+  size_t num_snapshot_nets() const { return snapshot_nets_.size(); }
 
  private:
   void Forward(int agent);
+  Status CheckAgentWeights(int agent, const std::vector<NamedTensor>& v, const std::string& what);
+  // Fills snap_mean_/snap_log_std_/played_by_snapshot_ for agent a's copies that play a snapshot.
+  void ForwardSnapshots(int agent);
+  void DrawChoice(int e);
 
   Config config_;
   int length_;
@@ -72,6 +91,14 @@ class Sampler {
   std::vector<torch::Tensor> wt_[kNumAgents], bias_[kNumAgents], act_[kNumAgents];
   torch::Tensor log_std_free_[kNumAgents];
   void PrepareInference(int agent);
+
+  // Opponent pool (only used with config.pool.enabled).
+  std::vector<PoolEntry> pool_;  // the current pool, ids and probabilities (weights dropped)
+  std::map<std::pair<int, int64_t>, GaussianPolicy> snapshot_nets_;  // (agent, id) -> network
+  std::vector<PoolChoice> choice_;  // per copy: what its current episode plays
+  Rng pool_rng_;
+  std::vector<uint8_t> played_by_snapshot_;  // per copy, for the agent being stepped
+  std::vector<float> snap_mean_, snap_log_std_;  // per copy, valid where played_by_snapshot_
 };
 
 }  // namespace cotrain

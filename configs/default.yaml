@@ -70,3 +70,10 @@ service:
   sync: false
   rollout_queue_fragments: 64
   max_message_mb: 64
+pool:                    # opponent pool, prioritised fictitious self-play (docs/robustness.md)
+  enabled: false         # off: every episode plays both latest policies
+  snapshot_every: 10     # iterations between snapshots of both agents
+  capacity: 8            # snapshots kept per agent (oldest evicted)
+  probability: 0.5       # chance that an episode plays a pool snapshot
+  priority_power: 2.0    # snapshot weight (1 - learner's score against it)^power
+  score_decay: 0.9       # EMA factor of a snapshot's score per recorded episode

@@ -97,7 +97,8 @@ std::string ModelSection(const Config& c) {
 
 }  // namespace
 
-CoTrainer::CoTrainer(const Config& config) : config_(config) {
+CoTrainer::CoTrainer(const Config& config)
+    : config_(config), pool_(config.pool, StreamSeed(config.seed, 555)) {
   SetThreadsOnce(config.train.num_threads);
   // RLlib's KL rule halves kl_coeff on every batch whose KL stays below kl_target / 2; after ~150
   // batches it is denormal and every op touching it runs ~10x slower (measured: a 800k-step run
@@ -128,6 +129,13 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     r.trained_steps += f.env_steps();
     counters_.episodes += static_cast<int64_t>(f.episodes.size());
     if (f.policy_version < version_) ++counters_.stale_fragments;
+    for (const PoolEpisode& pe : f.pool_episodes) {
+      // The learner's score: its per-step reward mean mapped to [0, 1] (r_O for the observer,
+      // 1 + r_T = 1 - r_O for the target).
+      const double r_o = pe.stats.length > 0 ? pe.stats.observer_return / pe.stats.length : 0.0;
+      pool_.Record(pe.learner, pe.snapshot_id, pe.learner == AgentId::kObserver ? r_o : 1.0 - r_o);
+      ++r.pool_episodes;
+    }
   }
   const double lr = CurrentLr();
   // A frozen agent (config.frozen, issue 9) acts with a fixed policy in the samplers and is never
@@ -150,6 +158,7 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
   counters_.fragments += static_cast<int64_t>(batch.size());
   ++counters_.iterations;
   r.version = ++version_;
+  r.pool_snapshot = pool_.MaybeSnapshot(counters_.iterations, Weights());
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return r;
 }
@@ -158,6 +167,7 @@ PolicyWeights CoTrainer::Weights() const {
   PolicyWeights w;
   w.version = version_;
   for (int a = 0; a < kNumAgents; ++a) w.agents[a] = ModuleToNamedTensors(*learners_[a]->model()->pi);
+  w.pool = pool_.Entries();
   return w;
 }
 
@@ -198,6 +208,7 @@ Status CoTrainer::SaveCheckpoint(const std::string& run_dir, const ExtraCounters
   for (const auto& [k, v] : extra) j["extra"][k] = v;
   COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointState, j.dump(2)));
   COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointConfig, DumpConfig(config_)));
+  if (config_.pool.enabled) COTRAIN_RETURN_IF_ERROR(pool_.Save(tmp.string()));
   for (const auto& entry : fs::directory_iterator(tmp)) {
     COTRAIN_RETURN_IF_ERROR(FsyncPath(entry.path(), false));
   }
@@ -261,10 +272,16 @@ Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* ext
     return DataLoss("checkpoint '" + ckpt_dir + "' does not match this model or is corrupt: " +
                     std::string(e.what()).substr(0, 400));
   }
+  OpponentPool pool(config_.pool, StreamSeed(config_.seed, 555));
+  if (config_.pool.enabled) {
+    const Status st = pool.Load(ckpt_dir);
+    if (!st.ok() && st.code() != StatusCode::kNotFound) return st;
+  }
   for (int a = 0; a < kNumAgents; ++a) {
     learners_[a] = std::move(fresh[a]);
     rngs_[a] = rngs[a];
   }
+  if (config_.pool.enabled) pool_ = std::move(pool);
   counters_.env_steps = state->env_steps;
   counters_.iterations = state->iterations;
   counters_.episodes = state->episodes;

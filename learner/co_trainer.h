@@ -14,6 +14,7 @@
 #include "common/rollout/fragment.h"
 #include "common/util/rng.h"
 #include "common/util/status.h"
+#include "learner/opponent_pool.h"
 #include "learner/ppo.h"
 
 namespace cotrain {
@@ -23,6 +24,8 @@ struct TrainReport {
   int64_t trained_steps = 0;  // env steps (samples per agent) in this batch
   int64_t version = 0;        // version after the update
   double seconds = 0.0;       // wall time of the update
+  int64_t pool_episodes = 0;  // opponent-pool episodes in this batch (scored into the pool)
+  bool pool_snapshot = false; // a snapshot of both agents was taken after this update
 };
 
 // Persisted with every checkpoint; resuming continues them.
@@ -42,13 +45,17 @@ class CoTrainer {
   // One PPO update of both agents on every fragment of `batch` (independent models, optimizers
   // and statistics; on two threads when config.train.num_threads >= 2). Increments version() and
   // the counters. The learning rate follows the linear schedule when ppo.lr_anneal is set.
+  // With pool.enabled, the batch's opponent-pool episodes score their snapshots first, steps an
+  // agent played as a snapshot are left out of its loss (AgentFragment::trainable), and every
+  // pool.snapshot_every iterations the updated policies join the pool.
   TrainReport Train(const std::vector<Fragment>& batch);
 
-  // Inference weights of both policies, at version().
+  // Inference weights of both policies, at version(), with the pool's entries (PolicyWeights::pool).
   PolicyWeights Weights() const;
   int64_t version() const { return version_; }
   Counters& counters() { return counters_; }
   const Counters& counters() const { return counters_; }
+  const OpponentPool& pool() const { return pool_; }
   const Config& config() const { return config_; }
   double CurrentLr() const;
 
@@ -61,7 +68,8 @@ class CoTrainer {
   Status SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra = {}) const;
   // The latest complete checkpoint directory under RUN_DIR (partial ones are skipped).
   static Result<std::string> LatestCheckpoint(const std::string& run_dir);
-  // Restores models, optimizers, KL coefficients, counters, version and RNG state; `extra` (if
+  // Restores models, optimizers, KL coefficients, counters, version, RNG state and the opponent
+  // pool (a checkpoint without one, e.g. of a run without the pool, leaves it empty); `extra` (if
   // given) receives the saved extra counters (empty for a checkpoint without any). Rejects a
   // partial or corrupt checkpoint (DataLoss) or one whose model config differs from this
   // trainer's (FailedPrecondition); on any error this trainer is unchanged.
@@ -78,6 +86,7 @@ class CoTrainer {
   Rng rngs_[kNumAgents];
   int64_t version_ = 0;
   Counters counters_;
+  OpponentPool pool_;
 };
 
 }  // namespace cotrain

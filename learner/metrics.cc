@@ -46,6 +46,18 @@ Status MetricsWriter::Open(const std::string& run_dir) {
   return OkStatus();
 }
 
+void AddPoolColumns(const CoTrainer& trainer, MetricsRow* row) {
+  const OpponentPool& pool = trainer.pool();
+  const bool on = pool.config().enabled;
+  const double nan = std::nan("");
+  row->extra.emplace_back("pool_episodes", on ? static_cast<double>(pool.recorded_episodes()) : nan);
+  row->extra.emplace_back(
+      "pool_snapshots",
+      on ? static_cast<double>(pool.snapshots(AgentId::kObserver).size() +
+                               pool.snapshots(AgentId::kTarget).size())
+         : nan);
+}
+
 std::string MetricsWriter::Header(const MetricsRow& row) {
   std::string h =
       "iteration,env_steps,elapsed_s,steps_per_s,version,episodes,observer_return,target_return,"

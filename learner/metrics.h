@@ -49,6 +49,11 @@ class EpisodeWindow {
   std::deque<EpisodeStats> window_;
 };
 
+// Appends the opponent-pool columns (issue 9): pool_episodes (opponent-pool episodes scored so
+// far in this run, across resumes) and pool_snapshots (snapshots now in the pool, both agents);
+// NaN (so "nan" in the CSV and left out of the progress line) when pool.enabled is false.
+void AddPoolColumns(const CoTrainer& trainer, MetricsRow* row);
+
 class MetricsWriter {
  public:
   MetricsWriter() = default;

@@ -15,14 +15,10 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr const char* kPoolFile = "opponent_pool.json";
-constexpr const char* kPoolDir = "opponent_pool";
+constexpr const char* kPoolTensors = "opponent_pool.bin";
 constexpr uint32_t kMagic = 0x4c4f4f50;  // "POOL"
 
 AgentId Other(AgentId a) { return a == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver; }
-
-std::string SnapshotFile(AgentId a, int64_t id) {
-  return std::string(AgentName(a)) + "-" + std::to_string(id) + ".bin";
-}
 
 template <class T>
 void Put(std::ofstream& out, const T& v) {
@@ -33,8 +29,8 @@ bool Get(std::ifstream& in, T* v) {
   return static_cast<bool>(in.read(reinterpret_cast<char*>(v), sizeof(T)));
 }
 
-Status WriteTensors(const fs::path& file, const std::vector<NamedTensor>& ts) {
-  std::ofstream out(file, std::ios::binary);
+// One snapshot's tensors, appended to `out`.
+void WriteTensors(std::ofstream& out, const std::vector<NamedTensor>& ts) {
   Put(out, kMagic);
   Put(out, static_cast<uint64_t>(ts.size()));
   for (const NamedTensor& t : ts) {
@@ -46,14 +42,10 @@ Status WriteTensors(const fs::path& file, const std::vector<NamedTensor>& ts) {
     out.write(reinterpret_cast<const char*>(t.data.data()),
               static_cast<std::streamsize>(t.data.size() * sizeof(float)));
   }
-  out.close();
-  if (!out) return Internal("cannot write '" + file.string() + "'");
-  return OkStatus();
 }
 
-Result<std::vector<NamedTensor>> ReadTensors(const fs::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in) return DataLoss("cannot read '" + file.string() + "'");
+// The next snapshot's tensors from `in` (the file `file`).
+Result<std::vector<NamedTensor>> ReadTensors(std::ifstream& in, const fs::path& file) {
   const auto bad = [&](const std::string& what) {
     return DataLoss("'" + file.string() + "' is corrupt: " + what);
   };
@@ -134,6 +126,24 @@ std::vector<double> OpponentPool::SnapshotProbabilities(AgentId opponent) const 
   return w;
 }
 
+std::vector<PoolEntry> OpponentPool::Entries() const {
+  std::vector<PoolEntry> out;
+  if (!config_.enabled) return out;
+  for (int a = 0; a < kNumAgents; ++a) {
+    const AgentId id = static_cast<AgentId>(a);
+    const std::vector<double> p = SnapshotProbabilities(id);
+    for (size_t i = 0; i < snapshots_[a].size(); ++i) {
+      PoolEntry e;
+      e.agent = id;
+      e.id = snapshots_[a][i].id;
+      e.probability = p[i];
+      e.weights = snapshots_[a][i].weights;
+      out.push_back(std::move(e));
+    }
+  }
+  return out;
+}
+
 PoolChoice OpponentPool::Choose() {
   PoolChoice c;
   ++chosen_episodes_;
@@ -177,19 +187,19 @@ void OpponentPool::Record(AgentId learner, int64_t snapshot_id, double score) {
     const double x = std::isfinite(score) ? std::clamp(score, 0.0, 1.0) : 0.0;
     s.score = config_.score_decay * s.score + (1.0 - config_.score_decay) * x;
     ++s.episodes;
+    ++recorded_episodes_;
     return;
   }
 }
 
 Status OpponentPool::Save(const std::string& ckpt_dir) const {
-  const fs::path dir = fs::path(ckpt_dir) / kPoolDir;
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) return Internal("cannot create '" + dir.string() + "': " + ec.message());
+  const fs::path tensors = fs::path(ckpt_dir) / kPoolTensors;
+  std::ofstream bin(tensors, std::ios::binary);
   nlohmann::json j;
   j["rng"] = RngToHex(rng_);
   j["pool_episodes"] = pool_episodes_;
   j["chosen_episodes"] = chosen_episodes_;
+  j["recorded_episodes"] = recorded_episodes_;
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentId id = static_cast<AgentId>(a);
     const char* n = AgentName(id);
@@ -199,11 +209,12 @@ Status OpponentPool::Save(const std::string& ckpt_dir) const {
       j["snapshots"][n].push_back({{"id", s.id},
                                    {"iteration", s.iteration},
                                    {"score", s.score},
-                                   {"episodes", s.episodes},
-                                   {"file", std::string(kPoolDir) + "/" + SnapshotFile(id, s.id)}});
-      COTRAIN_RETURN_IF_ERROR(WriteTensors(dir / SnapshotFile(id, s.id), s.weights));
+                                   {"episodes", s.episodes}});
+      WriteTensors(bin, s.weights);
     }
   }
+  bin.close();
+  if (!bin) return Internal("cannot write '" + tensors.string() + "'");
   std::ofstream out(fs::path(ckpt_dir) / kPoolFile);
   out << j.dump(2) << "\n";
   out.close();
@@ -215,6 +226,9 @@ Status OpponentPool::Load(const std::string& ckpt_dir) {
   const fs::path file = fs::path(ckpt_dir) / kPoolFile;
   std::ifstream in(file);
   if (!in) return NotFound("checkpoint '" + ckpt_dir + "' has no " + kPoolFile);
+  const fs::path tensors = fs::path(ckpt_dir) / kPoolTensors;
+  std::ifstream bin(tensors, std::ios::binary);
+  if (!bin) return DataLoss("checkpoint '" + ckpt_dir + "' has " + kPoolFile + " but no " + kPoolTensors);
   OpponentPool fresh(config_, 0);
   try {
     const nlohmann::json j = nlohmann::json::parse(in);
@@ -223,6 +237,7 @@ Status OpponentPool::Load(const std::string& ckpt_dir) {
     }
     fresh.pool_episodes_ = j.at("pool_episodes").get<int64_t>();
     fresh.chosen_episodes_ = j.at("chosen_episodes").get<int64_t>();
+    fresh.recorded_episodes_ = j.value("recorded_episodes", int64_t{0});
     for (int a = 0; a < kNumAgents; ++a) {
       const AgentId id = static_cast<AgentId>(a);
       const char* n = AgentName(id);
@@ -237,8 +252,7 @@ Status OpponentPool::Load(const std::string& ckpt_dir) {
           return DataLoss("'" + file.string() + "': bad snapshot " + std::to_string(snap.id) +
                           " of the " + n);
         }
-        Result<std::vector<NamedTensor>> w =
-            ReadTensors(fs::path(ckpt_dir) / kPoolDir / SnapshotFile(id, snap.id));
+        Result<std::vector<NamedTensor>> w = ReadTensors(bin, tensors);
         if (!w.ok()) return w.status();
         snap.weights = std::move(w).value();
         fresh.snapshots_[a].push_back(std::move(snap));
@@ -257,6 +271,7 @@ Status OpponentPool::Load(const std::string& ckpt_dir) {
   }
   pool_episodes_ = fresh.pool_episodes_;
   chosen_episodes_ = fresh.chosen_episodes_;
+  recorded_episodes_ = fresh.recorded_episodes_;
   return OkStatus();
 }
 

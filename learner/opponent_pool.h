@@ -32,13 +32,6 @@ struct PoolSnapshot {
   int64_t episodes = 0;             // episodes recorded against it
 };
 
-// What one episode of one env copy plays.
-struct PoolChoice {
-  bool both_latest = true;
-  AgentId learner = AgentId::kObserver;  // when !both_latest: the agent that learns
-  int64_t snapshot_id = -1;              // when !both_latest: snapshot of the other agent
-};
-
 class OpponentPool {
  public:
   OpponentPool(const PoolConfig& config, uint64_t seed);
@@ -55,6 +48,10 @@ class OpponentPool {
   double BothLatestProbability() const;
   std::vector<double> SnapshotProbabilities(AgentId opponent) const;
 
+  // Every snapshot of both agents with its probability (SnapshotProbabilities) and weights, as
+  // the samplers receive them with each weight version; empty when disabled or empty.
+  std::vector<PoolEntry> Entries() const;
+
   // Records one finished episode of `learner` against snapshot `snapshot_id` of the other agent,
   // `score` = learner's per-step reward mean in [0, 1] (clamped). Unknown ids (evicted) are ignored.
   void Record(AgentId learner, int64_t snapshot_id, double score);
@@ -67,9 +64,11 @@ class OpponentPool {
   // Episodes played against pool snapshots / all episodes chosen, since construction or load.
   int64_t pool_episodes() const { return pool_episodes_; }
   int64_t chosen_episodes() const { return chosen_episodes_; }
+  // Episodes recorded by Record (known snapshots only), since construction or load.
+  int64_t recorded_episodes() const { return recorded_episodes_; }
 
   // CKPT_DIR/opponent_pool.json (ids, iterations, scores, counters, RNG state) and
-  // CKPT_DIR/opponent_pool/<agent>-<id>.bin (tensors). Load replaces this pool's state only when
+  // CKPT_DIR/opponent_pool.bin (every snapshot's tensors, in the json's order). Load replaces this pool's state only when
   // everything read back is valid.
   Status Save(const std::string& ckpt_dir) const;
   Status Load(const std::string& ckpt_dir);
@@ -83,6 +82,7 @@ class OpponentPool {
   int64_t next_id_[kNumAgents] = {0, 0};
   int64_t pool_episodes_ = 0;
   int64_t chosen_episodes_ = 0;
+  int64_t recorded_episodes_ = 0;
 };
 
 }  // namespace cotrain

@@ -100,8 +100,18 @@ void AgentLearner::Flatten() {
 torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& fragments,
                                       double* explained_var) {
   torch::NoGradGuard ng;
+  // Only trainable steps become rows (AgentFragment::trainable); GAE runs over every step, and
+  // since a masked stretch is a whole episode no trainable step's advantage depends on it.
   int64_t n = 0;
-  for (const auto* f : fragments) n += static_cast<int64_t>(f->length) * f->num_envs;
+  for (const auto* f : fragments) {
+    const size_t m = static_cast<size_t>(f->length) * f->num_envs;
+    if (f->trainable.empty()) {
+      n += static_cast<int64_t>(m);
+    } else {
+      COTRAIN_CHECK_EQ(f->trainable.size(), m);
+      for (size_t i = 0; i < m; ++i) n += f->trainable[i] != 0;
+    }
+  }
   const int d = obs_dim_;
   const int cols = d + 6;
   torch::Tensor packed = torch::empty({n, cols}, torch::kFloat32);
@@ -123,9 +133,11 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     vt_.resize(m);
     ComputeGae(*f, vp, vp + m, vp + m + nt, config_.ppo.gamma, config_.ppo.lambda, adv_.data(),
                vt_.data());
-    values_.insert(values_.end(), vp, vp + m);
     for (int64_t i = 0; i < m; ++i) {
-      float* r = out + (row + i) * cols;
+      if (!f->Trainable(static_cast<size_t>(i))) continue;
+      values_.push_back(vp[i]);
+      float* r = out + row * cols;
+      ++row;
       std::memcpy(r, f->obs.data() + i * d, sizeof(float) * d);
       r[d] = f->actions[i];
       r[d + 1] = f->logp[i];
@@ -134,7 +146,11 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
       r[d + 4] = adv_[i];
       r[d + 5] = vt_[i];
     }
-    row += m;
+  }
+  COTRAIN_CHECK_EQ(row, n);
+  if (n == 0) {
+    if (explained_var) *explained_var = 0.0;
+    return packed;
   }
   // Explained variance of the targets by the pre-update values; advantage standardisation.
   double sum_t = 0, sum_t2 = 0, sum_e = 0, sum_e2 = 0, sum_a = 0, sum_a2 = 0;
@@ -197,6 +213,10 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
   AgentTrainStats s;
   const torch::Tensor packed = PackBatch(fragments, &s.explained_var);
   const int64_t n = packed.size(0);
+  if (n == 0) {  // every step was played as a pool snapshot: nothing of this agent to learn
+    s.kl_coeff = kl_coeff_;
+    return s;
+  }
   const int64_t mb = std::min<int64_t>(config_.ppo.sgd_minibatch_size, n);
   const int64_t num_mb = std::max<int64_t>(1, n / mb);
   torch::Tensor perm = torch::empty({n}, torch::kInt64);

@@ -15,7 +15,14 @@ std::string FormatNumber(double v) {
 Status ValidateComponents(const Config& c) {
   COTRAIN_RETURN_IF_ERROR(ValidatePpoConfig(c));
   COTRAIN_RETURN_IF_ERROR(ValidateServiceConfig(c));
-  return ValidateFrozenConfig(c);
+  COTRAIN_RETURN_IF_ERROR(ValidateFrozenConfig(c));
+  if (c.pool.enabled && !(c.frozen.observer.empty() && c.frozen.target.empty())) {
+    return InvalidArgument("pool.enabled = true with frozen." +
+                           std::string(c.frozen.observer.empty() ? "target = '" + c.frozen.target
+                                                                 : "observer = '" + c.frozen.observer) +
+                           "': the opponent pool needs both agents trained");
+  }
+  return OkStatus();
 }
 
 }  // namespace cotrain

@@ -12,6 +12,7 @@
 #include "common/config/fields.h"
 #include "common/config/eval_config.h"
 #include "common/config/frozen_config.h"
+#include "common/config/pool_config.h"
 #include "common/config/ppo_config.h"
 #include "common/config/service_config.h"
 #include "common/util/status.h"
@@ -100,6 +101,7 @@ struct Config {
   ServiceConfig service;
   EvalConfig eval;
   FrozenConfig frozen;  // issue 9: an agent fixed to a policy spec, never trained
+  PoolConfig pool;      // issue 9: opponent pool (prioritised fictitious self-play)
   unsigned long long seed = 0;  // base seed of the run
 };
 
@@ -113,6 +115,7 @@ void VisitFields(Config& c, V& v) {
   v.Section("service", c.service);
   v.Section("eval", c.eval);
   v.Section("frozen", c.frozen);
+  v.Section("pool", c.pool);
   v("seed", c.seed, Bounds::Any(), "base seed of the run");
 }
 

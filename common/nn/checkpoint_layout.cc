@@ -33,6 +33,10 @@ std::vector<std::string> CheckpointFiles() {
   return files;
 }
 
+// Files a checkpoint has only with some features (the opponent pool, issue 9): listed in the
+// marker, and so checked, when present at save time.
+constexpr const char* kOptionalCheckpointFiles[] = {"opponent_pool.json", "opponent_pool.bin"};
+
 // Limits of a model a checkpoint may describe (LoadCheckpointConfig).
 constexpr size_t kMaxCheckpointLayers = 32;
 constexpr double kMaxCheckpointParams = 64e6;
@@ -76,6 +80,16 @@ Result<std::string> MakeCheckpointMarker(const std::string& dir, const std::stri
     Result<uint64_t> hash = HashFile(fs::path(dir) / f);
     if (!hash.ok()) return Internal(hash.status().message());
     text += f + " " + std::to_string(size) + " " + Hex(*hash) + "\n";
+  }
+  for (const char* f : kOptionalCheckpointFiles) {
+    const fs::path p = fs::path(dir) / f;
+    std::error_code ec;
+    if (!fs::exists(p, ec)) continue;
+    const std::uintmax_t size = fs::file_size(p, ec);
+    if (ec) return Internal("cannot stat '" + p.string() + "': " + ec.message());
+    Result<uint64_t> hash = HashFile(p);
+    if (!hash.ok()) return Internal(hash.status().message());
+    text += std::string(f) + " " + std::to_string(size) + " " + Hex(*hash) + "\n";
   }
   return text;
 }

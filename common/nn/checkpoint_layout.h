@@ -6,6 +6,7 @@
 //     observer_model.pt observer_optim.pt target_model.pt target_optim.pt   (torch::save)
 //     state.json   counters, version, KL coefficients, RNG state
 //     config.yaml  DumpConfig of the run
+//     opponent_pool.json opponent_pool.bin   only with pool.enabled (learner/opponent_pool.h)
 //     COMPLETE     marker, written last; a directory without it is a partial checkpoint. Its first
 //                  line is the directory name, then one line "FILE SIZE HASH" per other file
 //                  (bytes; FNV-1a 64 of the content, 16 hex digits), so that a file truncated or

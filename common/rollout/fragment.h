@@ -29,12 +29,27 @@ struct AgentFragment {
   // (before the automatic reset), for bootstrapping V at truncation.
   std::vector<float> truncated_obs;
   std::vector<float> last_obs;    // E*obs_dim: observation after the fragment's last step
+  // L*E, or empty (= every step trainable). 0: this agent was played by an opponent-pool snapshot
+  // at that step (issue 9), so the step is not this agent's on-policy data and is left out of its
+  // PPO loss. Whole episodes are masked: a copy's choice changes only at an episode start.
+  std::vector<uint8_t> trainable;
+  bool Trainable(size_t i) const { return trainable.empty() || trainable[i] != 0; }
+};
+
+// An episode of one env copy in which `learner` played against snapshot `snapshot_id` of the
+// other agent (an opponent-pool episode, issue 9). Its stats are not mixed into the latest-vs-
+// latest episode statistics; the learner scores the snapshot with them.
+struct PoolEpisode {
+  AgentId learner = AgentId::kObserver;
+  int64_t snapshot_id = 0;
+  EpisodeStats stats;
 };
 
 struct Fragment {
   int64_t policy_version = 0;  // version of the weights that acted (both agents share it)
   AgentFragment agents[kNumAgents];
-  std::vector<EpisodeStats> episodes;  // episodes that finished inside this fragment
+  std::vector<EpisodeStats> episodes;  // latest-vs-latest episodes that finished inside it
+  std::vector<PoolEpisode> pool_episodes;  // opponent-pool episodes that finished inside it
   int64_t env_steps() const {
     return static_cast<int64_t>(agents[0].num_envs) * agents[0].length;
   }
@@ -47,10 +62,46 @@ struct NamedTensor {
   std::vector<float> data;
 };
 
-// Inference weights of both agents' policies at one version.
+// One opponent-pool snapshot as the samplers receive it: the policy of `agent` taken at some
+// iteration, and the probability that an episode of an env copy plays it (the other agent then
+// learns). The probabilities of all entries sum to at most 1; the rest is "both latest".
+struct PoolEntry {
+  AgentId agent = AgentId::kObserver;
+  int64_t id = 0;
+  double probability = 0.0;
+  std::vector<NamedTensor> weights;
+};
+
+// Inference weights of both agents' policies at one version, with the opponent pool (empty when
+// the pool is off or has no snapshots yet).
 struct PolicyWeights {
   int64_t version = 0;
   std::vector<NamedTensor> agents[kNumAgents];
+  std::vector<PoolEntry> pool;
 };
+
+// What one episode of one env copy plays.
+struct PoolChoice {
+  bool both_latest = true;
+  AgentId learner = AgentId::kObserver;  // when !both_latest: the agent that learns
+  int64_t snapshot_id = -1;              // when !both_latest: snapshot of the other agent
+};
+
+// Draws an episode's choice from `pool` with u uniform in [0, 1): entry i with its probability,
+// both latest with the remaining mass.
+inline PoolChoice DrawPoolChoice(const std::vector<PoolEntry>& pool, double u) {
+  PoolChoice c;
+  double acc = 0.0;
+  for (const PoolEntry& e : pool) {
+    acc += e.probability;
+    if (u < acc) {
+      c.both_latest = false;
+      c.learner = e.agent == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver;
+      c.snapshot_id = e.id;
+      return c;
+    }
+  }
+  return c;
+}
 
 }  // namespace cotrain

@@ -339,6 +339,7 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
         {"sessions_lost", double(c.sessions_lost.load())},
         {"queue", double(service.QueueSize())},
     };
+    AddPoolColumns(trainer, &row);
     if (const Status st = evaluator.Update(row.iteration, trainer, &row); !st.ok()) {
       spdlog::warn("evaluation skipped: {}", st.message());
     }
@@ -366,7 +367,11 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     const Status st = trainer.Export(out);
     if (st.ok()) {
       summary.exported = true;
-      spdlog::info("exported {}/observer.pt and target.pt", out);
+      // A frozen agent is not exported (CoTrainer::Export).
+      spdlog::info("exported {}/{}", out,
+                   IsFrozen(cfg, AgentId::kObserver)  ? "target.pt"
+                   : IsFrozen(cfg, AgentId::kTarget) ? "observer.pt"
+                                                     : "observer.pt and target.pt");
     } else {
       spdlog::error("export failed: {}", st.message());
       ok = false;

@@ -53,8 +53,9 @@ size_t FragmentBytesEstimate(const ExpectedShapes& s) {
   const size_t steps = static_cast<size_t>(s.num_envs) * s.fragment_length;
   size_t bytes = 1024;
   for (int a = 0; a < 2; ++a) {
-    // obs + truncated_obs (worst case every step) + 5 per-step floats, 2 flag bytes, last_obs.
-    bytes += 4 * (2 * steps * s.obs_dim[a] + 5 * steps + s.num_envs * s.obs_dim[a]) + 2 * steps + 64;
+    // obs + truncated_obs (worst case every step) + 5 per-step floats, 3 flag bytes (terminated,
+    // truncated, trainable), last_obs.
+    bytes += 4 * (2 * steps * s.obs_dim[a] + 5 * steps + s.num_envs * s.obs_dim[a]) + 3 * steps + 64;
   }
   return bytes;
 }
@@ -166,20 +167,53 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
     COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "rewards", g.rewards()));
     COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "truncated_obs", g.truncated_obs()));
     COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "last_obs", g.last_obs()));
+    if (!g.trainable().empty()) {
+      COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "trainable", g.trainable().size(), steps));
+      for (size_t i = 0; i < steps; ++i) {
+        const unsigned char t = static_cast<unsigned char>(g.trainable()[i]);
+        if (t > 1) {
+          std::ostringstream o;
+          o << where << ": " << name << ".trainable[" << i << "] is " << int(t)
+            << ", must be 0 or 1";
+          return InvalidArgument(o.str());
+        }
+        if (a == 1 && t == 0 && !m.agents(0).trainable().empty() && m.agents(0).trainable()[i] == 0) {
+          std::ostringstream o;
+          o << where << ": step " << i << " is untrainable for both agents (at most one agent "
+            << "plays a pool snapshot)";
+          return InvalidArgument(o.str());
+        }
+      }
+    }
   }
-  if (static_cast<size_t>(m.episodes_size()) > steps) {
+  if (static_cast<size_t>(m.episodes_size()) + static_cast<size_t>(m.pool_episodes_size()) > steps) {
     return InvalidArgument(where + ": more finished episodes than steps");
   }
-  for (int i = 0; i < m.episodes_size(); ++i) {
-    const auto& e = m.episodes(i);
+  const auto check_stats = [&](const cotrain::v1::EpisodeStats& e, const char* kind, int i) {
     if (!std::isfinite(e.observer_return()) || !std::isfinite(e.ospa()) || e.length() < 1 ||
         e.length() > s.max_episode_steps) {
       std::ostringstream o;
-      o << where << ": episode " << i << " has return " << e.observer_return() << ", ospa "
+      o << where << ": " << kind << " " << i << " has return " << e.observer_return() << ", ospa "
         << e.ospa() << ", length " << e.length() << " (length must be in [1, "
         << s.max_episode_steps << "], numbers finite)";
       return InvalidArgument(o.str());
     }
+    return OkStatus();
+  };
+  for (int i = 0; i < m.episodes_size(); ++i) {
+    COTRAIN_RETURN_IF_ERROR(check_stats(m.episodes(i), "episode", i));
+  }
+  for (int i = 0; i < m.pool_episodes_size(); ++i) {
+    const auto& pe = m.pool_episodes(i);
+    if ((pe.learner() != cotrain::v1::AGENT_OBSERVER && pe.learner() != cotrain::v1::AGENT_TARGET) ||
+        pe.snapshot_id() < 0 || !pe.has_stats()) {
+      std::ostringstream o;
+      o << where << ": pool episode " << i << " has learner " << static_cast<int>(pe.learner())
+        << ", snapshot_id " << pe.snapshot_id()
+        << " (learner must be an agent, snapshot_id >= 0, stats present)";
+      return InvalidArgument(o.str());
+    }
+    COTRAIN_RETURN_IF_ERROR(check_stats(pe.stats(), "pool episode", i));
   }
   return OkStatus();
 }

@@ -17,6 +17,46 @@ std::vector<T> Get(const google::protobuf::RepeatedField<T>& r) {
 std::string Bytes(const std::vector<uint8_t>& v) { return std::string(v.begin(), v.end()); }
 std::vector<uint8_t> Bytes(const std::string& s) { return std::vector<uint8_t>(s.begin(), s.end()); }
 
+void StatsToProto(const EpisodeStats& e, cotrain::v1::EpisodeStats* m) {
+  m->set_observer_return(e.observer_return);
+  m->set_length(e.length);
+  m->set_ospa(e.ospa);
+  m->set_terminated(e.terminated);
+}
+
+EpisodeStats StatsFromProto(const cotrain::v1::EpisodeStats& e) {
+  EpisodeStats s;
+  s.observer_return = e.observer_return();
+  s.length = e.length();
+  s.ospa = e.ospa();
+  s.terminated = e.terminated();
+  return s;
+}
+
+void TensorsToProto(const std::vector<NamedTensor>& ts,
+                    google::protobuf::RepeatedPtrField<cotrain::v1::Tensor>* out) {
+  for (const NamedTensor& t : ts) {
+    cotrain::v1::Tensor* mt = out->Add();
+    mt->set_name(t.name);
+    for (int64_t d : t.shape) mt->add_shape(d);
+    Put(t.data, mt->mutable_data());
+  }
+}
+
+std::vector<NamedTensor> TensorsFromProto(
+    const google::protobuf::RepeatedPtrField<cotrain::v1::Tensor>& ts) {
+  std::vector<NamedTensor> out;
+  out.reserve(ts.size());
+  for (const auto& t : ts) {
+    NamedTensor nt;
+    nt.name = t.name();
+    nt.shape.assign(t.shape().begin(), t.shape().end());
+    nt.data = Get(t.data());
+    out.push_back(std::move(nt));
+  }
+  return out;
+}
+
 }  // namespace
 
 void ToProto(const Fragment& f, const std::string& actor_id, uint64_t sequence,
@@ -42,13 +82,14 @@ void ToProto(const Fragment& f, const std::string& actor_id, uint64_t sequence,
     m->set_truncated(Bytes(af.truncated));
     Put(af.truncated_obs, m->mutable_truncated_obs());
     Put(af.last_obs, m->mutable_last_obs());
+    if (!af.trainable.empty()) m->set_trainable(Bytes(af.trainable));
   }
-  for (const EpisodeStats& e : f.episodes) {
-    cotrain::v1::EpisodeStats* m = out->add_episodes();
-    m->set_observer_return(e.observer_return);
-    m->set_length(e.length);
-    m->set_ospa(e.ospa);
-    m->set_terminated(e.terminated);
+  for (const EpisodeStats& e : f.episodes) StatsToProto(e, out->add_episodes());
+  for (const PoolEpisode& pe : f.pool_episodes) {
+    cotrain::v1::PoolEpisode* m = out->add_pool_episodes();
+    m->set_learner(static_cast<cotrain::v1::Agent>(pe.learner));
+    m->set_snapshot_id(pe.snapshot_id);
+    StatsToProto(pe.stats, m->mutable_stats());
   }
 }
 
@@ -72,15 +113,16 @@ Fragment FromProto(const cotrain::v1::RolloutFragment& m) {
     af.truncated = Bytes(p.truncated());
     af.truncated_obs = Get(p.truncated_obs());
     af.last_obs = Get(p.last_obs());
+    af.trainable = Bytes(p.trainable());
   }
   f.episodes.reserve(m.episodes_size());
-  for (const auto& e : m.episodes()) {
-    EpisodeStats s;
-    s.observer_return = e.observer_return();
-    s.length = e.length();
-    s.ospa = e.ospa();
-    s.terminated = e.terminated();
-    f.episodes.push_back(s);
+  for (const auto& e : m.episodes()) f.episodes.push_back(StatsFromProto(e));
+  for (const auto& pe : m.pool_episodes()) {
+    PoolEpisode p;
+    p.learner = static_cast<AgentId>(pe.learner());
+    p.snapshot_id = pe.snapshot_id();
+    p.stats = StatsFromProto(pe.stats());
+    f.pool_episodes.push_back(p);
   }
   return f;
 }
@@ -91,12 +133,14 @@ void ToProto(const PolicyWeights& w, cotrain::v1::WeightsUpdate* out) {
   for (int a = 0; a < kNumAgents; ++a) {
     cotrain::v1::AgentWeights* m = out->add_agents();
     m->set_agent(static_cast<cotrain::v1::Agent>(a));
-    for (const NamedTensor& t : w.agents[a]) {
-      cotrain::v1::Tensor* mt = m->add_tensors();
-      mt->set_name(t.name);
-      for (int64_t d : t.shape) mt->add_shape(d);
-      Put(t.data, mt->mutable_data());
-    }
+    TensorsToProto(w.agents[a], m->mutable_tensors());
+  }
+  for (const PoolEntry& e : w.pool) {
+    cotrain::v1::PoolSnapshot* m = out->add_pool();
+    m->set_agent(static_cast<cotrain::v1::Agent>(e.agent));
+    m->set_id(e.id);
+    m->set_probability(e.probability);
+    TensorsToProto(e.weights, m->mutable_tensors());
   }
 }
 
@@ -104,13 +148,15 @@ PolicyWeights FromProto(const cotrain::v1::WeightsUpdate& m) {
   PolicyWeights w;
   w.version = m.version();
   for (int a = 0; a < kNumAgents && a < m.agents_size(); ++a) {
-    for (const auto& t : m.agents(a).tensors()) {
-      NamedTensor nt;
-      nt.name = t.name();
-      nt.shape.assign(t.shape().begin(), t.shape().end());
-      nt.data = Get(t.data());
-      w.agents[a].push_back(std::move(nt));
-    }
+    w.agents[a] = TensorsFromProto(m.agents(a).tensors());
+  }
+  for (const auto& p : m.pool()) {
+    PoolEntry e;
+    e.agent = p.agent() == cotrain::v1::AGENT_TARGET ? AgentId::kTarget : AgentId::kObserver;
+    e.id = p.id();
+    e.probability = p.probability();
+    e.weights = TensorsFromProto(p.tensors());
+    w.pool.push_back(std::move(e));
   }
   return w;
 }

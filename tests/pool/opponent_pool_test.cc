@@ -9,6 +9,7 @@
 #include <fstream>
 #include <map>
 
+#include "common/config/config.h"
 #include "learner/opponent_pool.h"
 
 namespace cotrain {
@@ -100,6 +101,38 @@ TEST(OpponentPool, ChoicesFollowTheConfiguredProbabilities) {
   }
   EXPECT_EQ(pool.chosen_episodes(), kN);
   EXPECT_EQ(pool.pool_episodes(), kN - latest);
+
+  // What the samplers receive: the same probabilities per snapshot, and DrawPoolChoice over them
+  // (the actors' per-episode draw) follows them as Choose does.
+  const std::vector<PoolEntry> entries = pool.Entries();
+  ASSERT_EQ(entries.size(), 6u);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(entries[k].agent, AgentId::kObserver);
+    EXPECT_DOUBLE_EQ(entries[k].probability, po[k]);
+    EXPECT_EQ(entries[3 + k].agent, AgentId::kTarget);
+    EXPECT_EQ(entries[3 + k].id, k);
+    EXPECT_DOUBLE_EQ(entries[3 + k].probability, pt[k]);
+    EXPECT_EQ(entries[3 + k].weights.size(), 2u);
+  }
+  Rng rng(77);
+  latest = 0;
+  counts.clear();
+  for (int i = 0; i < kN; ++i) {
+    const PoolChoice c = DrawPoolChoice(entries, rng.Uniform());
+    if (c.both_latest) {
+      ++latest;
+      continue;
+    }
+    ++counts[{c.learner == AgentId::kObserver ? 1 : 0, c.snapshot_id}];
+  }
+  expect_binomial(latest, p_latest, "drawn: both latest");
+  for (int k = 0; k < 3; ++k) {
+    expect_binomial(counts[{1, k}], pt[k], "drawn: target snapshot " + std::to_string(k));
+    expect_binomial(counts[{0, k}], po[k], "drawn: observer snapshot " + std::to_string(k));
+  }
+  PoolConfig off = Enabled();
+  off.enabled = false;
+  EXPECT_TRUE(OpponentPool(off, 1).Entries().empty());
 }
 
 TEST(OpponentPool, SurvivesSaveAndLoad) {
@@ -139,17 +172,56 @@ TEST(OpponentPool, SurvivesSaveAndLoad) {
   b.MaybeSnapshot(25, FakeWeights(9));
   EXPECT_EQ(a.snapshots(AgentId::kTarget).back().id, b.snapshots(AgentId::kTarget).back().id);
 
-  // A corrupt snapshot file is an error and leaves the pool as it was.
-  const fs::path bin = dir / "opponent_pool" / "observer-3.bin";
+  // A corrupt or truncated tensor file is an error and leaves the pool as it was.
+  const fs::path bin = dir / "opponent_pool.bin";
   ASSERT_TRUE(fs::exists(bin));
-  { std::ofstream(bin, std::ios::binary | std::ios::trunc) << "junk"; }
+  const auto size = fs::file_size(bin);
+  fs::resize_file(bin, size - 9);
   OpponentPool c(Enabled(), 1);
-  const Status st = c.Load(dir.string());
-  EXPECT_FALSE(st.ok());
-  EXPECT_NE(st.message().find("observer-3.bin"), std::string::npos) << st.message();
+  Status st = c.Load(dir.string());
+  EXPECT_EQ(st.code(), StatusCode::kDataLoss);
+  EXPECT_NE(st.message().find("opponent_pool.bin' is corrupt"), std::string::npos) << st.message();
+  EXPECT_TRUE(c.snapshots(AgentId::kObserver).empty());
+  { std::ofstream(bin, std::ios::binary | std::ios::trunc) << "junk"; }
+  st = c.Load(dir.string());
+  EXPECT_NE(st.message().find("not an opponent pool snapshot"), std::string::npos) << st.message();
   EXPECT_TRUE(c.snapshots(AgentId::kObserver).empty());
   EXPECT_FALSE(OpponentPool(Enabled(), 1).Load((dir / "missing").string()).ok());
   fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace cotrain
+
+namespace cotrain {
+namespace {
+
+// The `pool` section of the config: defaults keep today's behaviour, values are checked where the
+// file is loaded (key and value in the message), and the pool cannot be combined with a frozen
+// agent.
+TEST(PoolConfig, DefaultsOffKeysLoadAndBadValuesNameKeyAndValue) {
+  const Config defaults;
+  EXPECT_FALSE(defaults.pool.enabled);
+  Result<Config> on = LoadConfigFromString(
+      "pool:\n  enabled: true\n  snapshot_every: 4\n  capacity: 3\n  probability: 0.25\n");
+  ASSERT_TRUE(on.ok()) << on.status().message();
+  EXPECT_TRUE(on->pool.enabled);
+  EXPECT_EQ(on->pool.snapshot_every, 4);
+  EXPECT_EQ(on->pool.capacity, 3);
+  EXPECT_DOUBLE_EQ(on->pool.probability, 0.25);
+  Result<Config> round = LoadConfigFromString(DumpConfig(*on));
+  ASSERT_TRUE(round.ok());
+  EXPECT_EQ(round->pool.capacity, 3);
+  for (const auto& [yaml, what] : std::vector<std::pair<std::string, std::string>>{
+           {"pool:\n  probability: 1.5\n", "pool.probability"},
+           {"pool:\n  capacity: 0\n", "pool.capacity"},
+           {"pool:\n  snapshot_every: -2\n", "pool.snapshot_every"},
+           {"pool:\n  bogus: 1\n", "bogus"},
+           {"pool:\n  enabled: true\nfrozen:\n  observer: p\n", "frozen.observer = 'p'"}}) {
+    Result<Config> r = LoadConfigFromString(yaml);
+    ASSERT_FALSE(r.ok()) << yaml;
+    EXPECT_NE(r.status().message().find(what), std::string::npos) << r.status().message();
+  }
 }
 
 }  // namespace

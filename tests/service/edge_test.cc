@@ -130,6 +130,90 @@ TEST(ValidateTest, RefusesWithMessagesNamingTheProblem) {
   }
 }
 
+// The opponent-pool fields (issue 9): per-step trainable masks, pool episodes, pool snapshots.
+TEST(ValidateTest, PoolFieldsRoundTripAndAreChecked) {
+  const Config c = SmallConfig();
+  const ExpectedShapes s = ShapesFor(c, 4);
+  Fragment f = MakeFragment(4, 8, 0);
+  f.agents[0].trainable.assign(32, 1);
+  f.agents[1].trainable.assign(32, 1);
+  f.agents[1].trainable[5] = 0;
+  f.pool_episodes.push_back({AgentId::kObserver, 3, {7.5, 8, 200.0, false}});
+  v1::RolloutFragment m;
+  wire::ToProto(f, "a", 0, &m);
+  ASSERT_TRUE(ValidateFragment(m, &s, 0, 1 << 20).ok());
+  const Fragment back = wire::FromProto(m);
+  EXPECT_EQ(back.agents[1].trainable, f.agents[1].trainable);
+  EXPECT_FALSE(back.agents[1].Trainable(5));
+  ASSERT_EQ(back.pool_episodes.size(), 1u);
+  EXPECT_EQ(back.pool_episodes[0].learner, AgentId::kObserver);
+  EXPECT_EQ(back.pool_episodes[0].snapshot_id, 3);
+  EXPECT_DOUBLE_EQ(back.pool_episodes[0].stats.observer_return, 7.5);
+  ASSERT_EQ(back.episodes.size(), 1u);
+  // Without the pool nothing is sent and every step is trainable.
+  const Fragment plain = wire::FromProto(MakeMsg("a", 4, 8, 0));
+  EXPECT_TRUE(plain.agents[0].trainable.empty());
+  EXPECT_TRUE(plain.agents[0].Trainable(7));
+
+  const auto refused = [&](v1::RolloutFragment bad, const std::string& what) {
+    const Status st = ValidateFragment(bad, &s, 0, 1 << 20);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << what;
+    EXPECT_NE(st.message().find(what), std::string::npos) << st.message();
+  };
+  {
+    v1::RolloutFragment bad = m;
+    (*bad.mutable_agents(0)->mutable_trainable())[2] = 2;
+    refused(bad, "observer.trainable[2] is 2");
+  }
+  {
+    v1::RolloutFragment bad = m;
+    bad.mutable_agents(1)->mutable_trainable()->pop_back();
+    refused(bad, "target.trainable has 31 values, expected 32");
+  }
+  {
+    v1::RolloutFragment bad = m;
+    (*bad.mutable_agents(0)->mutable_trainable())[5] = 0;
+    refused(bad, "step 5 is untrainable for both agents");
+  }
+  {
+    v1::RolloutFragment bad = m;
+    bad.mutable_pool_episodes(0)->set_snapshot_id(-1);
+    refused(bad, "pool episode 0 has learner 0, snapshot_id -1");
+  }
+  {
+    v1::RolloutFragment bad = m;
+    bad.mutable_pool_episodes(0)->set_learner(static_cast<v1::Agent>(7));
+    refused(bad, "pool episode 0 has learner 7");
+  }
+  {
+    v1::RolloutFragment bad = m;
+    bad.mutable_pool_episodes(0)->mutable_stats()->set_ospa(std::nan(""));
+    refused(bad, "pool episode 0 has return");
+  }
+  {
+    v1::RolloutFragment bad = m;
+    for (int i = 0; i < 32; ++i) *bad.add_pool_episodes() = m.pool_episodes(0);
+    refused(bad, "more finished episodes than steps");
+  }
+
+  // Pool snapshots ride on the weights message.
+  PolicyWeights w;
+  w.version = 4;
+  w.agents[0].push_back({"l0.weight", {1, 2}, {1.0f, 2.0f}});
+  w.agents[1].push_back({"l0.weight", {1, 1}, {3.0f}});
+  w.pool.push_back({AgentId::kTarget, 2, 0.25, {{"l0.weight", {1, 1}, {-1.0f}}}});
+  v1::WeightsUpdate u;
+  wire::ToProto(w, &u);
+  const PolicyWeights wb = wire::FromProto(u);
+  ASSERT_EQ(wb.pool.size(), 1u);
+  EXPECT_EQ(wb.pool[0].agent, AgentId::kTarget);
+  EXPECT_EQ(wb.pool[0].id, 2);
+  EXPECT_DOUBLE_EQ(wb.pool[0].probability, 0.25);
+  ASSERT_EQ(wb.pool[0].weights.size(), 1u);
+  EXPECT_EQ(wb.pool[0].weights[0].data, std::vector<float>{-1.0f});
+  EXPECT_EQ(wb.agents[0][0].data, (std::vector<float>{1.0f, 2.0f}));
+}
+
 TEST(ValidateTest, HelloChecksProtocolVersionAndSize) {
   const Config c = SmallConfig();
   v1::HelloRequest h;

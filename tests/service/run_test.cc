@@ -21,6 +21,7 @@
 
 #include "actor/client/actor_client.h"
 #include "common/config/config.h"
+#include "common/nn/checkpoint_layout.h"
 #include "learner/server/learner_run.h"
 #include "tests/service/proc_util.h"
 
@@ -117,6 +118,56 @@ TEST(LearnerInProcessTest, TwoActorsTrainToTheBudgetAndTotalsAddUp) {
   ASSERT_GE(vcol, 0);
   for (size_t i = 2; i < rows.size(); ++i)
     EXPECT_GT(std::stoll(rows[i][vcol]), std::stoll(rows[i - 1][vcol]));  // versions increase
+  fs::remove_all(dir);
+}
+
+// Issue 9: with the opponent pool on, snapshots travel to the actor with the weights, the actor
+// plays them and sends the episodes back, and the learner scores them and reports the pool.
+TEST(LearnerInProcessTest, OpponentPoolSnapshotsReachTheActorAndEpisodesComeBack) {
+  const fs::path dir = TempDir("pool");
+  server::LearnerOptions o;
+  o.config = TinyConfig(8192);
+  o.config.env.t_max = 40.0;  // 20-step episodes
+  o.config.pool.enabled = true;
+  o.config.pool.snapshot_every = 2;
+  o.config.pool.capacity = 3;
+  o.config.pool.probability = 0.5;
+  o.run_dir = dir.string();
+  o.quiet = true;
+  std::promise<int> port_promise;
+  o.on_listening = [&](int port) { port_promise.set_value(port); };
+  server::LearnerSummary sum;
+  int learner_rc = -1;
+  std::thread learner([&] { learner_rc = server::RunLearner(o, &sum); });
+  const int port = port_promise.get_future().get();
+  std::atomic<bool> stop_actor{false};
+  actor::ActorStats stats;
+  int actor_rc = -1;
+  std::thread actor([&] {
+    actor::ActorOptions a;
+    a.learner = "127.0.0.1:" + std::to_string(port);
+    a.envs = 16;
+    a.seed = 3;
+    a.give_up_s = 5;
+    a.stop = &stop_actor;
+    actor_rc = actor::RunActor(a, &stats);
+  });
+  learner.join();
+  actor.join();
+  EXPECT_EQ(learner_rc, 0);
+  EXPECT_EQ(actor_rc, 0);
+  EXPECT_EQ(sum.fragments_refused, 0);
+  const auto rows = ReadCsv(dir / "metrics.csv");
+  ASSERT_GE(rows.size(), 17u);  // 16 iterations of 512 steps
+  const int pe = Column(rows[0], "pool_episodes"), ps = Column(rows[0], "pool_snapshots");
+  ASSERT_GE(pe, 0);
+  ASSERT_GE(ps, 0);
+  EXPECT_EQ(std::stod(rows.back()[ps]), 6.0);  // capacity 3 per agent, 8 snapshots taken
+  EXPECT_GT(std::stod(rows.back()[pe]), 0.0);
+  EXPECT_EQ(std::stod(rows[1][ps]), 0.0);  // none before iteration 2
+  Result<std::string> ckpt = LatestCheckpointDir(dir.string());
+  ASSERT_TRUE(ckpt.ok());
+  EXPECT_TRUE(fs::exists(fs::path(*ckpt) / "opponent_pool.json"));
   fs::remove_all(dir);
 }
 

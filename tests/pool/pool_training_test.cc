@@ -1,0 +1,330 @@
+// The opponent pool wired into sampling and learning (issue 9): steps an agent plays as a pool
+// snapshot are masked out of its PPO loss and change nothing of its update; a Sampler plays a
+// snapshot with the probability it is sent, masks and reports those episodes; CoTrainer scores,
+// snapshots, checkpoints and restores the pool.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "actor/sampler.h"
+#include "common/nn/checkpoint_files.h"
+#include "learner/co_trainer.h"
+#include "learner/ppo.h"
+
+namespace cotrain {
+namespace {
+
+namespace fs = std::filesystem;
+
+Config SmallConfig() {
+  Config cfg;
+  cfg.seed = 9;
+  cfg.model.hidden = {16, 16};
+  cfg.model.vf_hidden = {16, 16};
+  cfg.train.fragment_length = 32;
+  cfg.ppo.num_sgd_iter = 2;
+  cfg.ppo.sgd_minibatch_size = 64;
+  cfg.ppo.train_batch_size = 256;
+  cfg.env.t_max = 40.0;  // 20-step episodes: several per fragment
+  return cfg;
+}
+
+Config PoolConfigOn() {
+  Config cfg = SmallConfig();
+  cfg.pool.enabled = true;
+  cfg.pool.snapshot_every = 1;
+  cfg.pool.capacity = 2;
+  cfg.pool.probability = 0.5;
+  return cfg;
+}
+
+fs::path TempDir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() /
+               ("cotrain_pool_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+// A policy whose mean is `mean` everywhere with a negligible spread: every weight 0, the output
+// bias (mean, log_std) = (mean, -12).
+std::vector<NamedTensor> ConstantPolicy(std::vector<NamedTensor> w, float mean) {
+  for (NamedTensor& t : w) std::fill(t.data.begin(), t.data.end(), 0.0f);
+  NamedTensor& out_bias = w.back();
+  EXPECT_EQ(out_bias.data.size(), 2u) << out_bias.name;
+  out_bias.data = {mean, -12.0f};
+  return w;
+}
+
+TEST(PoolMask, MaskedStepsDoNotChangeTheUpdate) {
+  const Config cfg = SmallConfig();
+  Sampler sampler(cfg, 8, 3);
+  Fragment f;
+  sampler.Sample(&f);
+  const int E = 8, L = cfg.train.fragment_length, d = ObsDim(AgentId::kObserver);
+  AgentFragment masked = f.agents[0];
+  masked.trainable.assign(static_cast<size_t>(L) * E, 1);
+  for (int t = 0; t < L; ++t) {
+    for (int e = 4; e < E; ++e) masked.trainable[t * E + e] = 0;  // copies 4..7: whole episodes
+  }
+  // The same fragment with garbage in every masked step.
+  AgentFragment garbage = masked;
+  for (int t = 0; t < L; ++t) {
+    for (int e = 4; e < E; ++e) {
+      const size_t i = static_cast<size_t>(t) * E + e;
+      for (int k = 0; k < d; ++k) garbage.obs[i * d + k] += 100.0f;
+      garbage.actions[i] = 5.0f;
+      garbage.logp[i] = -30.0f;
+      garbage.mean[i] = 2.0f;
+      garbage.log_std[i] = 1.0f;
+      garbage.rewards[i] = -50.0f;
+    }
+  }
+  for (int e = 4; e < E; ++e) {
+    for (int k = 0; k < d; ++k) garbage.last_obs[static_cast<size_t>(e) * d + k] = -7.0f;
+  }
+  const auto train = [&](const AgentFragment& frag, AgentTrainStats* stats) {
+    torch::manual_seed(1);
+    AgentLearner learner(AgentId::kObserver, cfg);
+    Rng rng(5);
+    *stats = learner.Train({&frag}, cfg.ppo.lr, rng);
+    return learner.flat_params().clone();
+  };
+  AgentTrainStats s_masked, s_garbage, s_full;
+  const torch::Tensor p_masked = train(masked, &s_masked);
+  const torch::Tensor p_garbage = train(garbage, &s_garbage);
+  const torch::Tensor p_full = train(f.agents[0], &s_full);
+  EXPECT_TRUE(torch::allclose(p_masked, p_garbage, 1e-6, 1e-7))
+      << "max difference " << (p_masked - p_garbage).abs().max().item<float>();
+  EXPECT_DOUBLE_EQ(s_masked.policy_loss, s_garbage.policy_loss);
+  EXPECT_DOUBLE_EQ(s_masked.vf_loss, s_garbage.vf_loss);
+  // The mask does something: training on every step gives another update.
+  EXPECT_FALSE(torch::allclose(p_masked, p_full, 1e-6, 1e-7));
+
+  // Every step masked: no update at all.
+  AgentFragment none = f.agents[0];
+  none.trainable.assign(static_cast<size_t>(L) * E, 0);
+  torch::manual_seed(1);
+  AgentLearner idle(AgentId::kObserver, cfg);
+  const torch::Tensor before = idle.flat_params().clone();
+  Rng rng(5);
+  const AgentTrainStats s = idle.Train({&none}, cfg.ppo.lr, rng);
+  EXPECT_TRUE(torch::equal(before, idle.flat_params()));
+  EXPECT_EQ(s.grad_norm, 0.0);
+  EXPECT_DOUBLE_EQ(idle.kl_coeff(), cfg.ppo.kl_coeff);
+}
+
+TEST(PoolSampler, PlaysTheSnapshotMasksItsStepsAndReportsItsEpisodes) {
+  Config cfg = PoolConfigOn();
+  CoTrainer trainer(cfg);
+  const int E = 6, L = cfg.train.fragment_length;
+  Sampler sampler(cfg, E, 2);
+  PolicyWeights w = trainer.Weights();
+  ASSERT_TRUE(w.pool.empty());
+  // One target snapshot played with probability 1 (acting 0.7 everywhere).
+  w.pool.push_back({AgentId::kTarget, 4, 1.0, ConstantPolicy(w.agents[1], 0.7f)});
+  ASSERT_TRUE(sampler.SetWeights(w).ok());
+  EXPECT_EQ(sampler.num_snapshot_nets(), 1u);
+  std::vector<bool> pooled(E, false);  // first episodes were drawn before the pool existed
+  int64_t pooled_finished = 0, latest_finished = 0, reported_pool = 0, reported_latest = 0;
+  for (int k = 0; k < 3; ++k) {
+    Fragment f;
+    sampler.Sample(&f);
+    ASSERT_EQ(f.agents[0].trainable.size(), static_cast<size_t>(L) * E);
+    ASSERT_EQ(f.agents[1].trainable.size(), static_cast<size_t>(L) * E);
+    for (int t = 0; t < L; ++t) {
+      for (int e = 0; e < E; ++e) {
+        const size_t i = static_cast<size_t>(t) * E + e;
+        EXPECT_EQ(f.agents[0].trainable[i], 1) << "the observer learns at t " << t << " e " << e;
+        EXPECT_EQ(f.agents[1].trainable[i], pooled[e] ? 0 : 1) << "t " << t << " e " << e;
+        if (pooled[e]) EXPECT_NEAR(f.agents[1].actions[i], 0.7f, 1e-3) << "t " << t;
+        if (f.agents[0].terminated[i] || f.agents[0].truncated[i]) {
+          (pooled[e] ? pooled_finished : latest_finished)++;
+          pooled[e] = true;  // probability 1: every later episode plays the snapshot
+        }
+      }
+    }
+    reported_latest += static_cast<int64_t>(f.episodes.size());
+    reported_pool += static_cast<int64_t>(f.pool_episodes.size());
+    for (const PoolEpisode& pe : f.pool_episodes) {
+      EXPECT_EQ(pe.learner, AgentId::kObserver);
+      EXPECT_EQ(pe.snapshot_id, 4);
+      EXPECT_GE(pe.stats.length, 1);
+    }
+  }
+  EXPECT_EQ(reported_latest, latest_finished);
+  EXPECT_EQ(reported_pool, pooled_finished);
+  EXPECT_GT(pooled_finished, 0);
+
+  // The pool drops the snapshot: copies finish their episodes with it, then it is released.
+  w.pool.clear();
+  ASSERT_TRUE(sampler.SetWeights(w).ok());
+  EXPECT_EQ(sampler.num_snapshot_nets(), 1u) << "still in use";
+  Fragment f;
+  sampler.Sample(&f);  // 32 steps > one 20-step episode: every copy has drawn again
+  for (int e = 0; e < E; ++e) EXPECT_TRUE(sampler.choice(e).both_latest) << e;
+  ASSERT_TRUE(sampler.SetWeights(w).ok());
+  EXPECT_EQ(sampler.num_snapshot_nets(), 0u);
+}
+
+TEST(PoolSampler, ChoicesFollowTheProbabilitiesSent) {
+  Config cfg = PoolConfigOn();
+  CoTrainer trainer(cfg);
+  Sampler sampler(cfg, 64, 7);
+  PolicyWeights w = trainer.Weights();
+  w.pool.push_back({AgentId::kObserver, 0, 0.2, w.agents[0]});
+  w.pool.push_back({AgentId::kTarget, 0, 0.3, w.agents[1]});
+  ASSERT_TRUE(sampler.SetWeights(w).ok());
+  int64_t n = 0, obs_snap = 0, tgt_snap = 0;
+  for (int k = 0; k < 8; ++k) {
+    Fragment f;
+    sampler.Sample(&f);
+    n += static_cast<int64_t>(f.episodes.size() + f.pool_episodes.size());
+    for (const PoolEpisode& pe : f.pool_episodes) {
+      (pe.learner == AgentId::kTarget ? obs_snap : tgt_snap)++;
+    }
+  }
+  // Episodes that started before SetWeights (one per copy) are all "both latest".
+  const double started = static_cast<double>(n - 64);
+  ASSERT_GT(started, 300.0);
+  for (const auto& [count, p] : {std::pair<int64_t, double>{obs_snap, 0.2}, {tgt_snap, 0.3}}) {
+    const double sigma = std::sqrt(started * p * (1 - p));
+    EXPECT_NEAR(static_cast<double>(count), started * p, 5 * sigma + 1) << "p " << p;
+  }
+}
+
+TEST(PoolSampler, SetWeightsRefusesBadPools) {
+  Config off = SmallConfig();
+  CoTrainer trainer(off);
+  PolicyWeights w = trainer.Weights();
+  w.version = 3;
+  Sampler plain(off, 2, 1);
+  PolicyWeights with_pool = w;
+  with_pool.pool.push_back({AgentId::kTarget, 0, 0.5, w.agents[1]});
+  Status st = plain.SetWeights(with_pool);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("pool.enabled is false"), std::string::npos) << st.message();
+  EXPECT_EQ(plain.policy_version(), 0);
+
+  Config on = PoolConfigOn();
+  Sampler s(on, 2, 1);
+  PolicyWeights bad = w;
+  bad.pool.push_back({AgentId::kTarget, 0, 1.5, w.agents[1]});
+  st = s.SetWeights(bad);
+  EXPECT_NE(st.message().find("probability in [0, 1]"), std::string::npos) << st.message();
+  bad.pool = {{AgentId::kTarget, 0, 0.6, w.agents[1]}, {AgentId::kObserver, 0, 0.6, w.agents[0]}};
+  st = s.SetWeights(bad);
+  EXPECT_NE(st.message().find("sum to"), std::string::npos) << st.message();
+  bad.pool = {{AgentId::kTarget, 1, 0.5, w.agents[0]}};  // the observer's shapes
+  st = s.SetWeights(bad);
+  EXPECT_NE(st.message().find("pool snapshot target-1"), std::string::npos) << st.message();
+  EXPECT_EQ(s.policy_version(), 0);
+  EXPECT_EQ(s.num_snapshot_nets(), 0u);
+}
+
+// A learner loop as train-local runs it, with the pool on.
+void TrainIterations(CoTrainer* t, Sampler* s, int iterations) {
+  std::vector<Fragment> batch(2);
+  for (int i = 0; i < iterations; ++i) {
+    ASSERT_TRUE(s->SetWeights(t->Weights()).ok());
+    for (auto& f : batch) s->Sample(&f);
+    t->Train(batch);
+  }
+}
+
+TEST(PoolTrainer, SnapshotsAreScoredAndPublished) {
+  const Config cfg = PoolConfigOn();
+  CoTrainer trainer(cfg);
+  Sampler sampler(cfg, 8, 4);
+  TrainIterations(&trainer, &sampler, 6);
+  const OpponentPool& pool = trainer.pool();
+  EXPECT_EQ(pool.snapshots(AgentId::kObserver).size(), 2u);  // capacity
+  EXPECT_EQ(pool.snapshots(AgentId::kTarget).back().iteration, 6);
+  EXPECT_GT(pool.recorded_episodes(), 0);
+  bool scored = false;
+  for (int a = 0; a < kNumAgents; ++a) {
+    for (const PoolSnapshot& s : pool.snapshots(static_cast<AgentId>(a))) {
+      scored |= s.episodes > 0 && s.score != 0.5;
+    }
+  }
+  EXPECT_TRUE(scored);
+  const PolicyWeights w = trainer.Weights();
+  ASSERT_EQ(w.pool.size(), 4u);
+  double total = 0.0;
+  for (const PoolEntry& e : w.pool) total += e.probability;
+  EXPECT_NEAR(total, cfg.pool.probability, 1e-12);
+  EXPECT_EQ(w.pool[0].weights.size(), w.agents[0].size());
+}
+
+TEST(PoolTrainer, PoolSurvivesCheckpointAndResumeAndDamageIsRefused) {
+  const Config cfg = PoolConfigOn();
+  const fs::path dir = TempDir("resume");
+  CoTrainer trainer(cfg);
+  Sampler sampler(cfg, 8, 4);
+  TrainIterations(&trainer, &sampler, 4);
+  ASSERT_TRUE(trainer.SaveCheckpoint(dir.string()).ok());
+  Result<std::string> ckpt = CoTrainer::LatestCheckpoint(dir.string());
+  ASSERT_TRUE(ckpt.ok());
+  EXPECT_TRUE(fs::exists(fs::path(*ckpt) / "opponent_pool.bin"));
+
+  CoTrainer resumed(cfg);
+  const Status st = resumed.LoadCheckpoint(*ckpt);
+  ASSERT_TRUE(st.ok()) << st.message();
+  const OpponentPool& a = trainer.pool();
+  const OpponentPool& b = resumed.pool();
+  EXPECT_EQ(b.recorded_episodes(), a.recorded_episodes());
+  for (int k = 0; k < kNumAgents; ++k) {
+    const AgentId id = static_cast<AgentId>(k);
+    ASSERT_EQ(a.snapshots(id).size(), b.snapshots(id).size());
+    for (size_t i = 0; i < a.snapshots(id).size(); ++i) {
+      EXPECT_EQ(a.snapshots(id)[i].id, b.snapshots(id)[i].id);
+      EXPECT_DOUBLE_EQ(a.snapshots(id)[i].score, b.snapshots(id)[i].score);
+      ASSERT_EQ(a.snapshots(id)[i].weights.size(), b.snapshots(id)[i].weights.size());
+      for (size_t j = 0; j < a.snapshots(id)[i].weights.size(); ++j) {
+        EXPECT_EQ(a.snapshots(id)[i].weights[j].data, b.snapshots(id)[i].weights[j].data);
+      }
+    }
+  }
+  // Training continues identically from the restored pool and samplers.
+  Sampler s2(cfg, 8, 4);
+  Sampler s1(cfg, 8, 4);
+  TrainIterations(&trainer, &s1, 2);
+  TrainIterations(&resumed, &s2, 2);
+  EXPECT_EQ(trainer.pool().snapshots(AgentId::kTarget).back().id,
+            resumed.pool().snapshots(AgentId::kTarget).back().id);
+
+  // A damaged pool file fails the checkpoint's checksum: the trainer stays as it was.
+  {
+    std::fstream bin(fs::path(*ckpt) / "opponent_pool.bin",
+                     std::ios::in | std::ios::out | std::ios::binary);
+    bin.seekp(40);
+    bin.put('\x7f');
+  }
+  CoTrainer fresh(cfg);
+  const Status bad = fresh.LoadCheckpoint(*ckpt);
+  EXPECT_EQ(bad.code(), StatusCode::kDataLoss) << bad.message();
+  EXPECT_NE(bad.message().find("opponent_pool.bin"), std::string::npos) << bad.message();
+  EXPECT_EQ(fresh.pool().snapshots(AgentId::kObserver).size(), 0u);
+  EXPECT_EQ(fresh.version(), 0);
+
+  // A checkpoint of a run without the pool resumes with an empty pool.
+  Config off_cfg = cfg;
+  off_cfg.pool.enabled = false;
+  const fs::path off_dir = TempDir("off");
+  CoTrainer off(off_cfg);
+  Sampler s3(off_cfg, 8, 4);
+  TrainIterations(&off, &s3, 1);
+  ASSERT_TRUE(off.SaveCheckpoint(off_dir.string()).ok());
+  CoTrainer on(cfg);
+  ASSERT_TRUE(on.LoadCheckpoint(*CoTrainer::LatestCheckpoint(off_dir.string())).ok());
+  EXPECT_EQ(on.pool().snapshots(AgentId::kObserver).size(), 0u);
+  EXPECT_EQ(on.version(), 1);
+  fs::remove_all(dir);
+  fs::remove_all(off_dir);
+}
+
+}  // namespace
+}  // namespace cotrain
