@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 if [ "${1:-}" = "--sanitize" ]; then
   tests=(env_test config_test policy_test)
   if [ -f tests/service/CMakeLists.txt ]; then tests+=(service_edge_test); fi
-  fuzzers=(config fragment hello)
+  fuzzers=(config fragment hello checkpoint)
   cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOTRAIN_SANITIZE=ON >/dev/null
   cmake --build build-asan -j2 --target "${tests[@]}" "${fuzzers[@]/#/fuzz_}"
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1

@@ -7,13 +7,14 @@
 #                           [--run-dir DIR] [--seed K] [--resume RUN_DIR]
 #   --resume RUN_DIR  continue the run in RUN_DIR from its newest loadable checkpoint (the learner
 #                     exits 1 with a message when there is none); give the same --steps/--config.
-# Defaults (measured on 2 cores, docs/performance.md): 1 actor with 64 env copies.
+# Defaults (measured on 2 cores, docs/performance.md): 1 actor with the config's train.num_envs
+# env copies (64 in configs/default.yaml; 64 when the file does not set it).
 # Environment: COTRAIN_BUILD_DIR (default build), COTRAIN_SKIP_BUILD=1 to never build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 ACTORS=1
-ENVS=64
+ENVS=""
 STEPS=""
 CONFIG=configs/default.yaml
 RUN_DIR=""
@@ -35,7 +36,6 @@ while [ $# -gt 0 ]; do
   esac
 done
 case "$ACTORS" in ''|*[!0-9]*) echo "train.sh: --actors must be a positive integer" >&2; exit 2 ;; esac
-case "$ENVS" in ''|*[!0-9]*) echo "train.sh: --envs-per-actor must be a positive integer" >&2; exit 2 ;; esac
 [ "$ACTORS" -ge 1 ] || { echo "train.sh: --actors must be at least 1" >&2; exit 2; }
 if [ ! -f "$CONFIG" ]; then
   if [ "$CONFIG" = configs/default.yaml ]; then
@@ -46,6 +46,17 @@ if [ ! -f "$CONFIG" ]; then
     exit 2
   fi
 fi
+if [ -z "$ENVS" ]; then
+  # train.num_envs of the config (our YAML layout: a top-level "train:" block, two-space keys).
+  ENVS=64
+  if [ -n "$CONFIG" ]; then
+    FROM_CONFIG=$(awk '/^[^ #]/ { in_train = ($0 ~ /^train:/) }
+                       in_train && /^  num_envs:/ { sub(/#.*/, ""); print $2; exit }' "$CONFIG")
+    [ -n "$FROM_CONFIG" ] && ENVS=$FROM_CONFIG
+  fi
+fi
+case "$ENVS" in ''|*[!0-9]*) echo "train.sh: --envs-per-actor must be a positive integer (got '$ENVS')" >&2; exit 2 ;; esac
+[ "$ENVS" -ge 1 ] || { echo "train.sh: --envs-per-actor must be at least 1" >&2; exit 2; }
 RUN_DIR=${RUN_DIR:-runs/$(date +%Y%m%d-%H%M%S)}
 if [ "$RESUME" = 1 ] && [ ! -d "$RUN_DIR" ]; then
   echo "train.sh: --resume: run dir '$RUN_DIR' does not exist" >&2

@@ -11,27 +11,17 @@
 #include <sstream>
 #include <string>
 
+#include "tests/service/proc_util.h"
+
 namespace cotrain::testing {
 
 namespace fs = std::filesystem;
 
-inline std::string Slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using testproc::Slurp;
+using testproc::TempDir;
 
 inline void WriteFile(const fs::path& p, const std::string& text) {
   std::ofstream(p, std::ios::binary) << text;
-}
-
-inline fs::path TempDir(const std::string& name) {
-  fs::path p =
-      fs::temp_directory_path() / ("cotrain_sec_" + name + "_" + std::to_string(getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
 }
 
 // Runs scripts/make_certs.sh into `dir` (with extra arguments); returns its exit status. Its
