@@ -2,3 +2,7 @@
 cotrain_test(pool_test SOURCES opponent_pool_test.cc pool_training_test.cc
              LIBS cotrain_learner cotrain_sampler)
 target_precompile_headers(pool_test REUSE_FROM cotrain_nn)
+# The exploitability table of docs/robustness.md (scripts/robustness_table.py).
+add_test(NAME pool_robustness_table
+         COMMAND /usr/bin/python3 -m unittest discover -s tests/pool -p "test_*.py" -v
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
