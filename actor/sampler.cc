@@ -139,11 +139,11 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
     pool_.push_back(std::move(light));
   }
   for (auto it = snapshot_nets_.begin(); it != snapshot_nets_.end();) {
+    const auto [agent, id] = it->first;
     bool keep = false;
-    for (const PoolEntry& e : pool_) keep |= (static_cast<int>(e.agent) == it->first.first && e.id == it->first.second);
+    for (const PoolEntry& e : pool_) keep |= static_cast<int>(e.agent) == agent && e.id == id;
     for (const PoolChoice& c : choice_) {
-      keep |= !c.both_latest && static_cast<int>(Other(c.learner)) == it->first.first &&
-              c.snapshot_id == it->first.second;
+      keep |= !c.both_latest && static_cast<int>(Other(c.learner)) == agent && c.snapshot_id == id;
     }
     it = keep ? std::next(it) : snapshot_nets_.erase(it);
   }
