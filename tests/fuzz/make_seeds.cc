@@ -48,6 +48,18 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::ofstream(dir + "/fragment/valid.bin", std::ios::binary) << m.SerializeAsString();
+  // The same with the opponent-pool fields (issue 9): per-step trainable masks (the target
+  // played a snapshot in copy 1) and one pool episode.
+  for (int a = 0; a < cotrain::kNumAgents; ++a) f.agents[a].trainable.assign(8, 1);
+  for (int t = 0; t < 4; ++t) f.agents[1].trainable[t * 2 + 1] = 0;
+  f.pool_episodes.push_back({cotrain::AgentId::kObserver, 2, s});
+  cotrain::wire::ToProto(f, "actor-seed", 2, &m);
+  const cotrain::Status ps = cotrain::server::ValidateFragment(m, &shapes, 5, 1 << 20);
+  if (!ps.ok()) {
+    std::fprintf(stderr, "seed pool fragment is not valid: %s\n", ps.ToString().c_str());
+    return 1;
+  }
+  std::ofstream(dir + "/fragment/pool.bin", std::ios::binary) << m.SerializeAsString();
   cotrain::v1::HelloRequest h;
   h.set_protocol_version(cotrain::wire::kProtocolVersion);
   h.set_actor_name("actor-seed");
