@@ -4,7 +4,8 @@
 Usage: /usr/bin/python3 scripts/robustness_table.py ROOT
 
 ROOT holds one directory per best-response run, ex-<group>-<k>/exploit.json, with group one of
-co (co-trained observers), pool (co-trained with the opponent pool on), p (the P-controller
+co (co-trained observers), pool (co-trained with the opponent pool on at its defaults), strong
+(the pool with probability 0.8 and a snapshot every 5 iterations), p (the P-controller
 observer), random (the random observer); a run may hold several best-response seeds (`exploit
 --seeds N`). Prints a Markdown table: per run the observer's return against its own partner, the
 P-controller target, the random target, its best responses (mean over their seeds) and its worst
@@ -18,7 +19,8 @@ import statistics
 import sys
 
 GROUPS = [("co", "co-trained"), ("pool", "co-trained, opponent pool on"),
-          ("p", "P-controller"), ("random", "random")]
+          ("strong", "co-trained, pool p 0.8 every 5"), ("p", "P-controller"),
+          ("random", "random")]
 
 
 def cell(v):
