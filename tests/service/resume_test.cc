@@ -146,7 +146,12 @@ TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
     const std::string log = r.dir / ("actor" + std::to_string(i + 1) + ".log");
     EXPECT_EQ(WaitFor(actors[i], 30), 0) << Slurp(log);  // the same processes, stopped by Stop
     const std::string text = Slurp(log);
-    EXPECT_GE(Count(text, "registered as"), 2u) << text;  // one session per learner process
+    // It reached the second learner by itself: registered with it (one session per learner
+    // process), or, if it came back only after the budget was reached, was told that the run has
+    // finished (the stop grace period) and exited 0 all the same.
+    EXPECT_TRUE(Count(text, "registered as") >= 2u ||
+                text.find("the learner's run has finished") != std::string::npos)
+        << text;
   }
 
   const std::string log2 = Slurp(r.dir / "learner2.log");
