@@ -53,18 +53,31 @@ Config TinyConfig(long long steps) {
   return c;
 }
 
+// RunLearner(o) on its own thread: `port` once it listens, `rc` and `sum` after Join().
+struct LearnerThread {
+  explicit LearnerThread(server::LearnerOptions options) : o(std::move(options)) {
+    o.on_listening = [this](int p) { listening.set_value(p); };
+    thread = std::thread([this] { rc = server::RunLearner(o, &sum); });
+    port = listening.get_future().get();
+  }
+  void Join() { thread.join(); }
+  server::LearnerOptions o;
+  std::promise<int> listening;
+  server::LearnerSummary sum;
+  int rc = -1;
+  int port = 0;
+  std::thread thread;
+};
+
 TEST(LearnerInProcessTest, TwoActorsTrainToTheBudgetAndTotalsAddUp) {
   const fs::path dir = TempDir("inproc");
   server::LearnerOptions o;
   o.config = TinyConfig(4096);
   o.run_dir = dir.string();
   o.quiet = true;
-  std::promise<int> port_promise;
-  o.on_listening = [&](int port) { port_promise.set_value(port); };
-  server::LearnerSummary sum;
-  int learner_rc = -1;
-  std::thread learner([&] { learner_rc = server::RunLearner(o, &sum); });
-  const int port = port_promise.get_future().get();
+  LearnerThread learner(o);
+  const int port = learner.port;
+  const server::LearnerSummary& sum = learner.sum;  // read after Join()
 
   std::atomic<bool> stop_actors{false};
   actor::ActorStats stats[2];
@@ -81,10 +94,10 @@ TEST(LearnerInProcessTest, TwoActorsTrainToTheBudgetAndTotalsAddUp) {
       actor_rc[i] = actor::RunActor(a, &stats[i]);
     });
   }
-  learner.join();
+  learner.Join();
   for (auto& t : actors) t.join();
 
-  EXPECT_EQ(learner_rc, 0);
+  EXPECT_EQ(learner.rc, 0);
   EXPECT_EQ(actor_rc[0], 0);  // stopped by the learner's Stop
   EXPECT_EQ(actor_rc[1], 0);
   EXPECT_TRUE(sum.budget_reached);
@@ -134,12 +147,9 @@ TEST(LearnerInProcessTest, OpponentPoolSnapshotsReachTheActorAndEpisodesComeBack
   o.config.pool.probability = 0.5;
   o.run_dir = dir.string();
   o.quiet = true;
-  std::promise<int> port_promise;
-  o.on_listening = [&](int port) { port_promise.set_value(port); };
-  server::LearnerSummary sum;
-  int learner_rc = -1;
-  std::thread learner([&] { learner_rc = server::RunLearner(o, &sum); });
-  const int port = port_promise.get_future().get();
+  LearnerThread learner(o);
+  const int port = learner.port;
+  const server::LearnerSummary& sum = learner.sum;  // read after Join()
   std::atomic<bool> stop_actor{false};
   actor::ActorStats stats;
   int actor_rc = -1;
@@ -152,9 +162,9 @@ TEST(LearnerInProcessTest, OpponentPoolSnapshotsReachTheActorAndEpisodesComeBack
     a.stop = &stop_actor;
     actor_rc = actor::RunActor(a, &stats);
   });
-  learner.join();
+  learner.Join();
   actor.join();
-  EXPECT_EQ(learner_rc, 0);
+  EXPECT_EQ(learner.rc, 0);
   EXPECT_EQ(actor_rc, 0);
   EXPECT_EQ(sum.fragments_refused, 0);
   const auto rows = ReadCsv(dir / "metrics.csv");
@@ -178,12 +188,9 @@ TEST(LearnerInProcessTest, SyncModeTrainsOnlyOnCurrentVersionFragments) {
   o.config.service.sync = true;
   o.run_dir = dir.string();
   o.quiet = true;
-  std::promise<int> port_promise;
-  o.on_listening = [&](int port) { port_promise.set_value(port); };
-  server::LearnerSummary sum;
-  int learner_rc = -1;
-  std::thread learner([&] { learner_rc = server::RunLearner(o, &sum); });
-  const int port = port_promise.get_future().get();
+  LearnerThread learner(o);
+  const int port = learner.port;
+  const server::LearnerSummary& sum = learner.sum;  // read after Join()
   std::atomic<bool> stop_actors{false};
   std::vector<std::thread> actors;
   int actor_rc[2] = {-1, -1};
@@ -198,9 +205,9 @@ TEST(LearnerInProcessTest, SyncModeTrainsOnlyOnCurrentVersionFragments) {
       actor_rc[i] = actor::RunActor(a);
     });
   }
-  learner.join();
+  learner.Join();
   for (auto& t : actors) t.join();
-  EXPECT_EQ(learner_rc, 0);
+  EXPECT_EQ(learner.rc, 0);
   EXPECT_EQ(actor_rc[0], 0);
   EXPECT_EQ(actor_rc[1], 0);
   EXPECT_TRUE(sum.budget_reached);
