@@ -244,11 +244,16 @@ pid_t StartActor(const RunFiles& r, int i) {
                r.dir / ("actor" + std::to_string(i) + ".log"));
 }
 
-pid_t StartLearner(const RunFiles& r, long long steps, bool resume, const std::string& log) {
+pid_t StartLearner(const RunFiles& r, long long steps, bool resume, const std::string& log,
+                   int delay_ms = 0) {
   std::vector<std::string> args = {Bin("cotrain-learner"), "--config", r.config.string(),
                                    "--listen", "127.0.0.1:" + std::to_string(r.port), "--run-dir",
                                    (r.dir / "run").string(), "--steps", std::to_string(steps)};
   if (resume) args.push_back("--resume");
+  if (delay_ms > 0) {
+    args.push_back("--debug-train-delay-ms");
+    args.push_back(std::to_string(delay_ms));
+  }
   return Spawn(args, r.dir / log);
 }
 
@@ -259,10 +264,11 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
   ASSERT_GT(a0, 0);
   ASSERT_GT(a1, 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  // A budget of 16 iterations keeps the learner up for seconds, so that both actors (in retry
-  // backoff since they started first) connect before it ends; with 6 iterations one actor could
-  // miss the whole run and then wait out --give-up-after (seen once in CI).
-  const pid_t l = StartLearner(r, 8192, false, "learner.log");
+  // 16 iterations of at least 500 ms keep the learner up for 8 s or more, so that both actors
+  // (in retry backoff, up to 2 s, since they started first) connect before it ends. Without the
+  // delay the 16 iterations took 0.2 s on a loaded CI machine and one actor missed the whole run
+  // and waited out --give-up-after (seen twice in CI, with 6 and with 16 undelayed iterations).
+  const pid_t l = StartLearner(r, 8192, false, "learner.log", 500);
   ASSERT_GT(l, 0);
   EXPECT_EQ(WaitFor(l, 60), 0) << Slurp(r.dir / "learner.log");
   // Both actors exit 0: on Stop, or, when one arrives while the learner is stopping, because
@@ -296,7 +302,9 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
 
 TEST(EndToEndTest, AnActorKilledMidRunDoesNotStopTraining) {
   const RunFiles r = PrepareRun("kill");
-  const pid_t l = StartLearner(r, 40960, false, "learner.log");  // ~3 s: the kill lands mid-run
+  // 80 iterations of at least 50 ms: the learner is still training when the kill lands (an
+  // undelayed iteration can take ~12 ms here, which would leave well under a second).
+  const pid_t l = StartLearner(r, 40960, false, "learner.log", 50);
   const pid_t a0 = StartActor(r, 0), a1 = StartActor(r, 1);
   // Wait for two iterations, then SIGKILL one actor.
   const auto end = Clock::now() + std::chrono::seconds(30);
