@@ -4,33 +4,10 @@
 #include <cmath>
 #include <cstring>
 
-#include "common/nn/torch_policy.h"
 #include "common/nn/weights.h"
 #include "common/util/check.h"
 
 namespace cotrain {
-
-const std::string& FrozenSpec(const Config& config, AgentId agent) {
-  return agent == AgentId::kObserver ? config.frozen.observer : config.frozen.target;
-}
-
-Result<std::unique_ptr<Policy>> MakeFrozenPolicy(const Config& config, AgentId agent) {
-  const std::string& spec = FrozenSpec(config, agent);
-  if (spec.empty()) return std::unique_ptr<Policy>();
-  RegisterTorchPolicies();
-  Result<std::unique_ptr<Policy>> p = MakePolicy(spec, agent, config);
-  if (!p.ok()) {
-    return Status(p.status().code(), std::string("frozen.") + AgentName(agent) + " = '" + spec +
-                                         "': " + p.status().message());
-  }
-  return p;
-}
-
-namespace {
-
-AgentId Other(AgentId a) { return a == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver; }
-
-}  // namespace
 
 Sampler::Sampler(const Config& config, int num_envs, uint64_t seed)
     : config_(config),
@@ -143,7 +120,7 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
     bool keep = false;
     for (const PoolEntry& e : pool_) keep |= static_cast<int>(e.agent) == agent && e.id == id;
     for (const PoolChoice& c : choice_) {
-      keep |= !c.both_latest && static_cast<int>(Other(c.learner)) == agent && c.snapshot_id == id;
+      keep |= !c.both_latest && static_cast<int>(OtherAgent(c.learner)) == agent && c.snapshot_id == id;
     }
     it = keep ? std::next(it) : snapshot_nets_.erase(it);
   }
@@ -155,9 +132,9 @@ void Sampler::DrawChoice(int e) {
 }
 
 void Sampler::ForwardSnapshots(int a) {
+  if (!config_.pool.enabled) return;  // played_by_snapshot_ stays all 0
   const int E = env_.size();
   std::fill(played_by_snapshot_.begin(), played_by_snapshot_.end(), 0);
-  if (!config_.pool.enabled) return;
   const int d = ObsDim(static_cast<AgentId>(a));
   const float* obs = env_.obs(static_cast<AgentId>(a));
   for (auto& [key, net] : snapshot_nets_) {
@@ -165,7 +142,7 @@ void Sampler::ForwardSnapshots(int a) {
     std::vector<int> copies;
     for (int e = 0; e < E; ++e) {
       const PoolChoice& c = choice_[e];
-      if (!c.both_latest && static_cast<int>(Other(c.learner)) == a && c.snapshot_id == key.second) {
+      if (!c.both_latest && static_cast<int>(OtherAgent(c.learner)) == a && c.snapshot_id == key.second) {
         copies.push_back(e);
       }
     }

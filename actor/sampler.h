@@ -13,18 +13,13 @@
 
 #include "common/config/config.h"
 #include "common/env/vector_env.h"
+#include "common/nn/frozen_policy.h"
 #include "common/nn/models.h"
 #include "common/policy/policy.h"
 #include "common/rollout/fragment.h"
 #include "common/util/status.h"
 
 namespace cotrain {
-
-// The spec an agent is frozen to (config.frozen, issue 9), or "" when the agent trains.
-const std::string& FrozenSpec(const Config& config, AgentId agent);
-// The frozen agent's policy (MakePolicy with the ts:/ckpt: schemes registered), or nullptr when
-// the agent trains. Errors name the config key and the spec.
-Result<std::unique_ptr<Policy>> MakeFrozenPolicy(const Config& config, AgentId agent);
 
 class Sampler {
  public:

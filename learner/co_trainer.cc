@@ -14,6 +14,7 @@
 
 #include "common/nn/checkpoint_files.h"
 #include "common/nn/export.h"
+#include "common/nn/frozen_policy.h"
 #include "common/nn/weights.h"
 #include "common/util/rng_hex.h"
 
@@ -140,7 +141,8 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
   const double lr = CurrentLr();
   // A frozen agent (config.frozen, issue 9) acts with a fixed policy in the samplers and is never
   // updated: its learner, optimizer and RNG stream stay as they are and its stats stay zero.
-  const bool train[kNumAgents] = {config_.frozen.observer.empty(), config_.frozen.target.empty()};
+  const bool train[kNumAgents] = {!IsFrozen(config_, AgentId::kObserver),
+                                  !IsFrozen(config_, AgentId::kTarget)};
   if (r.trained_steps > 0) {
     if (config_.train.num_threads >= 2 && train[0] && train[1]) {
       std::thread other([&] {
@@ -158,15 +160,20 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
   counters_.fragments += static_cast<int64_t>(batch.size());
   ++counters_.iterations;
   r.version = ++version_;
-  r.pool_snapshot = pool_.MaybeSnapshot(counters_.iterations, Weights());
+  r.pool_snapshot = pool_.MaybeSnapshot(counters_.iterations, LatestWeights());
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return r;
 }
 
-PolicyWeights CoTrainer::Weights() const {
+PolicyWeights CoTrainer::LatestWeights() const {
   PolicyWeights w;
   w.version = version_;
   for (int a = 0; a < kNumAgents; ++a) w.agents[a] = ModuleToNamedTensors(*learners_[a]->model()->pi);
+  return w;
+}
+
+PolicyWeights CoTrainer::Weights() const {
+  PolicyWeights w = LatestWeights();
   w.pool = pool_.Entries();
   return w;
 }
@@ -299,7 +306,7 @@ Status CoTrainer::Export(const std::string& out_dir) const {
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentId id = static_cast<AgentId>(a);
     // A frozen agent's network was never trained: exporting it would pass it off as a policy.
-    if (!(id == AgentId::kObserver ? config_.frozen.observer : config_.frozen.target).empty()) {
+    if (IsFrozen(config_, id)) {
       continue;
     }
     GaussianPolicy pi = learners_[a]->model()->pi;

@@ -81,6 +81,9 @@ class CoTrainer {
   const AgentLearner& learner(AgentId a) const { return *learners_[static_cast<int>(a)]; }
 
  private:
+  // Weights() without the pool: what a snapshot keeps.
+  PolicyWeights LatestWeights() const;
+
   Config config_;
   std::unique_ptr<AgentLearner> learners_[kNumAgents];
   Rng rngs_[kNumAgents];

@@ -18,8 +18,6 @@ constexpr const char* kPoolFile = "opponent_pool.json";
 constexpr const char* kPoolTensors = "opponent_pool.bin";
 constexpr uint32_t kMagic = 0x4c4f4f50;  // "POOL"
 
-AgentId Other(AgentId a) { return a == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver; }
-
 template <class T>
 void Put(std::ofstream& out, const T& v) {
   out.write(reinterpret_cast<const char*>(&v), sizeof(T));
@@ -126,7 +124,7 @@ std::vector<double> OpponentPool::SnapshotProbabilities(AgentId opponent) const 
   return w;
 }
 
-std::vector<PoolEntry> OpponentPool::Entries() const {
+std::vector<PoolEntry> OpponentPool::Entries(bool with_weights) const {
   std::vector<PoolEntry> out;
   if (!config_.enabled) return out;
   for (int a = 0; a < kNumAgents; ++a) {
@@ -137,7 +135,7 @@ std::vector<PoolEntry> OpponentPool::Entries() const {
       e.agent = id;
       e.id = snapshots_[a][i].id;
       e.probability = p[i];
-      e.weights = snapshots_[a][i].weights;
+      if (with_weights) e.weights = snapshots_[a][i].weights;
       out.push_back(std::move(e));
     }
   }
@@ -145,32 +143,10 @@ std::vector<PoolEntry> OpponentPool::Entries() const {
 }
 
 PoolChoice OpponentPool::Choose() {
-  PoolChoice c;
   ++chosen_episodes_;
-  if (rng_.Uniform() >= 1.0 - BothLatestProbability()) return c;  // both latest
-  // The learning agent: uniform among those whose opponent has snapshots.
-  std::vector<AgentId> learners;
-  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
-    if (!snapshots(Other(a)).empty()) learners.push_back(a);
-  }
-  const size_t k = std::min(learners.size() - 1,
-                            static_cast<size_t>(rng_.Uniform() * static_cast<double>(learners.size())));
-  const AgentId learner = learners[k];
-  const std::vector<double> w = Weights(Other(learner));
-  const double u = rng_.Uniform();
-  double acc = 0.0;
-  size_t pick = w.size() - 1;
-  for (size_t i = 0; i < w.size(); ++i) {
-    acc += w[i];
-    if (u < acc) {
-      pick = i;
-      break;
-    }
-  }
-  c.both_latest = false;
-  c.learner = learner;
-  c.snapshot_id = snapshots(Other(learner))[pick].id;
-  ++pool_episodes_;
+  // The same draw as the samplers' (DrawPoolChoice over Entries()), from this pool's stream.
+  const PoolChoice c = DrawPoolChoice(Entries(/*with_weights=*/false), rng_.Uniform());
+  if (!c.both_latest) ++pool_episodes_;
   return c;
 }
 
@@ -182,7 +158,7 @@ const PoolSnapshot* OpponentPool::Find(AgentId agent, int64_t id) const {
 }
 
 void OpponentPool::Record(AgentId learner, int64_t snapshot_id, double score) {
-  for (PoolSnapshot& s : snapshots_[static_cast<int>(Other(learner))]) {
+  for (PoolSnapshot& s : snapshots_[static_cast<int>(OtherAgent(learner))]) {
     if (s.id != snapshot_id) continue;
     const double x = std::isfinite(score) ? std::clamp(score, 0.0, 1.0) : 0.0;
     s.score = config_.score_decay * s.score + (1.0 - config_.score_decay) * x;

@@ -50,7 +50,7 @@ class OpponentPool {
 
   // Every snapshot of both agents with its probability (SnapshotProbabilities) and weights, as
   // the samplers receive them with each weight version; empty when disabled or empty.
-  std::vector<PoolEntry> Entries() const;
+  std::vector<PoolEntry> Entries() const { return Entries(/*with_weights=*/true); }
 
   // Records one finished episode of `learner` against snapshot `snapshot_id` of the other agent,
   // `score` = learner's per-step reward mean in [0, 1] (clamped). Unknown ids (evicted) are ignored.
@@ -75,6 +75,7 @@ class OpponentPool {
 
  private:
   std::vector<double> Weights(AgentId opponent) const;
+  std::vector<PoolEntry> Entries(bool with_weights) const;
 
   PoolConfig config_;
   Rng rng_;

@@ -8,7 +8,7 @@
 #include "actor/sampler.h"
 #include "learner/co_trainer.h"
 #include "learner/eval/periodic_evaluator.h"
-#include "learner/frozen_agents.h"
+#include "common/nn/frozen_policy.h"
 #include "learner/metrics.h"
 #include "tools/commands.h"
 
@@ -104,10 +104,7 @@ int TrainInProcess(const Config& config, const InProcessTrainOptions& o) {
   st = trainer.Export(export_dir);
   if (!st.ok()) return CommandError(cmd, st.message());
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
-  // A frozen agent is not exported (CoTrainer::Export).
-  const char* exported = IsFrozen(cfg, AgentId::kObserver) ? "target.pt"
-                         : IsFrozen(cfg, AgentId::kTarget) ? "observer.pt"
-                                                           : "{observer,target}.pt";
+  const char* exported = ExportedPolicyFiles(cfg);  // a frozen agent is not exported
   std::printf("%s: done: %lld env steps in %.1f s wall (sampling %.1f s, training %.1f s), "
               "%lld iterations; exported %s/%s\n",
               cmd.c_str(), static_cast<long long>(trainer.counters().env_steps - start_steps), wall, sample_s,

@@ -16,6 +16,9 @@ enum class AgentId : int { kObserver = 0, kTarget = 1 };
 inline constexpr int kNumAgents = 2;
 inline int ObsDim(AgentId a) { return a == AgentId::kObserver ? kObserverObsDim : kTargetObsDim; }
 inline const char* AgentName(AgentId a) { return a == AgentId::kObserver ? "observer" : "target"; }
+inline AgentId OtherAgent(AgentId a) {
+  return a == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver;
+}
 
 struct FinishedEpisode {
   int env_index = 0;        // copy that finished

@@ -96,7 +96,7 @@ inline PoolChoice DrawPoolChoice(const std::vector<PoolEntry>& pool, double u) {
     acc += e.probability;
     if (u < acc) {
       c.both_latest = false;
-      c.learner = e.agent == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver;
+      c.learner = OtherAgent(e.agent);
       c.snapshot_id = e.id;
       return c;
     }

@@ -19,7 +19,7 @@
 #include "common/nn/checkpoint_files.h"
 #include "learner/co_trainer.h"
 #include "learner/eval/periodic_evaluator.h"
-#include "learner/frozen_agents.h"
+#include "common/nn/frozen_policy.h"
 #include "learner/metrics.h"
 #include "learner/server/service.h"
 
@@ -368,10 +368,7 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     if (st.ok()) {
       summary.exported = true;
       // A frozen agent is not exported (CoTrainer::Export).
-      spdlog::info("exported {}/{}", out,
-                   IsFrozen(cfg, AgentId::kObserver)  ? "target.pt"
-                   : IsFrozen(cfg, AgentId::kTarget) ? "observer.pt"
-                                                     : "observer.pt and target.pt");
+      spdlog::info("exported {}/{}", out, ExportedPolicyFiles(cfg));
     } else {
       spdlog::error("export failed: {}", st.message());
       ok = false;

@@ -8,7 +8,7 @@
 #include "common/nn/torch_policy.h"
 #include "common/nn/weights.h"
 #include "learner/co_trainer.h"
-#include "learner/frozen_agents.h"
+#include "common/nn/frozen_policy.h"
 
 namespace cotrain {
 namespace {

@@ -293,8 +293,19 @@ TEST(PoolTrainer, PoolSurvivesCheckpointAndResumeAndDamageIsRefused) {
   Sampler s1(cfg, 8, 4);
   TrainIterations(&trainer, &s1, 2);
   TrainIterations(&resumed, &s2, 2);
-  EXPECT_EQ(trainer.pool().snapshots(AgentId::kTarget).back().id,
-            resumed.pool().snapshots(AgentId::kTarget).back().id);
+  const PolicyWeights wa = trainer.Weights(), wb = resumed.Weights();
+  for (int k = 0; k < kNumAgents; ++k) {
+    ASSERT_EQ(wa.agents[k].size(), wb.agents[k].size());
+    for (size_t j = 0; j < wa.agents[k].size(); ++j) {
+      EXPECT_EQ(wa.agents[k][j].data, wb.agents[k][j].data) << wa.agents[k][j].name;
+    }
+  }
+  ASSERT_EQ(wa.pool.size(), wb.pool.size());
+  for (size_t i = 0; i < wa.pool.size(); ++i) {
+    EXPECT_EQ(wa.pool[i].id, wb.pool[i].id);
+    EXPECT_DOUBLE_EQ(wa.pool[i].probability, wb.pool[i].probability);
+    EXPECT_EQ(wa.pool[i].weights.back().data, wb.pool[i].weights.back().data);
+  }
 
   // A damaged pool file fails the checkpoint's checksum: the trainer stays as it was.
   {
