@@ -27,22 +27,6 @@ namespace {
 // state.json holds a few counters and two RNG states (~1 KiB); anything far larger is not ours.
 constexpr std::uintmax_t kMaxStateBytes = 1 << 20;
 
-void SetThreadsOnce(int n) {
-  static bool done = false;
-  if (done) return;
-  done = true;
-  // num_threads is the process's budget. With 2 or more the two agents train on their own
-  // threads, each with half of it for LibTorch's intra-op pool. (Measured: on a loaded 2-core
-  // machine an intra-op pool of 2 made the small PPO ops ~6x slower through OpenMP spinning.)
-  at::set_num_threads(n >= 2 ? std::max(1, n / 2) : 1);
-  try {
-    at::set_num_interop_threads(1);
-  } catch (const std::exception&) {
-    // Already fixed by earlier parallel work in this process: keep it.
-  }
-}
-
-
 Status FsyncPath(const fs::path& p, bool directory) {
   const int fd = ::open(p.c_str(), directory ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
   if (fd < 0) return Internal("cannot open '" + p.string() + "' to fsync: " + std::strerror(errno));
@@ -100,11 +84,6 @@ std::string ModelSection(const Config& c) {
 
 CoTrainer::CoTrainer(const Config& config)
     : config_(config), pool_(config.pool, StreamSeed(config.seed, 555)) {
-  SetThreadsOnce(config.train.num_threads);
-  // RLlib's KL rule halves kl_coeff on every batch whose KL stays below kl_target / 2; after ~150
-  // batches it is denormal and every op touching it runs ~10x slower (measured: a 800k-step run
-  // slowed from 6000 to 3250 steps/s). Flushing denormals to zero keeps the rule and the speed.
-  at::globalContext().setFlushDenormal(true);
   torch::manual_seed(config.seed);
   for (int a = 0; a < kNumAgents; ++a) {
     learners_[a] = std::make_unique<AgentLearner>(static_cast<AgentId>(a), config_);

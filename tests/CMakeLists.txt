@@ -1,8 +1,16 @@
 # One test target per folder of the code. Folders below add theirs with cotrain_test().
+# COMPUTE: the binary runs LibTorch; its main sets the compute threads as every main() does.
+add_library(cotrain_test_compute_main STATIC testing/compute_main.cc)
+target_link_libraries(cotrain_test_compute_main PUBLIC cotrain_nn GTest::gtest)
 function(cotrain_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "COMPUTE" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
-  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gmock GTest::gtest_main
+  if(T_COMPUTE)
+    set(main cotrain_test_compute_main)
+  else()
+    set(main GTest::gtest_main)
+  endif()
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gmock ${main}
                         cotrain_warnings)
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60
                        PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin")
@@ -12,7 +20,7 @@ cotrain_test(config_test SOURCES config/config_test.cc LIBS cotrain_config)
 cotrain_test(env_test SOURCES env/geometry_test.cc env/ekf_test.cc env/tracking_env_test.cc
              env/vector_env_test.cc LIBS cotrain_env)
 cotrain_test(policy_test SOURCES policy/policy_test.cc LIBS cotrain_policy)
-cotrain_test(tools_test SOURCES tools/trace_test.cc tools/cli_test.cc tools/exploit_test.cc
+cotrain_test(tools_test COMPUTE SOURCES tools/trace_test.cc tools/cli_test.cc tools/exploit_test.cc
              LIBS cotrain_tools)
 add_dependencies(tools_test cotrain)
 target_precompile_headers(tools_test REUSE_FROM cotrain_nn)  # exploit_test includes LibTorch

@@ -8,6 +8,7 @@
 
 #include "actor/sampler.h"
 #include "learner/ppo.h"
+#include "common/nn/compute_threads.h"
 #include "tools/commands.h"
 
 namespace cotrain {
@@ -76,7 +77,7 @@ double BareLoop(const torch::Tensor& packed, int d, int h, const PpoConfig& ppo,
 }
 
 int RunBenchLearner(const BenchLearnerOptions& o) {
-  at::set_num_threads(1);
+  ConfigureComputeThreads(1);
   std::printf("bench learner: PPO update of the observer (obs dim %d), batch %d x %d = %d samples, "
               "minibatch %d, %d epochs, one thread, best of %d\n",
               kObserverObsDim, o.envs, o.length, o.envs * o.length, o.minibatch, o.epochs, o.repeats);

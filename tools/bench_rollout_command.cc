@@ -9,6 +9,7 @@
 #include <memory>
 
 #include "actor/sampler.h"
+#include "common/nn/compute_threads.h"
 #include "tools/commands.h"
 
 namespace cotrain {
@@ -26,7 +27,7 @@ int RunBenchRollout(const BenchRolloutOptions& o) {
   if (!(o.seconds > 0)) return CommandError("bench rollout", "--seconds must be positive");
   Result<Config> cfg = LoadConfigOrDefaults(o.config);
   if (!cfg.ok()) return CommandError("bench rollout", cfg.status().message());
-  at::set_num_threads(o.threads);
+  ConfigureComputeThreads(o.threads);
   std::vector<int> es;
   for (const std::string& s : SplitList(o.envs)) {
     try {

@@ -2,10 +2,13 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
+#include "common/nn/compute_threads.h"
 #include "tools/commands.h"
 #include "tools/registrations.h"
 
 int main(int argc, char** argv) {
+  // One compute thread unless a command's config gives it more (train-local, exploit, bench).
+  cotrain::ConfigureComputeThreads(1);
   CLI::App app{"cotrain: co-training an observer and an evading target (see README.md)"};
   app.require_subcommand(1);
   int exit_code = 0;

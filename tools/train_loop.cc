@@ -8,6 +8,7 @@
 #include "actor/sampler.h"
 #include "learner/co_trainer.h"
 #include "learner/eval/periodic_evaluator.h"
+#include "common/nn/compute_threads.h"
 #include "common/nn/frozen_policy.h"
 #include "learner/metrics.h"
 #include "tools/commands.h"
@@ -19,6 +20,7 @@ int TrainInProcess(const Config& config, const InProcessTrainOptions& o) {
   const Config& cfg = config;
   // A frozen agent (issue 9) must load before anything is written.
   if (Status fst = CheckFrozenAgents(cfg); !fst.ok()) return CommandError(cmd, fst.message());
+  ConfigureComputeThreads(LearnerIntraOpThreads(cfg.train.num_threads));
   const int E = cfg.train.num_envs, L = cfg.train.fragment_length;
   const int fragments_per_batch =
       std::max(1, (cfg.ppo.train_batch_size + E * L - 1) / (E * L));

@@ -4,7 +4,6 @@
 // learner until it says stop (exit 0) or SIGINT/SIGTERM arrives (exit 0). Other exit codes:
 // 1 bad security files or --token, 2 refused by the learner, 3 gave up (--give-up-after),
 // 4 token refused, 5 the learner's TLS certificate did not verify (docs/service.md).
-#include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -14,6 +13,7 @@
 #include <sys/resource.h>
 
 #include "actor/client/actor_client.h"
+#include "common/nn/compute_threads.h"
 #include "proto/wire/auth.h"
 
 namespace {
@@ -41,7 +41,7 @@ int main(int argc, char** argv) {
                  "exit 3 after this many seconds without a learner (0 = retry forever)")
       ->capture_default_str();
   int threads = 1;
-  app.add_option("--threads", threads, "LibTorch threads")->capture_default_str()->check(
+  app.add_option("--threads", threads, "compute threads of the policies' inference (LibTorch intra-op; OpenBLAS runs on them)")->capture_default_str()->check(
       CLI::Range(1, 256));
   std::string ca_file;
   app.add_option("--tls-ca", ca_file,
@@ -87,8 +87,7 @@ int main(int argc, char** argv) {
       o.learner.rfind("localhost:", 0) != 0 && o.learner.rfind("[::1]:", 0) != 0) {
     spdlog::warn("the token goes to {} in plaintext (no --tls-ca)", o.learner);
   }
-  at::set_num_threads(threads);
-  at::set_num_interop_threads(1);
+  cotrain::ConfigureComputeThreads(threads);
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   o.stop = &g_stop;

@@ -1,6 +1,5 @@
 #include "learner/server/learner_run.h"
 
-#include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -156,7 +155,6 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     spdlog::error("cannot create run dir {}: {}", o.run_dir, ec.message());
     return 1;
   }
-  at::set_num_threads(cfg.train.num_threads);
   if (const Status st = CheckFrozenAgents(cfg); !st.ok()) {  // issue 9: the actors load it too
     spdlog::error("bad config: {}", st.message());
     return 2;

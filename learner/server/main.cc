@@ -13,6 +13,7 @@
 #include <sys/resource.h>
 
 #include "common/config/config.h"
+#include "common/nn/compute_threads.h"
 #include "learner/server/learner_run.h"
 
 namespace {
@@ -98,6 +99,7 @@ int main(int argc, char** argv) {
   o.config = *cfg;
   if (steps > 0) o.config.train.total_steps = steps;
   if (seed_opt->count() > 0) o.config.seed = seed;
+  cotrain::ConfigureComputeThreads(cotrain::LearnerIntraOpThreads(o.config.train.num_threads));
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGPIPE, SIG_IGN);

@@ -1,2 +1,2 @@
-cotrain_test(actor_test SOURCES sampler_test.cc LIBS cotrain_sampler cotrain_learner)
+cotrain_test(actor_test COMPUTE SOURCES sampler_test.cc LIBS cotrain_sampler cotrain_learner)
 target_precompile_headers(actor_test REUSE_FROM cotrain_nn)

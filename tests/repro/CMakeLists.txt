@@ -5,7 +5,7 @@ if(NOT TARGET cotrain_periodic_eval)
   add_subdirectory(${PROJECT_SOURCE_DIR}/learner/eval ${CMAKE_BINARY_DIR}/learner/eval)
 endif()
 
-cotrain_test(periodic_eval_test SOURCES periodic_evaluator_test.cc LIBS cotrain_periodic_eval)
+cotrain_test(periodic_eval_test COMPUTE SOURCES periodic_evaluator_test.cc LIBS cotrain_periodic_eval)
 target_precompile_headers(periodic_eval_test REUSE_FROM cotrain_nn)
 
 # Python: aggregation against hand-computed values, plots headless, the whole pipeline on a tiny

@@ -3,7 +3,7 @@
 cotrain_test(service_edge_test SOURCES edge_test.cc LIBS cotrain_learner_service)
 
 if(TARGET cotrain_learner_server AND TARGET cotrain_actor_client)
-  cotrain_test(service_run_test SOURCES run_test.cc LIBS cotrain_learner_server cotrain_actor_client)
+  cotrain_test(service_run_test COMPUTE SOURCES run_test.cc LIBS cotrain_learner_server cotrain_actor_client)
   add_dependencies(service_run_test cotrain-learner cotrain-actor)
 endif()
 
@@ -37,7 +37,7 @@ cotrain_test(service_auth_test SOURCES auth_test.cc
              LIBS cotrain_learner_service cotrain_test_health_proto)
 
 if(TARGET cotrain_learner_server AND TARGET cotrain_actor_client)
-  cotrain_test(service_secure_run_test SOURCES secure_run_test.cc
+  cotrain_test(service_secure_run_test COMPUTE SOURCES secure_run_test.cc
                LIBS cotrain_learner_server cotrain_actor_client)
   add_dependencies(service_secure_run_test cotrain-learner cotrain-actor)
 endif()

@@ -10,6 +10,8 @@
 #include <fstream>
 #include <string>
 
+#include <unistd.h>
+
 namespace {
 
 struct RunResult {
@@ -24,7 +26,9 @@ std::string Bin() {
 }
 
 RunResult Cotrain(const std::string& args) {
-  const std::string err_file = testing::TempDir() + "cotrain_cli_err.txt";
+  // Per process: ctest runs the tests of this file as parallel processes.
+  const std::string err_file =
+      testing::TempDir() + "cotrain_cli_err_" + std::to_string(::getpid()) + ".txt";
   const std::string cmd = Bin() + " " + args + " 2>" + err_file;
   RunResult r;
   FILE* p = popen(cmd.c_str(), "r");
