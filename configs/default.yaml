@@ -54,6 +54,8 @@ ppo:
   adam_eps: 1.0e-05
   lr_anneal: true
   standardize_advantages: true
+  value_normalization: false  # PopArt value targets (docs/training.md, "Value normalisation")
+  value_norm_decay: 0.1
 train:
   total_steps: 800000
   num_envs: 64

@@ -122,6 +122,7 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
   // updated: its learner, optimizer and RNG stream stay as they are and its stats stay zero.
   const bool train[kNumAgents] = {!IsFrozen(config_, AgentId::kObserver),
                                   !IsFrozen(config_, AgentId::kTarget)};
+  for (int a = 0; a < kNumAgents; ++a) r.trained[a] = train[a] && r.trained_steps > 0;
   if (r.trained_steps > 0) {
     if (config_.train.num_threads >= 2 && train[0] && train[1]) {
       std::thread other([&] {

@@ -21,6 +21,7 @@ namespace cotrain {
 
 struct TrainReport {
   AgentTrainStats agents[kNumAgents];
+  bool trained[kNumAgents] = {false, false};  // the agent was updated (not frozen, batch not empty)
   int64_t trained_steps = 0;  // env steps (samples per agent) in this batch
   int64_t version = 0;        // version after the update
   double seconds = 0.0;       // wall time of the update

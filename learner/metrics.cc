@@ -65,15 +65,19 @@ std::string MetricsWriter::Header(const MetricsRow& row) {
   for (int a = 0; a < kNumAgents; ++a) {
     const std::string p = std::string(AgentName(static_cast<AgentId>(a))) + "_";
     for (const char* k : {"policy_loss", "vf_loss", "kl", "kl_coeff", "entropy", "explained_var",
-                          "grad_norm"}) {
+                          "grad_norm", "policy_std", "std_capped", "value_mean", "value_std"}) {
       h += "," + p + k;
     }
+    const AgentTrainStats& st = row.agents[a];
+    for (size_t i = 0; i < st.pi_saturation.size(); ++i) h += "," + p + "pi_sat" + std::to_string(i);
+    for (size_t i = 0; i < st.vf_saturation.size(); ++i) h += "," + p + "vf_sat" + std::to_string(i);
   }
   for (const auto& [k, v] : row.extra) h += "," + k;
   return h;
 }
 
-std::string MetricsWriter::Csv(const MetricsRow& row) {
+std::string MetricsWriter::Csv(const MetricsRow& row,
+                               const std::array<std::pair<size_t, size_t>, kNumAgents>* layers) {
   char buf[256];
   std::snprintf(buf, sizeof buf, "%lld,%lld,%.3f,%.1f,%lld,%lld,%.6g,%.6g,%.6g,%.6g,%.4f",
                 static_cast<long long>(row.iteration), static_cast<long long>(row.env_steps),
@@ -81,10 +85,20 @@ std::string MetricsWriter::Csv(const MetricsRow& row) {
                 static_cast<long long>(row.episodes), row.observer_return, row.target_return,
                 row.episode_length, row.ospa, row.train_seconds);
   std::string s = buf;
-  for (const auto& a : row.agents) {
-    std::snprintf(buf, sizeof buf, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g", a.policy_loss, a.vf_loss,
-                  a.kl, a.kl_coeff, a.entropy, a.explained_var, a.grad_norm);
+  for (int i = 0; i < kNumAgents; ++i) {
+    const AgentTrainStats& a = row.agents[i];
+    std::snprintf(buf, sizeof buf, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g",
+                  a.policy_loss, a.vf_loss, a.kl, a.kl_coeff, a.entropy, a.explained_var,
+                  a.grad_norm, a.policy_std, a.std_capped, a.value_mean, a.value_std);
     s += buf;
+    const auto columns = [&](const std::vector<double>& v, size_t count) {
+      for (size_t k = 0; k < count; ++k) {
+        std::snprintf(buf, sizeof buf, ",%.6g", k < v.size() ? v[k] : std::nan(""));
+        s += buf;
+      }
+    };
+    columns(a.pi_saturation, layers ? (*layers)[i].first : a.pi_saturation.size());
+    columns(a.vf_saturation, layers ? (*layers)[i].second : a.vf_saturation.size());
   }
   for (const auto& [k, v] : row.extra) {
     std::snprintf(buf, sizeof buf, ",%.6g", v);
@@ -99,7 +113,14 @@ Status MetricsWriter::Append(const MetricsRow& row) {
     std::fprintf(file_, "%s\n", Header(row).c_str());
     need_header_ = false;
   }
-  std::fprintf(file_, "%s\n", Csv(row).c_str());
+  if (!layers_known_) {
+    // Appending to an existing file (a resume) keeps its columns: the same config, the same layers.
+    for (int a = 0; a < kNumAgents; ++a) {
+      layers_[a] = {row.agents[a].pi_saturation.size(), row.agents[a].vf_saturation.size()};
+    }
+    layers_known_ = true;
+  }
+  std::fprintf(file_, "%s\n", Csv(row, &layers_).c_str());
   if (std::fflush(file_) != 0) return Internal("writing '" + path_ + "' failed");
   return OkStatus();
 }
@@ -132,9 +153,19 @@ std::string MetricsWriter::FormatProgress(const MetricsRow& r) {
   const char* names[kNumAgents] = {"obs", "tgt"};
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentTrainStats& t = r.agents[a];
-    std::snprintf(buf, sizeof buf, " | %s: pi %.3f vf %.3g kl %.4f/%.3g H %.2f ev %.2f", names[a],
-                  t.policy_loss, t.vf_loss, t.kl, t.kl_coeff, t.entropy, t.explained_var);
+    std::snprintf(buf, sizeof buf, " | %s: pi %.3f vf %.3g kl %.4f/%.3g H %.2f ev %.2f std %.2f",
+                  names[a], t.policy_loss, t.vf_loss, t.kl, t.kl_coeff, t.entropy,
+                  t.explained_var, t.policy_std);
     s += buf;
+    const auto most = [](const std::vector<double>& v) {
+      double m = std::nan("");
+      for (double x : v) m = std::isnan(m) ? x : std::max(m, x);
+      return m;
+    };
+    if (!t.pi_saturation.empty()) {
+      std::snprintf(buf, sizeof buf, " sat %.2f/%.2f", most(t.pi_saturation), most(t.vf_saturation));
+      s += buf;
+    }
   }
   for (const auto& [k, v] : r.extra) {
     if (std::isnan(v)) continue;  // e.g. evaluation columns on iterations without evaluation

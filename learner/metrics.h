@@ -2,6 +2,7 @@
 // string. Shared by `cotrain train-local` and the cotrain-learner process.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <cstdio>
 #include <deque>
@@ -68,8 +69,12 @@ class MetricsWriter {
   Status Append(const MetricsRow& row);
   const std::string& path() const { return path_; }
 
+  // The columns of `row` (the per-layer saturation columns follow its vectors' sizes).
   static std::string Header(const MetricsRow& row);
-  static std::string Csv(const MetricsRow& row);
+  // One line of values; `layers`, when given, fixes the saturation columns per agent (policy, value)
+  // to the header's: missing entries are NaN, extra ones dropped.
+  static std::string Csv(const MetricsRow& row, const std::array<std::pair<size_t, size_t>,
+                                                                 kNumAgents>* layers = nullptr);
   // "it 12 | 49152/800000 steps (6.1%) | 41234 steps/s | ETA 18s | R_obs 123.4 R_tgt -123.4 |
   //  len 512 ospa 301 | obs: pi -0.01 vf 3.2 kl 0.004 H 0.9 | tgt: ..."
   static std::string FormatProgress(const MetricsRow& row);
@@ -78,6 +83,8 @@ class MetricsWriter {
   std::string path_;
   std::FILE* file_ = nullptr;
   bool need_header_ = true;
+  bool layers_known_ = false;  // layers_ holds the header's saturation column counts
+  std::array<std::pair<size_t, size_t>, kNumAgents> layers_{};
 };
 
 }  // namespace cotrain

@@ -98,7 +98,7 @@ void AgentLearner::Flatten() {
 }
 
 torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& fragments,
-                                      double* explained_var) {
+                                      AgentTrainStats* stats) {
   torch::NoGradGuard ng;
   // Only trainable steps become rows (AgentFragment::trainable); GAE runs over every step, and
   // since a masked stretch is a whole episode no trainable step's advantage depends on it.
@@ -148,8 +148,12 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     }
   }
   COTRAIN_CHECK_EQ(row, n);
+  AgentTrainStats scratch;
+  AgentTrainStats* st = stats ? stats : &scratch;
+  st->value_mean = model_->vf->ret_mean_value();
+  st->value_std = model_->vf->ret_std_value();
   if (n == 0) {
-    if (explained_var) *explained_var = 0.0;
+    st->explained_var = 0.0;
     return packed;
   }
   // Explained variance of the targets by the pre-update values; advantage standardisation.
@@ -167,7 +171,17 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
   values_.clear();
   const double var_t = sum_t2 / n - (sum_t / n) * (sum_t / n);
   const double var_e = sum_e2 / n - (sum_e / n) * (sum_e / n);
-  if (explained_var) *explained_var = var_t > 1e-12 ? 1.0 - var_e / var_t : 0.0;
+  st->explained_var = var_t > 1e-12 ? 1.0 - var_e / var_t : 0.0;
+  if (config_.ppo.value_normalization) {
+    UpdateValueStats(sum_t / n, sum_t2 / n);
+    const double mu = model_->vf->ret_mean_value(), inv = 1.0 / model_->vf->ret_std_value();
+    for (int64_t i = 0; i < n; ++i) {
+      float& vt = out[i * cols + d + 5];
+      vt = static_cast<float>((vt - mu) * inv);
+    }
+    st->value_mean = mu;
+    st->value_std = 1.0 / inv;
+  }
   if (config_.ppo.standardize_advantages) {
     const double mean_a = sum_a / n;
     const double std_a = std::sqrt(std::max(0.0, sum_a2 / n - mean_a * mean_a));
@@ -178,6 +192,56 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     }
   }
   return packed;
+}
+
+void AgentLearner::UpdateValueStats(double batch_mean, double batch_mean_square) {
+  // The smallest std the statistics take: targets are rewards summed over tens of steps, so a
+  // batch whose targets are all equal is the only way to get near it.
+  constexpr double kMinStd = 1e-2;
+  ValueNet& vf = model_->vf;
+  const bool first = vf->ret_updates.item<double>() == 0.0;
+  const double beta = first ? 1.0 : config_.ppo.value_norm_decay;
+  const double mean = vf->ret_mean_value(), std = vf->ret_std_value();
+  const double new_mean = (1.0 - beta) * mean + beta * batch_mean;
+  const double new_square = (1.0 - beta) * (std * std + mean * mean) + beta * batch_mean_square;
+  const double new_std = std::max(kMinStd, std::sqrt(std::max(0.0, new_square - new_mean * new_mean)));
+  vf->SetReturnStats(new_mean, new_std);
+  torch::NoGradGuard ng;
+  vf->ret_updates.add_(1.0);
+}
+
+void AgentLearner::MeasureHealth(const torch::Tensor& packed, AgentTrainStats* stats) {
+  torch::NoGradGuard ng;
+  constexpr int64_t kMaxRows = 2048;
+  constexpr double kSaturated = 0.99;
+  const int64_t n = packed.size(0);
+  const auto hidden_saturation = [&](Mlp& net, const torch::Tensor& x0, std::vector<double>* sat) {
+    torch::Tensor x = x0;
+    const size_t layers = net->layers.size();
+    sat->assign(layers - 1, std::nan(""));
+    for (size_t i = 0; i + 1 < layers; ++i) {
+      x = torch::tanh(net->layers[i]->forward(x));
+      (*sat)[i] = (x.abs() > kSaturated).to(torch::kFloat32).mean().item<double>();
+    }
+    return net->layers.back()->forward(x);
+  };
+  if (n == 0) {  // nothing to measure on: the right number of columns, all NaN
+    stats->pi_saturation.assign(model_->pi->net->layers.size() - 1, std::nan(""));
+    stats->vf_saturation.assign(model_->vf->net->layers.size() - 1, std::nan(""));
+    stats->policy_std = stats->std_capped = std::nan("");
+    return;
+  }
+  const int64_t stride = std::max<int64_t>(1, n / kMaxRows);
+  const torch::Tensor obs =
+      packed.index_select(0, torch::arange(0, n, stride, torch::kInt64)).narrow(1, 0, obs_dim_);
+  const torch::Tensor out = hidden_saturation(model_->pi->net, obs, &stats->pi_saturation);
+  hidden_saturation(model_->vf->net, obs, &stats->vf_saturation);
+  GaussianPolicy& pi = model_->pi;
+  const torch::Tensor raw_log_std =
+      pi->free_log_std ? pi->log_std.expand({obs.size(0), 1}) : out.narrow(1, 1, 1);
+  const double cap = pi->log_std_max;
+  stats->policy_std = torch::exp(raw_log_std.clamp_max(cap)).mean().item<double>();
+  stats->std_capped = (raw_log_std >= cap).to(torch::kFloat32).mean().item<double>();
 }
 
 double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossTerms* terms) {
@@ -211,7 +275,8 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
 AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fragments, double lr,
                                     Rng& rng) {
   AgentTrainStats s;
-  const torch::Tensor packed = PackBatch(fragments, &s.explained_var);
+  const torch::Tensor packed = PackBatch(fragments, &s);
+  MeasureHealth(packed, &s);
   const int64_t n = packed.size(0);
   if (n == 0) {  // every step was played as a pool snapshot: nothing of this agent to learn
     s.kl_coeff = kl_coeff_;

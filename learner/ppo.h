@@ -30,6 +30,15 @@ struct AgentTrainStats {
   double entropy = 0.0;        // mean policy entropy
   double explained_var = 0.0;  // of the value targets by the pre-update value function
   double grad_norm = 0.0;      // mean global gradient norm (before clipping)
+  // Learning health, of the pre-update networks on (up to 2048 rows of) the train batch:
+  double policy_std = 0.0;     // mean action std exp(log_std) (after the cap)
+  double std_capped = 0.0;     // share of rows whose log-std is held at model.log_std_max
+  std::vector<double> pi_saturation;  // per policy hidden layer: share of tanh units |h| > 0.99
+  std::vector<double> vf_saturation;  // per value hidden layer: the same
+  // The critic's value-target statistics after this batch (ppo.value_normalization; 0 and 1
+  // when off).
+  double value_mean = 0.0;
+  double value_std = 1.0;
 };
 
 // GAE(gamma, lambda) of one fragment. `values` holds V(obs) for the L*E rows (time-major),
@@ -81,9 +90,14 @@ class AgentLearner {
   // the gradient norm. Exposed for the benchmark.
   double UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossTerms* terms);
 
-  // [N, obs_dim + 6] columns: obs, action, logp, mean, log_std, advantage, value target.
+  // [N, obs_dim + 6] columns: obs, action, logp, mean, log_std, advantage, value target (in the
+  // critic's normalised units when ppo.value_normalization is on: PackBatch first moves the
+  // statistics to this batch's targets). Fills stats->explained_var and the value statistics.
   torch::Tensor PackBatch(const std::vector<const AgentFragment*>& fragments,
-                          double* explained_var);
+                          AgentTrainStats* stats);
+
+  // The learning-health fields of *stats (policy_std, std_capped, saturations) on rows of `packed`.
+  void MeasureHealth(const torch::Tensor& packed, AgentTrainStats* stats);
 
   AgentId agent() const { return agent_; }
   ActorCritic& model() { return model_; }
@@ -107,6 +121,9 @@ class AgentLearner {
   FlatAdamState adam_;
   double kl_coeff_;
   std::vector<int64_t> perm_;
+  // PopArt: moves the critic's statistics towards a batch's value-target mean and mean square.
+  void UpdateValueStats(double batch_mean, double batch_mean_square);
+
   // Scratch for PackBatch.
   std::vector<float> values_, adv_, vt_;
 };

@@ -10,6 +10,7 @@
 #include "learner/eval/periodic_evaluator.h"
 #include "common/nn/compute_threads.h"
 #include "common/nn/frozen_policy.h"
+#include "learner/learning_health.h"
 #include "learner/metrics.h"
 #include "tools/commands.h"
 
@@ -58,6 +59,7 @@ int TrainInProcess(const Config& config, const InProcessTrainOptions& o) {
   std::vector<Fragment> batch(fragments_per_batch);
   EpisodeWindow window(100);
   PeriodicEvaluator evaluator(cfg);
+  LearningHealth health(cfg);
   double sample_s = 0.0, train_s = 0.0;
   while (trainer.counters().env_steps < cfg.train.total_steps) {
     const auto t0 = Clock::now();
@@ -82,6 +84,9 @@ int TrainInProcess(const Config& config, const InProcessTrainOptions& o) {
     row.episodes = trainer.counters().episodes;
     row.train_seconds = rep.seconds;
     for (int a = 0; a < kNumAgents; ++a) row.agents[a] = rep.agents[a];
+    for (const std::string& w : health.Update(row.iteration, rep.agents, rep.trained)) {
+      std::fprintf(stderr, "%s: warning: %s\n", cmd.c_str(), w.c_str());
+    }
     window.Fill(&row);
     row.extra = {{"sample_seconds", std::chrono::duration<double>(t1 - t0).count()},
                  {"lr", trainer.CurrentLr()}};

@@ -48,6 +48,12 @@ struct PpoConfig {
   double adam_eps = 1e-5;
   bool lr_anneal = false;  // linear learning-rate schedule from lr to 0 over train.total_steps
   bool standardize_advantages = true;
+  // PopArt: the critic learns value targets in units of their running mean and std, and its output
+  // layer is rescaled whenever the statistics move, so that targets of any scale (the target's
+  // are negative, tens to a hundred) cannot saturate it. vf_clip_param then applies to the
+  // squared error in those units.
+  bool value_normalization = false;
+  double value_norm_decay = 0.1;  // weight of each train batch's statistics in the running ones
 };
 
 template <class V>
@@ -69,6 +75,10 @@ void VisitFields(PpoConfig& c, V& v) {
   v("lr_anneal", c.lr_anneal, Bounds::Any(), "linear LR schedule to 0 over train.total_steps");
   v("standardize_advantages", c.standardize_advantages, Bounds::Any(),
     "standardise advantages per train batch");
+  v("value_normalization", c.value_normalization, Bounds::Any(),
+    "PopArt: value targets normalised by running statistics, output layer corrected");
+  v("value_norm_decay", c.value_norm_decay, Bounds::Closed(1e-6, 1.0),
+    "weight of each train batch in the running value-target statistics");
 }
 
 // The training run as a whole (shared by train-local and the learner process).

@@ -50,9 +50,24 @@ std::pair<torch::Tensor, torch::Tensor> GaussianPolicyImpl::forward(torch::Tenso
 
 ValueNetImpl::ValueNetImpl(int obs_dim, const ModelConfig& config) {
   net = register_module("net", Mlp(obs_dim, config.vf_hidden, 1, config.orthogonal_init, 1.0));
+  ret_mean = register_buffer("ret_mean", torch::zeros({1}));
+  ret_std = register_buffer("ret_std", torch::ones({1}));
+  ret_updates = register_buffer("ret_updates", torch::zeros({1}));
 }
 
-torch::Tensor ValueNetImpl::forward(torch::Tensor obs) { return net->forward(obs).squeeze(1); }
+torch::Tensor ValueNetImpl::forward(torch::Tensor obs) {
+  return torch::addcmul(ret_mean, ret_std, net->forward(obs).squeeze(1));
+}
+
+void ValueNetImpl::SetReturnStats(double mean, double std) {
+  torch::NoGradGuard ng;
+  const double old_mean = ret_mean_value(), old_std = ret_std_value();
+  torch::nn::Linear& out = net->layers.back();
+  out->weight.mul_(old_std / std);
+  out->bias.mul_(old_std).add_(old_mean - mean).div_(std);
+  ret_mean.fill_(mean);
+  ret_std.fill_(std);
+}
 
 ActorCriticImpl::ActorCriticImpl(int obs_dim, const ModelConfig& config) {
   pi = register_module("pi", GaussianPolicy(obs_dim, config));

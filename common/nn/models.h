@@ -34,11 +34,21 @@ struct GaussianPolicyImpl : torch::nn::Module {
 };
 TORCH_MODULE(GaussianPolicy);
 
-// Value MLP: forward(obs [B, n]) -> V [B].
+// Value MLP: forward(obs [B, n]) -> V [B] = ret_mean + ret_std * net(obs). The MLP predicts the
+// value in units of the value targets' running statistics (PopArt, ppo.value_normalization); with
+// normalisation off the statistics stay (0, 1) and forward is net(obs) itself. The statistics are
+// buffers, so they are saved and loaded with the module.
 struct ValueNetImpl : torch::nn::Module {
   ValueNetImpl(int obs_dim, const ModelConfig& config);
   torch::Tensor forward(torch::Tensor obs);
+  // Moves the statistics to (mean, std) and rescales the output layer so that forward() returns
+  // the same values as before for every input (PopArt's "preserving outputs precisely").
+  void SetReturnStats(double mean, double std);
+  double ret_mean_value() const { return ret_mean.item<double>(); }
+  double ret_std_value() const { return ret_std.item<double>(); }
   Mlp net{nullptr};
+  torch::Tensor ret_mean, ret_std;  // [1] each, float32
+  torch::Tensor ret_updates;        // [1]: train batches the statistics have seen
 };
 TORCH_MODULE(ValueNet);
 

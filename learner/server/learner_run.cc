@@ -19,6 +19,7 @@
 #include "learner/co_trainer.h"
 #include "learner/eval/periodic_evaluator.h"
 #include "common/nn/frozen_policy.h"
+#include "learner/learning_health.h"
 #include "learner/metrics.h"
 #include "learner/server/service.h"
 
@@ -236,6 +237,7 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   int64_t batch_steps = 0;
   EpisodeWindow window;
   PeriodicEvaluator evaluator(cfg);
+  LearningHealth learning_health(cfg);
   int64_t& episodes_total = state.episodes;
   // Lag statistics of the fragments of the current batch.
   int64_t lag_sum = 0, lag_n = 0, lag_max = 0;
@@ -325,6 +327,9 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     window.Fill(&row);
     row.train_seconds = r.seconds;
     for (int a = 0; a < kNumAgents; ++a) row.agents[a] = r.agents[a];
+    for (const std::string& w : learning_health.Update(row.iteration, r.agents, r.trained)) {
+      spdlog::warn("{}", w);
+    }
     row.extra = {
         {"sampled_sps", (received - last_received) / std::max(dt, 1e-9)},
         {"trained_sps", batch_steps / std::max(dt, 1e-9)},

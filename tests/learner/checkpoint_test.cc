@@ -52,7 +52,8 @@ void ExpectSameWeights(const PolicyWeights& a, const PolicyWeights& b) {
 }
 
 TEST(Checkpoint, RoundTripRestoresEverythingAndTrainingContinuesIdentically) {
-  const Config cfg = SmallConfig();
+  Config cfg = SmallConfig();
+  cfg.ppo.value_normalization = true;  // the critics' statistics are part of the state
   const fs::path run = TempDir("roundtrip");
   Sampler sampler(cfg, 8, 3);
   CoTrainer a(cfg);
@@ -78,6 +79,11 @@ TEST(Checkpoint, RoundTripRestoresEverythingAndTrainingContinuesIdentically) {
     EXPECT_EQ(a.learner(id).adam().step, b.learner(id).adam().step);
     EXPECT_TRUE(torch::equal(a.learner(id).adam().exp_avg, b.learner(id).adam().exp_avg));
     EXPECT_TRUE(torch::equal(a.learner(id).adam().exp_avg_sq, b.learner(id).adam().exp_avg_sq));
+    EXPECT_NE(a.learner(id).model()->vf->ret_std_value(), 1.0);
+    EXPECT_EQ(a.learner(id).model()->vf->ret_mean_value(),
+              b.learner(id).model()->vf->ret_mean_value());
+    EXPECT_EQ(a.learner(id).model()->vf->ret_std_value(),
+              b.learner(id).model()->vf->ret_std_value());
     const torch::Tensor obs = torch::rand({5, ObsDim(id)});
     EXPECT_TRUE(torch::equal(a.learner(id).model()->vf->forward(obs),
                              b.learner(id).model()->vf->forward(obs)));
