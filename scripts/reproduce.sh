@@ -4,7 +4,11 @@
 #      works, else `cotrain train-local`), as many at a time as the cores allow;
 #   2. per run the cross-play matrix observers {co-trained, p, random} x targets {co-trained, p,
 #      random} with `cotrain eval --format json` (fixed seed, N episodes per cell);
-#   3. Tables 1-3 (OUT/table{1,2,3}.md, OUT/results.json) by scripts/repro_aggregate.py, the
+#   3. generalisation: every run's co-trained observer and the P-controller observer against every
+#      run's co-trained target (OUT/crossrun.json, --cross-episodes per cell);
+#   4. Tables 1-3 (OUT/table{1,2,3}.md, OUT/results.json) by scripts/repro_aggregate.py, the
+#      sweep table (OUT/summary.md: wins over the P-controller per target, the adversary ratio,
+#      critics' explained variance, the cross-run table) by scripts/sweep_table.py, the
 #      median-return run, its episode trace (OUT/median_trace.csv) and the figures
 #      OUT/training_curve.png, OUT/episode.png, OUT/crossplay.png.
 # Resumable: a run with an export and an eval JSON is skipped; a run with an export only is
@@ -24,6 +28,7 @@ Usage: scripts/reproduce.sh --runs R --steps S --out DIR [options]
   --out DIR         output directory (required)
   --config FILE     training/evaluation config YAML (default: configs/default.yaml)
   --episodes N      episodes per cross-play cell (default 50)
+  --cross-episodes N  episodes per cell of the cross-run table (default: --episodes; 0 = off)
   --jobs J          training runs at a time (default: 1 with train.sh, else cores / train.num_threads)
   --trainer T       auto | service | local (default auto: service when scripts/train.sh works)
   --eval-seed K     base seed of the evaluation episodes (default 1000003; episode i = K + i)
@@ -38,6 +43,7 @@ EOF
 die() { echo "reproduce: $*" >&2; exit 2; }
 
 RUNS="" STEPS="" OUT="" CONFIG="$ROOT/configs/default.yaml" EPISODES=50 JOBS="" TRAINER=auto
+CROSS_EPISODES=""
 EVAL_SEED=1000003 SEED_BASE=0 CURVE_EPISODES=10
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -46,6 +52,7 @@ while [[ $# -gt 0 ]]; do
     --out) OUT="${2:-}"; shift 2 ;;
     --config) CONFIG="${2:-}"; shift 2 ;;
     --episodes) EPISODES="${2:-}"; shift 2 ;;
+    --cross-episodes) CROSS_EPISODES="${2:-}"; shift 2 ;;
     --jobs) JOBS="${2:-}"; shift 2 ;;
     --trainer) TRAINER="${2:-}"; shift 2 ;;
     --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
@@ -60,6 +67,8 @@ isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
 isint "$RUNS" && (( RUNS >= 1 )) || die "--runs must be a positive integer, got '$RUNS'"
 isint "$STEPS" && (( STEPS >= 1 )) || die "--steps must be a positive integer, got '$STEPS'"
 isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive integer, got '$EPISODES'"
+CROSS_EPISODES="${CROSS_EPISODES:-$EPISODES}"
+isint "$CROSS_EPISODES" || die "--cross-episodes must be a non-negative integer, got '$CROSS_EPISODES'"
 isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVAL_SEED'"
 isint "$SEED_BASE" || die "--seed-base must be a non-negative integer, got '$SEED_BASE'"
 isint "$CURVE_EPISODES" || die "--curve-episodes must be a non-negative integer, got '$CURVE_EPISODES'"
@@ -195,6 +204,27 @@ for (( k = 1; k <= RUNS; k++ )); do
   fi
   agg_args+=("run-$k=$ev")
 done
+# Generalisation: every run's observer (and the P-controller's) against every run's target.
+if (( CROSS_EPISODES > 0 && RUNS >= 2 )); then
+  observers="" targets=""
+  for (( k = 1; k <= RUNS; k++ )); do
+    observers+="ts:$(run_dir "$k")/export/observer.pt,"
+    targets+="${targets:+,}ts:$(run_dir "$k")/export/target.pt"
+  done
+  observers+="p"
+  key="runs=$RUNS episodes=$CROSS_EPISODES seed=$EVAL_SEED"
+  if [[ -s "$OUT/crossrun.json" && "$(cat "$OUT/crossrun.key" 2>/dev/null)" == "$key" ]]; then
+    echo "reproduce: cross-run table already done, skipped"
+  else
+    echo "reproduce: [$(elapsed)] cross-run table: $(( RUNS + 1 )) observers x $RUNS targets," \
+         "$CROSS_EPISODES episodes per cell"
+    "$BIN/cotrain" eval --config "$CONFIG" --format json --episodes "$CROSS_EPISODES" \
+      --seed "$EVAL_SEED" --observer "$observers" --target "$targets" > "$OUT/crossrun.json.tmp" ||
+      die "cotrain eval failed for the cross-run table"
+    mv "$OUT/crossrun.json.tmp" "$OUT/crossrun.json"
+    printf '%s\n' "$key" > "$OUT/crossrun.key"
+  fi
+fi
 # Training curve of the baselines against the co-trained target: from the eval_* columns of
 # metrics.csv (PeriodicEvaluator), else post-hoc from the run's checkpoints.
 if (( CURVE_EPISODES > 0 )); then
@@ -216,8 +246,9 @@ if (( CURVE_EPISODES > 0 )); then
 fi
 T_EVAL=$(date +%s)
 
-# 3. Tables, median run, figures.
+# 4. Tables, sweep table, median run, figures.
 "$PY" "$ROOT/scripts/repro_aggregate.py" --out "$OUT" "${agg_args[@]}" || die "aggregation failed"
+"$PY" "$ROOT/scripts/sweep_table.py" "$OUT" > /dev/null || die "sweep_table failed"
 MEDIAN="$("$PY" -c 'import json,sys; print(json.load(open(sys.argv[1]))["median_run"])' "$OUT/results.json")"
 mdir="$OUT/runs/$MEDIAN"
 echo "reproduce: median-return run $MEDIAN; rollout of its first evaluation episode"
@@ -246,4 +277,5 @@ EOF
 echo "reproduce: done in $(elapsed) (this invocation: training $(( T_TRAIN - T0 ))s, cross-play + curves" \
      "$(( T_EVAL - T_TRAIN ))s, tables+figures $(( T_END - T_EVAL ))s)"
 cat "$OUT/table1.md"
-echo "reproduce: wrote $OUT/{table1.md,table2.md,table3.md,results.json,training_curve.png,episode.png,crossplay.png}"
+cat "$OUT/summary.md"
+echo "reproduce: wrote $OUT/{table1.md,table2.md,table3.md,results.json,summary.md,training_curve.png,episode.png,crossplay.png}"

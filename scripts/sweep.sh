@@ -1,0 +1,127 @@
+#!/usr/bin/env bash
+# Compares training configs over many seeds: for each config, scripts/reproduce.sh trains R runs
+# (seeds first-seed .. first-seed + R - 1), plays each run's cross-play matrix and the cross-run
+# table, and scripts/sweep_table.py writes one table per config and a comparison (OUT/summary.md).
+# Resumable: rerun the same command and finished runs and evaluations are skipped, interrupted
+# runs resume from their latest checkpoint.
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BIN="${COTRAIN_BIN:-$ROOT/build/bin}"
+PY=/usr/bin/python3
+
+usage() {
+  cat <<EOF
+Usage: scripts/sweep.sh --configs A.yaml[,B.yaml...] --seeds R --steps S --out DIR [options]
+  --configs LIST      comma-separated config files; each config's name is its file name without
+                      .yaml (names must differ)
+  --seeds R           training runs per config (required)
+  --steps S           env steps per run (required)
+  --out DIR           output directory: DIR/<name>/ per config, DIR/summary.md (required)
+  --first-seed K      seeds K .. K + R - 1 (default 1)
+  --trainer T         local (default: cotrain train-local, in process, deterministic) or service
+                      (scripts/train.sh: cotrain-learner + cotrain-actor)
+  --jobs J            training runs at a time (default: the number of cores with --trainer local,
+                      each run on one thread, which trains exactly what train.num_threads: 2 would;
+                      1 with --trainer service)
+  --episodes N        episodes per cell of each run's 3 x 3 matrix (default 100)
+  --cross-episodes N  episodes per cell of the cross-run table (default 50)
+  --eval-seed K       base seed of the evaluation episodes (default 1000003)
+Binaries are taken from \$COTRAIN_BIN (default: build/bin).
+EOF
+}
+die() { echo "sweep: $*" >&2; exit 2; }
+
+CONFIGS="" SEEDS="" STEPS="" OUT="" FIRST_SEED=1 TRAINER=local JOBS="" EPISODES=100
+CROSS_EPISODES=50 EVAL_SEED=1000003
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --configs) CONFIGS="${2:-}"; shift 2 ;;
+    --seeds) SEEDS="${2:-}"; shift 2 ;;
+    --steps) STEPS="${2:-}"; shift 2 ;;
+    --out) OUT="${2:-}"; shift 2 ;;
+    --first-seed) FIRST_SEED="${2:-}"; shift 2 ;;
+    --trainer) TRAINER="${2:-}"; shift 2 ;;
+    --jobs) JOBS="${2:-}"; shift 2 ;;
+    --episodes) EPISODES="${2:-}"; shift 2 ;;
+    --cross-episodes) CROSS_EPISODES="${2:-}"; shift 2 ;;
+    --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
+    -h|--help) usage; exit 0 ;;
+    *) usage >&2; die "unknown argument '$1'" ;;
+  esac
+done
+isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
+[[ -n "$CONFIGS" && -n "$SEEDS" && -n "$STEPS" && -n "$OUT" ]] ||
+  { usage >&2; die "--configs, --seeds, --steps and --out are required"; }
+isint "$SEEDS" && (( SEEDS >= 1 )) || die "--seeds must be a positive integer, got '$SEEDS'"
+isint "$STEPS" && (( STEPS >= 1 )) || die "--steps must be a positive integer, got '$STEPS'"
+isint "$FIRST_SEED" && (( FIRST_SEED >= 1 )) || die "--first-seed must be a positive integer, got '$FIRST_SEED'"
+isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive integer, got '$EPISODES'"
+isint "$CROSS_EPISODES" || die "--cross-episodes must be a non-negative integer, got '$CROSS_EPISODES'"
+isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVAL_SEED'"
+case "$TRAINER" in local|service) ;; *) die "--trainer must be local or service, got '$TRAINER'" ;; esac
+if [[ -z "$JOBS" ]]; then
+  if [[ "$TRAINER" == local ]]; then JOBS=$(nproc); else JOBS=1; fi
+fi
+isint "$JOBS" && (( JOBS >= 1 )) || die "--jobs must be a positive integer, got '$JOBS'"
+[[ -x "$BIN/cotrain" ]] || die "$BIN/cotrain not found (build first: scripts/build.sh, or set COTRAIN_BIN)"
+
+IFS=',' read -r -a FILES <<< "$CONFIGS"
+declare -A SEEN=()
+NAMES=()
+for f in "${FILES[@]}"; do
+  [[ -f "$f" ]] || die "config file '$f' not found"
+  name="$(basename "$f")"; name="${name%.yaml}"; name="${name%.yml}"
+  [[ -z "${SEEN[$name]:-}" ]] || die "two configs are named '$name'; rename one"
+  SEEN[$name]="$f"
+  NAMES+=("$name")
+  # Validate now, not after the first configs have trained for an hour.
+  "$BIN/cotrain" eval --config "$f" --observer p --target p --episodes 1 > /dev/null ||
+    die "config '$f' does not load (see the error above)"
+done
+mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"
+
+# Per config: a copy with the run's thread count. With the local trainer each run takes one
+# thread: the two agents' updates then run one after the other instead of side by side, which
+# changes nothing in what is computed (each agent's update is single-threaded either way).
+prepare_config() {  # name source_file -> prints the file to train with
+  local name="$1" src="$2" dst="$OUT/$1/config.yaml"
+  mkdir -p "$OUT/$name"
+  "$PY" - "$src" "$dst" "$TRAINER" <<'EOF'
+import sys, yaml
+src, dst, trainer = sys.argv[1:4]
+with open(src) as f:
+    doc = yaml.safe_load(f) or {}
+if trainer == "local":
+    doc.setdefault("train", {})["num_threads"] = 1
+text = "# generated by scripts/sweep.sh from %s\n" % src + yaml.safe_dump(doc, sort_keys=False)
+try:
+    with open(dst) as f:
+        if f.read() == text:
+            sys.exit(0)  # unchanged: keep the file (reproduce.sh checks its hash)
+except OSError:
+    pass
+with open(dst, "w") as f:
+    f.write(text)
+EOF
+  echo "$dst"
+}
+
+T0=$(date +%s)
+echo "sweep: ${#NAMES[@]} configs x $SEEDS seeds x $STEPS steps, trainer $TRAINER, $JOBS runs at a time," \
+     "out $OUT"
+dirs=()
+for name in "${NAMES[@]}"; do
+  cfg="$(prepare_config "$name" "${SEEN[$name]}")"
+  echo "sweep: [$(( $(date +%s) - T0 ))s] config $name (${SEEN[$name]})"
+  "$ROOT/scripts/reproduce.sh" --runs "$SEEDS" --steps "$STEPS" --out "$OUT/$name" --config "$cfg" \
+    --trainer "$TRAINER" --jobs "$JOBS" --episodes "$EPISODES" --cross-episodes "$CROSS_EPISODES" \
+    --eval-seed "$EVAL_SEED" --seed-base $(( FIRST_SEED - 1 )) --curve-episodes 0 \
+    > "$OUT/$name/reproduce.log" 2>&1 ||
+    { tail -n 20 "$OUT/$name/reproduce.log" >&2; die "config $name failed (log: $OUT/$name/reproduce.log); rerun to resume"; }
+  dirs+=("$OUT/$name")
+done
+"$PY" "$ROOT/scripts/sweep_table.py" --compare "$OUT" "${dirs[@]}" > /dev/null || die "sweep_table failed"
+echo "sweep: done in $(( $(date +%s) - T0 ))s"
+cat "$OUT/summary.md"
