@@ -34,6 +34,17 @@ Sampler::Sampler(const Config& config, int num_envs, uint64_t seed)
       init_status_ = frozen.status();
     }
   }
+  if (config.pool.enabled) {
+    Result<std::vector<std::unique_ptr<Policy>>> members[kNumAgents] = {
+        MakeFixedMembers(config, AgentId::kObserver), MakeFixedMembers(config, AgentId::kTarget)};
+    for (int a = 0; a < kNumAgents; ++a) {
+      if (members[a].ok()) {
+        fixed_[a] = std::move(members[a]).value();
+      } else if (init_status_.ok()) {
+        init_status_ = members[a].status();
+      }
+    }
+  }
 }
 
 void Sampler::PrepareInference(int a) {
@@ -128,7 +139,65 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
 }
 
 void Sampler::DrawChoice(int e) {
-  choice_[e] = config_.pool.enabled ? DrawPoolChoice(pool_, pool_rng_.Uniform()) : PoolChoice{};
+  choice_[e] = PoolChoice{};
+  if (!config_.pool.enabled) return;
+  if (config_.pool.fixed_probability > 0.0 && pool_rng_.Uniform() < config_.pool.fixed_probability) {
+    // A learner whose opponent has fixed members, then one of them, both uniformly.
+    const bool has[kNumAgents] = {!fixed_[0].empty(), !fixed_[1].empty()};
+    const int opponent = has[0] && has[1] ? (pool_rng_.Uniform() < 0.5 ? 0 : 1) : (has[0] ? 0 : 1);
+    const int n = static_cast<int>(fixed_[opponent].size());
+    PoolChoice& c = choice_[e];
+    c.both_latest = false;
+    c.learner = OtherAgent(static_cast<AgentId>(opponent));
+    c.fixed = std::min(n - 1, static_cast<int>(pool_rng_.Uniform() * n));
+    return;
+  }
+  choice_[e] = DrawPoolChoice(pool_, pool_rng_.Uniform());
+}
+
+void Sampler::ForwardFixed(int a) {
+  if (fixed_[a].empty()) return;
+  const int E = env_.size();
+  const AgentId id = static_cast<AgentId>(a);
+  const int d = ObsDim(id);
+  const float* obs = env_.obs(id);
+  const double* bearing = env_.true_bearing(id);
+  Rng* rngs = env_.policy_rngs(id);
+  for (size_t k = 0; k < fixed_[a].size(); ++k) {
+    // The copies whose opponent of agent a is member k, gathered into one batch: a member that
+    // draws noise ("random") draws from those copies' own streams, as in `cotrain eval`.
+    fixed_obs_.clear();
+    fixed_bearing_.clear();
+    fixed_rngs_.clear();
+    thread_local std::vector<int> copies;
+    copies.clear();
+    for (int e = 0; e < E; ++e) {
+      const PoolChoice& c = choice_[e];
+      if (!c.both_latest && static_cast<int>(OtherAgent(c.learner)) == a && c.snapshot_id < 0 &&
+          c.fixed == static_cast<int>(k)) {
+        copies.push_back(e);
+        fixed_obs_.insert(fixed_obs_.end(), obs + static_cast<size_t>(e) * d,
+                          obs + static_cast<size_t>(e + 1) * d);
+        fixed_bearing_.push_back(bearing[e]);
+        fixed_rngs_.push_back(rngs[e]);
+      }
+    }
+    if (copies.empty()) continue;
+    fixed_actions_.resize(copies.size());
+    ActInput in;
+    in.batch = static_cast<int>(copies.size());
+    in.obs = fixed_obs_.data();
+    in.true_bearing = fixed_bearing_.data();
+    in.rngs = fixed_rngs_.data();
+    fixed_[a][k]->Act(in, fixed_actions_.data());
+    for (size_t i = 0; i < copies.size(); ++i) {
+      const int e = copies[i];
+      rngs[e] = fixed_rngs_[i];
+      snap_mean_[e] = fixed_actions_[i];
+      snap_log_std_[e] = 0.0f;
+      played_by_snapshot_[e] = 2;
+    }
+  }
 }
 
 void Sampler::ForwardSnapshots(int a) {
@@ -231,6 +300,7 @@ void Sampler::Sample(Fragment* out) {
       }
       Forward(a);
       ForwardSnapshots(a);
+      ForwardFixed(a);
       const float* o = act_[a].back().data_ptr<float>();
       const int stride = pi_[a]->free_log_std ? 1 : 2;
       const float cap = static_cast<float>(std::min(pi_[a]->log_std_max, 1e30));
@@ -243,7 +313,8 @@ void Sampler::Sample(Fragment* out) {
         const float ls = snapshot ? snap_log_std_[e]
                                   : (pi_[a]->free_log_std ? free_ls : std::min(o[e * stride + 1], cap));
         if (!f.trainable.empty()) f.trainable[base + e] = snapshot ? 0 : 1;
-        const double eps = rngs[e].Normal();
+        // A fixed member acts deterministically: its action is the mean, logp that of log_std 0.
+        const double eps = played_by_snapshot_[e] == 2 ? 0.0 : rngs[e].Normal();
         const float action = static_cast<float>(mean + std::exp(ls) * eps);
         // logp of the float action actually stored, so that training recomputes the same value.
         const double z = (static_cast<double>(action) - mean) * std::exp(-static_cast<double>(ls));
@@ -275,7 +346,7 @@ void Sampler::Sample(Fragment* out) {
       if (c.both_latest) {
         out->episodes.push_back(fe.stats);
       } else {
-        out->pool_episodes.push_back({c.learner, c.snapshot_id, fe.stats});
+        out->pool_episodes.push_back({c.learner, c.snapshot_id, fe.stats, c.fixed});
       }
       DrawChoice(fe.env_index);
     }

@@ -64,12 +64,16 @@ class Sampler {
   const PoolChoice& choice(int e) const { return choice_[e]; }
   // Snapshot networks held (in the pool or still in use by a copy).
   size_t num_snapshot_nets() const { return snapshot_nets_.size(); }
+  // Fixed pool members of agent a (config.pool.fixed_observers / fixed_targets), in list order.
+  size_t num_fixed(AgentId a) const { return fixed_[static_cast<int>(a)].size(); }
 
  private:
   void Forward(int agent);
   Status CheckAgentWeights(int agent, const std::vector<NamedTensor>& v, const std::string& what);
-  // Fills snap_mean_/snap_log_std_/played_by_snapshot_ for agent a's copies that play a snapshot.
+  // Fills snap_mean_/snap_log_std_/played_by_snapshot_ for agent a's copies that play a snapshot
+  // (log_std = 0 and mean = the action for a copy that plays one of a's fixed members, flagged 2).
   void ForwardSnapshots(int agent);
+  void ForwardFixed(int agent);
   void DrawChoice(int e);
 
   Config config_;
@@ -92,8 +96,14 @@ class Sampler {
   std::map<std::pair<int, int64_t>, GaussianPolicy> snapshot_nets_;  // (agent, id) -> network
   std::vector<PoolChoice> choice_;  // per copy: what its current episode plays
   Rng pool_rng_;
-  std::vector<uint8_t> played_by_snapshot_;  // per copy, for the agent being stepped
+  std::vector<uint8_t> played_by_snapshot_;  // per copy, for the agent being stepped: 0 its own
+                                             // policy, 1 a snapshot, 2 a fixed member
   std::vector<float> snap_mean_, snap_log_std_;  // per copy, valid where played_by_snapshot_
+  // Fixed members (config.pool.fixed_*), per agent; scratch of their batched Act over a subset.
+  std::vector<std::unique_ptr<Policy>> fixed_[kNumAgents];
+  std::vector<float> fixed_obs_, fixed_actions_;
+  std::vector<double> fixed_bearing_;
+  std::vector<Rng> fixed_rngs_;
 };
 
 }  // namespace cotrain

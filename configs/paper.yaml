@@ -53,6 +53,7 @@ ppo:
   standardize_advantages: true
   value_normalization: false  # PopArt value targets (docs/training.md, "Value normalisation")
   value_norm_decay: 0.1
+  fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
 train:
   total_steps: 800000
   num_envs: 40

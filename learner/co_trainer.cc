@@ -103,6 +103,12 @@ double CoTrainer::CurrentLr() const {
 TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
   const auto start = std::chrono::steady_clock::now();
   TrainReport r;
+  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+    for (size_t k = 0; k < FixedMemberSpecs(config_, a).size(); ++k) {
+      r.fixed_members.push_back({a, static_cast<int>(k), 0, 0.0});
+    }
+  }
+  const size_t first_target_member = FixedMemberSpecs(config_, AgentId::kObserver).size();
   std::vector<const AgentFragment*> frags[kNumAgents];
   for (const Fragment& f : batch) {
     for (int a = 0; a < kNumAgents; ++a) frags[a].push_back(&f.agents[a]);
@@ -110,11 +116,21 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     counters_.episodes += static_cast<int64_t>(f.episodes.size());
     if (f.policy_version < version_) ++counters_.stale_fragments;
     for (const PoolEpisode& pe : f.pool_episodes) {
+      ++r.pool_episodes;
+      if (pe.fixed >= 0) {  // a fixed member: not a snapshot to score
+        const AgentId member = OtherAgent(pe.learner);
+        const size_t i = (member == AgentId::kObserver ? 0 : first_target_member) +
+                         static_cast<size_t>(pe.fixed);
+        if (i < r.fixed_members.size() && r.fixed_members[i].agent == member) {
+          ++r.fixed_members[i].episodes;
+          r.fixed_members[i].observer_return_sum += pe.stats.observer_return;
+        }
+        continue;
+      }
       // The learner's score: its per-step reward mean mapped to [0, 1] (r_O for the observer,
       // 1 + r_T = 1 - r_O for the target).
       const double r_o = pe.stats.length > 0 ? pe.stats.observer_return / pe.stats.length : 0.0;
       pool_.Record(pe.learner, pe.snapshot_id, pe.learner == AgentId::kObserver ? r_o : 1.0 - r_o);
-      ++r.pool_episodes;
     }
   }
   const double lr = CurrentLr();

@@ -19,13 +19,23 @@
 
 namespace cotrain {
 
+// The episodes of one train batch against one fixed opponent-pool member.
+struct FixedMemberEpisodes {
+  AgentId agent = AgentId::kTarget;  // the member's agent (the other one learned)
+  int index = 0;                     // in pool.fixed_observers / pool.fixed_targets
+  int64_t episodes = 0;
+  double observer_return_sum = 0.0;
+};
+
 struct TrainReport {
   AgentTrainStats agents[kNumAgents];
   bool trained[kNumAgents] = {false, false};  // the agent was updated (not frozen, batch not empty)
   int64_t trained_steps = 0;  // env steps (samples per agent) in this batch
   int64_t version = 0;        // version after the update
   double seconds = 0.0;       // wall time of the update
-  int64_t pool_episodes = 0;  // opponent-pool episodes in this batch (scored into the pool)
+  int64_t pool_episodes = 0;  // opponent-pool episodes in this batch (snapshots and fixed members)
+  // One entry per fixed member of the config (observers' first), with this batch's episodes.
+  std::vector<FixedMemberEpisodes> fixed_members;
   bool pool_snapshot = false; // a snapshot of both agents was taken after this update
 };
 

@@ -1,5 +1,8 @@
 #include "learner/metrics.h"
 
+#include "common/nn/frozen_policy.h"
+
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -46,7 +49,7 @@ Status MetricsWriter::Open(const std::string& run_dir) {
   return OkStatus();
 }
 
-void AddPoolColumns(const CoTrainer& trainer, MetricsRow* row) {
+void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, MetricsRow* row) {
   const OpponentPool& pool = trainer.pool();
   const bool on = pool.config().enabled;
   const double nan = std::nan("");
@@ -56,6 +59,17 @@ void AddPoolColumns(const CoTrainer& trainer, MetricsRow* row) {
       on ? static_cast<double>(pool.snapshots(AgentId::kObserver).size() +
                                pool.snapshots(AgentId::kTarget).size())
          : nan);
+  // Per fixed member: the observer's mean return in this batch's episodes against it.
+  for (const FixedMemberEpisodes& m : report.fixed_members) {
+    std::string spec = FixedMemberSpecs(trainer.config(), m.agent)[static_cast<size_t>(m.index)];
+    for (char& ch : spec) {
+      if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+    }
+    row->extra.emplace_back(
+        std::string("vs_") + AgentName(m.agent) + "_" + std::to_string(m.index) + "_" + spec +
+            "_return",
+        m.episodes > 0 ? m.observer_return_sum / static_cast<double>(m.episodes) : nan);
+  }
 }
 
 std::string MetricsWriter::Header(const MetricsRow& row) {

@@ -50,10 +50,12 @@ class EpisodeWindow {
   std::deque<EpisodeStats> window_;
 };
 
-// Appends the opponent-pool columns (issue 9): pool_episodes (opponent-pool episodes scored so
-// far in this run, across resumes) and pool_snapshots (snapshots now in the pool, both agents);
-// NaN (so "nan" in the CSV and left out of the progress line) when pool.enabled is false.
-void AddPoolColumns(const CoTrainer& trainer, MetricsRow* row);
+// Appends the opponent-pool columns: pool_episodes (opponent-pool episodes scored so far in this
+// run, across resumes) and pool_snapshots (snapshots now in the pool, both agents), NaN (so "nan"
+// in the CSV and left out of the progress line) when pool.enabled is false; then per fixed member
+// vs_<agent>_<index>_<spec>_return, the observer's mean return against it in this batch (NaN
+// when it played no episode).
+void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, MetricsRow* row);
 
 class MetricsWriter {
  public:

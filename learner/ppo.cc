@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstring>
 
+#include <Eigen/Core>
+
 #include "common/util/check.h"
 
 namespace cotrain {
@@ -244,7 +246,11 @@ void AgentLearner::MeasureHealth(const torch::Tensor& packed, AgentTrainStats* s
   stats->std_capped = (raw_log_std >= cap).to(torch::kFloat32).mean().item<double>();
 }
 
-double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossTerms* terms) {
+PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
+  if (config_.ppo.fused_update) {
+    if (!fused_) fused_ = std::make_unique<FusedPpoGradient>(model_, obs_dim_);
+    return fused_->Compute(rows, config_.ppo, kl_coeff_);
+  }
   const int d = obs_dim_;
   const torch::Tensor obs = rows.narrow(1, 0, d);
   auto [mean, log_std] = model_->pi->forward(obs);
@@ -254,21 +260,42 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
                            rows.narrow(1, d + 5, 1), mean, log_std, value, config_.ppo, kl_coeff_);
   flat_grad_.zero_();
   t.total.backward();
+  PpoLossValues v;
+  v.surrogate = t.surrogate.item<double>();
+  v.kl = t.kl.item<double>();
+  v.vf_loss = t.vf_loss.item<double>();
+  v.entropy = t.entropy.item<double>();
+  return v;
+}
+
+double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossValues* values) {
+  const PpoLossValues v = ComputeGradients(rows);
   torch::NoGradGuard ng;
-  const double gnorm = flat_grad_.norm().item<double>();
+  const int64_t n = flat_.numel();
+  float* g = flat_grad_.data_ptr<float>();
+  double sq = 0.0;
+  for (int64_t i = 0; i < n; ++i) sq += static_cast<double>(g[i]) * g[i];
+  const double gnorm = std::sqrt(sq);
+  Eigen::Map<Eigen::ArrayXf> grad(g, n);
   if (config_.ppo.grad_clip > 0.0 && gnorm > config_.ppo.grad_clip) {
-    flat_grad_.mul_(config_.ppo.grad_clip / (gnorm + 1e-6));
+    grad *= static_cast<float>(config_.ppo.grad_clip / (gnorm + 1e-6));
   }
-  // Adam, as torch::optim::Adam (betas 0.9, 0.999).
-  constexpr double b1 = 0.9, b2 = 0.999;
+  // Adam, as torch::optim::Adam (betas 0.9, 0.999, bias-corrected, no weight decay), over the
+  // flat buffer in one pass.
+  constexpr float b1 = 0.9f, b2 = 0.999f;
   ++adam_.step;
-  adam_.exp_avg.mul_(b1).add_(flat_grad_, 1.0 - b1);
-  adam_.exp_avg_sq.mul_(b2).addcmul_(flat_grad_, flat_grad_, 1.0 - b2);
-  const double bc1 = 1.0 - std::pow(b1, static_cast<double>(adam_.step));
-  const double bc2 = 1.0 - std::pow(b2, static_cast<double>(adam_.step));
-  const torch::Tensor denom = (adam_.exp_avg_sq.sqrt() / std::sqrt(bc2)).add_(config_.ppo.adam_eps);
-  flat_.addcdiv_(adam_.exp_avg, denom, -lr / bc1);
-  if (terms) *terms = std::move(t);
+  const double bc1 = 1.0 - std::pow(0.9, static_cast<double>(adam_.step));
+  const double bc2 = 1.0 - std::pow(0.999, static_cast<double>(adam_.step));
+  Eigen::Map<Eigen::ArrayXf> m(adam_.exp_avg.data_ptr<float>(), n);
+  Eigen::Map<Eigen::ArrayXf> s2(adam_.exp_avg_sq.data_ptr<float>(), n);
+  Eigen::Map<Eigen::ArrayXf> p(flat_.data_ptr<float>(), n);
+  m = b1 * m + (1.0f - b1) * grad;
+  s2 = b2 * s2 + (1.0f - b2) * grad * grad;
+  const float inv_sqrt_bc2 = static_cast<float>(1.0 / std::sqrt(bc2));
+  const float step = static_cast<float>(lr / bc1);
+  const float eps = static_cast<float>(config_.ppo.adam_eps);
+  p -= step * m / (s2.sqrt() * inv_sqrt_bc2 + eps);
+  if (values) *values = v;
   return gnorm;
 }
 
@@ -284,9 +311,13 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
   }
   const int64_t mb = std::min<int64_t>(config_.ppo.sgd_minibatch_size, n);
   const int64_t num_mb = std::max<int64_t>(1, n / mb);
-  torch::Tensor perm = torch::empty({n}, torch::kInt64);
-  int64_t* pp = perm.data_ptr<int64_t>();
+  perm_.resize(static_cast<size_t>(n));
+  int64_t* pp = perm_.data();
   for (int64_t i = 0; i < n; ++i) pp[i] = i;
+  const int cols = obs_dim_ + 6;
+  if (rows_.dim() != 2 || rows_.size(0) != mb) rows_ = torch::empty({mb, cols}, torch::kFloat32);
+  const float* src = packed.data_ptr<float>();
+  float* dst = rows_.data_ptr<float>();
   double sum_surr = 0, sum_kl = 0, sum_vf = 0, sum_ent = 0, sum_gn = 0;
   int64_t count = 0;
   for (int epoch = 0; epoch < config_.ppo.num_sgd_iter; ++epoch) {
@@ -295,13 +326,15 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
       std::swap(pp[i], pp[j]);
     }
     for (int64_t b = 0; b < num_mb; ++b) {
-      const torch::Tensor rows = packed.index_select(0, perm.narrow(0, b * mb, mb));
-      PpoLossTerms t;
-      sum_gn += UpdateMinibatch(rows, lr, &t);
-      sum_surr += t.surrogate.item<double>();
-      sum_kl += t.kl.item<double>();
-      sum_vf += t.vf_loss.item<double>();
-      sum_ent += t.entropy.item<double>();
+      for (int64_t k = 0; k < mb; ++k) {
+        std::memcpy(dst + k * cols, src + pp[b * mb + k] * cols, sizeof(float) * cols);
+      }
+      PpoLossValues t;
+      sum_gn += UpdateMinibatch(rows_, lr, &t);
+      sum_surr += t.surrogate;
+      sum_kl += t.kl;
+      sum_vf += t.vf_loss;
+      sum_ent += t.entropy;
       ++count;
     }
   }

@@ -12,6 +12,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "common/config/config.h"
@@ -19,6 +20,7 @@
 #include "common/rollout/fragment.h"
 #include "common/util/rng.h"
 #include "common/util/status.h"
+#include "learner/fused_ppo.h"
 
 namespace cotrain {
 
@@ -86,9 +88,12 @@ class AgentLearner {
   // Trains on every sample of the fragments (one train batch); lr for this batch.
   AgentTrainStats Train(const std::vector<const AgentFragment*>& fragments, double lr, Rng& rng);
 
-  // One minibatch update from rows of a packed batch (see PackBatch); returns the loss terms and
-  // the gradient norm. Exposed for the benchmark.
-  double UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossTerms* terms);
+  // The gradient of the PPO loss on `rows` ([B, obs_dim + 6], PackBatch's columns) in the flat
+  // gradient buffer (hand-derived with ppo.fused_update, else by autograd), and the loss terms.
+  PpoLossValues ComputeGradients(const torch::Tensor& rows);
+  // ComputeGradients, then global-norm clipping and one Adam step; returns the gradient norm
+  // (before clipping).
+  double UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossValues* values);
 
   // [N, obs_dim + 6] columns: obs, action, logp, mean, log_std, advantage, value target (in the
   // critic's normalised units when ppo.value_normalization is on: PackBatch first moves the
@@ -110,6 +115,7 @@ class AgentLearner {
   // the parameters' storage). Keeps values.
   void Flatten();
   const torch::Tensor& flat_params() const { return flat_; }
+  const torch::Tensor& flat_grad() const { return flat_grad_; }
 
  private:
   AgentId agent_;
@@ -121,6 +127,8 @@ class AgentLearner {
   FlatAdamState adam_;
   double kl_coeff_;
   std::vector<int64_t> perm_;
+  torch::Tensor rows_;  // one minibatch, gathered from the packed batch
+  std::unique_ptr<FusedPpoGradient> fused_;  // made on first use (ppo.fused_update)
   // PopArt: moves the critic's statistics towards a batch's value-target mean and mean square.
   void UpdateValueStats(double batch_mean, double batch_mean_square);
 

@@ -90,7 +90,7 @@ int TrainInProcess(const Config& config, const InProcessTrainOptions& o) {
     window.Fill(&row);
     row.extra = {{"sample_seconds", std::chrono::duration<double>(t1 - t0).count()},
                  {"lr", trainer.CurrentLr()}};
-    AddPoolColumns(trainer, &row);
+    AddPoolColumns(trainer, rep, &row);
     st = evaluator.Update(row.iteration, trainer, &row);
     if (!st.ok()) std::fprintf(stderr, "%s: evaluation skipped: %s\n", cmd.c_str(), st.message().c_str());
     st = metrics.Append(row);

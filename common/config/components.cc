@@ -16,6 +16,7 @@ Status ValidateComponents(const Config& c) {
   COTRAIN_RETURN_IF_ERROR(ValidatePpoConfig(c));
   COTRAIN_RETURN_IF_ERROR(ValidateServiceConfig(c));
   COTRAIN_RETURN_IF_ERROR(ValidateFrozenConfig(c));
+  COTRAIN_RETURN_IF_ERROR(ValidatePoolConfig(c));
   if (c.pool.enabled && !(c.frozen.observer.empty() && c.frozen.target.empty())) {
     return InvalidArgument("pool.enabled = true with frozen." +
                            std::string(c.frozen.observer.empty() ? "target = '" + c.frozen.target

@@ -26,6 +26,10 @@ void VisitFields(FrozenConfig& c, V& v) {
     "trains");
 }
 
+// "p", "random", or "ts:ARG" / "ckpt:ARG" with a non-empty ARG (and "" when allow_empty); the
+// error names `key`.
+Status CheckPolicySpec(const std::string& key, const std::string& spec, bool allow_empty);
+
 struct Config;
 // Checks the syntax of both specs (the files are opened only where the policy is made) and that
 // at most one agent is frozen.

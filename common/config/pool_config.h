@@ -3,7 +3,11 @@
 // against a snapshot of the other. Disabled by default (today's behaviour).
 #pragma once
 
+#include <string>
+#include <vector>
+
 #include "common/config/fields.h"
+#include "common/util/status.h"
 
 namespace cotrain {
 
@@ -14,6 +18,14 @@ struct PoolConfig {
   double probability = 0.5;    // p: chance that an episode plays a pool snapshot
   double priority_power = 2.0; // weight of a snapshot = (1 - learner's score vs it)^power
   double score_decay = 0.9;    // EMA factor of a snapshot's score per recorded episode
+  // Fixed members (league style): policies that never change, met besides the snapshots, so that
+  // an agent also learns against opponents its partner never plays. Policy SPECs as `cotrain
+  // eval` takes them (p, random, ts:FILE, ckpt:RUN_DIR). An episode plays a fixed member with
+  // probability fixed_probability (the learning agent drawn uniformly among those whose opponent
+  // has members, the member uniformly); otherwise the snapshot pool above is drawn from.
+  std::vector<std::string> fixed_targets;    // targets the observer meets
+  std::vector<std::string> fixed_observers;  // observers the target meets
+  double fixed_probability = 0.0;
 };
 
 template <class V>
@@ -28,6 +40,16 @@ void VisitFields(PoolConfig& c, V& v) {
     "snapshot weight (1 - learner score)^power; 0 = uniform");
   v("score_decay", c.score_decay, Bounds::Closed(0.0, 1.0),
     "EMA factor of a snapshot's score per recorded episode");
+  v("fixed_targets", c.fixed_targets, Bounds::Any(),
+    "fixed target policy SPECs the observer also meets (league)");
+  v("fixed_observers", c.fixed_observers, Bounds::Any(),
+    "fixed observer policy SPECs the target also meets (league)");
+  v("fixed_probability", c.fixed_probability, Bounds::Closed(0.0, 1.0),
+    "chance that an episode plays a fixed member");
 }
+
+struct Config;
+// Relations: fixed members need pool.enabled and a probability, and each is a policy SPEC.
+Status ValidatePoolConfig(const Config& c);
 
 }  // namespace cotrain

@@ -54,6 +54,9 @@ struct PpoConfig {
   // squared error in those units.
   bool value_normalization = false;
   double value_norm_decay = 0.1;  // weight of each train batch's statistics in the running ones
+  // The minibatch gradient derived by hand (learner/fused_ppo.h) instead of by autograd: the same
+  // numbers to float rounding, several times faster. false keeps autograd, for checking.
+  bool fused_update = true;
 };
 
 template <class V>
@@ -79,6 +82,8 @@ void VisitFields(PpoConfig& c, V& v) {
     "PopArt: value targets normalised by running statistics, output layer corrected");
   v("value_norm_decay", c.value_norm_decay, Bounds::Closed(1e-6, 1.0),
     "weight of each train batch in the running value-target statistics");
+  v("fused_update", c.fused_update, Bounds::Any(),
+    "hand-derived minibatch gradient (false: autograd, for checking)");
 }
 
 // The training run as a whole (shared by train-local and the learner process).

@@ -146,6 +146,19 @@ class YamlLoader {
     return OkStatus();
   }
 
+  static Status Parse(const YAML::Node& n, const std::string& key, std::vector<std::string>* out) {
+    if (!n.IsSequence()) return TypeError(key, "a list of strings", n);
+    std::vector<std::string> v;
+    for (size_t i = 0; i < n.size(); ++i) {
+      std::string x;
+      Status st = Parse(n[i], key + "[" + std::to_string(i) + "]", &x);
+      if (!st.ok()) return st;
+      v.push_back(std::move(x));
+    }
+    *out = std::move(v);
+    return OkStatus();
+  }
+
   template <class T>
   static Status Check(const std::string& key, const T& value, const Bounds& b) {
     if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>) {
@@ -177,9 +190,10 @@ class YamlDumper {
   template <class T>
   void operator()(const char* key, T& value, Bounds, const char* /*help*/) {
     out_ << YAML::Key << key << YAML::Value;
-    if constexpr (std::is_same_v<T, std::vector<int>>) {
+    if constexpr (std::is_same_v<T, std::vector<int>> ||
+                  std::is_same_v<T, std::vector<std::string>>) {
       out_ << YAML::Flow << YAML::BeginSeq;
-      for (int x : value) out_ << x;
+      for (const auto& x : value) out_ << x;
       out_ << YAML::EndSeq;
     } else {
       out_ << value;

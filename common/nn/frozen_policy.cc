@@ -20,10 +20,32 @@ Result<std::unique_ptr<Policy>> MakeFrozenPolicy(const Config& config, AgentId a
   return p;
 }
 
+const std::vector<std::string>& FixedMemberSpecs(const Config& config, AgentId agent) {
+  return agent == AgentId::kObserver ? config.pool.fixed_observers : config.pool.fixed_targets;
+}
+
+Result<std::vector<std::unique_ptr<Policy>>> MakeFixedMembers(const Config& config, AgentId agent) {
+  RegisterTorchPolicies();
+  std::vector<std::unique_ptr<Policy>> members;
+  const std::vector<std::string>& specs = FixedMemberSpecs(config, agent);
+  for (size_t i = 0; i < specs.size(); ++i) {
+    Result<std::unique_ptr<Policy>> p = MakePolicy(specs[i], agent, config);
+    if (!p.ok()) {
+      return Status(p.status().code(), std::string("pool.fixed_") + AgentName(agent) + "s[" +
+                                           std::to_string(i) + "] = '" + specs[i] +
+                                           "': " + p.status().message());
+    }
+    members.push_back(std::move(p).value());
+  }
+  return members;
+}
+
 Status CheckFrozenAgents(const Config& config) {
   for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
     Result<std::unique_ptr<Policy>> p = MakeFrozenPolicy(config, a);
     if (!p.ok()) return p.status();
+    Result<std::vector<std::unique_ptr<Policy>>> members = MakeFixedMembers(config, a);
+    if (!members.ok()) return members.status();
   }
   return OkStatus();
 }

@@ -5,6 +5,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "common/config/config.h"
 #include "common/env/vector_env.h"
@@ -24,7 +25,13 @@ inline bool IsFrozen(const Config& config, AgentId agent) {
 Result<std::unique_ptr<Policy>> MakeFrozenPolicy(const Config& config, AgentId agent);
 
 // Makes each frozen agent's policy once and returns the first error; OK when none is frozen.
+// Also makes every fixed opponent-pool member (pool.fixed_observers, pool.fixed_targets).
 Status CheckFrozenAgents(const Config& config);
+
+// The fixed opponent-pool members that play `agent` (pool.fixed_observers for the observer,
+// pool.fixed_targets for the target), in list order; errors name the key and the spec.
+const std::vector<std::string>& FixedMemberSpecs(const Config& config, AgentId agent);
+Result<std::vector<std::unique_ptr<Policy>>> MakeFixedMembers(const Config& config, AgentId agent);
 
 // The files CoTrainer::Export writes for this config: "observer.pt and target.pt", or only the
 // trained agent's file (a frozen agent is not exported).

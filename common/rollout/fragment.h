@@ -41,8 +41,9 @@ struct AgentFragment {
 // latest episode statistics; the learner scores the snapshot with them.
 struct PoolEpisode {
   AgentId learner = AgentId::kObserver;
-  int64_t snapshot_id = 0;
+  int64_t snapshot_id = 0;  // -1 when the other agent played a fixed member
   EpisodeStats stats;
+  int fixed = -1;  // index into the other agent's pool.fixed_* list, or -1 (a snapshot)
 };
 
 struct Fragment {
@@ -84,7 +85,8 @@ struct PolicyWeights {
 struct PoolChoice {
   bool both_latest = true;
   AgentId learner = AgentId::kObserver;  // when !both_latest: the agent that learns
-  int64_t snapshot_id = -1;              // when !both_latest: snapshot of the other agent
+  int64_t snapshot_id = -1;              // when !both_latest: snapshot of the other agent, or -1
+  int fixed = -1;  // when !both_latest and snapshot_id < 0: the other agent's fixed member
 };
 
 // Draws an episode's choice from `pool` with u uniform in [0, 1): entry i with its probability,

@@ -342,7 +342,7 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
         {"sessions_lost", double(c.sessions_lost.load())},
         {"queue", double(service.QueueSize())},
     };
-    AddPoolColumns(trainer, &row);
+    AddPoolColumns(trainer, r, &row);
     if (const Status st = evaluator.Update(row.iteration, trainer, &row); !st.ok()) {
       spdlog::warn("evaluation skipped: {}", st.message());
     }

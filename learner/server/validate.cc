@@ -46,6 +46,8 @@ ExpectedShapes ShapesFor(const Config& config, int num_envs) {
   s.obs_dim[0] = ObsDim(AgentId::kObserver);
   s.obs_dim[1] = ObsDim(AgentId::kTarget);
   s.max_episode_steps = config.env.max_steps();
+  s.fixed_members[0] = static_cast<int>(config.pool.fixed_observers.size());
+  s.fixed_members[1] = static_cast<int>(config.pool.fixed_targets.size());
   return s;
 }
 
@@ -205,12 +207,20 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
   }
   for (int i = 0; i < m.pool_episodes_size(); ++i) {
     const auto& pe = m.pool_episodes(i);
-    if ((pe.learner() != cotrain::v1::AGENT_OBSERVER && pe.learner() != cotrain::v1::AGENT_TARGET) ||
-        pe.snapshot_id() < 0 || !pe.has_stats()) {
+    const bool agent =
+        pe.learner() == cotrain::v1::AGENT_OBSERVER || pe.learner() == cotrain::v1::AGENT_TARGET;
+    // The opponent's fixed members: pe.learner() is the other agent.
+    const int members = agent ? s.fixed_members[pe.learner() == cotrain::v1::AGENT_OBSERVER ? 1 : 0]
+                              : 0;
+    const bool snapshot = pe.fixed_member() == 0 && pe.snapshot_id() >= 0;
+    const bool fixed = pe.fixed_member() >= 1 && pe.fixed_member() <= members &&
+                       pe.snapshot_id() == -1;
+    if (!agent || !(snapshot || fixed) || !pe.has_stats()) {
       std::ostringstream o;
       o << where << ": pool episode " << i << " has learner " << static_cast<int>(pe.learner())
-        << ", snapshot_id " << pe.snapshot_id()
-        << " (learner must be an agent, snapshot_id >= 0, stats present)";
+        << ", snapshot_id " << pe.snapshot_id() << ", fixed_member " << pe.fixed_member()
+        << " (learner must be an agent and stats present; either snapshot_id >= 0 and "
+        << "fixed_member 0, or snapshot_id -1 and fixed_member in [1, " << members << "])";
       return InvalidArgument(o.str());
     }
     COTRAIN_RETURN_IF_ERROR(check_stats(pe.stats(), "pool episode", i));

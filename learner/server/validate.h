@@ -29,6 +29,7 @@ struct ExpectedShapes {
   int fragment_length = 0;  // L of the config
   int obs_dim[2] = {0, 0};  // per agent
   int max_episode_steps = 0;  // an episode's length is at most this
+  int fixed_members[2] = {0, 0};  // per agent: its fixed opponent-pool members (pool.fixed_*)
 };
 
 ExpectedShapes ShapesFor(const Config& config, int num_envs);

@@ -89,6 +89,7 @@ void ToProto(const Fragment& f, const std::string& actor_id, uint64_t sequence,
     cotrain::v1::PoolEpisode* m = out->add_pool_episodes();
     m->set_learner(static_cast<cotrain::v1::Agent>(pe.learner));
     m->set_snapshot_id(pe.snapshot_id);
+    m->set_fixed_member(pe.fixed + 1);
     StatsToProto(pe.stats, m->mutable_stats());
   }
 }
@@ -121,6 +122,7 @@ Fragment FromProto(const cotrain::v1::RolloutFragment& m) {
     PoolEpisode p;
     p.learner = static_cast<AgentId>(pe.learner());
     p.snapshot_id = pe.snapshot_id();
+    p.fixed = pe.fixed_member() - 1;
     p.stats = StatsFromProto(pe.stats());
     f.pool_episodes.push_back(p);
   }

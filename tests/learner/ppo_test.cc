@@ -165,6 +165,7 @@ TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
   cfg.ppo.num_sgd_iter = 1;
   cfg.ppo.sgd_minibatch_size = 64;
   cfg.ppo.kl_coeff = 0.0;
+  cfg.ppo.fused_update = false;  // the same gradient as the reference: only the optimizers differ
   Sampler sampler(cfg, 4, 2);
   Fragment frag;
   sampler.Sample(&frag);

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -12,6 +13,7 @@
 #include "actor/sampler.h"
 #include "common/nn/checkpoint_files.h"
 #include "learner/co_trainer.h"
+#include "learner/metrics.h"
 #include "learner/ppo.h"
 
 namespace cotrain {
@@ -168,6 +170,119 @@ TEST(PoolSampler, PlaysTheSnapshotMasksItsStepsAndReportsItsEpisodes) {
   for (int e = 0; e < E; ++e) EXPECT_TRUE(sampler.choice(e).both_latest) << e;
   ASSERT_TRUE(sampler.SetWeights(w).ok());
   EXPECT_EQ(sampler.num_snapshot_nets(), 0u);
+}
+
+TEST(PoolSampler, FixedMembersActAsTheirPolicyAreMaskedAndReported) {
+  Config cfg = PoolConfigOn();
+  cfg.pool.probability = 0.0;  // no snapshots: every pool episode plays the fixed member
+  cfg.pool.fixed_targets = {"p"};
+  cfg.pool.fixed_probability = 1.0;
+  const int E = 6, L = cfg.train.fragment_length;
+  Sampler sampler(cfg, E, 2);
+  ASSERT_TRUE(sampler.init_status().ok()) << sampler.init_status().message();
+  EXPECT_EQ(sampler.num_fixed(AgentId::kTarget), 1u);
+  EXPECT_EQ(sampler.num_fixed(AgentId::kObserver), 0u);
+  PControllerTarget p(cfg.baselines.k_target);
+  std::vector<bool> fixed(E, false);  // the first episodes were drawn at construction
+  int64_t fixed_finished = 0, reported = 0;
+  for (int k = 0; k < 3; ++k) {
+    Fragment f;
+    sampler.Sample(&f);
+    for (int t = 0; t < L; ++t) {
+      for (int e = 0; e < E; ++e) {
+        const size_t i = static_cast<size_t>(t) * E + e;
+        EXPECT_EQ(f.agents[0].trainable[i], 1);
+        EXPECT_EQ(f.agents[1].trainable[i], fixed[e] ? 0 : 1) << "t " << t << " e " << e;
+        if (fixed[e]) {
+          // The P-controller target's action from the bearing its observation holds.
+          const float* o = &f.agents[1].obs[i * 4];
+          const double bearing = std::atan2(o[2], o[3]);
+          float expected = 0.0f;
+          ActInput in;
+          in.batch = 1;
+          in.obs = o;
+          in.true_bearing = &bearing;
+          p.Act(in, &expected);
+          EXPECT_NEAR(f.agents[1].actions[i], expected, 1e-4) << "t " << t << " e " << e;
+          EXPECT_EQ(f.agents[1].log_std[i], 0.0f);
+        }
+        if (f.agents[0].terminated[i] || f.agents[0].truncated[i]) {
+          if (fixed[e]) ++fixed_finished;
+          fixed[e] = true;
+        }
+      }
+    }
+    for (const PoolEpisode& pe : f.pool_episodes) {
+      EXPECT_EQ(pe.learner, AgentId::kObserver);
+      EXPECT_EQ(pe.snapshot_id, -1);
+      EXPECT_EQ(pe.fixed, 0);
+      ++reported;
+    }
+  }
+  EXPECT_GT(fixed_finished, 0);
+  EXPECT_EQ(reported, fixed_finished);
+}
+
+TEST(PoolTrainer, FixedMemberEpisodesAreCountedPerMemberNotScoredAsSnapshots) {
+  Config cfg = PoolConfigOn();
+  cfg.pool.fixed_targets = {"random", "p"};
+  cfg.pool.fixed_observers = {"p"};
+  cfg.pool.fixed_probability = 0.5;
+  Sampler sampler(cfg, 8, 4);
+  ASSERT_TRUE(sampler.init_status().ok()) << sampler.init_status().message();
+  CoTrainer trainer(cfg);
+  ASSERT_TRUE(sampler.SetWeights(trainer.Weights()).ok());
+  std::vector<Fragment> batch(3);
+  for (auto& f : batch) sampler.Sample(&f);
+  int64_t fixed_played[3] = {0, 0, 0};  // observer p, target random, target p
+  for (const Fragment& f : batch) {
+    for (const PoolEpisode& pe : f.pool_episodes) {
+      ASSERT_GE(pe.fixed, 0);
+      ++fixed_played[pe.learner == AgentId::kTarget ? 0 : 1 + pe.fixed];
+    }
+  }
+  const TrainReport r = trainer.Train(batch);
+  ASSERT_EQ(r.fixed_members.size(), 3u);
+  EXPECT_EQ(r.fixed_members[0].agent, AgentId::kObserver);
+  EXPECT_EQ(r.fixed_members[1].agent, AgentId::kTarget);
+  EXPECT_EQ(r.fixed_members[2].index, 1);
+  int64_t total = 0;
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(r.fixed_members[i].episodes, fixed_played[i]) << i;
+    total += fixed_played[i];
+  }
+  EXPECT_GT(total, 0);
+  EXPECT_EQ(r.pool_episodes, total);
+  EXPECT_EQ(trainer.pool().recorded_episodes(), 0) << "fixed members are not snapshots to score";
+  MetricsRow row;
+  AddPoolColumns(trainer, r, &row);
+  std::vector<std::string> names;
+  for (const auto& [k, v] : row.extra) names.push_back(k);
+  EXPECT_NE(std::find(names.begin(), names.end(), "vs_target_1_p_return"), names.end());
+  EXPECT_NE(std::find(names.begin(), names.end(), "vs_observer_0_p_return"), names.end());
+}
+
+TEST(PoolConfig, FixedMembersNeedThePoolAProbabilityAndValidSpecs) {
+  const auto load = [](const std::string& pool) {
+    return LoadConfigFromString("pool:\n" + pool, "<test>");
+  };
+  EXPECT_TRUE(load("  enabled: true\n  fixed_targets: [random, p]\n  fixed_probability: 0.2\n").ok());
+  const auto error = [&](const std::string& pool) {
+    Result<Config> c = load(pool);
+    return c.ok() ? std::string() : c.status().message();
+  };
+  EXPECT_NE(error("  fixed_targets: [p]\n  fixed_probability: 0.2\n").find("pool.enabled"),
+            std::string::npos);
+  EXPECT_NE(error("  enabled: true\n  fixed_targets: [p]\n").find("fixed_probability"),
+            std::string::npos);
+  EXPECT_NE(error("  enabled: true\n  fixed_probability: 0.2\n").find("fixed_probability"),
+            std::string::npos);
+  EXPECT_NE(error("  enabled: true\n  fixed_observers: [bogus]\n  fixed_probability: 0.2\n")
+                .find("pool.fixed_observers[0]"),
+            std::string::npos);
+  EXPECT_NE(error("  enabled: true\n  fixed_targets: p\n  fixed_probability: 0.2\n")
+                .find("a list of strings"),
+            std::string::npos);
 }
 
 TEST(PoolSampler, ChoicesFollowTheProbabilitiesSent) {

@@ -186,6 +186,32 @@ TEST(ValidateTest, PoolFieldsRoundTripAndAreChecked) {
     refused(bad, "pool episode 0 has learner 7");
   }
   {
+    // A fixed member that this run's config does not have (SmallConfig lists none).
+    v1::RolloutFragment bad = m;
+    bad.mutable_pool_episodes(0)->set_snapshot_id(-1);
+    bad.mutable_pool_episodes(0)->set_fixed_member(1);
+    refused(bad, "fixed_member 1");
+  }
+  {
+    // With two fixed targets the observer's episode against the second one is accepted and
+    // arrives as index 1; a third is refused.
+    Config with = c;
+    with.pool.enabled = true;
+    with.pool.fixed_targets = {"p", "random"};
+    with.pool.fixed_probability = 0.5;
+    const ExpectedShapes sf = ShapesFor(with, 4);
+    v1::RolloutFragment ok = m;
+    ok.mutable_pool_episodes(0)->set_snapshot_id(-1);
+    ok.mutable_pool_episodes(0)->set_fixed_member(2);
+    ASSERT_TRUE(ValidateFragment(ok, &sf, 0, 1 << 20).ok());
+    EXPECT_EQ(wire::FromProto(ok).pool_episodes[0].fixed, 1);
+    ok.mutable_pool_episodes(0)->set_fixed_member(3);
+    EXPECT_EQ(ValidateFragment(ok, &sf, 0, 1 << 20).code(), StatusCode::kInvalidArgument);
+    ok.mutable_pool_episodes(0)->set_fixed_member(1);
+    ok.mutable_pool_episodes(0)->set_learner(v1::AGENT_TARGET);  // the target has no fixed observers
+    EXPECT_EQ(ValidateFragment(ok, &sf, 0, 1 << 20).code(), StatusCode::kInvalidArgument);
+  }
+  {
     v1::RolloutFragment bad = m;
     bad.mutable_pool_episodes(0)->mutable_stats()->set_ospa(std::nan(""));
     refused(bad, "pool episode 0 has return");

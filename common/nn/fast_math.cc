@@ -1,0 +1,112 @@
+#include "common/nn/fast_math.h"
+
+#include <immintrin.h>
+
+namespace cotrain {
+
+namespace {
+
+// Eigen's generic_fast_tanh_float: tanh(x) ~ x P(x^2) / Q(x^2) on [-7.9, 7.9].
+constexpr float kClamp = 7.90531110763549805f;
+constexpr float kTiny = 0.0004f;  // below it tanh(x) = x to float precision
+constexpr float kA1 = 4.89352455891786e-03f, kA3 = 6.37261928875436e-04f,
+                kA5 = 1.48572235717979e-05f, kA7 = 5.12229709037114e-08f,
+                kA9 = -8.60467152213735e-11f, kA11 = 2.00018790482477e-13f,
+                kA13 = -2.76076847742355e-16f;
+constexpr float kB0 = 4.89352518554385e-03f, kB2 = 2.26843463243900e-03f,
+                kB4 = 1.18534705686654e-04f, kB6 = 1.19825839466702e-06f;
+
+inline float TanhScalar(float x) {
+  const float ax = x < 0 ? -x : x;
+  if (ax < kTiny) return x;
+  const float c = x > kClamp ? kClamp : (x < -kClamp ? -kClamp : x);
+  const float x2 = c * c;
+  float p = kA13;
+  p = p * x2 + kA11;
+  p = p * x2 + kA9;
+  p = p * x2 + kA7;
+  p = p * x2 + kA5;
+  p = p * x2 + kA3;
+  p = p * x2 + kA1;
+  p = p * c;
+  float q = kB6;
+  q = q * x2 + kB4;
+  q = q * x2 + kB2;
+  q = q * x2 + kB0;
+  return p / q;
+}
+
+void TanhGeneric(float* x, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) x[i] = TanhScalar(x[i]);
+}
+
+void TanhBackwardGeneric(const float* h, const float* dh, float* dz, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) dz[i] = dh[i] * (1.0f - h[i] * h[i]);
+}
+
+__attribute__((target("avx2,fma"))) void TanhAvx2(float* x, int64_t n) {
+  const __m256 clamp_hi = _mm256_set1_ps(kClamp), clamp_lo = _mm256_set1_ps(-kClamp);
+  const __m256 tiny = _mm256_set1_ps(kTiny);
+  const __m256 sign_mask = _mm256_set1_ps(-0.0f);
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m256 v = _mm256_loadu_ps(x + i);
+    const __m256 c = _mm256_max_ps(clamp_lo, _mm256_min_ps(clamp_hi, v));
+    const __m256 x2 = _mm256_mul_ps(c, c);
+    __m256 p = _mm256_set1_ps(kA13);
+    p = _mm256_fmadd_ps(p, x2, _mm256_set1_ps(kA11));
+    p = _mm256_fmadd_ps(p, x2, _mm256_set1_ps(kA9));
+    p = _mm256_fmadd_ps(p, x2, _mm256_set1_ps(kA7));
+    p = _mm256_fmadd_ps(p, x2, _mm256_set1_ps(kA5));
+    p = _mm256_fmadd_ps(p, x2, _mm256_set1_ps(kA3));
+    p = _mm256_fmadd_ps(p, x2, _mm256_set1_ps(kA1));
+    p = _mm256_mul_ps(p, c);
+    __m256 q = _mm256_set1_ps(kB6);
+    q = _mm256_fmadd_ps(q, x2, _mm256_set1_ps(kB4));
+    q = _mm256_fmadd_ps(q, x2, _mm256_set1_ps(kB2));
+    q = _mm256_fmadd_ps(q, x2, _mm256_set1_ps(kB0));
+    const __m256 t = _mm256_div_ps(p, q);
+    const __m256 small = _mm256_cmp_ps(_mm256_andnot_ps(sign_mask, v), tiny, _CMP_LT_OQ);
+    _mm256_storeu_ps(x + i, _mm256_blendv_ps(t, v, small));
+  }
+  for (; i < n; ++i) x[i] = TanhScalar(x[i]);
+}
+
+__attribute__((target("avx2,fma"))) void TanhBackwardAvx2(const float* h, const float* dh,
+                                                          float* dz, int64_t n) {
+  const __m256 one = _mm256_set1_ps(1.0f);
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m256 hv = _mm256_loadu_ps(h + i);
+    const __m256 g = _mm256_fnmadd_ps(hv, hv, one);  // 1 - h^2
+    _mm256_storeu_ps(dz + i, _mm256_mul_ps(_mm256_loadu_ps(dh + i), g));
+  }
+  for (; i < n; ++i) dz[i] = dh[i] * (1.0f - h[i] * h[i]);
+}
+
+bool HasAvx2Fma() {
+  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return has;
+}
+
+}  // namespace
+
+void TanhInPlace(float* x, int64_t n) {
+  if (HasAvx2Fma()) {
+    TanhAvx2(x, n);
+  } else {
+    TanhGeneric(x, n);
+  }
+}
+
+void TanhBackward(const float* h, const float* dh, float* dz, int64_t n) {
+  if (HasAvx2Fma()) {
+    TanhBackwardAvx2(h, dh, dz, n);
+  } else {
+    TanhBackwardGeneric(h, dh, dz, n);
+  }
+}
+
+bool FastMathVectorised() { return HasAvx2Fma(); }
+
+}  // namespace cotrain

@@ -1,0 +1,22 @@
+// Elementwise kernels of the networks' hot loops, vectorised with AVX2 + FMA when the CPU has them
+// (checked once at run time; the build stays generic x86-64). LibTorch's tanh costs 2.2 ns per
+// element on this machine, more than all matrix products of a 64x64 MLP's forward pass; this one
+// costs a fraction of that.
+#pragma once
+
+#include <cstdint>
+
+namespace cotrain {
+
+// x[i] = tanh(x[i]) for i < n: the rational approximation Eigen uses for float
+// (generic_fast_tanh_float), within a few units in the last place of std::tanh, saturating to
+// +-1 beyond |x| = 7.9.
+void TanhInPlace(float* x, int64_t n);
+
+// dz[i] = dh[i] * (1 - h[i]^2): the gradient through tanh, given its output h. dz may alias dh.
+void TanhBackward(const float* h, const float* dh, float* dz, int64_t n);
+
+// True when the AVX2 + FMA kernels are in use.
+bool FastMathVectorised();
+
+}  // namespace cotrain

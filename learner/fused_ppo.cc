@@ -1,0 +1,163 @@
+#include "learner/fused_ppo.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/nn/fast_math.h"
+#include "common/util/check.h"
+
+namespace cotrain {
+
+namespace {
+
+// out[c] = sum over rows r of a[r * cols + c].
+void ColumnSums(const float* a, int64_t rows, int64_t cols, float* out) {
+  std::fill(out, out + cols, 0.0f);
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* row = a + r * cols;
+    for (int64_t c = 0; c < cols; ++c) out[c] += row[c];
+  }
+}
+
+}  // namespace
+
+FusedPpoGradient::FusedPpoGradient(ActorCritic model, int obs_dim)
+    : model_(std::move(model)), obs_dim_(obs_dim) {}
+
+void FusedPpoGradient::Bind(Mlp& mlp, Net* net, int64_t batch) {
+  const size_t n = mlp->layers.size();
+  net->w.resize(n);
+  net->b.resize(n);
+  net->gw.resize(n);
+  net->gb.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    torch::nn::Linear& l = mlp->layers[i];
+    net->w[i] = l->weight;
+    net->b[i] = l->bias;
+    net->gw[i] = l->weight.grad();
+    net->gb[i] = l->bias.grad();
+    COTRAIN_CHECK(net->gw[i].defined() && net->gb[i].defined());
+  }
+  if (batch == batch_ && net->h.size() + 1 == n) return;
+  net->h.clear();
+  net->dh.clear();
+  for (size_t i = 0; i + 1 < n; ++i) {
+    const int64_t width = mlp->layers[i]->weight.size(0);
+    net->h.push_back(torch::empty({batch, width}, torch::kFloat32));
+    net->dh.push_back(torch::empty({batch, width}, torch::kFloat32));
+  }
+  net->out = torch::empty({batch, mlp->layers.back()->weight.size(0)}, torch::kFloat32);
+}
+
+void FusedPpoGradient::Forward(Net& net, const torch::Tensor& x) {
+  const size_t n = net.w.size();
+  const torch::Tensor* in = &x;
+  for (size_t i = 0; i + 1 < n; ++i) {
+    at::addmm_out(net.h[i], net.b[i], *in, net.w[i].t());
+    TanhInPlace(net.h[i].data_ptr<float>(), net.h[i].numel());
+    in = &net.h[i];
+  }
+  at::addmm_out(net.out, net.b[n - 1], *in, net.w[n - 1].t());
+}
+
+void FusedPpoGradient::Backward(Net& net, const torch::Tensor& x, const torch::Tensor& dout) {
+  const size_t n = net.w.size();
+  const torch::Tensor* g = &dout;
+  for (size_t i = n; i-- > 0;) {
+    const torch::Tensor& input = i == 0 ? x : net.h[i - 1];
+    at::mm_out(net.gw[i], g->t(), input);
+    ColumnSums(g->data_ptr<float>(), g->size(0), g->size(1), net.gb[i].data_ptr<float>());
+    if (i == 0) break;
+    torch::Tensor& dh = net.dh[i - 1];
+    at::mm_out(dh, *g, net.w[i]);
+    float* d = dh.data_ptr<float>();
+    TanhBackward(net.h[i - 1].data_ptr<float>(), d, d, dh.numel());
+    g = &dh;
+  }
+}
+
+PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConfig& ppo,
+                                        double kl_coeff) {
+  torch::NoGradGuard ng;
+  const int d = obs_dim_;
+  const int cols = d + 6;
+  COTRAIN_CHECK_EQ(rows.size(1), cols);
+  COTRAIN_CHECK(rows.is_contiguous());
+  const int64_t B = rows.size(0);
+  GaussianPolicy& pi = model_->pi;
+  Bind(pi->net, &pi_, B);
+  Bind(model_->vf->net, &vf_, B);
+  if (B != batch_) {
+    batch_ = B;
+    dpi_ = torch::empty({B, pi_.out.size(1)}, torch::kFloat32);
+    dvf_ = torch::empty({B, 1}, torch::kFloat32);
+  }
+  const torch::Tensor x = rows.narrow(1, 0, d);
+  Forward(pi_, x);
+  Forward(vf_, x);
+
+  const bool free_ls = pi->free_log_std;
+  const int k = free_ls ? 1 : 2;
+  const double cap = pi->log_std_max;
+  const double free_raw = free_ls ? pi->log_std.item<double>() : 0.0;
+  const float* r = rows.data_ptr<float>();
+  const float* o = pi_.out.data_ptr<float>();
+  const float* v = vf_.out.data_ptr<float>();
+  float* dpi = dpi_.data_ptr<float>();
+  float* dvf = dvf_.data_ptr<float>();
+  const double inv_b = 1.0 / static_cast<double>(B);
+  const double lo = 1.0 - ppo.clip_param, hi = 1.0 + ppo.clip_param;
+  const double kl_w = kl_coeff * inv_b, ent_w = ppo.entropy_coeff * inv_b;
+  const double vf_w = 2.0 * ppo.vf_loss_coeff * inv_b;
+  double sum_surr = 0, sum_kl = 0, sum_vf = 0, sum_ent = 0, sum_dls = 0;
+  for (int64_t i = 0; i < B; ++i) {
+    const float* row = r + i * cols;
+    const double a = row[d], old_logp = row[d + 1], om = row[d + 2], ols = row[d + 3];
+    const double adv = row[d + 4], vt = row[d + 5];
+    const double m = o[i * k];
+    const double raw = free_ls ? free_raw : o[i * k + 1];
+    const double ls = std::min(raw, cap);
+    const bool ls_passes = raw <= cap;  // clamp_max lets the gradient through where raw <= cap
+    const double inv_std = std::exp(-ls);
+    const double z = (a - m) * inv_std;
+    const double logp = -0.5 * z * z - ls - kHalfLog2Pi;
+    const double ratio = std::exp(logp - old_logp);
+    const bool inside = ratio >= lo && ratio <= hi;
+    const double s1 = adv * ratio, s2 = adv * std::clamp(ratio, lo, hi);
+    sum_surr += std::min(s1, s2);
+    // d min(s1, s2) / d ratio as autograd takes it: the unclipped branch where it is the smaller
+    // (ties split evenly, both branches then having the same derivative inside the clip range).
+    const double dsurr = (s1 < s2 || inside) ? adv : 0.0;
+    const double g_logp = -dsurr * ratio * inv_b;  // d(-mean surr) / d logp_i
+    const double dm_ = om - m;
+    const double var_ratio = std::exp(2.0 * ols - 2.0 * ls);
+    const double e2ls = std::exp(-2.0 * ls);
+    sum_kl += ls - ols + 0.5 * var_ratio + 0.5 * dm_ * dm_ * e2ls - 0.5;
+    sum_ent += ls + 0.5 + kHalfLog2Pi;
+    const double d_mean = g_logp * z * inv_std + kl_w * (-dm_ * e2ls);
+    const double d_ls = ls_passes ? g_logp * (z * z - 1.0) +
+                                        kl_w * (1.0 - var_ratio - dm_ * dm_ * e2ls) - ent_w
+                                  : 0.0;
+    dpi[i * k] = static_cast<float>(d_mean);
+    if (free_ls) {
+      sum_dls += d_ls;
+    } else {
+      dpi[i * k + 1] = static_cast<float>(d_ls);
+    }
+    const double err = v[i] - vt;
+    const double e2 = err * err;
+    sum_vf += std::min(e2, ppo.vf_clip_param);
+    dvf[i] = static_cast<float>(e2 <= ppo.vf_clip_param ? vf_w * err : 0.0);
+  }
+  Backward(pi_, x, dpi_);
+  Backward(vf_, x, dvf_);
+  if (free_ls) pi->log_std.grad().fill_(sum_dls);
+  PpoLossValues out;
+  out.surrogate = sum_surr * inv_b;
+  out.kl = sum_kl * inv_b;
+  out.vf_loss = sum_vf * inv_b;
+  out.entropy = sum_ent * inv_b;
+  return out;
+}
+
+}  // namespace cotrain

@@ -1,0 +1,58 @@
+// The PPO loss and its gradient for one agent's minibatch without autograd: both MLPs' forward
+// and backward passes derived by hand, every matrix product an at::addmm_out / at::mm_out into
+// buffers allocated once, tanh and its derivative in vectorised loops (common/nn/fast_math.h),
+// and the Gaussian clipped-surrogate, KL, entropy and value terms with their derivatives in one
+// loop over the rows. The gradients land in the parameters' .grad() tensors (AgentLearner makes
+// them views of one flat buffer), overwriting them. It computes what PpoLoss + backward() compute
+// (learner/ppo.h), to float rounding: tests/learner/fused_ppo_test.cc holds the two side by side.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "common/config/ppo_config.h"
+#include "common/nn/models.h"
+
+namespace cotrain {
+
+// Means over the minibatch, as PpoLossTerms holds them.
+struct PpoLossValues {
+  double surrogate = 0.0;  // mean clipped surrogate
+  double kl = 0.0;         // mean KL(behaviour || current)
+  double vf_loss = 0.0;    // mean min((V - V_target)^2, vf_clip_param)
+  double entropy = 0.0;    // mean entropy
+};
+
+class FusedPpoGradient {
+ public:
+  // `model` must outlive this object; its parameters may be re-pointed (AgentLearner::Flatten)
+  // between calls: they are looked up on every call.
+  FusedPpoGradient(ActorCritic model, int obs_dim);
+
+  // rows: [B, obs_dim + 6] contiguous (PackBatch's columns: obs, action, logp, mean, log_std,
+  // advantage, value target). Writes d(total loss)/d(parameter) into every parameter's grad.
+  PpoLossValues Compute(const torch::Tensor& rows, const PpoConfig& ppo, double kl_coeff);
+
+ private:
+  // One MLP's tensors for this call: weights, biases and their gradients, activations.
+  struct Net {
+    std::vector<torch::Tensor> w, b, gw, gb;
+    std::vector<torch::Tensor> h;   // [B, width] post-tanh activations of the hidden layers
+    torch::Tensor out;              // [B, out] linear output
+    std::vector<torch::Tensor> dh;  // [B, width] gradient scratch per hidden layer
+  };
+  void Bind(Mlp& mlp, Net* net, int64_t batch);
+  static void Forward(Net& net, const torch::Tensor& x);
+  // dout: [B, out] gradient of the loss w.r.t. the output; fills gw, gb.
+  static void Backward(Net& net, const torch::Tensor& x, const torch::Tensor& dout);
+
+  ActorCritic model_;
+  int obs_dim_;
+  int64_t batch_ = -1;
+  Net pi_, vf_;
+  torch::Tensor dpi_, dvf_;  // [B, pi out], [B, 1]
+};
+
+}  // namespace cotrain

@@ -1,0 +1,199 @@
+// The hand-derived PPO gradient (learner/fused_ppo.h) against autograd's on the same rows: both
+// agents, several network sizes, with and without the KL term, the entropy bonus, ratio clipping,
+// the value clip, the log-std cap, a free log-std and normalised value targets.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include "common/nn/fast_math.h"
+#include "common/util/rng.h"
+#include "learner/ppo.h"
+
+namespace cotrain {
+namespace {
+
+struct Variant {
+  std::string name;
+  std::vector<int> hidden;
+  double kl_coeff = 0.0;
+  double entropy_coeff = 0.0;
+  double vf_clip = 1e4;
+  double log_std_max = 1e9;
+  bool free_log_std = false;
+  double target_scale = 1.0;  // value targets ~ N(0, scale): PopArt's units are ~1, raw ones ~30
+};
+
+// Rows as PackBatch lays them out, from the learner's own policy with a perturbed behaviour, so
+// that ratios spread well beyond the clip range.
+torch::Tensor MakeRows(AgentLearner& learner, int64_t batch, const Variant& v, uint64_t seed) {
+  const int d = ObsDim(learner.agent());
+  Rng rng(seed);
+  torch::Tensor rows = torch::empty({batch, d + 6});
+  float* r = rows.data_ptr<float>();
+  torch::NoGradGuard ng;
+  torch::Tensor obs = torch::empty({batch, d});
+  float* o = obs.data_ptr<float>();
+  for (int64_t i = 0; i < batch * d; ++i) o[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
+  auto [mean, log_std] = learner.model()->pi->forward(obs);
+  mean = mean.contiguous();
+  log_std = log_std.contiguous();
+  for (int64_t i = 0; i < batch; ++i) {
+    float* row = r + i * (d + 6);
+    for (int k = 0; k < d; ++k) row[k] = o[i * d + k];
+    const double m = mean.data_ptr<float>()[i], ls = log_std.data_ptr<float>()[i];
+    const double old_mean = m + 0.3 * rng.Normal(), old_ls = ls + 0.3 * rng.Normal();
+    const double a = old_mean + std::exp(old_ls) * rng.Normal();
+    const double z = (a - old_mean) * std::exp(-old_ls);
+    row[d] = static_cast<float>(a);
+    row[d + 1] = static_cast<float>(-0.5 * z * z - old_ls - kHalfLog2Pi);
+    row[d + 2] = static_cast<float>(old_mean);
+    row[d + 3] = static_cast<float>(old_ls);
+    row[d + 4] = static_cast<float>(rng.Normal());                   // standardised advantage
+    row[d + 5] = static_cast<float>(v.target_scale * rng.Normal());  // value target
+  }
+  return rows;
+}
+
+// Policy outputs that vary from row to row (the initial output layer has gain 0.01): means and
+// log-stds spread around -0.3 by about +-1, so that a cap there is active on some rows only.
+void SpreadOutputs(AgentLearner& learner) {
+  torch::NoGradGuard ng;
+  torch::nn::Linear& out = learner.model()->pi->net->layers.back();
+  out->weight.normal_(0.0, 2.0 / std::sqrt(static_cast<double>(out->weight.size(1))));
+  out->bias.fill_(-0.3);
+}
+
+double RelativeError(const torch::Tensor& a, const torch::Tensor& b) {
+  return (a - b).norm().item<double>() / std::max(1e-30, b.norm().item<double>());
+}
+
+TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
+  const std::vector<Variant> variants = {
+      {"plain 16x16", {16, 16}},
+      {"64x64 with KL and entropy", {64, 64}, 0.3, 0.01},
+      {"value clip and raw-scale targets", {64, 64}, 0.2, 0.0, 50.0, 1e9, false, 30.0},
+      {"log-std cap", {32, 32}, 0.2, 0.005, 1e4, -0.3},
+      {"free log-std under a cap", {64, 64}, 0.2, 0.01, 1e4, 0.2, true},
+      {"three layers", {32, 48, 24}, 0.1},
+      {"256x256", {256, 256}, 0.2, 0.0, 2.0},
+  };
+  for (AgentId agent : {AgentId::kObserver, AgentId::kTarget}) {
+    for (const Variant& v : variants) {
+      SCOPED_TRACE(std::string(AgentName(agent)) + ", " + v.name);
+      Config cfg;
+      cfg.model.hidden = v.hidden;
+      cfg.model.vf_hidden = v.hidden;
+      cfg.model.free_log_std = v.free_log_std;
+      cfg.model.init_log_std = -0.2;
+      cfg.model.log_std_max = v.log_std_max;
+      cfg.ppo.kl_coeff = v.kl_coeff;
+      cfg.ppo.entropy_coeff = v.entropy_coeff;
+      cfg.ppo.vf_clip_param = v.vf_clip;
+      cfg.ppo.clip_param = 0.2;
+      cfg.model.orthogonal_init = true;
+      torch::manual_seed(7);
+      Config autograd_cfg = cfg;
+      autograd_cfg.ppo.fused_update = false;
+      cfg.ppo.fused_update = true;
+      AgentLearner fused(agent, cfg), reference(agent, autograd_cfg);
+      {
+        torch::NoGradGuard ng;
+        SpreadOutputs(reference);
+        const_cast<torch::Tensor&>(fused.flat_params()).copy_(reference.flat_params());
+      }
+      const torch::Tensor rows = MakeRows(reference, 512, v, 99);
+      const PpoLossValues a = reference.ComputeGradients(rows);
+      const torch::Tensor want = reference.flat_grad().clone();
+      const PpoLossValues b = fused.ComputeGradients(rows);
+      const torch::Tensor got = fused.flat_grad().clone();
+      {
+        // For the record: both against the same loss computed in double precision.
+        ActorCritic ref64(ObsDim(agent), cfg.model);
+        ref64->to(torch::kFloat64);
+        {
+          torch::NoGradGuard ng;
+          auto src = reference.model()->parameters();
+          auto dst = ref64->parameters();
+          for (size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
+        }
+        const torch::Tensor r64 = rows.to(torch::kFloat64);
+        const int d = ObsDim(agent);
+        auto [m64, ls64] = ref64->pi->forward(r64.narrow(1, 0, d));
+        PpoLossTerms t =
+            PpoLoss(r64.narrow(1, d, 1), r64.narrow(1, d + 1, 1), r64.narrow(1, d + 2, 1),
+                    r64.narrow(1, d + 3, 1), r64.narrow(1, d + 4, 1), r64.narrow(1, d + 5, 1), m64,
+                    ls64, ref64->vf->net->forward(r64.narrow(1, 0, d)), cfg.ppo, v.kl_coeff);
+        t.total.backward();
+        std::vector<torch::Tensor> gs;
+        for (auto& p : ref64->parameters()) gs.push_back(p.grad().flatten());
+        const torch::Tensor exact = torch::cat(gs).to(torch::kFloat32);
+        std::printf("%s, %s: relative error vs double: autograd %.2e, fused %.2e\n",
+                    AgentName(agent), v.name.c_str(), RelativeError(want, exact),
+                    RelativeError(got, exact));
+      }
+      EXPECT_LT(RelativeError(got, want), 1e-5);
+      EXPECT_NEAR(b.surrogate, a.surrogate, 1e-6 * (1 + std::abs(a.surrogate)));
+      EXPECT_NEAR(b.kl, a.kl, 1e-6 * (1 + std::abs(a.kl)));
+      EXPECT_NEAR(b.vf_loss, a.vf_loss, 1e-6 * (1 + std::abs(a.vf_loss)));
+      EXPECT_NEAR(b.entropy, a.entropy, 1e-6 * (1 + std::abs(a.entropy)));
+      // Every parameter tensor, not only the whole: a wrong bias gradient would hide in the norm.
+      auto pa = reference.model()->parameters();
+      auto pb = fused.model()->parameters();
+      for (size_t i = 0; i < pa.size(); ++i) {
+        EXPECT_LT(RelativeError(pb[i].grad(), pa[i].grad()), 2e-5) << "parameter " << i;
+      }
+    }
+  }
+}
+
+// The rows above must reach the branches the test is about.
+TEST(FusedPpo, TheTestRowsClipRatiosAndValuesAndHitTheCap) {
+  Config cfg;
+  cfg.model.init_log_std = -0.2;
+  cfg.model.log_std_max = -0.3;
+  torch::manual_seed(7);
+  AgentLearner learner(AgentId::kObserver, cfg);
+  {
+    torch::NoGradGuard ng;
+    SpreadOutputs(learner);
+  }
+  Variant v;
+  v.target_scale = 30.0;
+  const torch::Tensor rows = MakeRows(learner, 512, v, 99);
+  const int d = kObserverObsDim;
+  torch::NoGradGuard ng;
+  auto [mean, log_std] = learner.model()->pi->forward(rows.narrow(1, 0, d));
+  const torch::Tensor logp = GaussianLogProb(rows.narrow(1, d, 1), mean, log_std);
+  const torch::Tensor ratio = torch::exp(logp - rows.narrow(1, d + 1, 1));
+  EXPECT_GT(((ratio < 0.8) | (ratio > 1.2)).sum().item<int64_t>(), 100);
+  const torch::Tensor raw = learner.model()->pi->net->forward(rows.narrow(1, 0, d)).narrow(1, 1, 1);
+  const int64_t capped = (raw > -0.3).sum().item<int64_t>();
+  EXPECT_GT(capped, 50);
+  EXPECT_LT(capped, 462);
+  const torch::Tensor err = learner.model()->vf->net->forward(rows.narrow(1, 0, d)) -
+                            rows.narrow(1, d + 5, 1);
+  EXPECT_GT((err * err > 50.0).sum().item<int64_t>(), 100);
+}
+
+TEST(FastMath, TanhWithinAFewUlpOfStdTanhAndItsBackward) {
+  std::vector<float> x(1003), y;
+  Rng rng(3);
+  for (float& v : x) v = static_cast<float>(12.0 * rng.Uniform() - 6.0);
+  x[0] = 0.0f;
+  x[1] = 1e-5f;
+  x[2] = -20.0f;
+  x[3] = 20.0f;
+  y = x;
+  TanhInPlace(y.data(), static_cast<int64_t>(y.size()));
+  for (size_t i = 0; i < x.size(); ++i) {
+    EXPECT_NEAR(y[i], std::tanh(x[i]), 4e-7f * std::max(1.0f, std::abs(std::tanh(x[i])))) << x[i];
+  }
+  std::vector<float> dh(x.size(), 2.0f), dz(x.size());
+  TanhBackward(y.data(), dh.data(), dz.data(), static_cast<int64_t>(x.size()));
+  for (size_t i = 0; i < x.size(); ++i) EXPECT_NEAR(dz[i], 2.0f * (1.0f - y[i] * y[i]), 1e-6f);
+  std::printf("fast tanh: %s\n", FastMathVectorised() ? "AVX2 + FMA" : "generic");
+}
+
+}  // namespace
+}  // namespace cotrain
