@@ -80,3 +80,6 @@ pool:                    # opponent pool, prioritised fictitious self-play (docs
   probability: 0.5       # chance that an episode plays a pool snapshot
   priority_power: 2.0    # snapshot weight (1 - learner's score against it)^power
   score_decay: 0.9       # EMA factor of a snapshot's score per recorded episode
+  fixed_targets: []       # fixed targets the observer also meets (league): p, random, ts:, ckpt:
+  fixed_observers: []     # fixed observers the target also meets
+  fixed_probability: 0.0  # chance that an episode plays a fixed member
