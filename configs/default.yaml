@@ -35,6 +35,7 @@ model:
   orthogonal_init: true
   init_log_std: 0.0
   log_std_max: 0.0        # cap of the action log-std (std <= 1): see docs/training.md
+  central_critic: false    # value MLP sees both agents' observations (docs/training.md)
 ppo:
   gamma: 0.99
   lambda: 0.95

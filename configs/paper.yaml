@@ -34,6 +34,7 @@ model:
   free_log_std: false
   orthogonal_init: false
   init_log_std: 0.0
+  central_critic: false    # value MLP sees both agents' observations (docs/training.md)
 ppo:
   gamma: 0.99
   lambda: 1.0

@@ -142,13 +142,13 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
   if (r.trained_steps > 0) {
     if (config_.train.num_threads >= 2 && train[0] && train[1]) {
       std::thread other([&] {
-        r.agents[1] = learners_[1]->Train(frags[1], lr, rngs_[1]);
+        r.agents[1] = learners_[1]->Train(frags[1], lr, rngs_[1], frags[0]);
       });
-      r.agents[0] = learners_[0]->Train(frags[0], lr, rngs_[0]);
+      r.agents[0] = learners_[0]->Train(frags[0], lr, rngs_[0], frags[1]);
       other.join();
     } else {
       for (int a = 0; a < kNumAgents; ++a) {
-        if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a]);
+        if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
       }
     }
   }

@@ -21,8 +21,8 @@ void ColumnSums(const float* a, int64_t rows, int64_t cols, float* out) {
 
 }  // namespace
 
-FusedPpoGradient::FusedPpoGradient(ActorCritic model, int obs_dim)
-    : model_(std::move(model)), obs_dim_(obs_dim) {}
+FusedPpoGradient::FusedPpoGradient(ActorCritic model, PackedColumns columns)
+    : model_(std::move(model)), cols_(columns) {}
 
 void FusedPpoGradient::Bind(Mlp& mlp, Net* net, int64_t batch) {
   const size_t n = mlp->layers.size();
@@ -79,8 +79,8 @@ void FusedPpoGradient::Backward(Net& net, const torch::Tensor& x, const torch::T
 PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConfig& ppo,
                                         double kl_coeff) {
   torch::NoGradGuard ng;
-  const int d = obs_dim_;
-  const int cols = d + 6;
+  const PackedColumns& c = cols_;
+  const int cols = c.count();
   COTRAIN_CHECK_EQ(rows.size(1), cols);
   COTRAIN_CHECK(rows.is_contiguous());
   const int64_t B = rows.size(0);
@@ -92,9 +92,10 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
     dpi_ = torch::empty({B, pi_.out.size(1)}, torch::kFloat32);
     dvf_ = torch::empty({B, 1}, torch::kFloat32);
   }
-  const torch::Tensor x = rows.narrow(1, 0, d);
+  const torch::Tensor x = rows.narrow(1, 0, c.obs_dim);
+  const torch::Tensor xv = rows.narrow(1, c.critic_begin(), c.critic_width());
   Forward(pi_, x);
-  Forward(vf_, x);
+  Forward(vf_, xv);
 
   const bool free_ls = pi->free_log_std;
   const int k = free_ls ? 1 : 2;
@@ -112,8 +113,8 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
   double sum_surr = 0, sum_kl = 0, sum_vf = 0, sum_ent = 0, sum_dls = 0;
   for (int64_t i = 0; i < B; ++i) {
     const float* row = r + i * cols;
-    const double a = row[d], old_logp = row[d + 1], om = row[d + 2], ols = row[d + 3];
-    const double adv = row[d + 4], vt = row[d + 5];
+    const double a = row[c.action()], old_logp = row[c.logp()], om = row[c.mean()];
+    const double ols = row[c.log_std()], adv = row[c.advantage()], vt = row[c.value_target()];
     const double m = o[i * k];
     const double raw = free_ls ? free_raw : o[i * k + 1];
     const double ls = std::min(raw, cap);
@@ -150,7 +151,7 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
     dvf[i] = static_cast<float>(e2 <= ppo.vf_clip_param ? vf_w * err : 0.0);
   }
   Backward(pi_, x, dpi_);
-  Backward(vf_, x, dvf_);
+  Backward(vf_, xv, dvf_);
   if (free_ls) pi->log_std.grad().fill_(sum_dls);
   PpoLossValues out;
   out.surrogate = sum_surr * inv_b;

@@ -17,6 +17,23 @@
 
 namespace cotrain {
 
+// The columns of a packed train batch (AgentLearner::PackBatch), one row per trainable step: the
+// policy's observation, the critic's input when it is not that observation (a central critic),
+// then action, behaviour logp, mean and log-std, advantage and value target.
+struct PackedColumns {
+  int obs_dim = 0;
+  int critic_dim = 0;  // 0: the critic reads the policy's observation
+  int critic_begin() const { return critic_dim > 0 ? obs_dim : 0; }
+  int critic_width() const { return critic_dim > 0 ? critic_dim : obs_dim; }
+  int action() const { return obs_dim + critic_dim; }
+  int logp() const { return action() + 1; }
+  int mean() const { return action() + 2; }
+  int log_std() const { return action() + 3; }
+  int advantage() const { return action() + 4; }
+  int value_target() const { return action() + 5; }
+  int count() const { return action() + 6; }
+};
+
 // Means over the minibatch, as PpoLossTerms holds them.
 struct PpoLossValues {
   double surrogate = 0.0;  // mean clipped surrogate
@@ -29,10 +46,10 @@ class FusedPpoGradient {
  public:
   // `model` must outlive this object; its parameters may be re-pointed (AgentLearner::Flatten)
   // between calls: they are looked up on every call.
-  FusedPpoGradient(ActorCritic model, int obs_dim);
+  FusedPpoGradient(ActorCritic model, PackedColumns columns);
 
-  // rows: [B, obs_dim + 6] contiguous (PackBatch's columns: obs, action, logp, mean, log_std,
-  // advantage, value target). Writes d(total loss)/d(parameter) into every parameter's grad.
+  // rows: [B, columns.count()] contiguous. Writes d(total loss)/d(parameter) into every
+  // parameter's grad.
   PpoLossValues Compute(const torch::Tensor& rows, const PpoConfig& ppo, double kl_coeff);
 
  private:
@@ -49,7 +66,7 @@ class FusedPpoGradient {
   static void Backward(Net& net, const torch::Tensor& x, const torch::Tensor& dout);
 
   ActorCritic model_;
-  int obs_dim_;
+  PackedColumns cols_;
   int64_t batch_ = -1;
   Net pi_, vf_;
   torch::Tensor dpi_, dvf_;  // [B, pi out], [B, 1]

@@ -72,7 +72,9 @@ PpoLossTerms PpoLoss(const torch::Tensor& actions, const torch::Tensor& old_logp
 
 AgentLearner::AgentLearner(AgentId agent, const Config& config)
     : agent_(agent), config_(config), obs_dim_(ObsDim(agent)), kl_coeff_(config.ppo.kl_coeff) {
-  model_ = ActorCritic(obs_dim_, config.model);
+  cols_.obs_dim = obs_dim_;
+  cols_.critic_dim = config.model.central_critic ? kObserverObsDim + kTargetObsDim : 0;
+  model_ = ActorCritic(obs_dim_, CriticInputDim(agent, config.model), config.model);
   Flatten();
   adam_.exp_avg = torch::zeros_like(flat_);
   adam_.exp_avg_sq = torch::zeros_like(flat_);
@@ -99,8 +101,23 @@ void AgentLearner::Flatten() {
   flat_grad_ = grad;
 }
 
+namespace {
+
+// Rows of the central critic's input: the observer's observation, then the target's, of `rows`
+// consecutive rows of each (`obs_o`, `obs_t`), into `out`.
+void JointRows(const float* obs_o, const float* obs_t, int64_t rows, float* out) {
+  for (int64_t i = 0; i < rows; ++i) {
+    std::memcpy(out, obs_o + i * kObserverObsDim, sizeof(float) * kObserverObsDim);
+    std::memcpy(out + kObserverObsDim, obs_t + i * kTargetObsDim, sizeof(float) * kTargetObsDim);
+    out += kObserverObsDim + kTargetObsDim;
+  }
+}
+
+}  // namespace
+
 torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& fragments,
-                                      AgentTrainStats* stats) {
+                                      AgentTrainStats* stats,
+                                      const std::vector<const AgentFragment*>& others) {
   torch::NoGradGuard ng;
   // Only trainable steps become rows (AgentFragment::trainable); GAE runs over every step, and
   // since a masked stretch is a whole episode no trainable step's advantage depends on it.
@@ -115,20 +132,38 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     }
   }
   const int d = obs_dim_;
-  const int cols = d + 6;
+  const PackedColumns& c = cols_;
+  const int cols = c.count();
+  const bool central = c.critic_dim > 0;
+  if (central) COTRAIN_CHECK_EQ(others.size(), fragments.size());
   torch::Tensor packed = torch::empty({n, cols}, torch::kFloat32);
   float* out = packed.data_ptr<float>();
   int64_t row = 0;
-  for (const auto* f : fragments) {
+  for (size_t k = 0; k < fragments.size(); ++k) {
+    const AgentFragment* f = fragments[k];
     COTRAIN_CHECK_EQ(f->obs_dim, d);
     const int64_t m = static_cast<int64_t>(f->length) * f->num_envs;
     const int64_t nt = static_cast<int64_t>(f->truncated_obs.size()) / d;
-    // One value forward over obs, truncated finals and last obs.
-    torch::Tensor in = torch::empty({m + nt + f->num_envs, d}, torch::kFloat32);
+    const int64_t total = m + nt + f->num_envs;
+    // One value forward over the critic's inputs of obs, truncated finals and last obs.
+    const int dv = c.critic_width();
+    torch::Tensor in = torch::empty({total, dv}, torch::kFloat32);
     float* ip = in.data_ptr<float>();
-    std::memcpy(ip, f->obs.data(), sizeof(float) * m * d);
-    std::memcpy(ip + m * d, f->truncated_obs.data(), sizeof(float) * nt * d);
-    std::memcpy(ip + (m + nt) * d, f->last_obs.data(), sizeof(float) * f->num_envs * d);
+    if (central) {
+      const AgentFragment* g = others[k];
+      COTRAIN_CHECK_EQ(g->length, f->length);
+      COTRAIN_CHECK_EQ(g->num_envs, f->num_envs);
+      COTRAIN_CHECK_EQ(static_cast<int64_t>(g->truncated_obs.size()) / g->obs_dim, nt);
+      const AgentFragment* o = agent_ == AgentId::kObserver ? f : g;
+      const AgentFragment* t = agent_ == AgentId::kObserver ? g : f;
+      JointRows(o->obs.data(), t->obs.data(), m, ip);
+      JointRows(o->truncated_obs.data(), t->truncated_obs.data(), nt, ip + m * dv);
+      JointRows(o->last_obs.data(), t->last_obs.data(), f->num_envs, ip + (m + nt) * dv);
+    } else {
+      std::memcpy(ip, f->obs.data(), sizeof(float) * m * d);
+      std::memcpy(ip + m * d, f->truncated_obs.data(), sizeof(float) * nt * d);
+      std::memcpy(ip + (m + nt) * d, f->last_obs.data(), sizeof(float) * f->num_envs * d);
+    }
     const torch::Tensor v = model_->vf->forward(in).contiguous();
     const float* vp = v.data_ptr<float>();
     adv_.resize(m);
@@ -141,12 +176,13 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
       float* r = out + row * cols;
       ++row;
       std::memcpy(r, f->obs.data() + i * d, sizeof(float) * d);
-      r[d] = f->actions[i];
-      r[d + 1] = f->logp[i];
-      r[d + 2] = f->mean[i];
-      r[d + 3] = f->log_std[i];
-      r[d + 4] = adv_[i];
-      r[d + 5] = vt_[i];
+      if (central) std::memcpy(r + d, ip + i * dv, sizeof(float) * dv);
+      r[c.action()] = f->actions[i];
+      r[c.logp()] = f->logp[i];
+      r[c.mean()] = f->mean[i];
+      r[c.log_std()] = f->log_std[i];
+      r[c.advantage()] = adv_[i];
+      r[c.value_target()] = vt_[i];
     }
   }
   COTRAIN_CHECK_EQ(row, n);
@@ -162,7 +198,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
   double sum_t = 0, sum_t2 = 0, sum_e = 0, sum_e2 = 0, sum_a = 0, sum_a2 = 0;
   for (int64_t i = 0; i < n; ++i) {
     const float* r = out + i * cols;
-    const double vt = r[d + 5], e = vt - values_[i], a = r[d + 4];
+    const double vt = r[c.value_target()], e = vt - values_[i], a = r[c.advantage()];
     sum_t += vt;
     sum_t2 += vt * vt;
     sum_e += e;
@@ -178,7 +214,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     UpdateValueStats(sum_t / n, sum_t2 / n);
     const double mu = model_->vf->ret_mean_value(), inv = 1.0 / model_->vf->ret_std_value();
     for (int64_t i = 0; i < n; ++i) {
-      float& vt = out[i * cols + d + 5];
+      float& vt = out[i * cols + c.value_target()];
       vt = static_cast<float>((vt - mu) * inv);
     }
     st->value_mean = mu;
@@ -189,7 +225,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     const double std_a = std::sqrt(std::max(0.0, sum_a2 / n - mean_a * mean_a));
     const double inv = 1.0 / std::max(std_a, 1e-4);
     for (int64_t i = 0; i < n; ++i) {
-      float& a = out[i * cols + d + 4];
+      float& a = out[i * cols + c.advantage()];
       a = static_cast<float>((a - mean_a) * inv);
     }
   }
@@ -234,10 +270,11 @@ void AgentLearner::MeasureHealth(const torch::Tensor& packed, AgentTrainStats* s
     return;
   }
   const int64_t stride = std::max<int64_t>(1, n / kMaxRows);
-  const torch::Tensor obs =
-      packed.index_select(0, torch::arange(0, n, stride, torch::kInt64)).narrow(1, 0, obs_dim_);
+  const torch::Tensor sample = packed.index_select(0, torch::arange(0, n, stride, torch::kInt64));
+  const torch::Tensor obs = sample.narrow(1, 0, obs_dim_);
   const torch::Tensor out = hidden_saturation(model_->pi->net, obs, &stats->pi_saturation);
-  hidden_saturation(model_->vf->net, obs, &stats->vf_saturation);
+  hidden_saturation(model_->vf->net, sample.narrow(1, cols_.critic_begin(), cols_.critic_width()),
+                    &stats->vf_saturation);
   GaussianPolicy& pi = model_->pi;
   const torch::Tensor raw_log_std =
       pi->free_log_std ? pi->log_std.expand({obs.size(0), 1}) : out.narrow(1, 1, 1);
@@ -248,16 +285,17 @@ void AgentLearner::MeasureHealth(const torch::Tensor& packed, AgentTrainStats* s
 
 PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
   if (config_.ppo.fused_update) {
-    if (!fused_) fused_ = std::make_unique<FusedPpoGradient>(model_, obs_dim_);
+    if (!fused_) fused_ = std::make_unique<FusedPpoGradient>(model_, cols_);
     return fused_->Compute(rows, config_.ppo, kl_coeff_);
   }
-  const int d = obs_dim_;
-  const torch::Tensor obs = rows.narrow(1, 0, d);
-  auto [mean, log_std] = model_->pi->forward(obs);
-  const torch::Tensor value = model_->vf->net->forward(obs);
-  PpoLossTerms t = PpoLoss(rows.narrow(1, d, 1), rows.narrow(1, d + 1, 1), rows.narrow(1, d + 2, 1),
-                           rows.narrow(1, d + 3, 1), rows.narrow(1, d + 4, 1),
-                           rows.narrow(1, d + 5, 1), mean, log_std, value, config_.ppo, kl_coeff_);
+  const PackedColumns& c = cols_;
+  auto [mean, log_std] = model_->pi->forward(rows.narrow(1, 0, c.obs_dim));
+  const torch::Tensor value =
+      model_->vf->net->forward(rows.narrow(1, c.critic_begin(), c.critic_width()));
+  const auto col = [&](int i) { return rows.narrow(1, i, 1); };
+  PpoLossTerms t = PpoLoss(col(c.action()), col(c.logp()), col(c.mean()), col(c.log_std()),
+                           col(c.advantage()), col(c.value_target()), mean, log_std, value,
+                           config_.ppo, kl_coeff_);
   flat_grad_.zero_();
   t.total.backward();
   PpoLossValues v;
@@ -300,9 +338,9 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
 }
 
 AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fragments, double lr,
-                                    Rng& rng) {
+                                    Rng& rng, const std::vector<const AgentFragment*>& others) {
   AgentTrainStats s;
-  const torch::Tensor packed = PackBatch(fragments, &s);
+  const torch::Tensor packed = PackBatch(fragments, &s, others);
   MeasureHealth(packed, &s);
   const int64_t n = packed.size(0);
   if (n == 0) {  // every step was played as a pool snapshot: nothing of this agent to learn
@@ -314,7 +352,7 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
   perm_.resize(static_cast<size_t>(n));
   int64_t* pp = perm_.data();
   for (int64_t i = 0; i < n; ++i) pp[i] = i;
-  const int cols = obs_dim_ + 6;
+  const int cols = cols_.count();
   if (rows_.dim() != 2 || rows_.size(0) != mb) rows_ = torch::empty({mb, cols}, torch::kFloat32);
   const float* src = packed.data_ptr<float>();
   float* dst = rows_.data_ptr<float>();

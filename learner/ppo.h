@@ -85,8 +85,11 @@ class AgentLearner {
  public:
   AgentLearner(AgentId agent, const Config& config);
 
-  // Trains on every sample of the fragments (one train batch); lr for this batch.
-  AgentTrainStats Train(const std::vector<const AgentFragment*>& fragments, double lr, Rng& rng);
+  // Trains on every sample of the fragments (one train batch); lr for this batch. With
+  // model.central_critic, others[i] is the other agent's side of fragments[i] (the same steps),
+  // from which the critic's input is made; otherwise it is ignored.
+  AgentTrainStats Train(const std::vector<const AgentFragment*>& fragments, double lr, Rng& rng,
+                        const std::vector<const AgentFragment*>& others = {});
 
   // The gradient of the PPO loss on `rows` ([B, obs_dim + 6], PackBatch's columns) in the flat
   // gradient buffer (hand-derived with ppo.fused_update, else by autograd), and the loss terms.
@@ -95,11 +98,14 @@ class AgentLearner {
   // (before clipping).
   double UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLossValues* values);
 
-  // [N, obs_dim + 6] columns: obs, action, logp, mean, log_std, advantage, value target (in the
-  // critic's normalised units when ppo.value_normalization is on: PackBatch first moves the
-  // statistics to this batch's targets). Fills stats->explained_var and the value statistics.
+  // [N, columns().count()]: obs, the critic's input (central critic only), action, logp, mean,
+  // log_std, advantage, value target (in the critic's normalised units when
+  // ppo.value_normalization is on: PackBatch first moves the statistics to this batch's targets).
+  // Fills stats->explained_var and the value statistics. `others` as in Train.
   torch::Tensor PackBatch(const std::vector<const AgentFragment*>& fragments,
-                          AgentTrainStats* stats);
+                          AgentTrainStats* stats,
+                          const std::vector<const AgentFragment*>& others = {});
+  const PackedColumns& columns() const { return cols_; }
 
   // The learning-health fields of *stats (policy_std, std_capped, saturations) on rows of `packed`.
   void MeasureHealth(const torch::Tensor& packed, AgentTrainStats* stats);
@@ -121,6 +127,7 @@ class AgentLearner {
   AgentId agent_;
   Config config_;
   int obs_dim_;
+  PackedColumns cols_;
   ActorCritic model_{nullptr};
   std::vector<torch::Tensor> params_;
   torch::Tensor flat_, flat_grad_;

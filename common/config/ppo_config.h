@@ -18,7 +18,12 @@ struct ModelConfig {
   // Upper bound of the action log-std, applied wherever the policy produces it (training, sampling,
   // export). Actions are clipped to [-1, 1] by the env, so beyond std ~1 more noise only turns the
   // policy into a random bang-bang one; the target's log-std was seen to drift there. 1e9 = off.
-  double log_std_max = 1e9;  // initial log-std (bias of the log-std output, or the free parameter)
+  double log_std_max = 1e9;
+  // The value MLP sees both agents' observations (the observer's 6 entries, then the target's 4),
+  // the policy only its own: a centralised critic (as in MAPPO). The target's own observation
+  // holds nothing of the track; with the observer's it can tell what its return will be. Only
+  // training uses the critic, so the exported policies are unchanged.
+  bool central_critic = false;
 };
 
 template <class V>
@@ -29,6 +34,8 @@ void VisitFields(ModelConfig& c, V& v) {
   v("orthogonal_init", c.orthogonal_init, Bounds::Any(), "orthogonal weight initialisation");
   v("init_log_std", c.init_log_std, Bounds::Closed(-10.0, 2.0), "initial action log-std");
   v("log_std_max", c.log_std_max, Bounds::Closed(-10.0, 1e9), "cap of the action log-std, 1e9 = off");
+  v("central_critic", c.central_critic, Bounds::Any(),
+    "value MLP sees both agents' observations (policies only their own)");
 }
 
 struct PpoConfig {

@@ -69,9 +69,9 @@ void ValueNetImpl::SetReturnStats(double mean, double std) {
   ret_std.fill_(std);
 }
 
-ActorCriticImpl::ActorCriticImpl(int obs_dim, const ModelConfig& config) {
+ActorCriticImpl::ActorCriticImpl(int obs_dim, int critic_dim, const ModelConfig& config) {
   pi = register_module("pi", GaussianPolicy(obs_dim, config));
-  vf = register_module("vf", ValueNet(obs_dim, config));
+  vf = register_module("vf", ValueNet(critic_dim, config));
 }
 
 }  // namespace cotrain

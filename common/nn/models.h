@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "common/config/ppo_config.h"
+#include "common/env/vector_env.h"
 
 namespace cotrain {
 
@@ -52,9 +53,16 @@ struct ValueNetImpl : torch::nn::Module {
 };
 TORCH_MODULE(ValueNet);
 
-// Both networks of one agent: submodules "pi" and "vf".
+// The value MLP's input width for `agent`: its own observation, or both agents' (observer's first)
+// with model.central_critic.
+inline int CriticInputDim(AgentId agent, const ModelConfig& config) {
+  return config.central_critic ? kObserverObsDim + kTargetObsDim : ObsDim(agent);
+}
+
+// Both networks of one agent: submodules "pi" (input obs_dim) and "vf" (input critic_dim: obs_dim,
+// or both agents' observations with model.central_critic).
 struct ActorCriticImpl : torch::nn::Module {
-  ActorCriticImpl(int obs_dim, const ModelConfig& config);
+  ActorCriticImpl(int obs_dim, int critic_dim, const ModelConfig& config);
   GaussianPolicy pi{nullptr};
   ValueNet vf{nullptr};
 };

@@ -22,35 +22,35 @@ struct Variant {
   double log_std_max = 1e9;
   bool free_log_std = false;
   double target_scale = 1.0;  // value targets ~ N(0, scale): PopArt's units are ~1, raw ones ~30
+  bool central_critic = false;
 };
 
 // Rows as PackBatch lays them out, from the learner's own policy with a perturbed behaviour, so
 // that ratios spread well beyond the clip range.
 torch::Tensor MakeRows(AgentLearner& learner, int64_t batch, const Variant& v, uint64_t seed) {
-  const int d = ObsDim(learner.agent());
+  const PackedColumns& c = learner.columns();
+  const int d = c.obs_dim;
   Rng rng(seed);
-  torch::Tensor rows = torch::empty({batch, d + 6});
+  torch::Tensor rows = torch::empty({batch, c.count()});
   float* r = rows.data_ptr<float>();
+  for (int64_t i = 0; i < batch * c.count(); ++i) r[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
   torch::NoGradGuard ng;
-  torch::Tensor obs = torch::empty({batch, d});
-  float* o = obs.data_ptr<float>();
-  for (int64_t i = 0; i < batch * d; ++i) o[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
+  const torch::Tensor obs = rows.narrow(1, 0, d).contiguous();
   auto [mean, log_std] = learner.model()->pi->forward(obs);
   mean = mean.contiguous();
   log_std = log_std.contiguous();
   for (int64_t i = 0; i < batch; ++i) {
-    float* row = r + i * (d + 6);
-    for (int k = 0; k < d; ++k) row[k] = o[i * d + k];
+    float* row = r + i * c.count();
     const double m = mean.data_ptr<float>()[i], ls = log_std.data_ptr<float>()[i];
     const double old_mean = m + 0.3 * rng.Normal(), old_ls = ls + 0.3 * rng.Normal();
     const double a = old_mean + std::exp(old_ls) * rng.Normal();
     const double z = (a - old_mean) * std::exp(-old_ls);
-    row[d] = static_cast<float>(a);
-    row[d + 1] = static_cast<float>(-0.5 * z * z - old_ls - kHalfLog2Pi);
-    row[d + 2] = static_cast<float>(old_mean);
-    row[d + 3] = static_cast<float>(old_ls);
-    row[d + 4] = static_cast<float>(rng.Normal());                   // standardised advantage
-    row[d + 5] = static_cast<float>(v.target_scale * rng.Normal());  // value target
+    row[c.action()] = static_cast<float>(a);
+    row[c.logp()] = static_cast<float>(-0.5 * z * z - old_ls - kHalfLog2Pi);
+    row[c.mean()] = static_cast<float>(old_mean);
+    row[c.log_std()] = static_cast<float>(old_ls);
+    row[c.advantage()] = static_cast<float>(rng.Normal());  // standardised advantage
+    row[c.value_target()] = static_cast<float>(v.target_scale * rng.Normal());
   }
   return rows;
 }
@@ -77,6 +77,7 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
       {"free log-std under a cap", {64, 64}, 0.2, 0.01, 1e4, 0.2, true},
       {"three layers", {32, 48, 24}, 0.1},
       {"256x256", {256, 256}, 0.2, 0.0, 2.0},
+      {"central critic", {64, 64}, 0.2, 0.01, 1e4, 0.0, false, 1.0, true},
   };
   for (AgentId agent : {AgentId::kObserver, AgentId::kTarget}) {
     for (const Variant& v : variants) {
@@ -92,6 +93,7 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
       cfg.ppo.vf_clip_param = v.vf_clip;
       cfg.ppo.clip_param = 0.2;
       cfg.model.orthogonal_init = true;
+      cfg.model.central_critic = v.central_critic;
       torch::manual_seed(7);
       Config autograd_cfg = cfg;
       autograd_cfg.ppo.fused_update = false;
@@ -109,7 +111,7 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
       const torch::Tensor got = fused.flat_grad().clone();
       {
         // For the record: both against the same loss computed in double precision.
-        ActorCritic ref64(ObsDim(agent), cfg.model);
+        ActorCritic ref64(ObsDim(agent), CriticInputDim(agent, cfg.model), cfg.model);
         ref64->to(torch::kFloat64);
         {
           torch::NoGradGuard ng;
@@ -118,12 +120,14 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
           for (size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
         }
         const torch::Tensor r64 = rows.to(torch::kFloat64);
-        const int d = ObsDim(agent);
-        auto [m64, ls64] = ref64->pi->forward(r64.narrow(1, 0, d));
-        PpoLossTerms t =
-            PpoLoss(r64.narrow(1, d, 1), r64.narrow(1, d + 1, 1), r64.narrow(1, d + 2, 1),
-                    r64.narrow(1, d + 3, 1), r64.narrow(1, d + 4, 1), r64.narrow(1, d + 5, 1), m64,
-                    ls64, ref64->vf->net->forward(r64.narrow(1, 0, d)), cfg.ppo, v.kl_coeff);
+        const PackedColumns& c = reference.columns();
+        const auto col = [&](int i) { return r64.narrow(1, i, 1); };
+        auto [m64, ls64] = ref64->pi->forward(r64.narrow(1, 0, c.obs_dim));
+        PpoLossTerms t = PpoLoss(col(c.action()), col(c.logp()), col(c.mean()), col(c.log_std()),
+                                 col(c.advantage()), col(c.value_target()), m64, ls64,
+                                 ref64->vf->net->forward(
+                                     r64.narrow(1, c.critic_begin(), c.critic_width())),
+                                 cfg.ppo, v.kl_coeff);
         t.total.backward();
         std::vector<torch::Tensor> gs;
         for (auto& p : ref64->parameters()) gs.push_back(p.grad().flatten());
@@ -162,17 +166,18 @@ TEST(FusedPpo, TheTestRowsClipRatiosAndValuesAndHitTheCap) {
   v.target_scale = 30.0;
   const torch::Tensor rows = MakeRows(learner, 512, v, 99);
   const int d = kObserverObsDim;
+  const PackedColumns& c = learner.columns();
   torch::NoGradGuard ng;
   auto [mean, log_std] = learner.model()->pi->forward(rows.narrow(1, 0, d));
-  const torch::Tensor logp = GaussianLogProb(rows.narrow(1, d, 1), mean, log_std);
-  const torch::Tensor ratio = torch::exp(logp - rows.narrow(1, d + 1, 1));
+  const torch::Tensor logp = GaussianLogProb(rows.narrow(1, c.action(), 1), mean, log_std);
+  const torch::Tensor ratio = torch::exp(logp - rows.narrow(1, c.logp(), 1));
   EXPECT_GT(((ratio < 0.8) | (ratio > 1.2)).sum().item<int64_t>(), 100);
   const torch::Tensor raw = learner.model()->pi->net->forward(rows.narrow(1, 0, d)).narrow(1, 1, 1);
   const int64_t capped = (raw > -0.3).sum().item<int64_t>();
   EXPECT_GT(capped, 50);
   EXPECT_LT(capped, 462);
   const torch::Tensor err = learner.model()->vf->net->forward(rows.narrow(1, 0, d)) -
-                            rows.narrow(1, d + 5, 1);
+                            rows.narrow(1, c.value_target(), 1);
   EXPECT_GT((err * err > 50.0).sum().item<int64_t>(), 100);
 }
 

@@ -171,7 +171,7 @@ TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
   sampler.Sample(&frag);
   AgentLearner learner(AgentId::kTarget, cfg);
   // A copy of the model with the stock optimizer.
-  ActorCritic ref(kTargetObsDim, cfg.model);
+  ActorCritic ref(kTargetObsDim, kTargetObsDim, cfg.model);
   {
     torch::NoGradGuard ng;
     auto src = learner.model()->parameters();
@@ -197,6 +197,47 @@ TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
   auto b = ref->parameters();
   for (size_t i = 0; i < a.size(); ++i) {
     EXPECT_LT((a[i] - b[i]).abs().max().item<float>(), 1e-6) << i;
+  }
+}
+
+// A central critic's input is both agents' observations of the same step, the observer's first,
+// for every step, truncated final and last observation.
+TEST(CentralCritic, PackedRowsHoldBothObservationsAndTheValuesUseThem) {
+  Config cfg;
+  cfg.env.t_max = 40.0;  // 20-step episodes: truncations inside the fragment
+  cfg.train.fragment_length = 32;
+  cfg.model.central_critic = true;
+  Sampler sampler(cfg, 4, 5);
+  Fragment frag;
+  sampler.Sample(&frag);
+  ASSERT_GT(frag.agents[1].truncated_obs.size(), 0u);
+  for (AgentId id : {AgentId::kObserver, AgentId::kTarget}) {
+    AgentLearner learner(id, cfg);
+    const PackedColumns& c = learner.columns();
+    EXPECT_EQ(c.critic_width(), kObserverObsDim + kTargetObsDim);
+    EXPECT_EQ(learner.model()->vf->net->layers[0]->weight.size(1), 10);
+    const int a = static_cast<int>(id);
+    const torch::Tensor packed =
+        learner.PackBatch({&frag.agents[a]}, nullptr, {&frag.agents[1 - a]});
+    ASSERT_EQ(packed.size(1), c.count());
+    ASSERT_EQ(packed.size(0), 4 * 32);
+    const float* p = packed.data_ptr<float>();
+    for (int64_t i = 0; i < packed.size(0); ++i) {
+      const float* row = p + i * c.count();
+      for (int k = 0; k < c.obs_dim; ++k) ASSERT_EQ(row[k], frag.agents[a].obs[i * c.obs_dim + k]);
+      for (int k = 0; k < kObserverObsDim; ++k) {
+        ASSERT_EQ(row[c.critic_begin() + k], frag.agents[0].obs[i * kObserverObsDim + k]);
+      }
+      for (int k = 0; k < kTargetObsDim; ++k) {
+        ASSERT_EQ(row[c.critic_begin() + kObserverObsDim + k],
+                  frag.agents[1].obs[i * kTargetObsDim + k]);
+      }
+      ASSERT_EQ(row[c.action()], frag.agents[a].actions[i]);
+    }
+    // The critic is trained through the same columns.
+    Rng rng(1);
+    const AgentTrainStats s = learner.Train({&frag.agents[a]}, cfg.ppo.lr, rng, {&frag.agents[1 - a]});
+    EXPECT_TRUE(std::isfinite(s.vf_loss));
   }
 }
 

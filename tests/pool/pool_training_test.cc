@@ -142,7 +142,9 @@ TEST(PoolSampler, PlaysTheSnapshotMasksItsStepsAndReportsItsEpisodes) {
         const size_t i = static_cast<size_t>(t) * E + e;
         EXPECT_EQ(f.agents[0].trainable[i], 1) << "the observer learns at t " << t << " e " << e;
         EXPECT_EQ(f.agents[1].trainable[i], pooled[e] ? 0 : 1) << "t " << t << " e " << e;
-        if (pooled[e]) EXPECT_NEAR(f.agents[1].actions[i], 0.7f, 1e-3) << "t " << t;
+        if (pooled[e]) {
+          EXPECT_NEAR(f.agents[1].actions[i], 0.7f, 1e-3) << "t " << t;
+        }
         if (f.agents[0].terminated[i] || f.agents[0].truncated[i]) {
           (pooled[e] ? pooled_finished : latest_finished)++;
           pooled[e] = true;  // probability 1: every later episode plays the snapshot
