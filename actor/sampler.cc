@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "common/nn/fast_math.h"
 #include "common/nn/weights.h"
 #include "common/util/check.h"
 
@@ -240,7 +241,7 @@ void Sampler::Forward(int a) {
   const torch::Tensor* x = &obs_[a];
   for (size_t i = 0; i < n; ++i) {
     torch::addmm_out(act_[a][i], bias_[a][i], *x, wt_[a][i]);
-    if (i + 1 < n) act_[a][i].tanh_();
+    if (i + 1 < n) TanhInPlace(act_[a][i].data_ptr<float>(), act_[a][i].numel());
     x = &act_[a][i];
   }
 }

@@ -1,49 +1,121 @@
-// `cotrain bench learner`: PPO update throughput (samples per second per epoch) of the project's
-// AgentLearner::Train against the same update written as a bare LibTorch loop (torch::nn::Sequential
-// + torch::optim::Adam), same binary, same batch, one thread.
+// `cotrain bench learner`: the roofline of one agent's PPO minibatch update on one thread. Per
+// model size it measures, side by side in one run: this machine's GEMM peak (at::mm of the
+// update's largest product, a micro-benchmark), the project's update (AgentLearner::
+// UpdateMinibatch: hand-derived gradient, flat Adam), the project's autograd path
+// (ppo.fused_update: false), the same loss as a bare LibTorch autograd loop (torch::nn::Sequential
+// + torch::optim::Adam) and, when scripts/bench_learner.py and Debian's python3-torch are there,
+// the same loop in Python PyTorch. Every figure is the best of --repeats; the ratios compare
+// figures measured minutes apart at most, so they hold on a shared machine.
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
+#include <string>
 
 #include "actor/sampler.h"
-#include "learner/ppo.h"
 #include "common/nn/compute_threads.h"
+#include "learner/ppo.h"
 #include "tools/commands.h"
 
 namespace cotrain {
 
 namespace {
 
+using Clock = std::chrono::steady_clock;
+
 struct BenchLearnerOptions {
-  int minibatch = 128;
-  int epochs = 10;
-  int envs = 64;
-  int length = 64;
-  int repeats = 3;
+  int minibatch = 512;
+  int updates = 200;  // minibatch updates per timed repeat
+  int repeats = 5;
+  std::string sizes = "64,256";
+  std::string python = "scripts/bench_learner.py";  // "" = skip
   uint64_t seed = 0;
 };
 
-torch::nn::Sequential BareMlp(int in, int h, int out) {
-  return torch::nn::Sequential(torch::nn::Linear(in, h), torch::nn::Tanh(), torch::nn::Linear(h, h),
-                               torch::nn::Tanh(), torch::nn::Linear(h, out));
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
 }
 
-// The same PPO update on the same packed batch, written plainly.
-double BareLoop(const torch::Tensor& packed, int d, int h, const PpoConfig& ppo, double kl_coeff,
-                int epochs, int mb, Rng& rng) {
-  torch::nn::Sequential pi = BareMlp(d, h, 2), vf = BareMlp(d, h, 1);
+// Multiply-adds x 2 of one minibatch update of an MLP with these layer widths (input first):
+// forward, the weight gradients, and the input gradients of every layer but the first.
+double MlpUpdateFlops(const std::vector<int>& widths, int batch) {
+  double f = 0.0;
+  for (size_t i = 0; i + 1 < widths.size(); ++i) {
+    const double mac = static_cast<double>(batch) * widths[i] * widths[i + 1];
+    f += 2.0 * mac * (i == 0 ? 2.0 : 3.0);
+  }
+  return f;
+}
+
+double UpdateFlops(const Config& cfg, int obs_dim, int batch) {
+  std::vector<int> pi = {obs_dim}, vf = {CriticInputDim(AgentId::kObserver, cfg.model)};
+  pi.insert(pi.end(), cfg.model.hidden.begin(), cfg.model.hidden.end());
+  vf.insert(vf.end(), cfg.model.vf_hidden.begin(), cfg.model.vf_hidden.end());
+  pi.push_back(cfg.model.free_log_std ? 1 : 2);
+  vf.push_back(1);
+  return MlpUpdateFlops(pi, batch) + MlpUpdateFlops(vf, batch);
+}
+
+// Best GFLOP/s of at::mm [m, k] x [k, n] on this thread.
+double GemmGflops(int64_t m, int64_t k, int64_t n, int repeats) {
+  torch::NoGradGuard ng;
+  const torch::Tensor a = torch::randn({m, k}), b = torch::randn({k, n});
+  torch::Tensor c = torch::empty({m, n});
+  const int inner = std::max<int>(10, static_cast<int>(2e8 / (2.0 * m * k * n)));
+  double best = 1e30;
+  for (int r = 0; r < repeats; ++r) {
+    const auto t0 = Clock::now();
+    for (int i = 0; i < inner; ++i) at::mm_out(c, a, b);
+    best = std::min(best, Seconds(t0, Clock::now()) / inner);
+  }
+  return 2.0 * m * k * n / best * 1e-9;
+}
+
+// Seconds per minibatch update of the project's learner (fused or autograd).
+double ProjectUpdate(const Config& cfg, const torch::Tensor& packed, int mb, int updates,
+                     int repeats) {
+  AgentLearner learner(AgentId::kObserver, cfg);
+  const int64_t n = packed.size(0);
+  double best = 1e30;
+  for (int r = 0; r < repeats; ++r) {
+    const auto t0 = Clock::now();
+    for (int u = 0; u < updates; ++u) {
+      const int64_t start = (static_cast<int64_t>(u) * mb) % (n - mb + 1);
+      learner.UpdateMinibatch(packed.narrow(0, start, mb).contiguous(), 1e-5, nullptr);
+    }
+    best = std::min(best, Seconds(t0, Clock::now()) / updates);
+  }
+  return best;
+}
+
+torch::nn::Sequential BareMlp(int in, const std::vector<int>& hidden, int out) {
+  torch::nn::Sequential s;
+  int prev = in;
+  for (int h : hidden) {
+    s->push_back(torch::nn::Linear(prev, h));
+    s->push_back(torch::nn::Tanh());
+    prev = h;
+  }
+  s->push_back(torch::nn::Linear(prev, out));
+  return s;
+}
+
+// The same PPO loss written plainly with torch::nn and torch::optim, seconds per update.
+double BareUpdate(const Config& cfg, const torch::Tensor& packed, int mb, int updates, int repeats) {
+  const PpoConfig& ppo = cfg.ppo;
+  const int d = kObserverObsDim;
+  torch::nn::Sequential pi = BareMlp(d, cfg.model.hidden, 2), vf = BareMlp(d, cfg.model.vf_hidden, 1);
   std::vector<torch::Tensor> params = pi->parameters();
   for (auto& p : vf->parameters()) params.push_back(p);
-  torch::optim::Adam opt(params, torch::optim::AdamOptions(ppo.lr).eps(ppo.adam_eps));
-  const int64_t n = packed.size(0), num_mb = n / mb;
-  torch::Tensor perm = torch::arange(n, torch::kInt64);
-  int64_t* pp = perm.data_ptr<int64_t>();
-  const auto start = std::chrono::steady_clock::now();
-  for (int e = 0; e < epochs; ++e) {
-    for (int64_t i = n - 1; i > 0; --i) std::swap(pp[i], pp[rng.NextU64() % (i + 1)]);
-    for (int64_t b = 0; b < num_mb; ++b) {
-      const torch::Tensor rows = packed.index_select(0, perm.narrow(0, b * mb, mb));
+  torch::optim::Adam opt(params, torch::optim::AdamOptions(1e-5).eps(ppo.adam_eps));
+  const int64_t n = packed.size(0);
+  double best = 1e30;
+  for (int r = 0; r < repeats; ++r) {
+    const auto t0 = Clock::now();
+    for (int u = 0; u < updates; ++u) {
+      const int64_t start = (static_cast<int64_t>(u) * mb) % (n - mb + 1);
+      const torch::Tensor rows = packed.narrow(0, start, mb);
       const torch::Tensor obs = rows.narrow(1, 0, d);
       const torch::Tensor out = pi->forward(obs);
       const torch::Tensor mean = out.narrow(1, 0, 1), log_std = out.narrow(1, 1, 1);
@@ -57,13 +129,15 @@ double BareLoop(const torch::Tensor& packed, int d, int h, const PpoConfig& ppo,
       const torch::Tensor surr = torch::min(
           adv * ratio, adv * torch::clamp(ratio, 1.0 - ppo.clip_param, 1.0 + ppo.clip_param));
       const torch::Tensor dm = old_mean - mean;
-      const torch::Tensor kl =
-          (log_std - old_ls + (torch::exp(2.0 * old_ls) + dm * dm) * (0.5 * torch::exp(-2.0 * log_std)) - 0.5)
-              .mean();
+      const torch::Tensor kl = (log_std - old_ls +
+                                (torch::exp(2.0 * old_ls) + dm * dm) * (0.5 * torch::exp(-2.0 * log_std)) -
+                                0.5)
+                                   .mean();
       const torch::Tensor err = value - vt;
       const torch::Tensor vf_loss = torch::clamp_max(err * err, ppo.vf_clip_param).mean();
       const torch::Tensor ent = (log_std + (0.5 + kHalfLog2Pi)).mean();
-      const torch::Tensor total = ppo.vf_loss_coeff * vf_loss - surr.mean() + kl_coeff * kl;
+      const torch::Tensor total =
+          ppo.vf_loss_coeff * vf_loss - surr.mean() + ppo.kl_coeff * kl - ppo.entropy_coeff * ent;
       opt.zero_grad();
       total.backward();
       // The statistics the project reports, read the same way.
@@ -72,50 +146,82 @@ double BareLoop(const torch::Tensor& packed, int d, int h, const PpoConfig& ppo,
       (void)sink;
       opt.step();
     }
+    best = std::min(best, Seconds(t0, Clock::now()) / updates);
   }
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return best;
+}
+
+// Seconds per update of scripts/bench_learner.py for width h, or a negative number.
+double PythonUpdate(const std::string& script, int h, int mb, int updates, int repeats) {
+  if (script.empty() || !std::filesystem::exists(script)) return -1.0;
+  const std::string cmd = "/usr/bin/python3 " + script + " --hidden " + std::to_string(h) +
+                          " --minibatch " + std::to_string(mb) + " --updates " +
+                          std::to_string(updates) + " --repeats " + std::to_string(repeats) +
+                          " 2>/dev/null";
+  std::FILE* p = ::popen(cmd.c_str(), "r");
+  if (!p) return -1.0;
+  double s = -1.0;
+  if (std::fscanf(p, "seconds_per_update %lf", &s) != 1) s = -1.0;
+  ::pclose(p);
+  return s;
 }
 
 int RunBenchLearner(const BenchLearnerOptions& o) {
   ConfigureComputeThreads(1);
-  std::printf("bench learner: PPO update of the observer (obs dim %d), batch %d x %d = %d samples, "
-              "minibatch %d, %d epochs, one thread, best of %d\n",
-              kObserverObsDim, o.envs, o.length, o.envs * o.length, o.minibatch, o.epochs, o.repeats);
-  std::printf("| model | project samples/s | bare loop samples/s | ratio |\n");
-  std::printf("|---|---|---|---|\n");
-  for (int h : {64, 256}) {
+  std::vector<int> sizes;
+  for (const std::string& s : SplitList(o.sizes)) {
+    try {
+      sizes.push_back(std::stoi(s));
+    } catch (const std::exception&) {
+      return CommandError("bench learner", "--sizes: '" + s + "' is not a width");
+    }
+    if (sizes.back() < 1 || sizes.back() > 4096) {
+      return CommandError("bench learner", "--sizes: width " + s + " out of [1, 4096]");
+    }
+  }
+  if (o.minibatch < 2 || o.updates < 1 || o.repeats < 1) {
+    return CommandError("bench learner", "--minibatch >= 2, --updates and --repeats >= 1");
+  }
+  std::printf("bench learner: one minibatch update of the observer's policy and value MLPs "
+              "(tanh, obs dim %d), minibatch %d, one thread, best of %d x %d updates\n",
+              kObserverObsDim, o.minibatch, o.repeats, o.updates);
+  std::printf("| model | MFLOP/update | GEMM peak GFLOP/s | project ms | GFLOP/s | %% of peak | "
+              "project autograd ms | bare autograd ms | vs bare | python ms | vs python |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (int h : sizes) {
     Config cfg;
     cfg.model.hidden = {h, h};
     cfg.model.vf_hidden = {h, h};
     cfg.ppo.sgd_minibatch_size = o.minibatch;
-    cfg.ppo.num_sgd_iter = o.epochs;
-    cfg.ppo.train_batch_size = o.envs * o.length;
-    cfg.train.fragment_length = o.length;
-    Sampler sampler(cfg, o.envs, o.seed);
+    cfg.train.fragment_length = 64;
+    const int envs = std::max(8, (4 * o.minibatch + 63) / 64);
+    Sampler sampler(cfg, envs, o.seed);
     Fragment frag;
     sampler.Sample(&frag);
-    const int64_t n = static_cast<int64_t>(o.envs) * o.length;
-    const int64_t used = (n / o.minibatch) * o.minibatch;
-    double best_project = 1e30, best_bare = 1e30;
-    for (int r = 0; r < o.repeats; ++r) {
-      AgentLearner learner(AgentId::kObserver, cfg);
-      Rng rng(o.seed + r);
-      const auto t0 = std::chrono::steady_clock::now();
-      learner.Train({&frag.agents[0]}, cfg.ppo.lr, rng);
-      best_project = std::min(
-          best_project, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-      AgentLearner packer(AgentId::kObserver, cfg);
-      const torch::Tensor packed = packer.PackBatch({&frag.agents[0]}, nullptr);
-      Rng rng2(o.seed + r);
-      best_bare = std::min(best_bare, BareLoop(packed, kObserverObsDim, h, cfg.ppo, cfg.ppo.kl_coeff,
-                                               o.epochs, o.minibatch, rng2));
+    AgentLearner packer(AgentId::kObserver, cfg);
+    const torch::Tensor packed = packer.PackBatch({&frag.agents[0]}, nullptr);
+    const double flops = UpdateFlops(cfg, kObserverObsDim, o.minibatch);
+    const double peak = std::max(GemmGflops(o.minibatch, h, h, o.repeats),
+                                 GemmGflops(h, o.minibatch, h, o.repeats));
+    const double fused = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
+    Config autograd_cfg = cfg;
+    autograd_cfg.ppo.fused_update = false;
+    const double autograd = ProjectUpdate(autograd_cfg, packed, o.minibatch, o.updates, o.repeats);
+    const double bare = BareUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
+    const double python = PythonUpdate(o.python, h, o.minibatch, o.updates, o.repeats);
+    const double gflops = flops / fused * 1e-9;
+    char py[64] = "-", vs_py[64] = "-";
+    if (python > 0) {
+      std::snprintf(py, sizeof py, "%.3f", python * 1e3);
+      std::snprintf(vs_py, sizeof vs_py, "%.2f", python / fused);
     }
-    const double sp = static_cast<double>(used) * o.epochs / best_project;
-    const double sb = static_cast<double>(used) * o.epochs / best_bare;
-    std::printf("| %dx%d | %.0f | %.0f | %.2f |\n", h, h, sp, sb, sp / sb);
+    std::printf("| %dx%d | %.1f | %.1f | %.3f | %.1f | %.0f%% | %.3f | %.3f | %.2f | %s | %s |\n", h,
+                h, flops * 1e-6, peak, fused * 1e3, gflops, 100.0 * gflops / peak, autograd * 1e3,
+                bare * 1e3, bare / fused, py, vs_py);
+    std::fflush(stdout);
   }
-  std::printf("(samples/s = samples per epoch x epochs / wall time, i.e. one epoch over N samples "
-              "takes N / (samples/s) s; the project's time includes GAE, packing and statistics)\n");
+  std::printf("(GFLOP/s counts the matrix products of forward, weight gradients and input "
+              "gradients; vs bare and vs python are their time per update over the project's)\n");
   return 0;
 }
 
@@ -123,12 +229,15 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
 
 void AddBenchLearnerCommand(CLI::App& bench, int* exit_code) {
   auto o = std::make_shared<BenchLearnerOptions>();
-  CLI::App* c = bench.add_subcommand("learner", "PPO update throughput, project vs bare LibTorch");
+  CLI::App* c = bench.add_subcommand(
+      "learner", "PPO minibatch update: roofline, project vs bare LibTorch and Python PyTorch");
   c->add_option("--minibatch", o->minibatch, "minibatch size")->capture_default_str();
-  c->add_option("--epochs", o->epochs, "epochs over the batch")->capture_default_str();
-  c->add_option("--envs", o->envs, "env copies of the sampled batch")->capture_default_str();
-  c->add_option("--length", o->length, "fragment length of the sampled batch")->capture_default_str();
-  c->add_option("--repeats", o->repeats, "repetitions (best is reported)")->capture_default_str();
+  c->add_option("--updates", o->updates, "minibatch updates per timed repeat")->capture_default_str();
+  c->add_option("--repeats", o->repeats, "repetitions (the best is reported)")->capture_default_str();
+  c->add_option("--sizes", o->sizes, "hidden widths, comma-separated (two layers each)")
+      ->capture_default_str();
+  c->add_option("--python", o->python, "Python PyTorch loop to time beside it (\"\" = none)")
+      ->capture_default_str();
   c->add_option("--seed", o->seed, "seed")->capture_default_str();
   c->callback([o, exit_code] { *exit_code = RunBenchLearner(*o); });
 }
