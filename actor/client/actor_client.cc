@@ -169,6 +169,7 @@ class Actor {
       unconnected_since = Clock::now();
       if (end == SessionEnd::kStop || end == SessionEnd::kLocalStop) return kExitOk;
       if (end == SessionEnd::kUnauthenticated) return kExitUnauthenticated;
+      if (end == SessionEnd::kRefused) return kExitRefused;
       Nap(o_, backoff);
     }
     return kExitOk;
@@ -342,7 +343,8 @@ class Actor {
       }
       if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
           st.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
-        spdlog::warn("actor {}: the learner refused a fragment: {}", o_.name, st.error_message());
+        spdlog::error("actor {}: the learner refused a fragment: {} (exit {})", o_.name,
+                      st.error_message(), kExitRefused);
         end = SessionEnd::kRefused;
       } else {
         spdlog::warn("actor {}: session ended ({}: {}); reconnecting", o_.name,
