@@ -4,13 +4,13 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
-#include <condition_variable>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <thread>
 
+#include "actor/client/session_stream.h"
 #include "actor/sampler.h"
 #include "common/config/config.h"
 #include "cotrain/v1/learner.grpc.pb.h"
@@ -66,9 +66,15 @@ std::string HostOf(const std::string& target) {
   return colon == std::string::npos ? t : t.substr(0, colon);
 }
 
+// The metadata every call carries: the token, if any.
+SessionStream::Metadata CallMetadata(const ActorOptions& o) {
+  if (o.token.empty()) return {};
+  return {{wire::kAuthMetadataKey, wire::kBearerPrefix + o.token}};
+}
+
 // Adds the token (if any) to a call.
 void Authorize(const ActorOptions& o, grpc::ClientContext* ctx) {
-  if (!o.token.empty()) ctx->AddMetadata(wire::kAuthMetadataKey, wire::kBearerPrefix + o.token);
+  for (const auto& [key, value] : CallMetadata(o)) ctx->AddMetadata(key, value);
 }
 
 // A failed TLS handshake because the learner's certificate does not verify against our CA or does
@@ -83,18 +89,14 @@ bool IsCertificateFailure(const grpc::Status& st) {
   return false;
 }
 
-enum class SessionEnd { kStop, kLocalStop, kBroken, kRefused, kUnauthenticated };
+// A refusal of the message itself (learner.proto): the same actor would be refused again.
+bool IsRefusal(const grpc::Status& st) {
+  return st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
+         st.error_code() == grpc::StatusCode::FAILED_PRECONDITION;
+}
 
-// State shared by the session's writer (the calling thread) and its reader thread.
-struct Inbox {
-  std::mutex mu;
-  std::condition_variable cv;
-  std::optional<v1::WeightsUpdate> weights;  // newest unapplied version, guarded by mu
-  bool stop = false;                         // Stop received, guarded by mu
-  std::string stop_reason;                   // guarded by mu
-  bool reader_done = false;                  // the stream's read side ended, guarded by mu
-  int64_t acked = -1;                        // highest acknowledged sequence, guarded by mu
-};
+// How a session ended. Only kBroken sends the actor back to Hello; the others end it.
+enum class SessionEnd { kStop, kLocalStop, kBroken, kRefused, kUnauthenticated };
 
 class Actor {
  public:
@@ -220,138 +222,99 @@ class Actor {
     return OkStatus();
   }
 
-  // Sync mode: this actor has sent its share for the current version and waits for a newer one.
-  bool SyncWait(const v1::HelloReply& reply) const {
-    return reply.fragments_per_version() > 0 && sent_this_version_ >= reply.fragments_per_version();
-  }
-
+  // One Session stream: samples and sends fragments until it ends, then closes it.
   SessionEnd Session(const v1::HelloReply& reply) {
     if (stats_) stats_->sessions++;
     have_weights_ = false;
     version_of_count_ = -1;
     sent_this_version_ = 0;
-    grpc::ClientContext ctx;
-    Authorize(o_, &ctx);
-    ctx.AddMetadata(wire::kActorIdMetadataKey, reply.actor_id());
-    std::unique_ptr<grpc::ClientReaderWriter<v1::RolloutFragment, v1::LearnerMessage>> stream =
-        stub_->Session(&ctx);
-    Inbox inbox;
-    std::thread reader([&] {
-      v1::LearnerMessage m;
-      while (stream->Read(&m)) {
-        std::lock_guard<std::mutex> l(inbox.mu);
-        if (m.has_weights()) {
-          inbox.weights = std::move(*m.mutable_weights());
-        } else if (m.has_ack()) {
-          inbox.acked = static_cast<int64_t>(m.ack().sequence());
-        } else if (m.has_stop()) {
-          inbox.stop = true;
-          inbox.stop_reason = m.stop().reason();
-        }
-        inbox.cv.notify_all();
-      }
-      std::lock_guard<std::mutex> l(inbox.mu);
-      inbox.reader_done = true;
-      inbox.cv.notify_all();
-    });
-    // Cancels the call when a local stop arrives while we are blocked in Write (flow control) or
-    // when the learner does not finish the stream after we closed our side.
-    std::atomic<bool> session_over{false};
-    std::atomic<int64_t> cancel_at_ns{0};
-    std::thread watcher([&] {
-      while (!session_over.load()) {
-        const int64_t at = cancel_at_ns.load();
-        if (Stopped(o_) || (at != 0 && Clock::now().time_since_epoch().count() > at)) {
-          ctx.TryCancel();
-          break;
-        }
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      }
-    });
+    SessionStream::Metadata metadata = CallMetadata(o_);
+    metadata.emplace_back(wire::kActorIdMetadataKey, reply.actor_id());
+    SessionStream stream(stub_.get(), metadata, reply.max_unacked_fragments(), o_.stop);
+    const SessionEnd end = Stream(reply, &stream);
+    const grpc::Status status = stream.Close(/*cancel=*/end == SessionEnd::kLocalStop);
+    CountWritten(stream.written());
+    return end == SessionEnd::kBroken ? Diagnose(status) : end;
+  }
 
-    SessionEnd end = SessionEnd::kBroken;
-    uint64_t sequence = 0;
-    Fragment frag;
-    v1::RolloutFragment msg;
+  // The sampling loop: weights are applied between fragments, and a fragment is sampled only
+  // when flow control admits it. Returns kBroken when the stream ended without Stop or the
+  // weights could not be applied.
+  SessionEnd Stream(const v1::HelloReply& reply, SessionStream* stream) {
     while (true) {
-      std::optional<v1::WeightsUpdate> w;
-      {
-        std::unique_lock<std::mutex> l(inbox.mu);
-        // Wait for the first weights; in sync mode also for a version newer than the last fragment's.
-        auto need_wait = [&] {
-          if (inbox.stop || inbox.reader_done || Stopped(o_)) return false;
-          if (inbox.weights) return false;
-          if (!have_weights_) return true;
-          // Flow control: too many fragments sent and not yet queued by the learner.
-          const int64_t unacked = static_cast<int64_t>(sequence) - 1 - inbox.acked;
-          if (unacked >= std::max(1, reply.max_unacked_fragments())) return true;
-          return SyncWait(reply);
-        };
-        while (need_wait()) inbox.cv.wait_for(l, std::chrono::milliseconds(50));
-        if (inbox.stop) {
-          spdlog::info("actor {}: learner says stop ({})", o_.name, inbox.stop_reason);
-          end = SessionEnd::kStop;
+      switch (stream->Await(MaySample(reply), &weights_)) {
+        case Turn::kStop:
+          spdlog::info("actor {}: learner says stop ({})", o_.name, stream->stop_reason());
+          return SessionEnd::kStop;
+        case Turn::kLocalStop:
+          return SessionEnd::kLocalStop;
+        case Turn::kEnded:
+          return SessionEnd::kBroken;
+        case Turn::kApplyWeights:
+          if (!ApplyWeights()) return SessionEnd::kBroken;
           break;
-        }
-        if (Stopped(o_)) {
-          end = SessionEnd::kLocalStop;
+        case Turn::kSample:
+          SendFragment(reply.actor_id(), stream);
           break;
-        }
-        if (inbox.reader_done) break;
-        w.swap(inbox.weights);
-      }
-      if (w) {
-        const Status st = sampler_->SetWeights(wire::FromProto(*w));
-        if (!st.ok()) {
-          spdlog::error("actor {}: cannot apply weights version {}: {}", o_.name, w->version(),
-                        st.message());
-          break;
-        }
-        have_weights_ = true;
-        if (stats_) stats_->weight_updates++;
-        if (sampler_->policy_version() != version_of_count_) {
-          version_of_count_ = sampler_->policy_version();
-          sent_this_version_ = 0;
-        }
-        // Back to the wait: new weights end it early, but the unacknowledged-fragment limit (and
-        // in sync mode the per-version share) still applies before the next fragment.
-        continue;
-      }
-      const auto t0 = Clock::now();
-      sampler_->Sample(&frag);
-      wire::ToProto(frag, reply.actor_id(), sequence++, &msg);
-      msg.set_sample_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
-      if (!stream->Write(msg)) break;  // the learner went away or refused: see Finish below
-      sent_this_version_++;
-      if (stats_) {
-        stats_->fragments_sent++;
-        stats_->steps_sent += frag.env_steps();
       }
     }
-    stream->WritesDone();
-    cancel_at_ns = (Clock::now() + std::chrono::seconds(3)).time_since_epoch().count();
-    reader.join();
-    const grpc::Status st = stream->Finish();
-    session_over = true;
-    watcher.join();
-    if (end == SessionEnd::kBroken) {
-      if (Stopped(o_)) return SessionEnd::kLocalStop;
-      if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
-        spdlog::error("actor {}: the learner refused our token: {} (exit {})", o_.name,
-                      st.error_message(), kExitUnauthenticated);
-        return SessionEnd::kUnauthenticated;
-      }
-      if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
-          st.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
-        spdlog::error("actor {}: the learner refused a fragment: {} (exit {})", o_.name,
-                      st.error_message(), kExitRefused);
-        end = SessionEnd::kRefused;
-      } else {
-        spdlog::warn("actor {}: session ended ({}: {}); reconnecting", o_.name,
-                     static_cast<int>(st.error_code()), st.error_message());
-      }
+  }
+
+  // Whether the next fragment may be sampled: there are weights, and in sync mode this actor has
+  // not yet sent its share (fragments_per_version) for the current version.
+  bool MaySample(const v1::HelloReply& reply) const {
+    const int share = reply.fragments_per_version();
+    return have_weights_ && (share <= 0 || sent_this_version_ < share);
+  }
+
+  bool ApplyWeights() {
+    const Status st = sampler_->SetWeights(wire::FromProto(weights_));
+    if (!st.ok()) {
+      spdlog::error("actor {}: cannot apply weights version {}: {}", o_.name, weights_.version(),
+                    st.message());
+      return false;
     }
-    return end;
+    have_weights_ = true;
+    if (stats_) stats_->weight_updates++;
+    if (sampler_->policy_version() != version_of_count_) {
+      version_of_count_ = sampler_->policy_version();
+      sent_this_version_ = 0;
+    }
+    return true;
+  }
+
+  void SendFragment(const std::string& actor_id, SessionStream* stream) {
+    const auto t0 = Clock::now();
+    sampler_->Sample(&fragment_);
+    wire::ToProto(fragment_, actor_id, stream->next_sequence(), &message_);
+    message_.set_sample_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
+    stream->Write(&message_, fragment_.env_steps());
+    sent_this_version_++;
+  }
+
+  void CountWritten(const SessionStream::Written& written) {
+    if (!stats_) return;
+    stats_->fragments_sent += written.fragments;
+    stats_->steps_sent += written.env_steps;
+  }
+
+  // Why a session ended without Stop, from the call's final status (logged): a refusal by the
+  // learner ends the actor, anything else is retried with a new Hello.
+  SessionEnd Diagnose(const grpc::Status& st) const {
+    if (Stopped(o_)) return SessionEnd::kLocalStop;
+    if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
+      spdlog::error("actor {}: the learner refused our token: {} (exit {})", o_.name,
+                    st.error_message(), kExitUnauthenticated);
+      return SessionEnd::kUnauthenticated;
+    }
+    if (IsRefusal(st)) {
+      spdlog::error("actor {}: the learner refused a fragment: {} (exit {})", o_.name,
+                    st.error_message(), kExitRefused);
+      return SessionEnd::kRefused;
+    }
+    spdlog::warn("actor {}: session ended ({}: {}); reconnecting", o_.name,
+                 static_cast<int>(st.error_code()), st.error_message());
+    return SessionEnd::kBroken;
   }
 
   ActorOptions o_;
@@ -359,7 +322,11 @@ class Actor {
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Learner::Stub> stub_;
   std::unique_ptr<Sampler> sampler_;
-  std::string config_yaml_;
+  std::string config_yaml_;  // the config sampler_ was made with
+  // Buffers reused from fragment to fragment.
+  v1::WeightsUpdate weights_;
+  Fragment fragment_;
+  v1::RolloutFragment message_;
   // Per session:
   bool have_weights_ = false;
   int64_t version_of_count_ = -1;  // version the count below refers to
