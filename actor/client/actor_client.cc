@@ -24,12 +24,25 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace v1 = cotrain::v1;
 
+// First retry delay after a failed Hello, and the pause before Hello after a broken session, s.
+constexpr double kInitialBackoffS = 0.1;
+// An unreachable learner is logged on the first failed Hello and then on every this many.
+constexpr int kUnreachableLogEvery = 10;
+
 bool Stopped(const ActorOptions& o) { return o.stop != nullptr && o.stop->load(); }
 
-// Sleeps up to `seconds`, waking early when stopped.
+// Sleeps up to `seconds`, waking early (within 20 ms) when stopped.
 void Nap(const ActorOptions& o, double seconds) {
   const auto end = Clock::now() + std::chrono::duration<double>(seconds);
-  while (!Stopped(o) && Clock::now() < end) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  while (!Stopped(o) && Clock::now() < end) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
+std::string DefaultName() {
+  char host[256] = {0};
+  gethostname(host, sizeof(host) - 1);
+  return std::string(host) + ":" + std::to_string(getpid());
 }
 
 std::shared_ptr<grpc::Channel> MakeChannel(const ActorOptions& o) {
@@ -72,11 +85,6 @@ SessionStream::Metadata CallMetadata(const ActorOptions& o) {
   return {{wire::kAuthMetadataKey, wire::kBearerPrefix + o.token}};
 }
 
-// Adds the token (if any) to a call.
-void Authorize(const ActorOptions& o, grpc::ClientContext* ctx) {
-  for (const auto& [key, value] : CallMetadata(o)) ctx->AddMetadata(key, value);
-}
-
 // A failed TLS handshake because the learner's certificate does not verify against our CA or does
 // not carry the expected name: retrying cannot help. (gRPC reports it as UNAVAILABLE with the TLS
 // library's reason in the message.)
@@ -98,93 +106,89 @@ bool IsRefusal(const grpc::Status& st) {
 // How a session ended. Only kBroken sends the actor back to Hello; the others end it.
 enum class SessionEnd { kStop, kLocalStop, kBroken, kRefused, kUnauthenticated };
 
+int ExitCodeOf(SessionEnd end) {
+  switch (end) {
+    case SessionEnd::kRefused: return kExitRefused;
+    case SessionEnd::kUnauthenticated: return kExitUnauthenticated;
+    case SessionEnd::kStop:
+    case SessionEnd::kLocalStop:
+    case SessionEnd::kBroken: break;
+  }
+  return kExitOk;
+}
+
 class Actor {
  public:
-  explicit Actor(const ActorOptions& o, ActorStats* stats) : o_(o), stats_(stats) {
-    if (o_.name.empty()) {
-      char host[256] = {0};
-      gethostname(host, sizeof(host) - 1);
-      o_.name = std::string(host) + ":" + std::to_string(getpid());
-    }
+  Actor(const ActorOptions& o, ActorStats* stats) : o_(o), stats_(stats) {
+    if (o_.name.empty()) o_.name = DefaultName();
   }
 
+  // Hello, then one session, again after every broken session; returns the process exit code.
   int Run() {
-    channel_ = MakeChannel(o_);
-    stub_ = v1::Learner::NewStub(channel_);
-    double backoff = 0.1;
-    auto unconnected_since = Clock::now();
-    int failures = 0;
-    while (!Stopped(o_)) {
+    stub_ = v1::Learner::NewStub(MakeChannel(o_));
+    while (true) {
       v1::HelloReply reply;
-      grpc::Status st = Hello(&reply, /*wait_for_ready=*/true);
-      if (!st.ok() && !o_.tls_ca_pem.empty() &&
-          (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
-           st.error_code() == grpc::StatusCode::UNAVAILABLE)) {
-        // A call that waits for the channel reports only its deadline; one that fails fast
-        // carries the connection's last error, e.g. the TLS handshake's reason.
-        reply.Clear();
-        st = Hello(&reply, /*wait_for_ready=*/false);
-      }
-      if (!st.ok()) {
-        if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
-          spdlog::error("actor {}: the learner refused our token: {} (exit {})", o_.name,
-                        st.error_message(), kExitUnauthenticated);
-          return kExitUnauthenticated;
-        }
-        if (!o_.tls_ca_pem.empty() && IsCertificateFailure(st)) {
-          spdlog::error("actor {}: the learner {} is not trusted: its TLS certificate does not verify "
-                        "against --tls-ca or does not name '{}' (--tls-server-name): {} (exit {})",
-                        o_.name, o_.learner,
-                        o_.tls_server_name.empty() ? HostOf(o_.learner) : o_.tls_server_name,
-                        st.error_message(), kExitTlsFailed);
-          return kExitTlsFailed;
-        }
-        if (st.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
-            st.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
-          spdlog::error("actor {}: the learner refused Hello: {}", o_.name, st.error_message());
-          return kExitRefused;
-        }
-        if (failures++ % 10 == 0) {
-          spdlog::info("actor {}: learner {} not reachable ({}); retrying", o_.name, o_.learner,
-                       st.error_message());
-        }
-        if (o_.give_up_s > 0 &&
-            std::chrono::duration<double>(Clock::now() - unconnected_since).count() > o_.give_up_s)
-          return kExitGaveUp;
-        Nap(o_, backoff);
-        backoff = std::min(2 * backoff, o_.max_backoff_s);
-        continue;
-      }
-      failures = 0;
-      backoff = 0.1;
+      if (const std::optional<int> code = Connect(&reply)) return *code;
       if (!reply.finished_reason().empty()) {
         spdlog::info("actor {}: the learner's run has finished ({}); exiting", o_.name,
                      reply.finished_reason());
         return kExitOk;
       }
-      const Status ready = Prepare(reply);
-      if (!ready.ok()) {
+      if (const Status ready = Prepare(reply); !ready.ok()) {
         spdlog::error("actor {}: cannot use the learner's config: {}", o_.name, ready.message());
         return kExitRefused;
       }
       const SessionEnd end = Session(reply);
-      unconnected_since = Clock::now();
-      if (end == SessionEnd::kStop || end == SessionEnd::kLocalStop) return kExitOk;
-      if (end == SessionEnd::kUnauthenticated) return kExitUnauthenticated;
-      if (end == SessionEnd::kRefused) return kExitRefused;
+      if (end != SessionEnd::kBroken) return ExitCodeOf(end);
+      Nap(o_, kInitialBackoffS);
+    }
+  }
+
+ private:
+  // --- Hello ---
+
+  // Calls Hello until the learner answers, waiting 0.1 s, 0.2 s, ... up to max_backoff_s between
+  // attempts. Returns an exit code instead when the actor is to end: stopped, gave up after
+  // give_up_s, or a failure that retrying cannot fix.
+  std::optional<int> Connect(v1::HelloReply* reply) {
+    const auto since = Clock::now();
+    double backoff = kInitialBackoffS;
+    for (int failures = 0; !Stopped(o_); ++failures) {
+      reply->Clear();
+      const grpc::Status st = HelloWithReason(reply);
+      if (st.ok()) return std::nullopt;
+      if (const std::optional<int> code = FinalHelloFailure(st)) return code;
+      if (failures % kUnreachableLogEvery == 0) {
+        spdlog::info("actor {}: learner {} not reachable ({}); retrying", o_.name, o_.learner,
+                     st.error_message());
+      }
+      if (GaveUp(since)) return kExitGaveUp;
       Nap(o_, backoff);
+      backoff = std::min(2 * backoff, o_.max_backoff_s);
     }
     return kExitOk;
   }
 
- private:
+  // Hello; with TLS, a Hello that only timed out waiting for the channel is repeated failing
+  // fast, since only such a call carries the connection's last error (e.g. the TLS handshake's).
+  grpc::Status HelloWithReason(v1::HelloReply* reply) {
+    const grpc::Status st = Hello(reply, /*wait_for_ready=*/true);
+    if (st.ok() || o_.tls_ca_pem.empty() ||
+        (st.error_code() != grpc::StatusCode::DEADLINE_EXCEEDED &&
+         st.error_code() != grpc::StatusCode::UNAVAILABLE)) {
+      return st;
+    }
+    reply->Clear();
+    return Hello(reply, /*wait_for_ready=*/false);
+  }
+
   grpc::Status Hello(v1::HelloReply* reply, bool wait_for_ready) {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() +
                      std::chrono::duration_cast<std::chrono::system_clock::duration>(
                          std::chrono::duration<double>(o_.hello_deadline_s)));
     ctx.set_wait_for_ready(wait_for_ready);
-    Authorize(o_, &ctx);
+    for (const auto& [key, value] : CallMetadata(o_)) ctx.AddMetadata(key, value);
     v1::HelloRequest req;
     req.set_protocol_version(wire::kProtocolVersion);
     req.set_actor_name(o_.name);
@@ -194,33 +198,78 @@ class Actor {
     return stub_->Hello(&ctx, req, reply);
   }
 
-  // Loads the learner's config and (re)creates the sampler when it changed.
+  // The exit code for a failed Hello that retrying cannot fix (logged), else nullopt.
+  std::optional<int> FinalHelloFailure(const grpc::Status& st) const {
+    if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
+      spdlog::error("actor {}: the learner refused our token: {} (exit {})", o_.name,
+                    st.error_message(), kExitUnauthenticated);
+      return kExitUnauthenticated;
+    }
+    if (!o_.tls_ca_pem.empty() && IsCertificateFailure(st)) {
+      spdlog::error("actor {}: the learner {} is not trusted: its TLS certificate does not verify "
+                    "against --tls-ca or does not name '{}' (--tls-server-name): {} (exit {})",
+                    o_.name, o_.learner,
+                    o_.tls_server_name.empty() ? HostOf(o_.learner) : o_.tls_server_name,
+                    st.error_message(), kExitTlsFailed);
+      return kExitTlsFailed;
+    }
+    if (IsRefusal(st)) {
+      spdlog::error("actor {}: the learner refused Hello: {}", o_.name, st.error_message());
+      return kExitRefused;
+    }
+    return std::nullopt;
+  }
+
+  bool GaveUp(Clock::time_point unconnected_since) const {
+    if (o_.give_up_s <= 0) return false;
+    const double s = std::chrono::duration<double>(Clock::now() - unconnected_since).count();
+    if (s <= o_.give_up_s) return false;
+    spdlog::error("actor {}: no learner at {} for {:.1f} s (--give-up-after); exit {}", o_.name,
+                  o_.learner, s, kExitGaveUp);
+    return true;
+  }
+
+  // --- the learner's config ---
+
+  // Checks the reply against this build and (re)creates the sampler when the config changed.
   Status Prepare(const v1::HelloReply& reply) {
     if (reply.protocol_version() != wire::kProtocolVersion) {
-      return FailedPrecondition("learner speaks protocol " + std::to_string(reply.protocol_version()));
+      return FailedPrecondition("learner speaks protocol " +
+                                std::to_string(reply.protocol_version()));
     }
     Result<Config> cfg = LoadConfigFromString(reply.config_yaml(), "<learner config>");
     if (!cfg.ok()) return cfg.status();
-    const v1::Shapes& s = reply.shapes();
-    if (s.num_envs() != o_.envs || s.fragment_length() != cfg->train.fragment_length ||
-        s.obs_dim_size() != kNumAgents || s.obs_dim(0) != ObsDim(AgentId::kObserver) ||
-        s.obs_dim(1) != ObsDim(AgentId::kTarget)) {
+    if (!ShapesMatch(reply.shapes(), *cfg)) {
       return FailedPrecondition("the learner's shapes do not match this actor's build");
     }
-    if (!sampler_ || reply.config_yaml() != config_yaml_) {
-      sampler_ = std::make_unique<Sampler>(*cfg, o_.envs, o_.seed);
-      if (!sampler_->init_status().ok()) {  // a frozen agent's policy file it cannot load
-        const Status st = sampler_->init_status();
-        sampler_.reset();
-        return st;
-      }
-      config_yaml_ = reply.config_yaml();
-    }
-    spdlog::info("actor {}: registered as {} in run {} ({} envs x {} steps per fragment{})", o_.name,
-                 reply.actor_id(), reply.run_id(), o_.envs, s.fragment_length(),
-                 reply.sync() ? ", sync" : "");
+    if (const Status st = EnsureSampler(*cfg, reply.config_yaml()); !st.ok()) return st;
+    spdlog::info("actor {}: registered as {} in run {} ({} envs x {} steps per fragment{})",
+                 o_.name, reply.actor_id(), reply.run_id(), o_.envs,
+                 reply.shapes().fragment_length(), reply.sync() ? ", sync" : "");
     return OkStatus();
   }
+
+  bool ShapesMatch(const v1::Shapes& s, const Config& cfg) const {
+    return s.num_envs() == o_.envs && s.fragment_length() == cfg.train.fragment_length &&
+           s.obs_dim_size() == kNumAgents && s.obs_dim(0) == ObsDim(AgentId::kObserver) &&
+           s.obs_dim(1) == ObsDim(AgentId::kTarget);
+  }
+
+  // Keeps the sampler (its environments carry on) unless `yaml` differs from the one it was
+  // made with.
+  Status EnsureSampler(const Config& cfg, const std::string& yaml) {
+    if (sampler_ && yaml == config_yaml_) return OkStatus();
+    sampler_ = std::make_unique<Sampler>(cfg, o_.envs, o_.seed);
+    if (!sampler_->init_status().ok()) {  // a frozen agent's policy file it cannot load
+      const Status st = sampler_->init_status();
+      sampler_.reset();
+      return st;
+    }
+    config_yaml_ = yaml;
+    return OkStatus();
+  }
+
+  // --- the session ---
 
   // One Session stream: samples and sends fragments until it ends, then closes it.
   SessionEnd Session(const v1::HelloReply& reply) {
@@ -319,7 +368,6 @@ class Actor {
 
   ActorOptions o_;
   ActorStats* stats_;
-  std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Learner::Stub> stub_;
   std::unique_ptr<Sampler> sampler_;
   std::string config_yaml_;  // the config sampler_ was made with
@@ -336,8 +384,8 @@ class Actor {
 }  // namespace
 
 int RunActor(const ActorOptions& options, ActorStats* stats) {
-  Actor a(options, stats);
-  return a.Run();
+  Actor actor(options, stats);
+  return actor.Run();
 }
 
 }  // namespace cotrain::actor
