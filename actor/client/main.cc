@@ -26,8 +26,8 @@ int main(int argc, char** argv) {
   CLI::App app{"cotrain-actor: samples episodes for a cotrain-learner"};
   app.footer("Exit codes: 0 the learner said stop (or its run had finished) or SIGINT/SIGTERM; "
              "1 unreadable or invalid --tls-ca/--token-file, or --token given; 2 refused by the "
-             "learner (protocol, shapes); 3 --give-up-after expired; 4 the learner refused the token "
-             "(UNAUTHENTICATED); 5 the learner's TLS certificate did not verify.\n"
+             "learner (protocol, shapes); 3 --give-up-after expired; 4 the learner refused the "
+             "token (UNAUTHENTICATED); 5 the learner's TLS certificate did not verify.\n"
              "See docs/service.md, section Security.");
   app.add_option("--learner", o.learner, "learner address HOST:PORT")->required();
   app.add_option("--envs", o.envs, "environment copies E")->capture_default_str()->check(
@@ -41,8 +41,11 @@ int main(int argc, char** argv) {
                  "exit 3 after this many seconds without a learner (0 = retry forever)")
       ->capture_default_str();
   int threads = 1;
-  app.add_option("--threads", threads, "compute threads of the policies' inference (LibTorch intra-op; OpenBLAS runs on them)")->capture_default_str()->check(
-      CLI::Range(1, 256));
+  app.add_option("--threads", threads,
+                 "compute threads of the policies' inference (LibTorch intra-op; OpenBLAS runs on "
+                 "them)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
   std::string ca_file;
   app.add_option("--tls-ca", ca_file,
                  "connect with TLS and verify the learner's certificate against these PEM CA "
@@ -61,8 +64,8 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   if (!token_on_cli.empty() || app.count("--token") > 0) {
     spdlog::error("--token is not accepted: a token on the command line is visible to every user "
-                  "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in the "
-                  "environment variable COTRAIN_TOKEN");
+                  "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in "
+                  "the environment variable COTRAIN_TOKEN");
     return 1;
   }
   if (!o.tls_server_name.empty() && ca_file.empty()) {
@@ -77,7 +80,8 @@ int main(int argc, char** argv) {
     }
     o.tls_ca_pem = std::move(*ca);
   }
-  cotrain::Result<std::string> token = cotrain::wire::LoadToken(token_file, std::getenv("COTRAIN_TOKEN"));
+  cotrain::Result<std::string> token =
+      cotrain::wire::LoadToken(token_file, std::getenv(cotrain::wire::kTokenEnvVar));
   if (!token.ok()) {
     spdlog::error("{}", token.status().message());
     return 1;
@@ -93,11 +97,12 @@ int main(int argc, char** argv) {
   o.stop = &g_stop;
   cotrain::actor::ActorStats stats;
   const int rc = cotrain::actor::RunActor(o, &stats);
-  spdlog::info("actor exits {}: {} fragments, {} env steps sent, {} weight updates, {} sessions", rc,
-               stats.fragments_sent, stats.steps_sent, stats.weight_updates, stats.sessions);
+  spdlog::info("actor exits {}: {} fragments, {} env steps sent, {} weight updates, {} sessions",
+               rc, stats.fragments_sent, stats.steps_sent, stats.weight_updates, stats.sessions);
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
   spdlog::info("actor CPU time: {:.1f} s user + {:.1f} s system",
-               u.ru_utime.tv_sec + u.ru_utime.tv_usec * 1e-6, u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
+               u.ru_utime.tv_sec + u.ru_utime.tv_usec * 1e-6,
+               u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
   return rc;
 }
