@@ -6,4 +6,11 @@ target_link_libraries(cotrain_learner PUBLIC cotrain_nn PRIVATE nlohmann_json::n
 target_precompile_headers(cotrain_learner REUSE_FROM cotrain_nn)
 
 add_subdirectory(eval)
+
+# The one training loop (fragments from any BatchSource -> update, metrics, checkpoints, export),
+# shared by `cotrain train-local` and the cotrain-learner process.
+add_library(cotrain_training_driver STATIC training_driver.cc)
+target_link_libraries(cotrain_training_driver PUBLIC cotrain_learner cotrain_periodic_eval
+                      PRIVATE cotrain_warnings)
+target_precompile_headers(cotrain_training_driver REUSE_FROM cotrain_nn)
 add_subdirectory(server)

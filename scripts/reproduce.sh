@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces the paper's evaluation over independent training runs (issue 5):
+# Reproduces the paper's evaluation over independent training runs:
 #   1. R training runs, seeds 1..R, into OUT/runs/run-K (scripts/train.sh when it is there and
 #      works, else `cotrain train-local`), as many at a time as the cores allow;
 #   2. per run the cross-play matrix observers {co-trained, p, random} x targets {co-trained, p,
@@ -134,7 +134,7 @@ train_one() {  # runs in a subshell; output to the run's train.log
     COTRAIN_BUILD_DIR="$(dirname "$BIN")" exec "$ROOT/scripts/train.sh" --steps "$STEPS" --seed "$seed" --run-dir "$dir" --config "$CONFIG"
   else
     local resume=()
-    [[ -d "$dir/checkpoints" ]] && resume=(--resume)
+    compgen -G "$dir/checkpoints/ckpt-*" > /dev/null && resume=(--resume)
     exec "$BIN/cotrain" train-local --config "$CONFIG" --steps "$STEPS" --seed "$seed" --run-dir "$dir" \
       "${resume[@]}"
   fi

@@ -6,9 +6,9 @@ target_sources(cotrain_tools PRIVATE bench_rollout_command.cc)  # service: bench
 # PPO: train-local, export, bench learner, ts:/ckpt: policies.
 target_sources(cotrain_tools PRIVATE train_local_command.cc export_command.cc
                bench_learner_command.cc)
-# Issue 9: the shared in-process training loop and `cotrain exploit`.
+# The shared in-process training loop and `cotrain exploit`.
 target_sources(cotrain_tools PRIVATE train_loop.cc exploit_command.cc)
-target_link_libraries(cotrain_tools PUBLIC cotrain_learner cotrain_sampler cotrain_periodic_eval)
+target_link_libraries(cotrain_tools PUBLIC cotrain_training_driver cotrain_sampler)
 target_precompile_headers(cotrain_tools REUSE_FROM cotrain_nn)
 
 add_executable(cotrain cotrain_main.cc)

@@ -22,6 +22,11 @@ int CommandError(const std::string& command, const std::string& message) {
   return 2;
 }
 
+int RuntimeError(const std::string& command, const std::string& message) {
+  std::cerr << "cotrain " << command << ": error: " << message << std::endl;
+  return 1;
+}
+
 std::vector<std::string> SplitList(const std::string& s) {
   std::vector<std::string> out;
   size_t start = 0;

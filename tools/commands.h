@@ -13,8 +13,11 @@ namespace cotrain {
 // Loads `path`, or the built-in defaults (SPEC values) when it is empty.
 Result<Config> LoadConfigOrDefaults(const std::string& path);
 
-// Prints "cotrain <command>: error: <message>" to stderr and returns the exit code 2.
+// Prints "cotrain <command>: error: <message>" to stderr and returns the exit code 2: bad usage,
+// a bad config or a bad input file, found before any work.
 int CommandError(const std::string& command, const std::string& message);
+// The same message for a failure while working (I/O, a checkpoint, training); returns 1.
+int RuntimeError(const std::string& command, const std::string& message);
 
 // Splits "a,b,c" (empty parts are kept so that they are reported as errors).
 std::vector<std::string> SplitList(const std::string& s);

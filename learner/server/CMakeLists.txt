@@ -1,15 +1,11 @@
 # learner/server/: the learner's gRPC edge (validation, bounded queue, callback service; torch-free)
 # and the cotrain-learner process that drives the PPO library (cotrain_learner) with it.
-add_library(cotrain_learner_service STATIC validate.cc service.cc security.cc)
+add_library(cotrain_learner_service STATIC validate.cc service.cc log_limiter.cc)
 target_link_libraries(cotrain_learner_service PUBLIC cotrain_wire cotrain_config spdlog::spdlog
                       PRIVATE cotrain_warnings)
 
-if(NOT EXISTS ${PROJECT_SOURCE_DIR}/learner/co_trainer.h)
-  return()  # the PPO library is not there yet
-endif()
 add_library(cotrain_learner_server STATIC learner_run.cc)
-target_link_libraries(cotrain_learner_server PUBLIC cotrain_learner_service cotrain_learner
-                      cotrain_periodic_eval
+target_link_libraries(cotrain_learner_server PUBLIC cotrain_learner_service cotrain_training_driver
                       PRIVATE cotrain_warnings)
 
 add_executable(cotrain-learner main.cc)

@@ -1,0 +1,261 @@
+#include "learner/training_driver.h"
+
+#include <charconv>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "common/nn/checkpoint_layout.h"
+
+namespace cotrain {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// Keys of the driver's own counters in state.json "extra".
+constexpr const char* kEpisodesKey = "episodes";
+constexpr const char* kElapsedKey = "elapsed_ms";
+
+int64_t Get(const CoTrainer::ExtraCounters& e, const char* key) {
+  const auto it = e.find(key);
+  return it == e.end() ? 0 : std::max<int64_t>(0, it->second);
+}
+
+// The newest checkpoint of run_dir that is complete and loads into `trainer`.
+Result<std::string> ResumeFrom(const std::string& run_dir, CoTrainer* trainer,
+                               CoTrainer::ExtraCounters* extra,
+                               const std::function<void(const std::string&)>& warn) {
+  const CheckpointScan scan = ScanCheckpoints(run_dir);
+  for (const std::string& why : scan.skipped) {
+    if (warn) warn("--resume: skipping " + why);
+  }
+  std::string errors;
+  for (const std::string& dir : scan.complete) {
+    const Status st = trainer->LoadCheckpoint(dir, extra);
+    if (st.ok()) return dir;
+    if (st.code() == StatusCode::kFailedPrecondition) return st;  // another model: not a fault
+    if (warn) warn("--resume: skipping " + dir + ": " + st.message());
+    errors += "\n  " + st.message();
+  }
+  const std::string where = (fs::path(run_dir) / "checkpoints").string();
+  if (scan.complete.empty() && scan.skipped.empty()) {
+    return NotFound("no checkpoint in '" + where +
+                    "' to resume from (start without --resume for a new run)");
+  }
+  return DataLoss("no loadable checkpoint in '" + where +
+                  "': " + std::to_string(scan.skipped.size()) + " partial or corrupt, " +
+                  std::to_string(scan.complete.size()) + " failed to load" + errors);
+}
+
+}  // namespace
+
+Result<int> TrimMetrics(const std::string& file, int64_t iteration) {
+  const fs::path path(file);
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return 0;
+  std::ifstream in(path);
+  if (!in) return Internal("cannot read '" + path.string() + "'");
+  std::string line, kept;
+  int removed = 0;
+  bool header = true;
+  while (std::getline(in, line)) {
+    if (header) {
+      kept += line + "\n";
+      header = false;
+      continue;
+    }
+    long long it = -1;
+    const auto [end, err] = std::from_chars(line.data(), line.data() + line.size(), it);
+    // A row cut short by the crash (no full first cell or no newline) is dropped as well.
+    if (err != std::errc() || end == line.data() + line.size() || *end != ',' || it > iteration ||
+        in.eof()) {
+      ++removed;
+      continue;
+    }
+    kept += line + "\n";
+  }
+  in.close();
+  if (removed == 0) return 0;
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << kept;
+    out.close();
+    if (!out) return Internal("cannot write '" + tmp.string() + "'");
+  }
+  fs::rename(tmp, path, ec);
+  if (ec) return Internal("cannot rename '" + tmp.string() + "': " + ec.message());
+  return removed;
+}
+
+TrainingDriver::TrainingDriver(const Config& config, DriverOptions options)
+    : config_(config),
+      o_(std::move(options)),
+      trainer_(config),
+      evaluator_(config),
+      health_(config),
+      start_(Clock::now()) {}
+
+void TrainingDriver::Say(const std::function<void(const std::string&)>& sink,
+                         const std::string& line) const {
+  if (sink) sink(line);
+}
+
+std::string TrainingDriver::export_dir() const {
+  return (fs::path(o_.run_dir) / "export").string();
+}
+
+int64_t TrainingDriver::RunElapsedMs() const {
+  return earlier_elapsed_ms_ +
+         std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - start_).count();
+}
+
+Status TrainingDriver::Start(BatchSource* source) {
+  const std::string metrics_path = (fs::path(o_.run_dir) / "metrics.csv").string();
+  std::error_code ec;
+  if (const int stale = RemoveStaleCheckpointTemporaries(o_.run_dir); stale > 0) {
+    Say(o_.info, "removed " + std::to_string(stale) +
+                     " temporary checkpoint directories of an interrupted save");
+  }
+  if (o_.resume) {
+    CoTrainer::ExtraCounters extra;
+    Result<std::string> from = ResumeFrom(o_.run_dir, &trainer_, &extra, o_.warn);
+    if (!from.ok()) return from.status();
+    resumed_from_ = *from;
+    episodes_ = Get(extra, kEpisodesKey);
+    earlier_elapsed_ms_ = Get(extra, kElapsedKey);
+    source->RestoreCounters(extra);
+    Say(o_.info, "resumed from " + resumed_from_ + " (iteration " +
+                     std::to_string(trainer_.counters().iterations) + ", " +
+                     std::to_string(trainer_.counters().env_steps) +
+                     " env steps trained, version " + std::to_string(trainer_.version()) + ")");
+    Result<int> trimmed = TrimMetrics(metrics_path, trainer_.counters().iterations);
+    if (!trimmed.ok()) return trimmed.status();
+    if (*trimmed > 0) {
+      Say(o_.warn, "--resume: removed " + std::to_string(*trimmed) +
+                       " metrics.csv rows of iterations after " +
+                       std::to_string(trainer_.counters().iterations) +
+                       " (lost with the interrupted run; they are trained again)");
+    }
+  } else {
+    fs::remove(metrics_path, ec);
+  }
+  start_steps_ = trainer_.counters().env_steps;
+  COTRAIN_RETURN_IF_ERROR(metrics_.Open(o_.run_dir));
+  return source->Begin(trainer_);
+}
+
+MetricsRow TrainingDriver::Row(const TrainReport& r, const TrainBatch& batch, BatchSource* source) {
+  const Counters& c = trainer_.counters();
+  MetricsRow row;
+  row.iteration = c.iterations;
+  row.env_steps = c.env_steps;
+  row.total_steps = config_.train.total_steps;
+  row.elapsed_s = static_cast<double>(RunElapsedMs()) / 1000.0;
+  const double here = std::chrono::duration<double>(Clock::now() - start_).count();
+  row.steps_per_s = static_cast<double>(c.env_steps - start_steps_) / std::max(here, 1e-9);
+  row.version = r.version;
+  row.episodes = episodes_;
+  window_.Fill(&row);
+  row.train_seconds = r.seconds;
+  for (int a = 0; a < kNumAgents; ++a) row.agents[a] = r.agents[a];
+  const SourceStats s = source->Stats();
+  row.extra = {{"lr", trainer_.CurrentLr()},
+               {"wait_seconds", batch.wait_seconds},
+               {"sampled_sps", s.sampled_sps},
+               {"lag_mean", s.lag_mean},
+               {"lag_max", s.lag_max},
+               {"dropped_fragments", s.dropped_fragments},
+               {"dropped_steps", s.dropped_steps},
+               {"refused", s.refused},
+               {"sessions", s.sessions},
+               {"sessions_lost", s.sessions_lost},
+               {"queue", s.queue},
+               {"checkpoint_failures", static_cast<double>(checkpoint_failures_)}};
+  AddPoolColumns(trainer_, r, &row);
+  return row;
+}
+
+Status TrainingDriver::Checkpoint(BatchSource* source) {
+  CoTrainer::ExtraCounters extra = source->SavedCounters();
+  extra[kEpisodesKey] = episodes_;
+  extra[kElapsedKey] = RunElapsedMs();
+  return trainer_.SaveCheckpoint(o_.run_dir, extra);
+}
+
+Status TrainingDriver::Run(BatchSource* source) {
+  const int64_t budget = config_.train.total_steps;
+  TrainBatch batch;
+  while (true) {
+    if (o_.stop != nullptr && o_.stop->load()) return OkStatus();
+    if (trainer_.counters().env_steps >= budget) {
+      budget_reached_ = true;
+      return OkStatus();
+    }
+    batch = TrainBatch{};
+    if (!source->Next(trainer_.version(), &batch)) return OkStatus();
+    window_.Add(batch.episodes);
+    episodes_ += static_cast<int64_t>(batch.episodes.size());
+    wait_seconds_ += batch.wait_seconds;
+
+    const TrainReport r = trainer_.Train(batch.fragments);
+    if (o_.delay_after_iteration_ms > 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(o_.delay_after_iteration_ms));
+    }
+    ++iterations_run_;
+    steps_trained_ += batch.steps;
+    train_seconds_ += r.seconds;
+    COTRAIN_RETURN_IF_ERROR(source->Publish(trainer_.Weights()));
+
+    MetricsRow row = Row(r, batch, source);
+    for (const std::string& w : health_.Update(row.iteration, r.agents, r.trained)) {
+      Say(o_.warn, w);
+    }
+    if (const Status st = evaluator_.Update(row.iteration, trainer_, &row); !st.ok()) {
+      Say(o_.warn, "evaluation skipped: " + st.message());
+    }
+    if (!o_.quiet)
+      Say(o_.progress, MetricsWriter::FormatProgress(row) + evaluator_.ProgressSuffix());
+    if (const Status st = metrics_.Append(row); !st.ok()) Say(o_.warn, "metrics: " + st.message());
+    if (row.iteration % config_.train.checkpoint_every == 0) {
+      COTRAIN_RETURN_IF_ERROR(CheckpointOrCount(source));
+    }
+  }
+}
+
+Status TrainingDriver::CheckpointOrCount(BatchSource* source) {
+  const Status st = Checkpoint(source);
+  if (st.ok()) {
+    consecutive_checkpoint_failures_ = 0;
+    PruneCheckpoints(o_.run_dir, config_.train.checkpoint_keep,
+                     config_.train.checkpoint_keep_every);
+    return st;
+  }
+  ++checkpoint_failures_;
+  ++consecutive_checkpoint_failures_;
+  Say(o_.error, "checkpoint of iteration " + std::to_string(trainer_.counters().iterations) +
+                    " failed: " + st.message());
+  if (consecutive_checkpoint_failures_ < config_.train.checkpoint_max_failures) return OkStatus();
+  Result<std::string> latest = CoTrainer::LatestCheckpoint(o_.run_dir);
+  return Internal(std::to_string(consecutive_checkpoint_failures_) +
+                  " checkpoints in a row failed (train.checkpoint_max_failures); the last: " +
+                  st.message() + "; --resume would continue from " +
+                  (latest.ok() ? *latest : std::string("nothing (no complete checkpoint)")));
+}
+
+Status TrainingDriver::Finish(BatchSource* source) {
+  if (const Status st = Checkpoint(source); !st.ok()) {
+    Result<std::string> latest = CoTrainer::LatestCheckpoint(o_.run_dir);
+    return Internal("final checkpoint failed: " + st.message() + "; --resume would continue from " +
+                    (latest.ok() ? *latest : std::string("nothing (no complete checkpoint)")));
+  }
+  PruneCheckpoints(o_.run_dir, config_.train.checkpoint_keep, config_.train.checkpoint_keep_every);
+  if (!budget_reached_) return OkStatus();
+  COTRAIN_RETURN_IF_ERROR(trainer_.Export(export_dir()));
+  exported_ = true;
+  return OkStatus();
+}
+
+}  // namespace cotrain
