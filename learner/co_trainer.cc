@@ -1,6 +1,5 @@
 #include "learner/co_trainer.h"
 
-#include <fcntl.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -8,7 +7,6 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
-#include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
 
@@ -27,29 +25,12 @@ namespace {
 // state.json holds a few counters and two RNG states (~1 KiB); anything far larger is not ours.
 constexpr std::uintmax_t kMaxStateBytes = 1 << 20;
 
-Status FsyncPath(const fs::path& p, bool directory) {
-  const int fd = ::open(p.c_str(), directory ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
-  if (fd < 0) return Internal("cannot open '" + p.string() + "' to fsync: " + std::strerror(errno));
-  const int rc = ::fsync(fd);
-  ::close(fd);
-  if (rc != 0) return Internal("fsync '" + p.string() + "' failed: " + std::strerror(errno));
-  return OkStatus();
-}
-
-Status WriteTextFile(const fs::path& p, const std::string& text) {
-  std::ofstream out(p, std::ios::binary);
-  out << text;
-  out.close();
-  if (!out) return Internal("cannot write '" + p.string() + "'");
-  return OkStatus();
-}
-
-void SaveAdam(const FlatAdamState& a, const std::string& path) {
+Status SaveAdam(const FlatAdamState& a, const std::string& path) {
   torch::serialize::OutputArchive ar;
   ar.write("exp_avg", a.exp_avg);
   ar.write("exp_avg_sq", a.exp_avg_sq);
   ar.write("step", torch::tensor(a.step, torch::kInt64));
-  ar.save_to(path);
+  return SaveArchive(ar, path);
 }
 
 void LoadAdam(FlatAdamState* a, const std::string& path) {
@@ -83,11 +64,13 @@ std::string ModelSection(const Config& c) {
 }  // namespace
 
 CoTrainer::CoTrainer(const Config& config)
-    : config_(config), pool_(config.pool, StreamSeed(config.seed, 555)) {
-  torch::manual_seed(config.seed);
+    : config_(config), pool_(config.pool, StreamSeed(config.seed, kStreamOpponentPool)) {
+  // The initial weights come from config.seed; LibTorch's global generator is left as it was.
+  const ScopedTorchSeed init_seed(config.seed);
   for (int a = 0; a < kNumAgents; ++a) {
     learners_[a] = std::make_unique<AgentLearner>(static_cast<AgentId>(a), config_);
-    rngs_[a].Seed(StreamSeed(config.seed, 77 + a));
+    rngs_[a].Seed(
+        StreamSeed(config.seed, a == 0 ? kStreamTrainerObserverBatch : kStreamTrainerTargetBatch));
   }
 }
 
@@ -95,8 +78,8 @@ CoTrainer::~CoTrainer() = default;
 
 double CoTrainer::CurrentLr() const {
   if (!config_.ppo.lr_anneal) return config_.ppo.lr;
-  const double frac =
-      1.0 - static_cast<double>(counters_.env_steps) / static_cast<double>(config_.train.total_steps);
+  const double frac = 1.0 - static_cast<double>(counters_.env_steps) /
+                                static_cast<double>(config_.train.total_steps);
   return config_.ppo.lr * std::max(frac, 0.0) + 1e-12;
 }
 
@@ -134,16 +117,15 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     }
   }
   const double lr = CurrentLr();
-  // A frozen agent (config.frozen, issue 9) acts with a fixed policy in the samplers and is never
+  // A frozen agent (config.frozen) acts with a fixed policy in the samplers and is never
   // updated: its learner, optimizer and RNG stream stay as they are and its stats stay zero.
   const bool train[kNumAgents] = {!IsFrozen(config_, AgentId::kObserver),
                                   !IsFrozen(config_, AgentId::kTarget)};
   for (int a = 0; a < kNumAgents; ++a) r.trained[a] = train[a] && r.trained_steps > 0;
   if (r.trained_steps > 0) {
     if (config_.train.num_threads >= 2 && train[0] && train[1]) {
-      std::thread other([&] {
-        r.agents[1] = learners_[1]->Train(frags[1], lr, rngs_[1], frags[0]);
-      });
+      std::thread other(
+          [&] { r.agents[1] = learners_[1]->Train(frags[1], lr, rngs_[1], frags[0]); });
       r.agents[0] = learners_[0]->Train(frags[0], lr, rngs_[0], frags[1]);
       other.join();
     } else {
@@ -164,7 +146,8 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
 PolicyWeights CoTrainer::LatestWeights() const {
   PolicyWeights w;
   w.version = version_;
-  for (int a = 0; a < kNumAgents; ++a) w.agents[a] = ModuleToNamedTensors(*learners_[a]->model()->pi);
+  for (int a = 0; a < kNumAgents; ++a)
+    w.agents[a] = ModuleToNamedTensors(*learners_[a]->model()->pi);
   return w;
 }
 
@@ -175,57 +158,34 @@ PolicyWeights CoTrainer::Weights() const {
 }
 
 Status CoTrainer::SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra) const {
-  const fs::path root = fs::path(run_dir) / "checkpoints";
-  const std::string name = CheckpointDirName(counters_.iterations);
-  const fs::path final_dir = root / name;
-  const fs::path tmp = root / (".tmp-" + name + "-" + std::to_string(::getpid()));
-  std::error_code ec;
-  fs::create_directories(root, ec);
-  if (ec) return Internal("cannot create '" + root.string() + "': " + ec.message());
-  fs::remove_all(tmp, ec);
-  fs::create_directories(tmp, ec);
-  if (ec) return Internal("cannot create '" + tmp.string() + "': " + ec.message());
-  try {
-    for (int a = 0; a < kNumAgents; ++a) {
-      const AgentId id = static_cast<AgentId>(a);
-      torch::save(learners_[a]->model(), (tmp / CheckpointModelFile(id)).string());
-      SaveAdam(learners_[a]->adam(), (tmp / CheckpointOptimFile(id)).string());
-    }
-  } catch (const std::exception& e) {
-    return Internal("saving checkpoint tensors to '" + tmp.string() + "' failed: " + e.what());
-  }
-  nlohmann::json j;
-  j["version"] = version_;
-  j["counters"] = {{"env_steps", counters_.env_steps},
-                   {"iterations", counters_.iterations},
-                   {"episodes", counters_.episodes},
-                   {"fragments", counters_.fragments},
-                   {"stale_fragments", counters_.stale_fragments}};
+  Result<CheckpointWriter> w = CheckpointWriter::Begin(run_dir, counters_.iterations);
+  if (!w.ok()) return w.status();
+  const fs::path tmp(w->dir());
   for (int a = 0; a < kNumAgents; ++a) {
-    const char* n = AgentName(static_cast<AgentId>(a));
-    j["kl_coeff"][n] = learners_[a]->kl_coeff();
-    j["rng"][n] = RngToHex(rngs_[a]);
-    j["num_parameters"][n] = learners_[a]->flat_params().numel();
+    const AgentId id = static_cast<AgentId>(a);
+    COTRAIN_RETURN_IF_ERROR(
+        SaveModule(*learners_[a]->model(), (tmp / CheckpointModelFile(id)).string()));
+    COTRAIN_RETURN_IF_ERROR(
+        SaveAdam(learners_[a]->adam(), (tmp / CheckpointOptimFile(id)).string()));
   }
-  j["extra"] = nlohmann::json::object();
-  for (const auto& [k, v] : extra) j["extra"][k] = v;
-  COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointState, j.dump(2)));
-  COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointConfig, DumpConfig(config_)));
-  if (config_.pool.enabled) COTRAIN_RETURN_IF_ERROR(pool_.Save(tmp.string()));
-  for (const auto& entry : fs::directory_iterator(tmp)) {
-    COTRAIN_RETURN_IF_ERROR(FsyncPath(entry.path(), false));
+  CheckpointState s;
+  s.version = version_;
+  s.env_steps = counters_.env_steps;
+  s.iterations = counters_.iterations;
+  s.episodes = counters_.episodes;
+  s.fragments = counters_.fragments;
+  s.stale_fragments = counters_.stale_fragments;
+  int64_t num_parameters[kNumAgents];
+  for (int a = 0; a < kNumAgents; ++a) {
+    s.kl_coeff[a] = learners_[a]->kl_coeff();
+    s.rng_hex[a] = RngToHex(rngs_[a]);
+    num_parameters[a] = learners_[a]->flat_params().numel();
   }
-  // The marker goes last: a directory without it is never loaded.
-  Result<std::string> marker = MakeCheckpointMarker(tmp.string(), name);
-  if (!marker.ok()) return marker.status();
-  COTRAIN_RETURN_IF_ERROR(WriteTextFile(tmp / kCheckpointMarker, *marker));
-  COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp / kCheckpointMarker, false));
-  COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp, true));
-  if (fs::exists(final_dir, ec)) fs::remove_all(final_dir, ec);
-  fs::rename(tmp, final_dir, ec);
-  if (ec) return Internal("cannot rename '" + tmp.string() + "' to '" + final_dir.string() + "': " +
-                          ec.message());
-  return FsyncPath(root, true);
+  s.extra = extra;
+  COTRAIN_RETURN_IF_ERROR(w->WriteText(kCheckpointState, FormatCheckpointState(s, num_parameters)));
+  COTRAIN_RETURN_IF_ERROR(w->WriteText(kCheckpointConfig, DumpConfig(config_)));
+  if (config_.pool.enabled) COTRAIN_RETURN_IF_ERROR(pool_.Save(w->dir()));
+  return w->Commit();
 }
 
 Result<std::string> CoTrainer::LatestCheckpoint(const std::string& run_dir) {
@@ -275,7 +235,7 @@ Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* ext
     return DataLoss("checkpoint '" + ckpt_dir + "' does not match this model or is corrupt: " +
                     std::string(e.what()).substr(0, 400));
   }
-  OpponentPool pool(config_.pool, StreamSeed(config_.seed, 555));
+  OpponentPool pool(config_.pool, StreamSeed(config_.seed, kStreamOpponentPool));
   if (config_.pool.enabled) {
     const Status st = pool.Load(ckpt_dir);
     if (!st.ok() && st.code() != StatusCode::kNotFound) return st;

@@ -1,12 +1,16 @@
 // The `cotrain` command: evaluation, rollouts with traces, export, local training, benchmarks.
 #include <CLI/CLI.hpp>
+#include <cstdio>
 #include <iostream>
 
 #include "common/nn/compute_threads.h"
+#include "common/util/main_guard.h"
 #include "tools/commands.h"
 #include "tools/registrations.h"
 
-int main(int argc, char** argv) {
+namespace {
+
+int Main(int argc, char** argv) {
   // One compute thread unless a command's config gives it more (train-local, exploit, bench).
   cotrain::ConfigureComputeThreads(1);
   CLI::App app{"cotrain: co-training an observer and an evading target (see README.md)"};
@@ -26,3 +30,7 @@ int main(int argc, char** argv) {
   }
   return exit_code;
 }
+
+}  // namespace
+
+int main(int argc, char** argv) { return cotrain::GuardedMain("cotrain", Main, argc, argv); }

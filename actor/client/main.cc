@@ -2,41 +2,51 @@
 //               [--token-file F]
 // Steps E environment copies with both agents' current policies and streams fragments to the
 // learner until it says stop (exit 0) or SIGINT/SIGTERM arrives (exit 0). Other exit codes:
-// 1 bad security files or --token, 2 refused by the learner, 3 gave up (--give-up-after),
-// 4 token refused, 5 the learner's TLS certificate did not verify (docs/service.md).
+// 1 a runtime error, 2 bad flags, security files or --token, or refused by the learner, 3 gave
+// up (--give-up-after), 4 token refused, 5 the learner's TLS certificate did not verify
+// (docs/service.md).
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
+#include <cstdio>
 #include <cstdlib>
-#include <sys/resource.h>
+#include <iostream>
 
 #include "actor/client/actor_client.h"
 #include "common/nn/compute_threads.h"
-#include "proto/wire/auth.h"
+#include "common/util/main_guard.h"
+#include "proto/wire/security.h"
 
 namespace {
 std::atomic<bool> g_stop{false};
 void OnSignal(int) { g_stop.store(true); }
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int Main(int argc, char** argv) {
   cotrain::actor::ActorOptions o;
   CLI::App app{"cotrain-actor: samples episodes for a cotrain-learner"};
-  app.footer("Exit codes: 0 the learner said stop (or its run had finished) or SIGINT/SIGTERM; "
-             "1 unreadable or invalid --tls-ca/--token-file, or --token given; 2 refused by the "
-             "learner (protocol, shapes); 3 --give-up-after expired; 4 the learner refused the "
-             "token (UNAUTHENTICATED); 5 the learner's TLS certificate did not verify.\n"
-             "See docs/service.md, section Security.");
+  app.footer(
+      "Exit codes: 0 the learner said stop (or its run had finished) or SIGINT/SIGTERM; "
+      "1 a runtime error; 2 bad flags, an unreadable or invalid --tls-ca/--token-file, "
+      "--token given, or refused by the learner (protocol, shapes); 3 --give-up-after expired; 4 "
+      "the learner refused the "
+      "token (UNAUTHENTICATED); 5 the learner's TLS certificate did not verify.\n"
+      "See docs/service.md, section Security.");
   app.add_option("--learner", o.learner, "learner address HOST:PORT")->required();
-  app.add_option("--envs", o.envs, "environment copies E")->capture_default_str()->check(
-      CLI::Range(1, 65536));
+  app.add_option("--envs", o.envs, "environment copies E")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 65536));
   app.add_option("--seed", o.seed, "base seed of this actor's environments and sampling")
       ->capture_default_str();
   app.add_option("--name", o.name, "name in the learner's logs (default host:pid)");
   app.add_option("--max-message-mb", o.max_message_mb, "gRPC message size limit, MiB")
-      ->capture_default_str()->check(CLI::Range(1, 1024));
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
   app.add_option("--give-up-after", o.give_up_s,
                  "exit 3 after this many seconds without a learner (0 = retry forever)")
       ->capture_default_str();
@@ -61,22 +71,29 @@ int main(int argc, char** argv) {
       ->group("Security");
   std::string token_on_cli;
   app.add_option("--token", token_on_cli, "refused: use --token-file or COTRAIN_TOKEN")->group("");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help
+    std::cerr << "cotrain-actor: error: " << e.what() << " (see cotrain-actor --help)" << std::endl;
+    return 2;
+  }
   if (!token_on_cli.empty() || app.count("--token") > 0) {
-    spdlog::error("--token is not accepted: a token on the command line is visible to every user "
-                  "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in "
-                  "the environment variable COTRAIN_TOKEN");
-    return 1;
+    spdlog::error(
+        "--token is not accepted: a token on the command line is visible to every user "
+        "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in "
+        "the environment variable COTRAIN_TOKEN");
+    return 2;
   }
   if (!o.tls_server_name.empty() && ca_file.empty()) {
     spdlog::error("--tls-server-name needs --tls-ca");
-    return 1;
+    return 2;
   }
   if (!ca_file.empty()) {
     cotrain::Result<std::string> ca = cotrain::wire::ReadCertificatesPem(ca_file, "--tls-ca");
     if (!ca.ok()) {
       spdlog::error("{}", ca.status().message());
-      return 1;
+      return 2;
     }
     o.tls_ca_pem = std::move(*ca);
   }
@@ -84,7 +101,7 @@ int main(int argc, char** argv) {
       cotrain::wire::LoadToken(token_file, std::getenv(cotrain::wire::kTokenEnvVar));
   if (!token.ok()) {
     spdlog::error("{}", token.status().message());
-    return 1;
+    return 2;
   }
   o.token = std::move(*token);
   if (!o.token.empty() && o.tls_ca_pem.empty() && o.learner.rfind("127.", 0) != 0 &&
@@ -106,3 +123,7 @@ int main(int argc, char** argv) {
                u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
   return rc;
 }
+
+}  // namespace
+
+int main(int argc, char** argv) { return cotrain::GuardedMain("cotrain-actor", Main, argc, argv); }

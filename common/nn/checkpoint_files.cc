@@ -1,9 +1,32 @@
 #include "common/nn/checkpoint_files.h"
 
 #include <map>
+#include <sstream>
 #include <stdexcept>
 
 namespace cotrain {
+
+Status SaveModule(const torch::nn::Module& module, const std::string& path) {
+  std::ostringstream out;
+  try {
+    torch::serialize::OutputArchive archive;
+    module.save(archive);
+    archive.save_to(out);
+  } catch (const std::exception& e) {
+    return Internal("serialising '" + path + "' failed: " + e.what());
+  }
+  return WriteFileBytes(path, out.str());
+}
+
+Status SaveArchive(torch::serialize::OutputArchive& archive, const std::string& path) {
+  std::ostringstream out;
+  try {
+    archive.save_to(out);
+  } catch (const std::exception& e) {
+    return Internal("serialising '" + path + "' failed: " + e.what());
+  }
+  return WriteFileBytes(path, out.str());
+}
 
 void LoadModuleChecked(torch::nn::Module& module, const std::string& path) {
   std::vector<std::pair<std::string, std::vector<int64_t>>> expected;

@@ -1,5 +1,5 @@
-// Loading the LibTorch files of a training checkpoint; the layout (file names, marker, scan,
-// state.json, config.yaml) is in checkpoint_layout.h, included here.
+// Writing and loading the LibTorch files of a training checkpoint; the layout (file names, marker,
+// scan, state.json, config.yaml) is in checkpoint_layout.h, included here.
 #pragma once
 
 #include <torch/torch.h>
@@ -14,5 +14,11 @@ namespace cotrain {
 // float32 dtype (torch::load itself does not: a model file of another shape would load and crash
 // the first forward). Throws std::runtime_error naming the first mismatch.
 void LoadModuleChecked(torch::nn::Module& module, const std::string& path);
+
+// LibTorch's writers serialise into memory here and the bytes go to disk through WriteFileBytes:
+// writing to a file themselves, they throw from a destructor when the disk fills up, which no
+// handler can catch (std::terminate). Errors name the path; nothing throws.
+Status SaveModule(const torch::nn::Module& module, const std::string& path);
+Status SaveArchive(torch::serialize::OutputArchive& archive, const std::string& path);
 
 }  // namespace cotrain

@@ -1,9 +1,15 @@
 #include "common/nn/checkpoint_layout.h"
 
+#include <fcntl.h>
+#include <signal.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -13,8 +19,12 @@ namespace cotrain {
 
 namespace fs = std::filesystem;
 
-std::string CheckpointModelFile(AgentId agent) { return std::string(AgentName(agent)) + "_model.pt"; }
-std::string CheckpointOptimFile(AgentId agent) { return std::string(AgentName(agent)) + "_optim.pt"; }
+std::string CheckpointModelFile(AgentId agent) {
+  return std::string(AgentName(agent)) + "_model.pt";
+}
+std::string CheckpointOptimFile(AgentId agent) {
+  return std::string(AgentName(agent)) + "_optim.pt";
+}
 
 std::string CheckpointDirName(int64_t iteration) {
   char buf[64];
@@ -33,7 +43,7 @@ std::vector<std::string> CheckpointFiles() {
   return files;
 }
 
-// Files a checkpoint has only with some features (the opponent pool, issue 9): listed in the
+// Files a checkpoint has only with some features (the opponent pool): listed in the
 // marker, and so checked, when present at save time.
 constexpr const char* kOptionalCheckpointFiles[] = {"opponent_pool.json", "opponent_pool.bin"};
 
@@ -179,7 +189,8 @@ CheckpointScan ScanCheckpoints(const std::string& run_dir) {
     }
     found.emplace_back(it, entry.path().string());
   }
-  std::sort(found.begin(), found.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::sort(found.begin(), found.end(),
+            [](const auto& a, const auto& b) { return a.first > b.first; });
   for (const auto& [it, path] : found) {
     const Status st = CheckCheckpointComplete(path);
     if (st.ok()) {
@@ -219,15 +230,16 @@ Result<CheckpointState> ParseCheckpointState(const std::string& text) {
     s.episodes = c.at("episodes").get<int64_t>();
     s.fragments = c.at("fragments").get<int64_t>();
     s.stale_fragments = c.at("stale_fragments").get<int64_t>();
-    if (s.version < 0 || s.env_steps < 0 || s.iterations < 0 || s.episodes < 0 ||
-        s.fragments < 0 || s.stale_fragments < 0) {
+    if (s.version < 0 || s.env_steps < 0 || s.iterations < 0 || s.episodes < 0 || s.fragments < 0 ||
+        s.stale_fragments < 0) {
       return DataLoss(std::string("a negative counter or version in ") + kCheckpointState);
     }
     for (int a = 0; a < kNumAgents; ++a) {
       const char* n = AgentName(static_cast<AgentId>(a));
       s.kl_coeff[a] = j.at("kl_coeff").at(n).get<double>();
       if (!std::isfinite(s.kl_coeff[a]) || s.kl_coeff[a] < 0.0) {
-        return DataLoss(std::string("kl_coeff of the ") + n + " is " + std::to_string(s.kl_coeff[a]));
+        return DataLoss(std::string("kl_coeff of the ") + n + " is " +
+                        std::to_string(s.kl_coeff[a]));
       }
       s.rng_hex[a] = j.at("rng").at(n).get<std::string>();
     }
@@ -239,6 +251,157 @@ Result<CheckpointState> ParseCheckpointState(const std::string& text) {
     return DataLoss(std::string("unreadable ") + kCheckpointState + ": " +
                     std::string(e.what()).substr(0, 300));
   }
+}
+
+std::string FormatCheckpointState(const CheckpointState& s,
+                                  const int64_t (&num_parameters)[kNumAgents]) {
+  nlohmann::json j;
+  j["version"] = s.version;
+  j["counters"] = {{"env_steps", s.env_steps},
+                   {"iterations", s.iterations},
+                   {"episodes", s.episodes},
+                   {"fragments", s.fragments},
+                   {"stale_fragments", s.stale_fragments}};
+  for (int a = 0; a < kNumAgents; ++a) {
+    const char* n = AgentName(static_cast<AgentId>(a));
+    j["kl_coeff"][n] = s.kl_coeff[a];
+    j["rng"][n] = s.rng_hex[a];
+    j["num_parameters"][n] = num_parameters[a];
+  }
+  j["extra"] = nlohmann::json::object();
+  for (const auto& [k, v] : s.extra) j["extra"][k] = v;
+  return j.dump(2);
+}
+
+namespace {
+
+Status FsyncPath(const fs::path& p, bool directory) {
+  const int fd = ::open(p.c_str(), directory ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
+  if (fd < 0) return Internal("cannot open '" + p.string() + "' to fsync: " + std::strerror(errno));
+  const int rc = ::fsync(fd);
+  ::close(fd);
+  if (rc != 0) return Internal("fsync '" + p.string() + "' failed: " + std::strerror(errno));
+  return OkStatus();
+}
+
+// The pid of a ".tmp-<name>-<pid>" directory, or -1.
+long long TempOwner(const std::string& filename) {
+  if (filename.rfind(".tmp-", 0) != 0) return -1;
+  const size_t dash = filename.rfind('-');
+  long long pid = -1;
+  const char* first = filename.data() + dash + 1;
+  const char* last = filename.data() + filename.size();
+  const auto [end, err] = std::from_chars(first, last, pid);
+  return err == std::errc() && end == last && pid > 0 ? pid : -1;
+}
+
+}  // namespace
+
+int RemoveStaleCheckpointTemporaries(const std::string& run_dir) {
+  const fs::path root = fs::path(run_dir) / "checkpoints";
+  const long long self = static_cast<long long>(::getpid());
+  std::error_code ec;
+  int removed = 0;
+  if (!fs::is_directory(root, ec)) return 0;
+  for (const auto& entry : fs::directory_iterator(root, ec)) {
+    const long long pid = TempOwner(entry.path().filename().string());
+    if (pid < 0) continue;
+    const bool dead = pid == self || (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH);
+    std::error_code rm_ec;
+    if (dead && fs::remove_all(entry.path(), rm_ec) > 0 && !rm_ec) ++removed;
+  }
+  return removed;
+}
+
+std::vector<std::string> PruneCheckpoints(const std::string& run_dir, int keep, int keep_every) {
+  std::vector<std::string> deleted;
+  const CheckpointScan scan = ScanCheckpoints(run_dir);  // complete ones, newest first
+  for (size_t i = static_cast<size_t>(std::max(keep, 1)); i < scan.complete.size(); ++i) {
+    const std::string name = fs::path(scan.complete[i]).filename().string();
+    long long it = -1;
+    const std::string num = name.substr(std::string(kCheckpointPrefix).size());
+    std::from_chars(num.data(), num.data() + num.size(), it);
+    if (keep_every > 0 && it >= 0 && it % keep_every == 0) continue;
+    std::error_code ec;
+    fs::remove_all(scan.complete[i], ec);
+    if (!ec) deleted.push_back(scan.complete[i]);
+  }
+  return deleted;
+}
+
+Result<CheckpointWriter> CheckpointWriter::Begin(const std::string& run_dir, int64_t iteration) {
+  CheckpointWriter w;
+  const fs::path root = fs::path(run_dir) / "checkpoints";
+  w.root_ = root.string();
+  w.name_ = CheckpointDirName(iteration);
+  w.tmp_ = (root / (".tmp-" + w.name_ + "-" + std::to_string(::getpid()))).string();
+  std::error_code ec;
+  fs::create_directories(root, ec);
+  if (ec) return Internal("cannot create '" + root.string() + "': " + ec.message());
+  RemoveStaleCheckpointTemporaries(run_dir);
+  fs::create_directories(w.tmp_, ec);
+  if (ec) return Internal("cannot create '" + w.tmp_ + "': " + ec.message());
+  w.owns_tmp_ = true;
+  return w;
+}
+
+CheckpointWriter::CheckpointWriter(CheckpointWriter&& other) noexcept
+    : root_(std::move(other.root_)),
+      name_(std::move(other.name_)),
+      tmp_(std::move(other.tmp_)),
+      owns_tmp_(other.owns_tmp_) {
+  other.owns_tmp_ = false;
+}
+
+CheckpointWriter::~CheckpointWriter() {
+  if (!owns_tmp_) return;
+  std::error_code ec;
+  fs::remove_all(tmp_, ec);
+}
+
+Status WriteFileBytes(const std::string& path, const std::string& bytes) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return Internal("cannot create '" + path + "': " + std::strerror(errno));
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int err = n < 0 ? errno : EIO;
+      ::close(fd);
+      return Internal("cannot write '" + path + "' (" + std::to_string(done) + " of " +
+                      std::to_string(bytes.size()) + " bytes written): " + std::strerror(err));
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::close(fd) != 0) return Internal("cannot write '" + path + "': " + std::strerror(errno));
+  return OkStatus();
+}
+
+Status CheckpointWriter::WriteText(const std::string& file, const std::string& text) const {
+  return WriteFileBytes((fs::path(tmp_) / file).string(), text);
+}
+
+Status CheckpointWriter::Commit() {
+  const fs::path tmp(tmp_), final_dir = fs::path(root_) / name_;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(tmp, ec)) {
+    COTRAIN_RETURN_IF_ERROR(FsyncPath(entry.path(), false));
+  }
+  if (ec) return Internal("cannot list '" + tmp_ + "': " + ec.message());
+  // The marker goes last: a directory without it is never loaded.
+  Result<std::string> marker = MakeCheckpointMarker(tmp_, name_);
+  if (!marker.ok()) return marker.status();
+  COTRAIN_RETURN_IF_ERROR(WriteText(kCheckpointMarker, *marker));
+  COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp / kCheckpointMarker, false));
+  COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp, true));
+  if (fs::exists(final_dir, ec)) fs::remove_all(final_dir, ec);
+  fs::rename(tmp, final_dir, ec);
+  if (ec) {
+    return Internal("cannot rename '" + tmp_ + "' to '" + final_dir.string() +
+                    "': " + ec.message());
+  }
+  return FsyncPath(root_, true);
 }
 
 Result<Config> LoadCheckpointConfig(const std::string& dir) {

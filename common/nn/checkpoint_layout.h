@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "common/config/config.h"
-#include "common/env/vector_env.h"
+#include "common/core/agents.h"
 #include "common/util/status.h"
 
 namespace cotrain {
@@ -30,8 +30,8 @@ inline constexpr const char* kCheckpointState = "state.json";
 inline constexpr const char* kCheckpointConfig = "config.yaml";
 inline constexpr const char* kCheckpointPrefix = "ckpt-";
 
-std::string CheckpointModelFile(AgentId agent);  // "observer_model.pt"
-std::string CheckpointOptimFile(AgentId agent);  // "observer_optim.pt"
+std::string CheckpointModelFile(AgentId agent);    // "observer_model.pt"
+std::string CheckpointOptimFile(AgentId agent);    // "observer_optim.pt"
 std::string CheckpointDirName(int64_t iteration);  // "ckpt-00000012"
 
 // OK iff `dir` holds a complete checkpoint: marker and every file present, and every file the
@@ -71,5 +71,46 @@ struct CheckpointState {
 // Parses and checks state.json text: every field present with its type, counters and version
 // >= 0, KL coefficients finite and >= 0. DataLoss naming the first problem; never throws.
 Result<CheckpointState> ParseCheckpointState(const std::string& text);
+
+// The state.json text of `s`, which ParseCheckpointState reads back; num_parameters (per agent)
+// is recorded for people reading the file.
+std::string FormatCheckpointState(const CheckpointState& s,
+                                  const int64_t (&num_parameters)[kNumAgents]);
+
+// Writes `bytes` to `path` (created or truncated); an error names the path and the OS error (a
+// full disk: "No space left on device").
+Status WriteFileBytes(const std::string& path, const std::string& bytes);
+
+// Writes one checkpoint so that it is either complete or invisible: its files go into
+// RUN_DIR/checkpoints/.tmp-ckpt-<iteration>-<pid>; Commit() fsyncs them, writes the marker last
+// and renames the directory to ckpt-<iteration> (replacing one of that name). Begin also removes
+// temporaries left by processes that died while saving (their pid is gone, or is this one).
+// A writer that is destroyed without a successful Commit removes its temporary directory, so that
+// a failed save (a full disk) leaves nothing behind and the previous checkpoints as they were.
+class CheckpointWriter {
+ public:
+  static Result<CheckpointWriter> Begin(const std::string& run_dir, int64_t iteration);
+  CheckpointWriter(CheckpointWriter&& other) noexcept;
+  CheckpointWriter& operator=(CheckpointWriter&&) = delete;
+  CheckpointWriter(const CheckpointWriter&) = delete;
+  ~CheckpointWriter();
+  const std::string& dir() const { return tmp_; }  // where the caller writes its files
+  Status WriteText(const std::string& file, const std::string& text) const;
+  Status Commit();  // once; the checkpoint exists only after it returns OK
+
+ private:
+  CheckpointWriter() = default;
+  std::string root_, name_, tmp_;
+  bool owns_tmp_ = false;  // false once committed or moved from
+};
+
+// Removes RUN_DIR/checkpoints/.tmp-* directories left by saves whose process is gone (or is this
+// one). Returns how many were removed.
+int RemoveStaleCheckpointTemporaries(const std::string& run_dir);
+
+// Retention: deletes the complete checkpoints of RUN_DIR beyond the newest `keep`, except those
+// whose iteration is a multiple of `keep_every` (> 0). Incomplete ones are left for --resume to
+// report. Returns the directories deleted.
+std::vector<std::string> PruneCheckpoints(const std::string& run_dir, int keep, int keep_every);
 
 }  // namespace cotrain

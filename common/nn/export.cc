@@ -1,11 +1,13 @@
 #include "common/nn/export.h"
 
+#include <cerrno>
 #include <cstdio>
-
+#include <cstring>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "common/env/vector_env.h"
+#include "common/nn/checkpoint_layout.h"
 
 namespace cotrain {
 
@@ -24,8 +26,8 @@ std::string LogStdMaxLiteral(const GaussianPolicy& pi) {
 
 std::vector<std::string> ObservationNames(AgentId agent) {
   if (agent == AgentId::kObserver) {
-    return {"omega_O/omega_O_max", "kappa", "d_tilde/d_max", "sin(theta_tilde)",
-            "cos(theta_tilde)", "S/S_max"};
+    return {"omega_O/omega_O_max", "kappa",  "d_tilde/d_max", "sin(theta_tilde)",
+            "cos(theta_tilde)",    "S/S_max"};
   }
   return {"omega_T/omega_T_max", "d/d_max", "sin(theta_O)", "cos(theta_O)"};
 }
@@ -87,12 +89,14 @@ std::string ExportMetaJson(AgentId agent, const Config& config, int64_t env_step
               {"init_range_max", e.init_range_max},
               {"init_heading_jitter", e.init_heading_jitter},
               {"ospa_cutoff", e.ospa_cutoff},
-              {"observer", {{"omega_min", e.observer.omega_min},
-                            {"omega_max", e.observer.omega_max},
-                            {"speed", e.observer.speed}}},
-              {"target", {{"omega_min", e.target.omega_min},
-                          {"omega_max", e.target.omega_max},
-                          {"speed", e.target.speed}}}};
+              {"observer",
+               {{"omega_min", e.observer.omega_min},
+                {"omega_max", e.observer.omega_max},
+                {"speed", e.observer.speed}}},
+              {"target",
+               {{"omega_min", e.target.omega_min},
+                {"omega_max", e.target.omega_max},
+                {"speed", e.target.speed}}}};
   j["training_steps"] = env_steps;
   j["policy_version"] = version;
   j["config_yaml"] = DumpConfig(config);
@@ -105,7 +109,17 @@ Status ExportPolicy(GaussianPolicy& pi, AgentId agent, const Config& config, int
     torch::jit::Module m = BuildScriptModule(pi, agent);
     torch::jit::ExtraFilesMap extra;
     extra["meta.json"] = ExportMetaJson(agent, config, env_steps, version);
-    m.save(path, extra);
+    // Serialised in memory (LibTorch's file writer throws from a destructor on a full disk),
+    // then written beside the target and renamed: an export is never half written.
+    std::ostringstream out;
+    m.save(out, extra);
+    const std::string tmp = path + ".tmp";
+    COTRAIN_RETURN_IF_ERROR(WriteFileBytes(tmp, out.str()));
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+      const std::string why = std::strerror(errno);
+      std::remove(tmp.c_str());
+      return Internal("cannot rename '" + tmp + "' to '" + path + "': " + why);
+    }
   } catch (const std::exception& e) {
     return Internal("exporting the " + std::string(AgentName(agent)) + " to '" + path +
                     "' failed: " + e.what());

@@ -5,15 +5,19 @@
 // exporting RUN_DIR/export/{observer,target}.pt) or on SIGINT/SIGTERM (after a checkpoint); 2 on
 // bad flags, config or security files (docs/service.md, "Security").
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
+#include <cstdio>
 #include <cstdlib>
-#include <sys/resource.h>
+#include <iostream>
+#include <stdexcept>
 
 #include "common/config/config.h"
 #include "common/nn/compute_threads.h"
+#include "common/util/main_guard.h"
 #include "learner/server/learner_run.h"
 
 namespace {
@@ -21,16 +25,19 @@ std::atomic<bool> g_stop{false};
 void OnSignal(int) { g_stop.store(true); }
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int Main(int argc, char** argv) {
   std::string config_path;
   long long steps = 0;
   cotrain::server::LearnerOptions o;
   o.listen = "127.0.0.1:50051";
   CLI::App app{"cotrain-learner: PPO co-training of observer and target for N cotrain-actors"};
-  app.footer("Exit codes: 0 step budget reached (exported) or SIGINT/SIGTERM (checkpointed); "
-             "1 runtime error (cannot listen, checkpoint/export failed); 2 bad flags, config, "
-             "certificate/key/token files, or a non-loopback --listen without TLS and a token "
-             "(and no --insecure).\nSee docs/service.md, section Security.");
+  app.footer(
+      "Exit codes: 0 step budget reached (exported) or SIGINT/SIGTERM (checkpointed); "
+      "1 runtime error (cannot listen, checkpoint/export failed); 2 bad flags, config, "
+      "certificate/key/token files, or a non-loopback --listen without TLS and a token "
+      "(and no --insecure).\nSee docs/service.md, section Security.");
   app.add_option("--config", config_path, "config YAML (default: built-in defaults)");
   app.add_option("--listen", o.listen, "address to serve on, HOST:PORT")->capture_default_str();
   app.add_option("--run-dir", o.run_dir, "checkpoints, metrics.csv, export/")->required();
@@ -45,7 +52,14 @@ int main(int argc, char** argv) {
                  "testing: sleep this long after every training iteration, ms")
       ->check(CLI::Range(0, 600000))
       ->group("");
-  cotrain::server::SecurityFlags sec;
+  app.add_option("--port-file", o.port_file,
+                 "once listening, write the bound port to this file (with --listen HOST:0)");
+  app.add_option("--wait-for-actors", o.wait_for_actors,
+                 "start training only once this many actors have registered (default 0: at once)")
+      ->check(CLI::Range(0, 100000));
+  bool debug_throw = false;  // hidden, for tests: an exception that nothing below catches
+  app.add_flag("--debug-throw", debug_throw, "testing: throw from main after parsing")->group("");
+  cotrain::wire::SecurityFlags sec;
   app.add_option("--tls-cert", sec.tls_cert_file,
                  "serve TLS with this PEM certificate (chain); needs --tls-key")
       ->group("Security");
@@ -65,16 +79,25 @@ int main(int argc, char** argv) {
   std::string token_on_cli;
   app.add_option("--token", token_on_cli, "refused: use --token-file or COTRAIN_TOKEN")
       ->group("");  // hidden: only to explain the refusal
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help
+    std::cerr << "cotrain-learner: error: " << e.what() << " (see cotrain-learner --help)"
+              << std::endl;
+    return 2;
+  }
+  if (debug_throw) throw std::runtime_error("--debug-throw: an exception no code catches");
   if (!token_on_cli.empty() || app.count("--token") > 0) {
-    spdlog::error("--token is not accepted: a token on the command line is visible to every user "
-                  "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in the "
-                  "environment variable COTRAIN_TOKEN");
+    spdlog::error(
+        "--token is not accepted: a token on the command line is visible to every user "
+        "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in the "
+        "environment variable COTRAIN_TOKEN");
     return 2;
   }
   sec.listen = o.listen;
   sec.env_token = std::getenv("COTRAIN_TOKEN");
-  cotrain::Result<cotrain::server::ServerSecurity> security = cotrain::server::LoadServerSecurity(sec);
+  cotrain::Result<cotrain::wire::ServerSecurity> security = cotrain::wire::LoadServerSecurity(sec);
   if (!security.ok()) {
     spdlog::error("{}", security.status().message());
     return 2;
@@ -89,9 +112,9 @@ int main(int argc, char** argv) {
                        "feed the run");
   }
 
-  cotrain::Result<cotrain::Config> cfg =
-      config_path.empty() ? cotrain::Result<cotrain::Config>(cotrain::Config{})
-                          : cotrain::LoadConfigFromFile(config_path);
+  cotrain::Result<cotrain::Config> cfg = config_path.empty()
+                                             ? cotrain::Result<cotrain::Config>(cotrain::Config{})
+                                             : cotrain::LoadConfigFromFile(config_path);
   if (!cfg.ok()) {
     spdlog::error("{}", cfg.status().message());
     return 2;
@@ -108,6 +131,13 @@ int main(int argc, char** argv) {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
   spdlog::info("learner CPU time: {:.1f} s user + {:.1f} s system",
-               u.ru_utime.tv_sec + u.ru_utime.tv_usec * 1e-6, u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
+               u.ru_utime.tv_sec + u.ru_utime.tv_usec * 1e-6,
+               u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
   return rc;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return cotrain::GuardedMain("cotrain-learner", Main, argc, argv);
 }

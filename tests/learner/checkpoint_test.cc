@@ -1,5 +1,7 @@
 // Checkpoints: round trip, resume continues counters and determinism, partial saves, mismatches.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -28,7 +30,8 @@ Config SmallConfig() {
 }
 
 fs::path TempDir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cotrain_ckpt_test_" + name + "_" + std::to_string(::getpid()));
+  fs::path p =
+      fs::temp_directory_path() / ("cotrain_ckpt_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -98,6 +101,73 @@ TEST(Checkpoint, RoundTripRestoresEverythingAndTrainingContinuesIdentically) {
   fs::remove_all(run);
 }
 
+// A save removes the temporary directories of saves that died half way (their process is gone, or
+// is this one after a failed attempt) and leaves those of live processes alone.
+TEST(Checkpoint, SaveRemovesTemporariesOfDeadSaves) {
+  const fs::path run = TempDir("stale_tmp");
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ASSERT_GT(child, 0);
+  ASSERT_EQ(::waitpid(child, nullptr, 0), child);  // reaped: its pid names no process now
+  const fs::path root = run / "checkpoints";
+  const fs::path dead = root / (".tmp-ckpt-00000007-" + std::to_string(child));
+  const fs::path mine = root / (".tmp-ckpt-00000005-" + std::to_string(::getpid()));
+  const fs::path live = root / ".tmp-ckpt-00000006-1";  // pid 1 is always alive
+  for (const fs::path& d : {dead, mine, live}) {
+    fs::create_directories(d);
+    std::ofstream(d / "observer_model.pt") << "partial";
+  }
+  CoTrainer a(SmallConfig());
+  ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
+  EXPECT_FALSE(fs::exists(dead));
+  EXPECT_FALSE(fs::exists(mine));
+  EXPECT_TRUE(fs::exists(live));
+  EXPECT_TRUE(CheckCheckpointComplete((root / CheckpointDirName(0)).string()).ok());
+  fs::remove_all(run);
+}
+
+// Retention keeps the newest N complete checkpoints and every K-th iteration's; a partial one is
+// left for --resume to report.
+TEST(Checkpoint, PruneKeepsTheNewestAndEveryKth) {
+  const Config cfg = SmallConfig();
+  const fs::path run = TempDir("prune");
+  Sampler sampler(cfg, 8, 3);
+  CoTrainer a(cfg);
+  for (int i = 1; i <= 8; ++i) {
+    a.Train(SampleBatch(sampler, 1));
+    ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
+  }
+  fs::create_directories(run / "checkpoints" / CheckpointDirName(9));  // partial: no marker
+  const std::vector<std::string> deleted = PruneCheckpoints(run.string(), 3, 4);
+  EXPECT_EQ(deleted.size(), 4u);  // 5, 3, 2, 1
+  for (int i = 1; i <= 9; ++i) {
+    const bool kept = i >= 6 || i == 4 || i == 9;
+    EXPECT_EQ(fs::exists(run / "checkpoints" / CheckpointDirName(i)), kept) << i;
+  }
+  fs::remove_all(run);
+}
+
+// A save that fails half way (the writer is dropped before Commit, as SaveCheckpoint does on any
+// error) leaves no temporary directory and the previous checkpoint as it was; a committed one
+// appears whole.
+TEST(Checkpoint, AnUncommittedWriterLeavesNothingBehind) {
+  const fs::path run = TempDir("uncommitted");
+  CoTrainer a(SmallConfig());
+  ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
+  std::string tmp;
+  {
+    Result<CheckpointWriter> w = CheckpointWriter::Begin(run.string(), 7);
+    ASSERT_TRUE(w.ok()) << w.status().message();
+    tmp = w->dir();
+    ASSERT_TRUE(w->WriteText("state.json", "{\"half\": ").ok());
+    EXPECT_TRUE(fs::exists(tmp));
+  }
+  EXPECT_FALSE(fs::exists(tmp));
+  EXPECT_FALSE(fs::exists(run / "checkpoints" / CheckpointDirName(7)));
+  EXPECT_TRUE(CheckCheckpointComplete((run / "checkpoints" / CheckpointDirName(0)).string()).ok());
+  fs::remove_all(run);
+}
+
 TEST(Checkpoint, CrashDuringSaveLeavesPreviousLoadable) {
   const Config cfg = SmallConfig();
   const fs::path run = TempDir("crash");
@@ -145,9 +215,7 @@ TEST(Checkpoint, RejectsMismatchedModelAndCorruptFiles) {
   EXPECT_NE(st.message().find("different model config"), std::string::npos);
   // A truncated model file: DataLoss, trainer unchanged.
   const PolicyWeights before = b.Weights();
-  {
-    std::ofstream(fs::path(dir) / "target_model.pt", std::ios::trunc) << "garbage";
-  }
+  { std::ofstream(fs::path(dir) / "target_model.pt", std::ios::trunc) << "garbage"; }
   CoTrainer c(cfg);
   const PolicyWeights c_before = c.Weights();
   const Status st2 = c.LoadCheckpoint(dir);
