@@ -1,5 +1,6 @@
 # cotrain default configuration: every key of every section. env/baselines are the SPEC values;
-# model/ppo/train are tuned for wall time on a 2-core machine (see docs/training.md).
+# model/ppo/train were chosen by scripts/sweep.sh over 20 seeds per finalist (docs/training.md,
+# "Choosing the defaults"; the candidates are in configs/candidates/).
 seed: 0
 env:
   fov: 1.4                 # rad
@@ -31,11 +32,12 @@ baselines:
 model:
   hidden: [64, 64]
   vf_hidden: [64, 64]
-  free_log_std: false
+  free_log_std: true       # state-independent log-std parameter (docs/training.md, "Choosing the defaults")
   orthogonal_init: true
   init_log_std: 0.0
-  log_std_max: 0.0        # cap of the action log-std (std <= 1): see docs/training.md
-  central_critic: false    # value MLP sees both agents' observations (docs/training.md)
+  log_std_max: -0.5       # cap of the action log-std (std <= 0.61): see docs/training.md
+  central_critic: true     # value MLP sees both agents' observations (docs/training.md)
+  learn_log_std: true      # false: the free log-std stays at init_log_std
 ppo:
   gamma: 0.99
   lambda: 0.95
@@ -49,13 +51,13 @@ ppo:
   kl_target: 0.01
   entropy_coeff: 0.0
   grad_clip: 0.0
-  num_sgd_iter: 4
+  num_sgd_iter: 6
   sgd_minibatch_size: 512
   train_batch_size: 4096
   adam_eps: 1.0e-05
   lr_anneal: true
   standardize_advantages: true
-  value_normalization: false  # PopArt value targets (docs/training.md, "Value normalisation")
+  value_normalization: true  # PopArt value targets (docs/training.md, "Value normalisation")
   value_norm_decay: 0.1
   fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
 train:
@@ -64,6 +66,9 @@ train:
   fragment_length: 64
   num_threads: 2
   checkpoint_every: 50
+  checkpoint_max_failures: 3  # failed checkpoints in a row that stop the run (docs/reliability.md)
+  checkpoint_keep: 5          # newest complete checkpoints kept
+  checkpoint_keep_every: 0    # also keep every K-th iteration's checkpoint (0: none)
 eval:                    # evaluation during training (docs/results.md): deterministic episodes of
   every: 10              # the current, P-controller and random observers vs the current target
   episodes: 20           # per observer, episode i seeded seed + i

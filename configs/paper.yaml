@@ -1,4 +1,4 @@
-# The RLlib PPO defaults the paper used (issue 3): train batch 4000, minibatch 128, 30 epochs,
+# The RLlib PPO defaults the paper used: train batch 4000, minibatch 128, 30 epochs,
 # lr 5e-5, lambda 1.0, clip 0.3, vf clip 10, kl_coeff 0.2, kl_target 0.01, [256, 256] tanh.
 seed: 0
 env:
@@ -35,6 +35,7 @@ model:
   orthogonal_init: false
   init_log_std: 0.0
   central_critic: false    # value MLP sees both agents' observations (docs/training.md)
+  learn_log_std: true      # false: the free log-std stays at init_log_std
 ppo:
   gamma: 0.99
   lambda: 1.0
@@ -61,6 +62,9 @@ train:
   fragment_length: 100
   num_threads: 2
   checkpoint_every: 10
+  checkpoint_max_failures: 3
+  checkpoint_keep: 5
+  checkpoint_keep_every: 0
 eval:
   every: 10
   episodes: 20

@@ -21,8 +21,8 @@ void ColumnSums(const float* a, int64_t rows, int64_t cols, float* out) {
 
 }  // namespace
 
-FusedPpoGradient::FusedPpoGradient(ActorCritic model, PackedColumns columns)
-    : model_(std::move(model)), cols_(columns) {}
+FusedPpoGradient::FusedPpoGradient(ActorCritic model, PackedColumns columns, bool learn_log_std)
+    : model_(std::move(model)), cols_(columns), learn_log_std_(learn_log_std) {}
 
 void FusedPpoGradient::Bind(Mlp& mlp, Net* net, int64_t batch) {
   const size_t n = mlp->layers.size();
@@ -136,9 +136,9 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
     sum_kl += ls - ols + 0.5 * var_ratio + 0.5 * dm_ * dm_ * e2ls - 0.5;
     sum_ent += ls + 0.5 + kHalfLog2Pi;
     const double d_mean = g_logp * z * inv_std + kl_w * (-dm_ * e2ls);
-    const double d_ls = ls_passes ? g_logp * (z * z - 1.0) +
-                                        kl_w * (1.0 - var_ratio - dm_ * dm_ * e2ls) - ent_w
-                                  : 0.0;
+    const double d_ls =
+        ls_passes ? g_logp * (z * z - 1.0) + kl_w * (1.0 - var_ratio - dm_ * dm_ * e2ls) - ent_w
+                  : 0.0;
     dpi[i * k] = static_cast<float>(d_mean);
     if (free_ls) {
       sum_dls += d_ls;
@@ -152,7 +152,7 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
   }
   Backward(pi_, x, dpi_);
   Backward(vf_, xv, dvf_);
-  if (free_ls) pi->log_std.grad().fill_(sum_dls);
+  if (free_ls) pi->log_std.grad().fill_(learn_log_std_ ? sum_dls : 0.0);
   PpoLossValues out;
   out.surrogate = sum_surr * inv_b;
   out.kl = sum_kl * inv_b;

@@ -46,7 +46,8 @@ class FusedPpoGradient {
  public:
   // `model` must outlive this object; its parameters may be re-pointed (AgentLearner::Flatten)
   // between calls: they are looked up on every call.
-  FusedPpoGradient(ActorCritic model, PackedColumns columns);
+  // learn_log_std false: a free log-std parameter gets a zero gradient (model.learn_log_std).
+  FusedPpoGradient(ActorCritic model, PackedColumns columns, bool learn_log_std);
 
   // rows: [B, columns.count()] contiguous. Writes d(total loss)/d(parameter) into every
   // parameter's grad.
@@ -67,6 +68,7 @@ class FusedPpoGradient {
 
   ActorCritic model_;
   PackedColumns cols_;
+  bool learn_log_std_;
   int64_t batch_ = -1;
   Net pi_, vf_;
   torch::Tensor dpi_, dvf_;  // [B, pi out], [B, 1]

@@ -6,7 +6,8 @@
 namespace cotrain {
 
 LearningHealth::LearningHealth(const Config& config)
-    : cap_on_(config.model.log_std_max < 1e8), log_std_max_(config.model.log_std_max) {}
+    : cap_on_(config.model.log_std_max < 1e8 && config.model.learn_log_std),
+      log_std_max_(config.model.log_std_max) {}
 
 std::vector<std::string> LearningHealth::Update(int64_t iteration,
                                                 const AgentTrainStats (&agents)[kNumAgents],
@@ -38,8 +39,8 @@ std::vector<std::string> LearningHealth::Update(int64_t iteration,
                       "iteration %lld: the %s's action std has sat at its cap exp(%.3g) = %.3g "
                       "(model.log_std_max) on %.0f%% of its samples for %d iterations: it is not "
                       "becoming more deterministic",
-                      static_cast<long long>(iteration), name, log_std_max_,
-                      std::exp(log_std_max_), 100.0 * s.std_capped, kPatienceIterations);
+                      static_cast<long long>(iteration), name, log_std_max_, std::exp(log_std_max_),
+                      100.0 * s.std_capped, kPatienceIterations);
         warnings.emplace_back(buf);
       }
     }

@@ -1,5 +1,5 @@
 // Warnings a user must see without reading metrics.csv: a critic that explains nothing of its
-// value targets, or a policy whose action std is held at model.log_std_max, for
+// value targets, or a policy whose learned action std is held at model.log_std_max, for
 // kPatienceIterations in a row. One warning when a condition begins; it is re-armed once the
 // condition ends. Shared by every training driver.
 #pragma once

@@ -1,10 +1,9 @@
 #include "learner/ppo.h"
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-
-#include <Eigen/Core>
 
 #include "common/util/check.h"
 
@@ -242,7 +241,8 @@ void AgentLearner::UpdateValueStats(double batch_mean, double batch_mean_square)
   const double mean = vf->ret_mean_value(), std = vf->ret_std_value();
   const double new_mean = (1.0 - beta) * mean + beta * batch_mean;
   const double new_square = (1.0 - beta) * (std * std + mean * mean) + beta * batch_mean_square;
-  const double new_std = std::max(kMinStd, std::sqrt(std::max(0.0, new_square - new_mean * new_mean)));
+  const double new_std =
+      std::max(kMinStd, std::sqrt(std::max(0.0, new_square - new_mean * new_mean)));
   vf->SetReturnStats(new_mean, new_std);
   torch::NoGradGuard ng;
   vf->ret_updates.add_(1.0);
@@ -285,7 +285,9 @@ void AgentLearner::MeasureHealth(const torch::Tensor& packed, AgentTrainStats* s
 
 PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
   if (config_.ppo.fused_update) {
-    if (!fused_) fused_ = std::make_unique<FusedPpoGradient>(model_, cols_);
+    if (!fused_) {
+      fused_ = std::make_unique<FusedPpoGradient>(model_, cols_, config_.model.learn_log_std);
+    }
     return fused_->Compute(rows, config_.ppo, kl_coeff_);
   }
   const PackedColumns& c = cols_;
@@ -293,11 +295,15 @@ PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
   const torch::Tensor value =
       model_->vf->net->forward(rows.narrow(1, c.critic_begin(), c.critic_width()));
   const auto col = [&](int i) { return rows.narrow(1, i, 1); };
-  PpoLossTerms t = PpoLoss(col(c.action()), col(c.logp()), col(c.mean()), col(c.log_std()),
-                           col(c.advantage()), col(c.value_target()), mean, log_std, value,
-                           config_.ppo, kl_coeff_);
+  PpoLossTerms t =
+      PpoLoss(col(c.action()), col(c.logp()), col(c.mean()), col(c.log_std()), col(c.advantage()),
+              col(c.value_target()), mean, log_std, value, config_.ppo, kl_coeff_);
   flat_grad_.zero_();
   t.total.backward();
+  if (model_->pi->free_log_std && !config_.model.learn_log_std) {
+    torch::NoGradGuard ng;
+    model_->pi->log_std.grad().zero_();
+  }
   PpoLossValues v;
   v.surrogate = t.surrogate.item<double>();
   v.kl = t.kl.item<double>();

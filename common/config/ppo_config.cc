@@ -12,6 +12,11 @@ Status ValidatePpoConfig(const Config& c) {
                            std::to_string(c.ppo.train_batch_size) + ")");
   }
   if (c.model.hidden.empty()) return InvalidArgument("model.hidden must list at least one layer");
+  if (!c.model.learn_log_std && !c.model.free_log_std) {
+    return InvalidArgument(
+        "model.learn_log_std = false needs model.free_log_std = true (a "
+        "state-dependent log-std is an output of the policy MLP)");
+  }
   if (c.model.vf_hidden.empty()) {
     return InvalidArgument("model.vf_hidden must list at least one layer");
   }

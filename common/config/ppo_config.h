@@ -1,5 +1,5 @@
-// Configuration of the models, PPO and the training run (issue 3). Owned by the PPO work; every
-// key declared once in its VisitFields.
+// Configuration of the models, PPO and the training run; every key declared once in its
+// VisitFields.
 #pragma once
 
 #include <vector>
@@ -10,9 +10,9 @@
 namespace cotrain {
 
 struct ModelConfig {
-  std::vector<int> hidden = {64, 64};  // policy MLP hidden sizes, tanh
+  std::vector<int> hidden = {64, 64};     // policy MLP hidden sizes, tanh
   std::vector<int> vf_hidden = {64, 64};  // value MLP hidden sizes, tanh
-  bool free_log_std = false;  // true: state-independent log-std parameter
+  bool free_log_std = false;              // true: state-independent log-std parameter
   bool orthogonal_init = true;
   double init_log_std = 0.0;
   // Upper bound of the action log-std, applied wherever the policy produces it (training, sampling,
@@ -24,6 +24,11 @@ struct ModelConfig {
   // holds nothing of the track; with the observer's it can tell what its return will be. Only
   // training uses the critic, so the exported policies are unchanged.
   bool central_critic = false;
+  // false (needs free_log_std): the action std stays at exp(init_log_std) for the whole run (the
+  // log-std's gradient is dropped), a fixed exploration noise. Actions are clipped to [-1, 1] by
+  // the environment, so a learned std is pushed up by clipped actions whatever the task
+  // (measured: the observer's std sat at model.log_std_max for entire runs).
+  bool learn_log_std = true;
 };
 
 template <class V>
@@ -33,9 +38,12 @@ void VisitFields(ModelConfig& c, V& v) {
   v("free_log_std", c.free_log_std, Bounds::Any(), "state-independent log-std");
   v("orthogonal_init", c.orthogonal_init, Bounds::Any(), "orthogonal weight initialisation");
   v("init_log_std", c.init_log_std, Bounds::Closed(-10.0, 2.0), "initial action log-std");
-  v("log_std_max", c.log_std_max, Bounds::Closed(-10.0, 1e9), "cap of the action log-std, 1e9 = off");
+  v("log_std_max", c.log_std_max, Bounds::Closed(-10.0, 1e9),
+    "cap of the action log-std, 1e9 = off");
   v("central_critic", c.central_critic, Bounds::Any(),
     "value MLP sees both agents' observations (policies only their own)");
+  v("learn_log_std", c.learn_log_std, Bounds::Any(),
+    "false: the free log-std stays at init_log_std (fixed exploration noise)");
 }
 
 struct PpoConfig {
@@ -95,11 +103,17 @@ void VisitFields(PpoConfig& c, V& v) {
 
 // The training run as a whole (shared by train-local and the learner process).
 struct TrainConfig {
-  long long total_steps = 800000;  // environment steps budget
-  int num_envs = 64;               // env copies per sampler (actor)
-  int fragment_length = 64;        // steps per fragment and copy
-  int num_threads = 1;             // at::set_num_threads per process
-  int checkpoint_every = 10;       // iterations between checkpoints
+  long long total_steps = 800000;   // environment steps budget
+  int num_envs = 64;                // env copies per sampler (actor)
+  int fragment_length = 64;         // steps per fragment and copy
+  int num_threads = 1;              // at::set_num_threads per process
+  int checkpoint_every = 10;        // iterations between checkpoints
+  int checkpoint_max_failures = 3;  // consecutive failed checkpoints that stop the run
+  // Retention: after every successful checkpoint, only the newest checkpoint_keep complete ones
+  // are kept, plus every one whose iteration is a multiple of checkpoint_keep_every (0 = none).
+  // 5: a resume can still skip a few damaged ones, and a long run's dir stays bounded.
+  int checkpoint_keep = 5;
+  int checkpoint_keep_every = 0;
 };
 
 template <class V>
@@ -109,6 +123,12 @@ void VisitFields(TrainConfig& c, V& v) {
   v("fragment_length", c.fragment_length, Bounds::Closed(1, 100000), "steps per fragment");
   v("num_threads", c.num_threads, Bounds::Closed(1, 256), "LibTorch threads per process");
   v("checkpoint_every", c.checkpoint_every, Bounds::AtLeast(1), "iterations per checkpoint");
+  v("checkpoint_max_failures", c.checkpoint_max_failures, Bounds::Closed(1, 1000000),
+    "checkpoints failing in a row that stop the run");
+  v("checkpoint_keep", c.checkpoint_keep, Bounds::Closed(1, 1000000),
+    "newest complete checkpoints kept after each save");
+  v("checkpoint_keep_every", c.checkpoint_keep_every, Bounds::Closed(0, 1000000000),
+    "also keep every checkpoint whose iteration is a multiple of this (0 = none)");
 }
 
 struct Config;

@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
 #include <set>
 
@@ -90,6 +91,8 @@ TEST(Config, ImpossibleValuesNameKeyAndValue) {
   EXPECT_THAT(ErrorOf("env:\n  init_range_min: 4000\n"), HasSubstr("env.init_range_min"));
   EXPECT_THAT(ErrorOf("env:\n  init_range_max: 6000\n"), HasSubstr("env.d_max"));
   EXPECT_THAT(ErrorOf("ppo:\n  sgd_minibatch_size: 9000\n"), HasSubstr("ppo.sgd_minibatch_size"));
+  EXPECT_THAT(ErrorOf("model:\n  learn_log_std: false\n"), HasSubstr("model.free_log_std"));
+  EXPECT_THAT(ErrorOf("ppo:\n  value_norm_decay: 0\n"), HasSubstr("ppo.value_norm_decay"));
 }
 
 TEST(Config, DumpRoundTrips) {
@@ -108,6 +111,22 @@ TEST(Config, MissingFileIsAnError) {
   Result<Config> r = LoadConfigFromFile("/nonexistent/cotrain.yaml");
   ASSERT_FALSE(r.ok());
   EXPECT_THAT(r.status().message(), HasSubstr("/nonexistent/cotrain.yaml"));
+}
+
+// Every config the project ships loads: the defaults, the paper's and the sweep's candidates
+// (docs/training.md), whose tables must stay reproducible.
+TEST(Config, EveryShippedConfigLoads) {
+  int n = 0;
+  for (const auto& dir : {"configs", "configs/candidates"}) {
+    ASSERT_TRUE(std::filesystem::is_directory(dir)) << "run from the source root";
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      if (e.path().extension() != ".yaml") continue;
+      Result<Config> r = LoadConfigFromFile(e.path().string());
+      EXPECT_TRUE(r.ok()) << r.status().ToString();
+      ++n;
+    }
+  }
+  EXPECT_GE(n, 3);
 }
 
 // configs/default.yaml lists every environment key explicitly, with the SPEC default.
@@ -131,7 +150,8 @@ TEST(Config, DefaultYamlListsEveryEnvironmentKeyWithSpecValue) {
     EXPECT_TRUE(n[rest].IsDefined()) << "configs/default.yaml lacks env." << key;
   }
   const Config spec;
-  EXPECT_EQ(YAML::Dump(YAML::Load(DumpConfig(*r))["env"]), YAML::Dump(YAML::Load(DumpConfig(spec))["env"]))
+  EXPECT_EQ(YAML::Dump(YAML::Load(DumpConfig(*r))["env"]),
+            YAML::Dump(YAML::Load(DumpConfig(spec))["env"]))
       << "configs/default.yaml's env values differ from the SPEC defaults";
 }
 

@@ -23,6 +23,7 @@ struct Variant {
   bool free_log_std = false;
   double target_scale = 1.0;  // value targets ~ N(0, scale): PopArt's units are ~1, raw ones ~30
   bool central_critic = false;
+  bool learn_log_std = true;
 };
 
 // Rows as PackBatch lays them out, from the learner's own policy with a perturbed behaviour, so
@@ -33,7 +34,8 @@ torch::Tensor MakeRows(AgentLearner& learner, int64_t batch, const Variant& v, u
   Rng rng(seed);
   torch::Tensor rows = torch::empty({batch, c.count()});
   float* r = rows.data_ptr<float>();
-  for (int64_t i = 0; i < batch * c.count(); ++i) r[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
+  for (int64_t i = 0; i < batch * c.count(); ++i)
+    r[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
   torch::NoGradGuard ng;
   const torch::Tensor obs = rows.narrow(1, 0, d).contiguous();
   auto [mean, log_std] = learner.model()->pi->forward(obs);
@@ -78,6 +80,7 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
       {"three layers", {32, 48, 24}, 0.1},
       {"256x256", {256, 256}, 0.2, 0.0, 2.0},
       {"central critic", {64, 64}, 0.2, 0.01, 1e4, 0.0, false, 1.0, true},
+      {"fixed free log-std", {64, 64}, 0.2, 0.01, 1e4, 1e9, true, 1.0, true, false},
   };
   for (AgentId agent : {AgentId::kObserver, AgentId::kTarget}) {
     for (const Variant& v : variants) {
@@ -94,6 +97,7 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
       cfg.ppo.clip_param = 0.2;
       cfg.model.orthogonal_init = true;
       cfg.model.central_critic = v.central_critic;
+      cfg.model.learn_log_std = v.learn_log_std;
       torch::manual_seed(7);
       Config autograd_cfg = cfg;
       autograd_cfg.ppo.fused_update = false;
@@ -123,12 +127,13 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
         const PackedColumns& c = reference.columns();
         const auto col = [&](int i) { return r64.narrow(1, i, 1); };
         auto [m64, ls64] = ref64->pi->forward(r64.narrow(1, 0, c.obs_dim));
-        PpoLossTerms t = PpoLoss(col(c.action()), col(c.logp()), col(c.mean()), col(c.log_std()),
-                                 col(c.advantage()), col(c.value_target()), m64, ls64,
-                                 ref64->vf->net->forward(
-                                     r64.narrow(1, c.critic_begin(), c.critic_width())),
-                                 cfg.ppo, v.kl_coeff);
+        PpoLossTerms t =
+            PpoLoss(col(c.action()), col(c.logp()), col(c.mean()), col(c.log_std()),
+                    col(c.advantage()), col(c.value_target()), m64, ls64,
+                    ref64->vf->net->forward(r64.narrow(1, c.critic_begin(), c.critic_width())),
+                    cfg.ppo, v.kl_coeff);
         t.total.backward();
+        if (!v.learn_log_std) ref64->pi->log_std.grad().zero_();  // a fixed std gets no gradient
         std::vector<torch::Tensor> gs;
         for (auto& p : ref64->parameters()) gs.push_back(p.grad().flatten());
         const torch::Tensor exact = torch::cat(gs).to(torch::kFloat32);
@@ -141,6 +146,10 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
       EXPECT_NEAR(b.kl, a.kl, 1e-6 * (1 + std::abs(a.kl)));
       EXPECT_NEAR(b.vf_loss, a.vf_loss, 1e-6 * (1 + std::abs(a.vf_loss)));
       EXPECT_NEAR(b.entropy, a.entropy, 1e-6 * (1 + std::abs(a.entropy)));
+      if (!v.learn_log_std) {
+        EXPECT_EQ(fused.model()->pi->log_std.grad().abs().sum().item<double>(), 0.0);
+        EXPECT_EQ(reference.model()->pi->log_std.grad().abs().sum().item<double>(), 0.0);
+      }
       // Every parameter tensor, not only the whole: a wrong bias gradient would hide in the norm.
       auto pa = reference.model()->parameters();
       auto pb = fused.model()->parameters();
@@ -176,8 +185,8 @@ TEST(FusedPpo, TheTestRowsClipRatiosAndValuesAndHitTheCap) {
   const int64_t capped = (raw > -0.3).sum().item<int64_t>();
   EXPECT_GT(capped, 50);
   EXPECT_LT(capped, 462);
-  const torch::Tensor err = learner.model()->vf->net->forward(rows.narrow(1, 0, d)) -
-                            rows.narrow(1, c.value_target(), 1);
+  const torch::Tensor err =
+      learner.model()->vf->net->forward(rows.narrow(1, 0, d)) - rows.narrow(1, c.value_target(), 1);
   EXPECT_GT((err * err > 50.0).sum().item<int64_t>(), 100);
 }
 

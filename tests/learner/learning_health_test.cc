@@ -1,10 +1,11 @@
 // Learning-health warnings and the metrics columns that carry the same signals.
+#include "learner/learning_health.h"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "learner/learning_health.h"
 #include "learner/metrics.h"
 
 namespace cotrain {
@@ -15,7 +16,7 @@ TEST(LearningHealth, OneWarningWhenACriticStaysDeadForTwentyIterationsThenReArme
   LearningHealth health(cfg);
   AgentTrainStats s[kNumAgents];
   const bool trained[kNumAgents] = {true, true};
-  s[0].explained_var = 0.7;   // the observer's critic learns
+  s[0].explained_var = 0.7;  // the observer's critic learns
   s[1].explained_var = -0.001;
   s[0].std_capped = s[1].std_capped = 0.0;
   int warnings = 0;
@@ -56,10 +57,18 @@ TEST(LearningHealth, StdAtTheCapIsReportedOnlyWhenACapIsSetAndNeverForAFrozenAge
     }
     EXPECT_EQ(n, 1);
   }
-  cfg.model.log_std_max = 1e9;  // no cap: nothing to sit at
-  LearningHealth health(cfg);
-  const bool trained[kNumAgents] = {true, true};
-  for (int it = 1; it <= 30; ++it) EXPECT_TRUE(health.Update(it, s, trained).empty());
+  for (const bool fixed : {false, true}) {
+    Config c = cfg;
+    if (fixed) {
+      c.model.free_log_std = true;  // a fixed std under the cap is a choice, not a symptom
+      c.model.learn_log_std = false;
+    } else {
+      c.model.log_std_max = 1e9;  // no cap: nothing to sit at
+    }
+    LearningHealth health(c);
+    const bool trained[kNumAgents] = {true, true};
+    for (int it = 1; it <= 30; ++it) EXPECT_TRUE(health.Update(it, s, trained).empty());
+  }
 }
 
 TEST(Metrics, HealthColumnsPerAgentAndLayerAndAFixedColumnCount) {
@@ -70,12 +79,14 @@ TEST(Metrics, HealthColumnsPerAgentAndLayerAndAFixedColumnCount) {
   row.agents[1].vf_saturation = {0.7, 0.8};
   row.agents[1].policy_std = 0.25;
   const std::string h = MetricsWriter::Header(row);
-  for (const char* col : {"observer_pi_sat0", "observer_vf_sat1", "target_pi_sat1", "target_vf_sat0",
-                          "target_policy_std", "target_std_capped", "target_value_mean",
-                          "target_value_std", "observer_explained_var"}) {
+  for (const char* col : {"observer_pi_sat0", "observer_vf_sat1", "target_pi_sat1",
+                          "target_vf_sat0", "target_policy_std", "target_std_capped",
+                          "target_value_mean", "target_value_std", "observer_explained_var"}) {
     EXPECT_THAT(h, ::testing::HasSubstr(col));
   }
-  const auto cells = [](const std::string& line) { return std::count(line.begin(), line.end(), ',') + 1; };
+  const auto cells = [](const std::string& line) {
+    return std::count(line.begin(), line.end(), ',') + 1;
+  };
   EXPECT_EQ(cells(MetricsWriter::Csv(row)), cells(h));
   // A row without measurements (no samples of an agent) keeps the header's columns, as NaN.
   const std::array<std::pair<size_t, size_t>, kNumAgents> layers = {{{2, 2}, {2, 2}}};

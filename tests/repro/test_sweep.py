@@ -1,0 +1,165 @@
+"""Tests of the sweep tool: scripts/sweep_table.py against hand-computed counts, and
+scripts/sweep.sh end to end on a tiny budget (two configs, two seeds each).
+
+Run from the repository root: /usr/bin/python3 -m unittest discover -s tests/repro -p 'test_*.py'
+"""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+sys.path.insert(0, os.path.join(ROOT, "scripts"))
+sys.path.insert(0, os.path.dirname(__file__))
+import repro_aggregate as agg  # noqa: E402
+import sweep_table  # noqa: E402
+from test_repro import ROLES, TINY_CONFIG, cotrain_bin, write_eval  # noqa: E402
+
+
+def cell(observer, target, ret, ospa):
+    return {"observer": observer, "target": target, "episodes": 4, "return_mean": ret,
+            "return_2sigma": 1.0, "ospa_mean": ospa, "ospa_2sigma": 1.0, "length_mean": 100.0}
+
+
+def make_reproduction(d):
+    """Two runs. run-1: co-trained observer 300 / 100 m against every target; the P observer 450 m
+    everywhere, return 60 against run-1's target, 80 against the P target, 70 against random.
+    run-2: co-trained observer 35 / 440 m against its own target (loses on return to P's 40, wins
+    on OSPA), 200 / 300 m against the others."""
+    runs = []
+    for k, own in ((1, (300.0, 100.0)), (2, (35.0, 440.0))):
+        values = {}
+        for t in ROLES:
+            for o in ROLES:
+                values[(t, o)] = (10.0, 1.0, 490.0, 1.0)  # random observer everywhere
+            co = own if t == "cotrained" else ((300.0, 100.0) if k == 1 else (200.0, 300.0))
+            values[(t, "cotrained")] = (co[0], 5.0, co[1], 5.0)
+            p_vs = {"cotrained": 60.0 if k == 1 else 40.0, "p": 80.0, "random": 70.0}[t]
+            values[(t, "p")] = (p_vs, 5.0, 450.0, 5.0)
+        path = os.path.join(d, "eval-%d.json" % k)
+        write_eval(path, "run-%d" % k, values)
+        runs.append(("run-%d" % k, agg.load_matrix(path)))
+        rd = os.path.join(d, "runs", "run-%d" % k)
+        os.makedirs(rd)
+        with open(os.path.join(rd, "metrics.csv"), "w") as f:
+            f.write("iteration,observer_explained_var,target_explained_var\n")
+            for i in range(30):  # the last 20 rows count: observer 0.5, target 0.1 (run 1)
+                f.write("%d,%s,%s\n" % (i, "0.5" if i >= 10 else "-3",
+                                        ("0.1" if k == 1 else "0.4") if i >= 10 else "9"))
+    res = agg.aggregate(runs)
+    with open(os.path.join(d, "results.json"), "w") as f:
+        json.dump(res, f)
+    # Cross-run: observer of run i against target of run j, and the P observer.
+    obs = {1: "ts:%s/runs/run-1/export/observer.pt" % d, 2: "ts:%s/runs/run-2/export/observer.pt" % d}
+    tgt = {1: "ts:%s/runs/run-1/export/target.pt" % d, 2: "ts:%s/runs/run-2/export/target.pt" % d}
+    cells = [cell(obs[1], tgt[1], 300.0, 100.0), cell(obs[2], tgt[2], 35.0, 440.0),
+             cell(obs[1], tgt[2], 90.0, 400.0),   # beats P's 40 on return and its 450 m
+             cell(obs[2], tgt[1], 50.0, 460.0),   # loses to P's 60, OSPA 460 > 450: loses both
+             cell("p", tgt[1], 60.0, 450.0), cell("p", tgt[2], 40.0, 450.0)]
+    with open(os.path.join(d, "crossrun.json"), "w") as f:
+        json.dump({"cells": cells}, f)
+
+
+class SweepTableTest(unittest.TestCase):
+    def test_counts_hand_computed(self):
+        with tempfile.TemporaryDirectory() as d:
+            make_reproduction(d)
+            s = sweep_table.summarize(d)
+            c = s["cells"]
+            self.assertEqual((c["cotrained"]["beats_return"], c["cotrained"]["beats_ospa"]), (1, 2))
+            self.assertEqual((c["p"]["beats_return"], c["p"]["beats_ospa"]), (2, 2))
+            self.assertEqual((c["random"]["beats_return"], c["random"]["beats_ospa"]), (2, 2))
+            self.assertEqual(s["beats_all"], 1)
+            self.assertAlmostEqual(c["random"]["co_return"][0], 250.0)
+            self.assertAlmostEqual(c["random"]["co_return"][1], 100.0)  # 2 sigma, ddof 0
+            # Adversary: P observer 60 and 40 against the co-trained targets, 80 against P.
+            self.assertAlmostEqual(s["adversary_ratio"][0], 0.625)
+            self.assertAlmostEqual(s["adversary_ratio_of_means"], 0.625)
+            ev = s["critic_ev"]
+            self.assertAlmostEqual(ev["observer"]["mean"], 0.5)
+            self.assertEqual(ev["observer"]["runs_at_least"], 2)
+            self.assertEqual(ev["target"]["runs_at_least"], 1)
+            g = s["generalisation"]
+            self.assertEqual((g["pairs"], g["won_return"], g["won_ospa"]), (2, 1, 1))
+            self.assertEqual(g["wins_per_run"], {"run-1": 1, "run-2": 0})
+            md = sweep_table.summary_md(s, "tiny")
+            self.assertIn("| random | 250.0 ± 100.0 |", md)
+            self.assertIn("**1/2**", md)
+            self.assertIn("other runs' co-trained targets (2 pairs)", md)
+            comparison = sweep_table.comparison_md([("tiny", s)])
+            self.assertIn("| tiny | 2 | 1/2 | 2/2 | 2/2 | 1 | 250.0 | 1/2 (50%) | 0.62 | 2 / 1 |",
+                          comparison)
+
+    def test_missing_results_is_an_error(self):
+        with tempfile.TemporaryDirectory() as d:
+            p = subprocess.run(["/usr/bin/python3", os.path.join(ROOT, "scripts", "sweep_table.py"), d],
+                               capture_output=True, text=True)
+            self.assertEqual(p.returncode, 1)
+            self.assertIn("results.json", p.stderr)
+
+
+class SweepPipelineTest(unittest.TestCase):
+    def test_two_configs_two_seeds_then_resume(self):
+        with tempfile.TemporaryDirectory() as d:
+            a, b = os.path.join(d, "small.yaml"), os.path.join(d, "normalised.yaml")
+            with open(a, "w") as f:
+                f.write(TINY_CONFIG)
+            with open(b, "w") as f:
+                f.write(TINY_CONFIG.replace("ppo:\n", "ppo:\n  value_normalization: true\n"))
+            out = os.path.join(d, "sweep")
+            cmd = [os.path.join(ROOT, "scripts", "sweep.sh"), "--configs", a + "," + b, "--seeds", "2",
+                   "--steps", "1024", "--out", out, "--episodes", "2", "--cross-episodes", "2"]
+            env = dict(os.environ, COTRAIN_BIN=cotrain_bin())
+            p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=400)
+            self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
+            with open(os.path.join(out, "summary.md")) as f:
+                md = f.read()
+            self.assertIn("| small | 2 |", md)
+            self.assertIn("| normalised | 2 |", md)
+            self.assertIn("## normalised: 2 runs", md)
+            for name in ("small", "normalised"):
+                with open(os.path.join(out, name, "crossrun.json")) as f:
+                    cells = json.load(f)["cells"]
+                self.assertEqual(len(cells), 3 * 2)  # (2 runs + P) observers x 2 targets
+                # Each run trained on one thread: the copy of the config says so.
+                with open(os.path.join(out, name, "config.yaml")) as f:
+                    self.assertIn("num_threads: 1", f.read())
+            with open(os.path.join(out, "summary.json")) as f:
+                j = json.load(f)
+            self.assertEqual(sorted(j.keys()), ["normalised", "small"])
+            # Rerun: nothing is trained again.
+            p2 = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=200)
+            self.assertEqual(p2.returncode, 0, p2.stdout + p2.stderr)
+            with open(os.path.join(out, "small", "reproduce.log")) as f:
+                self.assertIn("run-2 already trained, skipped", f.read())
+
+    def test_bad_arguments(self):
+        sh = os.path.join(ROOT, "scripts", "sweep.sh")
+        with tempfile.TemporaryDirectory() as d:
+            bad = os.path.join(d, "bad.yaml")
+            with open(bad, "w") as f:
+                f.write("ppo:\n  lr: -1\n")
+            env = dict(os.environ, COTRAIN_BIN=cotrain_bin())
+            p = subprocess.run([sh, "--configs", bad, "--seeds", "2", "--steps", "10", "--out", d],
+                               capture_output=True, text=True, env=env)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("ppo.lr", p.stderr)
+            dup = os.path.join(d, "x", "bad.yaml")
+            os.makedirs(os.path.dirname(dup))
+            with open(dup, "w") as f:
+                f.write(TINY_CONFIG)
+            with open(bad, "w") as f:
+                f.write(TINY_CONFIG)
+            p = subprocess.run([sh, "--configs", bad + "," + dup, "--seeds", "1", "--steps", "10",
+                                "--out", d], capture_output=True, text=True, env=env)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("two configs are named 'bad'", p.stderr)
+            p = subprocess.run([sh, "--seeds", "1"], capture_output=True, text=True)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("required", p.stderr)
+
+
+if __name__ == "__main__":
+    unittest.main()
