@@ -3,6 +3,4 @@ add_library(cotrain_sampler STATIC sampler.cc)
 target_link_libraries(cotrain_sampler PUBLIC cotrain_nn PRIVATE cotrain_warnings)
 target_precompile_headers(cotrain_sampler REUSE_FROM cotrain_nn)
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/client/CMakeLists.txt)
-  add_subdirectory(client)
-endif()
+add_subdirectory(client)

@@ -15,13 +15,14 @@ Sampler::Sampler(const Config& config, int num_envs, uint64_t seed)
       length_(config.train.fragment_length),
       env_(config.env, num_envs, seed),
       choice_(static_cast<size_t>(num_envs)),
-      pool_rng_(StreamSeed(seed, 4243)),
+      pool_rng_(StreamSeed(seed, kStreamSamplerPool)),
       played_by_snapshot_(static_cast<size_t>(num_envs), 0),
       snap_mean_(static_cast<size_t>(num_envs), 0.0f),
       snap_log_std_(static_cast<size_t>(num_envs), 0.0f) {
   env_.Reset();
-  // Initial weights from a local generator state so that the global one is left as it was.
-  torch::manual_seed(StreamSeed(seed, 991));
+  // Initial weights (replaced by the first SetWeights) from their own stream; LibTorch's global
+  // generator is left as it was.
+  const ScopedTorchSeed init_seed(StreamSeed(seed, kStreamSamplerInitWeights));
   for (int a = 0; a < kNumAgents; ++a) {
     pi_[a] = GaussianPolicy(ObsDim(static_cast<AgentId>(a)), config.model);
     pi_[a]->eval();
@@ -83,8 +84,7 @@ Status Sampler::CheckAgentWeights(int a, const std::vector<NamedTensor>& v,
 Status Sampler::SetWeights(const PolicyWeights& w) {
   // Validate everything before changing anything.
   for (int a = 0; a < kNumAgents; ++a) {
-    COTRAIN_RETURN_IF_ERROR(
-        CheckAgentWeights(a, w.agents[a], AgentName(static_cast<AgentId>(a))));
+    COTRAIN_RETURN_IF_ERROR(CheckAgentWeights(a, w.agents[a], AgentName(static_cast<AgentId>(a))));
   }
   if (!w.pool.empty() && !config_.pool.enabled) {
     return InvalidArgument("the weights carry " + std::to_string(w.pool.size()) +
@@ -92,8 +92,8 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
   }
   double total = 0.0;
   for (const PoolEntry& e : w.pool) {
-    const std::string what = std::string("pool snapshot ") + AgentName(e.agent) + "-" +
-                             std::to_string(e.id);
+    const std::string what =
+        std::string("pool snapshot ") + AgentName(e.agent) + "-" + std::to_string(e.id);
     if (e.id < 0 || !(e.probability >= 0.0 && e.probability <= 1.0)) {
       return InvalidArgument(what + ": id must be >= 0 and probability in [0, 1], got " +
                              std::to_string(e.probability));
@@ -132,7 +132,8 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
     bool keep = false;
     for (const PoolEntry& e : pool_) keep |= static_cast<int>(e.agent) == agent && e.id == id;
     for (const PoolChoice& c : choice_) {
-      keep |= !c.both_latest && static_cast<int>(OtherAgent(c.learner)) == agent && c.snapshot_id == id;
+      keep |=
+          !c.both_latest && static_cast<int>(OtherAgent(c.learner)) == agent && c.snapshot_id == id;
     }
     it = keep ? std::next(it) : snapshot_nets_.erase(it);
   }
@@ -142,7 +143,8 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
 void Sampler::DrawChoice(int e) {
   choice_[e] = PoolChoice{};
   if (!config_.pool.enabled) return;
-  if (config_.pool.fixed_probability > 0.0 && pool_rng_.Uniform() < config_.pool.fixed_probability) {
+  if (config_.pool.fixed_probability > 0.0 &&
+      pool_rng_.Uniform() < config_.pool.fixed_probability) {
     // A learner whose opponent has fixed members, then one of them, both uniformly.
     const bool has[kNumAgents] = {!fixed_[0].empty(), !fixed_[1].empty()};
     const int opponent = has[0] && has[1] ? (pool_rng_.Uniform() < 0.5 ? 0 : 1) : (has[0] ? 0 : 1);
@@ -212,7 +214,8 @@ void Sampler::ForwardSnapshots(int a) {
     std::vector<int> copies;
     for (int e = 0; e < E; ++e) {
       const PoolChoice& c = choice_[e];
-      if (!c.both_latest && static_cast<int>(OtherAgent(c.learner)) == a && c.snapshot_id == key.second) {
+      if (!c.both_latest && static_cast<int>(OtherAgent(c.learner)) == a &&
+          c.snapshot_id == key.second) {
         copies.push_back(e);
       }
     }
@@ -311,8 +314,9 @@ void Sampler::Sample(Fragment* out) {
       for (int e = 0; e < E; ++e) {
         const bool snapshot = played_by_snapshot_[e] != 0;
         const float mean = snapshot ? snap_mean_[e] : o[e * stride];
-        const float ls = snapshot ? snap_log_std_[e]
-                                  : (pi_[a]->free_log_std ? free_ls : std::min(o[e * stride + 1], cap));
+        const float ls = snapshot
+                             ? snap_log_std_[e]
+                             : (pi_[a]->free_log_std ? free_ls : std::min(o[e * stride + 1], cap));
         if (!f.trainable.empty()) f.trainable[base + e] = snapshot ? 0 : 1;
         // A fixed member acts deterministically: its action is the mean, logp that of log_std 0.
         const double eps = played_by_snapshot_[e] == 2 ? 0.0 : rngs[e].Normal();

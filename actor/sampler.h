@@ -1,4 +1,4 @@
-// The sampling loop (issue 3): a VectorEnv of E copies driven by both agents' current Gaussian
+// The sampling loop: a VectorEnv of E copies driven by both agents' current Gaussian
 // policies, one batched forward per agent per step, producing Fragments of L steps. No networking:
 // the cotrain-actor process and `cotrain train-local` both use this class.
 #pragma once
@@ -17,6 +17,7 @@
 #include "common/nn/models.h"
 #include "common/policy/policy.h"
 #include "common/rollout/fragment.h"
+#include "common/rollout/weights.h"
 #include "common/util/status.h"
 
 namespace cotrain {
@@ -39,7 +40,7 @@ class Sampler {
   // Validates names and shapes against this sampler's model; on success copies the weights and
   // adopts w.version. On failure nothing changes.
   //
-  // Opponent pool (config.pool.enabled, issue 9): w.pool replaces this sampler's pool (each
+  // Opponent pool (config.pool.enabled): w.pool replaces this sampler's pool (each
   // snapshot's tensors are checked like the agent's own; probabilities in [0, 1], sum <= 1).
   // Every copy draws at each episode start (from its own stream, seed-derived) whether it plays
   // both latest policies or one learning agent against a snapshot of the other (DrawPoolChoice);
@@ -96,8 +97,8 @@ class Sampler {
   std::map<std::pair<int, int64_t>, GaussianPolicy> snapshot_nets_;  // (agent, id) -> network
   std::vector<PoolChoice> choice_;  // per copy: what its current episode plays
   Rng pool_rng_;
-  std::vector<uint8_t> played_by_snapshot_;  // per copy, for the agent being stepped: 0 its own
-                                             // policy, 1 a snapshot, 2 a fixed member
+  std::vector<uint8_t> played_by_snapshot_;      // per copy, for the agent being stepped: 0 its own
+                                                 // policy, 1 a snapshot, 2 a fixed member
   std::vector<float> snap_mean_, snap_log_std_;  // per copy, valid where played_by_snapshot_
   // Fixed members (config.pool.fixed_*), per agent; scratch of their batched Act over a subset.
   std::vector<std::unique_ptr<Policy>> fixed_[kNumAgents];

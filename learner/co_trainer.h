@@ -1,4 +1,4 @@
-// The training loop's learning half (issue 3): PPO updates of both agents from sample batches,
+// The training loop's learning half: PPO updates of both agents from sample batches,
 // versioned weights for the samplers, checkpoints and export. Used in-process by
 // `cotrain train-local` and by the cotrain-learner process; no networking here.
 #pragma once
@@ -12,6 +12,7 @@
 
 #include "common/config/config.h"
 #include "common/rollout/fragment.h"
+#include "common/rollout/weights.h"
 #include "common/util/rng.h"
 #include "common/util/status.h"
 #include "learner/opponent_pool.h"
@@ -30,13 +31,13 @@ struct FixedMemberEpisodes {
 struct TrainReport {
   AgentTrainStats agents[kNumAgents];
   bool trained[kNumAgents] = {false, false};  // the agent was updated (not frozen, batch not empty)
-  int64_t trained_steps = 0;  // env steps (samples per agent) in this batch
-  int64_t version = 0;        // version after the update
-  double seconds = 0.0;       // wall time of the update
+  int64_t trained_steps = 0;                  // env steps (samples per agent) in this batch
+  int64_t version = 0;                        // version after the update
+  double seconds = 0.0;                       // wall time of the update
   int64_t pool_episodes = 0;  // opponent-pool episodes in this batch (snapshots and fixed members)
   // One entry per fixed member of the config (observers' first), with this batch's episodes.
   std::vector<FixedMemberEpisodes> fixed_members;
-  bool pool_snapshot = false; // a snapshot of both agents was taken after this update
+  bool pool_snapshot = false;  // a snapshot of both agents was taken after this update
 };
 
 // Persisted with every checkpoint; resuming continues them.
@@ -61,7 +62,8 @@ class CoTrainer {
   // pool.snapshot_every iterations the updated policies join the pool.
   TrainReport Train(const std::vector<Fragment>& batch);
 
-  // Inference weights of both policies, at version(), with the pool's entries (PolicyWeights::pool).
+  // Inference weights of both policies, at version(), with the pool's entries
+  // (PolicyWeights::pool).
   PolicyWeights Weights() const;
   int64_t version() const { return version_; }
   Counters& counters() { return counters_; }

@@ -1,11 +1,11 @@
 #include "learner/metrics.h"
 
-#include "common/nn/frozen_policy.h"
-
 #include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <limits>
+
+#include "common/nn/frozen_policy.h"
 
 namespace cotrain {
 
@@ -53,12 +53,12 @@ void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, Metrics
   const OpponentPool& pool = trainer.pool();
   const bool on = pool.config().enabled;
   const double nan = std::nan("");
-  row->extra.emplace_back("pool_episodes", on ? static_cast<double>(pool.recorded_episodes()) : nan);
-  row->extra.emplace_back(
-      "pool_snapshots",
-      on ? static_cast<double>(pool.snapshots(AgentId::kObserver).size() +
-                               pool.snapshots(AgentId::kTarget).size())
-         : nan);
+  row->extra.emplace_back("pool_episodes",
+                          on ? static_cast<double>(pool.recorded_episodes()) : nan);
+  row->extra.emplace_back("pool_snapshots",
+                          on ? static_cast<double>(pool.snapshots(AgentId::kObserver).size() +
+                                                   pool.snapshots(AgentId::kTarget).size())
+                             : nan);
   // Per fixed member: the observer's mean return in this batch's episodes against it.
   for (const FixedMemberEpisodes& m : report.fixed_members) {
     std::string spec = FixedMemberSpecs(trainer.config(), m.agent)[static_cast<size_t>(m.index)];
@@ -83,8 +83,10 @@ std::string MetricsWriter::Header(const MetricsRow& row) {
       h += "," + p + k;
     }
     const AgentTrainStats& st = row.agents[a];
-    for (size_t i = 0; i < st.pi_saturation.size(); ++i) h += "," + p + "pi_sat" + std::to_string(i);
-    for (size_t i = 0; i < st.vf_saturation.size(); ++i) h += "," + p + "vf_sat" + std::to_string(i);
+    for (size_t i = 0; i < st.pi_saturation.size(); ++i)
+      h += "," + p + "pi_sat" + std::to_string(i);
+    for (size_t i = 0; i < st.vf_saturation.size(); ++i)
+      h += "," + p + "vf_sat" + std::to_string(i);
   }
   for (const auto& [k, v] : row.extra) h += "," + k;
   return h;
@@ -155,8 +157,8 @@ std::string MetricsWriter::FormatProgress(const MetricsRow& r) {
   std::snprintf(buf, sizeof buf, " | %.0f steps/s", r.steps_per_s);
   s += buf;
   if (r.total_steps > 0 && r.steps_per_s > 0) {
-    const double eta = std::max<double>(0.0, static_cast<double>(r.total_steps - r.env_steps)) /
-                       r.steps_per_s;
+    const double eta =
+        std::max<double>(0.0, static_cast<double>(r.total_steps - r.env_steps)) / r.steps_per_s;
     std::snprintf(buf, sizeof buf, " | ETA %.0fs", eta);
     s += buf;
   }
@@ -168,8 +170,8 @@ std::string MetricsWriter::FormatProgress(const MetricsRow& r) {
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentTrainStats& t = r.agents[a];
     std::snprintf(buf, sizeof buf, " | %s: pi %.3f vf %.3g kl %.4f/%.3g H %.2f ev %.2f std %.2f",
-                  names[a], t.policy_loss, t.vf_loss, t.kl, t.kl_coeff, t.entropy,
-                  t.explained_var, t.policy_std);
+                  names[a], t.policy_loss, t.vf_loss, t.kl, t.kl_coeff, t.entropy, t.explained_var,
+                  t.policy_std);
     s += buf;
     const auto most = [](const std::vector<double>& v) {
       double m = std::nan("");
@@ -177,7 +179,8 @@ std::string MetricsWriter::FormatProgress(const MetricsRow& r) {
       return m;
     };
     if (!t.pi_saturation.empty()) {
-      std::snprintf(buf, sizeof buf, " sat %.2f/%.2f", most(t.pi_saturation), most(t.vf_saturation));
+      std::snprintf(buf, sizeof buf, " sat %.2f/%.2f", most(t.pi_saturation),
+                    most(t.vf_saturation));
       s += buf;
     }
   }

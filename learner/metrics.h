@@ -23,12 +23,12 @@ struct MetricsRow {
   double elapsed_s = 0.0;    // wall time since the run (or resume) started
   double steps_per_s = 0.0;  // recent throughput
   int64_t version = 0;
-  int64_t episodes = 0;             // episodes finished so far
-  double observer_return = 0.0;     // mean over the recent episode window (NaN: none yet)
-  double target_return = 0.0;       // = -observer_return
-  double episode_length = 0.0;      // mean over the window
-  double ospa = 0.0;                // mean over the window, m
-  double train_seconds = 0.0;       // time of the last update
+  int64_t episodes = 0;          // episodes finished so far
+  double observer_return = 0.0;  // mean over the recent episode window (NaN: none yet)
+  double target_return = 0.0;    // = -observer_return
+  double episode_length = 0.0;   // mean over the window
+  double ospa = 0.0;             // mean over the window, m
+  double train_seconds = 0.0;    // time of the last update
   AgentTrainStats agents[kNumAgents];
   std::vector<std::pair<std::string, double>> extra;  // optional extra columns, fixed per file
 };
@@ -73,10 +73,10 @@ class MetricsWriter {
 
   // The columns of `row` (the per-layer saturation columns follow its vectors' sizes).
   static std::string Header(const MetricsRow& row);
-  // One line of values; `layers`, when given, fixes the saturation columns per agent (policy, value)
-  // to the header's: missing entries are NaN, extra ones dropped.
-  static std::string Csv(const MetricsRow& row, const std::array<std::pair<size_t, size_t>,
-                                                                 kNumAgents>* layers = nullptr);
+  // One line of values; `layers`, when given, fixes the saturation columns per agent (policy,
+  // value) to the header's: missing entries are NaN, extra ones dropped.
+  static std::string Csv(const MetricsRow& row,
+                         const std::array<std::pair<size_t, size_t>, kNumAgents>* layers = nullptr);
   // "it 12 | 49152/800000 steps (6.1%) | 41234 steps/s | ETA 18s | R_obs 123.4 R_tgt -123.4 |
   //  len 512 ospa 301 | obs: pi -0.01 vf 3.2 kl 0.004 H 0.9 | tgt: ..."
   static std::string FormatProgress(const MetricsRow& row);

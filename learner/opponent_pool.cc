@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+
 #include "common/util/rng_hex.h"
 
 namespace cotrain {
@@ -76,7 +77,6 @@ Result<std::vector<NamedTensor>> ReadTensors(std::ifstream& in, const fs::path& 
   }
   return ts;
 }
-
 
 }  // namespace
 
@@ -182,10 +182,8 @@ Status OpponentPool::Save(const std::string& ckpt_dir) const {
     j["next_id"][n] = next_id_[a];
     j["snapshots"][n] = nlohmann::json::array();
     for (const PoolSnapshot& s : snapshots_[a]) {
-      j["snapshots"][n].push_back({{"id", s.id},
-                                   {"iteration", s.iteration},
-                                   {"score", s.score},
-                                   {"episodes", s.episodes}});
+      j["snapshots"][n].push_back(
+          {{"id", s.id}, {"iteration", s.iteration}, {"score", s.score}, {"episodes", s.episodes}});
       WriteTensors(bin, s.weights);
     }
   }
@@ -204,7 +202,8 @@ Status OpponentPool::Load(const std::string& ckpt_dir) {
   if (!in) return NotFound("checkpoint '" + ckpt_dir + "' has no " + kPoolFile);
   const fs::path tensors = fs::path(ckpt_dir) / kPoolTensors;
   std::ifstream bin(tensors, std::ios::binary);
-  if (!bin) return DataLoss("checkpoint '" + ckpt_dir + "' has " + kPoolFile + " but no " + kPoolTensors);
+  if (!bin)
+    return DataLoss("checkpoint '" + ckpt_dir + "' has " + kPoolFile + " but no " + kPoolTensors);
   OpponentPool fresh(config_, 0);
   try {
     const nlohmann::json j = nlohmann::json::parse(in);
@@ -224,7 +223,8 @@ Status OpponentPool::Load(const std::string& ckpt_dir) {
         snap.iteration = s.at("iteration").get<int64_t>();
         snap.score = s.at("score").get<double>();
         snap.episodes = s.at("episodes").get<int64_t>();
-        if (snap.id < 0 || snap.id >= fresh.next_id_[a] || !(snap.score >= 0.0 && snap.score <= 1.0)) {
+        if (snap.id < 0 || snap.id >= fresh.next_id_[a] ||
+            !(snap.score >= 0.0 && snap.score <= 1.0)) {
           return DataLoss("'" + file.string() + "': bad snapshot " + std::to_string(snap.id) +
                           " of the " + n);
         }
@@ -238,7 +238,8 @@ Status OpponentPool::Load(const std::string& ckpt_dir) {
       }
     }
   } catch (const std::exception& e) {
-    return DataLoss("'" + file.string() + "' is unreadable: " + std::string(e.what()).substr(0, 300));
+    return DataLoss("'" + file.string() +
+                    "' is unreadable: " + std::string(e.what()).substr(0, 300));
   }
   rng_ = fresh.rng_;
   for (int a = 0; a < kNumAgents; ++a) {

@@ -1,4 +1,4 @@
-// The opponent pool of prioritised fictitious self-play (issue 9): bounded per-agent lists of
+// The opponent pool of prioritised fictitious self-play: bounded per-agent lists of
 // policy snapshots with a recent "score" each, the choice of opponent per episode, and its own
 // save/load into a checkpoint directory. Torch-free: snapshots are PolicyWeights tensors.
 //
@@ -17,19 +17,20 @@
 #include <vector>
 
 #include "common/config/pool_config.h"
-#include "common/env/vector_env.h"
+#include "common/core/agents.h"
 #include "common/rollout/fragment.h"
+#include "common/rollout/weights.h"
 #include "common/util/rng.h"
 #include "common/util/status.h"
 
 namespace cotrain {
 
 struct PoolSnapshot {
-  int64_t id = 0;                   // unique per agent, increasing
-  int64_t iteration = 0;            // training iteration at which it was taken
-  std::vector<NamedTensor> weights; // the agent's policy tensors at that iteration
-  double score = 0.5;               // the *other* agent's recent score against it, [0, 1]
-  int64_t episodes = 0;             // episodes recorded against it
+  int64_t id = 0;                    // unique per agent, increasing
+  int64_t iteration = 0;             // training iteration at which it was taken
+  std::vector<NamedTensor> weights;  // the agent's policy tensors at that iteration
+  double score = 0.5;                // the *other* agent's recent score against it, [0, 1]
+  int64_t episodes = 0;              // episodes recorded against it
 };
 
 class OpponentPool {
@@ -53,7 +54,8 @@ class OpponentPool {
   std::vector<PoolEntry> Entries() const { return Entries(/*with_weights=*/true); }
 
   // Records one finished episode of `learner` against snapshot `snapshot_id` of the other agent,
-  // `score` = learner's per-step reward mean in [0, 1] (clamped). Unknown ids (evicted) are ignored.
+  // `score` = learner's per-step reward mean in [0, 1] (clamped). Unknown ids (evicted) are
+  // ignored.
   void Record(AgentId learner, int64_t snapshot_id, double score);
 
   const std::deque<PoolSnapshot>& snapshots(AgentId agent) const {
@@ -68,8 +70,8 @@ class OpponentPool {
   int64_t recorded_episodes() const { return recorded_episodes_; }
 
   // CKPT_DIR/opponent_pool.json (ids, iterations, scores, counters, RNG state) and
-  // CKPT_DIR/opponent_pool.bin (every snapshot's tensors, in the json's order). Load replaces this pool's state only when
-  // everything read back is valid.
+  // CKPT_DIR/opponent_pool.bin (every snapshot's tensors, in the json's order). Load replaces this
+  // pool's state only when everything read back is valid.
   Status Save(const std::string& ckpt_dir) const;
   Status Load(const std::string& ckpt_dir);
 

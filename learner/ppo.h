@@ -1,4 +1,4 @@
-// PPO for one agent as RLlib runs it (issue 3): GAE with bootstrapping on truncation and at fragment
+// PPO for one agent as RLlib runs it: GAE with bootstrapping on truncation and at fragment
 // ends (not on termination), advantage standardisation, clipped surrogate, adaptive KL penalty,
 // RLlib's clipped value loss, entropy bonus, optional global-norm gradient clipping, epochs of
 // shuffled minibatches, optional linear learning-rate schedule.
@@ -33,8 +33,8 @@ struct AgentTrainStats {
   double explained_var = 0.0;  // of the value targets by the pre-update value function
   double grad_norm = 0.0;      // mean global gradient norm (before clipping)
   // Learning health, of the pre-update networks on (up to 2048 rows of) the train batch:
-  double policy_std = 0.0;     // mean action std exp(log_std) (after the cap)
-  double std_capped = 0.0;     // share of rows whose log-std is held at model.log_std_max
+  double policy_std = 0.0;            // mean action std exp(log_std) (after the cap)
+  double std_capped = 0.0;            // share of rows whose log-std is held at model.log_std_max
   std::vector<double> pi_saturation;  // per policy hidden layer: share of tanh units |h| > 0.99
   std::vector<double> vf_saturation;  // per value hidden layer: the same
   // The critic's value-target statistics after this batch (ppo.value_normalization; 0 and 1
@@ -54,11 +54,11 @@ void ComputeGae(const AgentFragment& f, const float* values, const float* trunca
 
 // The PPO loss terms of one minibatch.
 struct PpoLossTerms {
-  torch::Tensor total;       // scalar to minimise
-  torch::Tensor surrogate;   // mean clipped surrogate (policy loss = -surrogate)
-  torch::Tensor kl;          // mean KL(behaviour || current)
-  torch::Tensor vf_loss;     // mean min((V - V_target)^2, vf_clip_param)
-  torch::Tensor entropy;     // mean entropy
+  torch::Tensor total;      // scalar to minimise
+  torch::Tensor surrogate;  // mean clipped surrogate (policy loss = -surrogate)
+  torch::Tensor kl;         // mean KL(behaviour || current)
+  torch::Tensor vf_loss;    // mean min((V - V_target)^2, vf_clip_param)
+  torch::Tensor entropy;    // mean entropy
 };
 // All inputs [B, 1] except `value` [B, 1] too.
 PpoLossTerms PpoLoss(const torch::Tensor& actions, const torch::Tensor& old_logp,
@@ -134,7 +134,7 @@ class AgentLearner {
   FlatAdamState adam_;
   double kl_coeff_;
   std::vector<int64_t> perm_;
-  torch::Tensor rows_;  // one minibatch, gathered from the packed batch
+  torch::Tensor rows_;                       // one minibatch, gathered from the packed batch
   std::unique_ptr<FusedPpoGradient> fused_;  // made on first use (ppo.fused_update)
   // PopArt: moves the critic's statistics towards a batch's value-target mean and mean square.
   void UpdateValueStats(double batch_mean, double batch_mean_square);

@@ -13,7 +13,7 @@ target_include_directories(cotrain_proto SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DI
                            ${Protobuf_INCLUDE_DIRS})
 target_link_libraries(cotrain_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
-find_package(OpenSSL REQUIRED)  # PEM parsing in wire/auth.cc (gRPC itself uses the same OpenSSL)
-add_library(cotrain_wire STATIC wire/convert.cc wire/auth.cc)
+find_package(OpenSSL REQUIRED)  # PEM parsing in wire/security.cc (gRPC itself uses the same OpenSSL)
+add_library(cotrain_wire STATIC wire/convert.cc wire/security.cc)
 target_link_libraries(cotrain_wire PUBLIC cotrain_proto cotrain_env
                       PRIVATE OpenSSL::Crypto spdlog::spdlog cotrain_warnings)

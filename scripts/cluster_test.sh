@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Multi-host test on one machine (issue 8): three network namespaces, a learner host and two actor
+# Multi-host test on one machine: three network namespaces, a learner host and two actor
 # hosts, each joined to a bridge in the root namespace by a veth pair (10.213.0.1 learner,
 # .2 and .3 actors). The learner serves TLS with a token on its own address; the actors verify it
 # against the CA of scripts/make_certs.sh and present the token from a file. Mid-run the first

@@ -3,7 +3,7 @@
 # Sourced or run by test.sh and train.sh. Needs root (or sudo) when anything is missing.
 set -euo pipefail
 COTRAIN_PACKAGES=(
-  cmake g++ make pkg-config clang libclang-rt-14-dev openssl iproute2
+  cmake g++ make pkg-config clang clang-format libclang-rt-14-dev openssl iproute2
   libtorch-dev libopenblas0-pthread
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libspdlog-dev libeigen3-dev libgtest-dev libgmock-dev

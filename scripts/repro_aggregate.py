@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Aggregates per-run cross-play matrices into the paper's Tables 1-3 (issue 5, SPEC section 8).
+"""Aggregates per-run cross-play matrices into the paper's Tables 1-3 (SPEC section 8).
 
 Input: one `cotrain eval --format json` file per training run, each holding the 3 x 3 matrix of
 observers {co-trained, p, random} against targets {co-trained, p, random} (a spec starting with
@@ -89,7 +89,7 @@ def aggregate(runs):
     cc = [m[("cotrained", "cotrained")]["return_mean"] for _, m in runs]
     res["median_run"] = median_run(names, cc)
     res["median_rule"] = "median of co-trained vs co-trained mean return over runs; lower median for even R"
-    # Done-when check of issue 5: per run, co-trained observer beats P observer on return and OSPA.
+    # The done-when check: per run, co-trained observer beats P observer on return and OSPA.
     checks = []
     for n, m in runs:
         for t in ROLES:

@@ -1,6 +1,6 @@
 #!/usr/bin/python3
 """Markdown tables of a reproduction (repro_aggregate.py's results.json) beside the paper's Tables
-1-3, the per-run numbers and the done-when check (issue 5), for docs/results.md.
+1-3, the per-run numbers and the done-when check, for docs/results.md.
 
 Usage: repro_compare.py --results results.json
 """

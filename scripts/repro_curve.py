@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Post-hoc evaluation curve of one training run from its checkpoints (issue 5), for runs whose
+"""Post-hoc evaluation curve of one training run from its checkpoints, for runs whose
 metrics.csv has no eval_* columns (the trainer ran without PeriodicEvaluator): every complete
 checkpoint RUN/checkpoints/ckpt-N is played with `cotrain eval` as observers {ckpt, p, random}
 against the ckpt target, deterministic, fixed seeds (the same numbers PeriodicEvaluator would have

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Throughput against the number of actors on this machine (docs/cluster.md, issue 8): for each N
+# Throughput against the number of actors on this machine (docs/cluster.md): for each N
 # runs `scripts/train.sh --actors N --envs-per-actor E --steps S` into OUT/nN and prints one
 # Markdown row per N from the learner's final summary: wall time, sampled and trained env steps/s,
 # fragments dropped for policy lag, and the CPU share of the learner and of all actors (CPU seconds

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Soak test (issue 7 item 5): trains for MINUTES with one cotrain-learner and 4 cotrain-actor
+# Soak test: trains for MINUTES with one cotrain-learner and 4 cotrain-actor
 # processes on 127.0.0.1 while
 #   * every 30 s a random actor is killed with SIGKILL and started again, and
 #   * once, at half time, the learner is killed with SIGKILL and restarted with --resume

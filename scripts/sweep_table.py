@@ -30,7 +30,7 @@ import sys
 TARGETS = ["cotrained", "p", "random"]
 TARGET_LABELS = {"cotrained": "co-trained (own partner)", "p": "P-controller", "random": "random"}
 LAST_ITERATIONS = 20
-# The issue's bars for the default config (issue 13, "Done when").
+# The issue's bars for the default config ("Done when").
 BARS = {"critic_ev": 0.2, "critic_runs": 0.9, "beats_p_runs": 0.9, "random_return": 150.0,
         "adversary_ratio": 0.5, "generalisation_pairs": 0.9}
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite: installs missing Debian packages, builds Release into build/ with -j2,
-# runs every test with ctest.
+# checks the C++ formatting (.clang-format), runs every test with ctest.
 #   ./scripts/test.sh               the whole suite
 #   ./scripts/test.sh --sanitize    environment, config, policy, protocol and validation tests
 #                                   under AddressSanitizer + UndefinedBehaviorSanitizer (build-asan/)
@@ -9,8 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/deps.sh
 if [ "${1:-}" = "--sanitize" ]; then
-  tests=(env_test config_test policy_test)
-  if [ -f tests/service/CMakeLists.txt ]; then tests+=(service_edge_test); fi
+  tests=(env_test config_test policy_test service_edge_test)
   fuzzers=(config fragment hello checkpoint)
   cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOTRAIN_SANITIZE=ON >/dev/null
   cmake --build build-asan -j2 --target "${tests[@]}" "${fuzzers[@]/#/fuzz_}"
@@ -27,6 +26,7 @@ if [ "${1:-}" = "--sanitize" ]; then
   echo "sanitize: all clean"
   exit 0
 fi
+./scripts/check_format.sh
 ./scripts/build.sh
 (cd build && ctest --output-on-failure "$@")
 # Every libFuzzer target briefly (longer runs: ./scripts/fuzz.sh SECONDS); skipped when ctest was

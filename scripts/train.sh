@@ -95,7 +95,9 @@ cleanup() {
   for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
   sleep 0.2
   for p in "${PIDS[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
-  wait 2>/dev/null || true
+  wait 2>/dev/null || true  # every process started here, the tee included (it ends at EOF)
+  [ -n "${LOG_FIFO_DIR:-}" ] && rm -rf "$LOG_FIFO_DIR"
+  return 0
 }
 on_signal() {
   # Ctrl-C / TERM: the learner checkpoints and stops its actors; then everything else goes.
@@ -122,7 +124,14 @@ if [ "$RESUME" = 1 ]; then
 fi
 echo "train.sh: learner on $ADDR, $ACTORS actor(s) x $ENVS envs, run dir $RUN_DIR${CONFIG:+, config $CONFIG}"
 START=$(date +%s.%N)
-"$BIN/cotrain-learner" "${LEARNER_ARGS[@]}" > >(tee "${TEE_ARGS[@]}" "$RUN_DIR/learner.log") 2>&1 &
+# The learner's output goes through a FIFO to a tee of our own (not a process substitution, which
+# bash does not wait for): the script returns only after the last line of learner.log is written.
+LOG_FIFO_DIR=$(mktemp -d)
+mkfifo "$LOG_FIFO_DIR/learner"
+# The tee ignores Ctrl-C (sent to the whole group), so that the learner's last lines still arrive.
+(trap '' INT TERM; exec tee "${TEE_ARGS[@]}" "$RUN_DIR/learner.log" < "$LOG_FIFO_DIR/learner") &
+TEE_PID=$!
+"$BIN/cotrain-learner" "${LEARNER_ARGS[@]}" > "$LOG_FIFO_DIR/learner" 2>&1 &
 LEARNER_PID=$!
 PIDS+=("$LEARNER_PID")
 BASE_SEED=${SEED:-0}
@@ -142,5 +151,6 @@ END=$(date +%s.%N)
 for p in "${PIDS[@]:1}"; do
   for _ in $(seq 1 50); do alive "$p" || break; sleep 0.05; done
 done
+wait "$TEE_PID" 2>/dev/null || true
 echo "train.sh: learner exited $RC after $(/usr/bin/python3 -c "print(f'{$END - $START:.1f}')") s; run dir $RUN_DIR"
 exit "$RC"

@@ -24,13 +24,24 @@ cotrain_test(tools_test COMPUTE SOURCES tools/trace_test.cc tools/cli_test.cc to
              LIBS cotrain_tools)
 add_dependencies(tools_test cotrain)
 target_precompile_headers(tools_test REUSE_FROM cotrain_nn)  # exploit_test includes LibTorch
+# A run dir that fills up: a real tmpfs of a few hundred KiB (needs root; skipped, exit 77,
+# where it cannot mount).
+add_test(NAME disk_full COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_disk_full.py)
+set_tests_properties(disk_full PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
+                     SKIP_RETURN_CODE 77 TIMEOUT 600)
 
-# Folders owned by later work add their own CMakeLists.txt.
 foreach(dir nn learner actor service explain deploy repro frozen pool)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
-    add_subdirectory(${dir})
-  endif()
+  add_subdirectory(${dir})
 endforeach()
+
+# The include rules of docs/architecture.md, and the checker's own self-test.
+add_test(NAME include_rules COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check_includes.py
+         ${PROJECT_SOURCE_DIR})
+add_test(NAME include_rules_self_test
+         COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check_includes.py --self-test)
+# Every C++ source formatted as .clang-format says (clang-format --dry-run --Werror).
+add_test(NAME format COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 
 add_test(NAME trace_matches_independent_model COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/trace_check.sh
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})

@@ -30,6 +30,7 @@ struct BenchLearnerOptions {
   int repeats = 5;
   std::string sizes = "64,256";
   std::string python = "scripts/bench_learner.py";  // "" = skip
+  bool project_only = false;  // time only the project's update (for profilers)
   uint64_t seed = 0;
 };
 
@@ -102,10 +103,12 @@ torch::nn::Sequential BareMlp(int in, const std::vector<int>& hidden, int out) {
 }
 
 // The same PPO loss written plainly with torch::nn and torch::optim, seconds per update.
-double BareUpdate(const Config& cfg, const torch::Tensor& packed, int mb, int updates, int repeats) {
+double BareUpdate(const Config& cfg, const torch::Tensor& packed, int mb, int updates,
+                  int repeats) {
   const PpoConfig& ppo = cfg.ppo;
   const int d = kObserverObsDim;
-  torch::nn::Sequential pi = BareMlp(d, cfg.model.hidden, 2), vf = BareMlp(d, cfg.model.vf_hidden, 1);
+  torch::nn::Sequential pi = BareMlp(d, cfg.model.hidden, 2),
+                        vf = BareMlp(d, cfg.model.vf_hidden, 1);
   std::vector<torch::Tensor> params = pi->parameters();
   for (auto& p : vf->parameters()) params.push_back(p);
   torch::optim::Adam opt(params, torch::optim::AdamOptions(1e-5).eps(ppo.adam_eps));
@@ -129,10 +132,10 @@ double BareUpdate(const Config& cfg, const torch::Tensor& packed, int mb, int up
       const torch::Tensor surr = torch::min(
           adv * ratio, adv * torch::clamp(ratio, 1.0 - ppo.clip_param, 1.0 + ppo.clip_param));
       const torch::Tensor dm = old_mean - mean;
-      const torch::Tensor kl = (log_std - old_ls +
-                                (torch::exp(2.0 * old_ls) + dm * dm) * (0.5 * torch::exp(-2.0 * log_std)) -
-                                0.5)
-                                   .mean();
+      const torch::Tensor kl =
+          (log_std - old_ls +
+           (torch::exp(2.0 * old_ls) + dm * dm) * (0.5 * torch::exp(-2.0 * log_std)) - 0.5)
+              .mean();
       const torch::Tensor err = value - vt;
       const torch::Tensor vf_loss = torch::clamp_max(err * err, ppo.vf_clip_param).mean();
       const torch::Tensor ent = (log_std + (0.5 + kHalfLog2Pi)).mean();
@@ -182,11 +185,13 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
   if (o.minibatch < 2 || o.updates < 1 || o.repeats < 1) {
     return CommandError("bench learner", "--minibatch >= 2, --updates and --repeats >= 1");
   }
-  std::printf("bench learner: one minibatch update of the observer's policy and value MLPs "
-              "(tanh, obs dim %d), minibatch %d, one thread, best of %d x %d updates\n",
-              kObserverObsDim, o.minibatch, o.repeats, o.updates);
-  std::printf("| model | MFLOP/update | GEMM peak GFLOP/s | project ms | GFLOP/s | %% of peak | "
-              "project autograd ms | bare autograd ms | vs bare | python ms | vs python |\n");
+  std::printf(
+      "bench learner: one minibatch update of the observer's policy and value MLPs "
+      "(tanh, obs dim %d), minibatch %d, one thread, best of %d x %d updates\n",
+      kObserverObsDim, o.minibatch, o.repeats, o.updates);
+  std::printf(
+      "| model | MFLOP/update | GEMM peak GFLOP/s | project ms | GFLOP/s | %% of peak | "
+      "project autograd ms | bare autograd ms | vs bare | python ms | vs python |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (int h : sizes) {
     Config cfg;
@@ -201,6 +206,12 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
     AgentLearner packer(AgentId::kObserver, cfg);
     const torch::Tensor packed = packer.PackBatch({&frag.agents[0]}, nullptr);
     const double flops = UpdateFlops(cfg, kObserverObsDim, o.minibatch);
+    if (o.project_only) {
+      const double t = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
+      std::printf("| %dx%d | %.1f | - | %.3f | %.1f | - | - | - | - | - | - |\n", h, h,
+                  flops * 1e-6, t * 1e3, flops / t * 1e-9);
+      continue;
+    }
     const double peak = std::max(GemmGflops(o.minibatch, h, h, o.repeats),
                                  GemmGflops(h, o.minibatch, h, o.repeats));
     const double fused = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
@@ -215,13 +226,14 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
       std::snprintf(py, sizeof py, "%.3f", python * 1e3);
       std::snprintf(vs_py, sizeof vs_py, "%.2f", python / fused);
     }
-    std::printf("| %dx%d | %.1f | %.1f | %.3f | %.1f | %.0f%% | %.3f | %.3f | %.2f | %s | %s |\n", h,
-                h, flops * 1e-6, peak, fused * 1e3, gflops, 100.0 * gflops / peak, autograd * 1e3,
-                bare * 1e3, bare / fused, py, vs_py);
+    std::printf("| %dx%d | %.1f | %.1f | %.3f | %.1f | %.0f%% | %.3f | %.3f | %.2f | %s | %s |\n",
+                h, h, flops * 1e-6, peak, fused * 1e3, gflops, 100.0 * gflops / peak,
+                autograd * 1e3, bare * 1e3, bare / fused, py, vs_py);
     std::fflush(stdout);
   }
-  std::printf("(GFLOP/s counts the matrix products of forward, weight gradients and input "
-              "gradients; vs bare and vs python are their time per update over the project's)\n");
+  std::printf(
+      "(GFLOP/s counts the matrix products of forward, weight gradients and input "
+      "gradients; vs bare and vs python are their time per update over the project's)\n");
   return 0;
 }
 
@@ -232,12 +244,15 @@ void AddBenchLearnerCommand(CLI::App& bench, int* exit_code) {
   CLI::App* c = bench.add_subcommand(
       "learner", "PPO minibatch update: roofline, project vs bare LibTorch and Python PyTorch");
   c->add_option("--minibatch", o->minibatch, "minibatch size")->capture_default_str();
-  c->add_option("--updates", o->updates, "minibatch updates per timed repeat")->capture_default_str();
-  c->add_option("--repeats", o->repeats, "repetitions (the best is reported)")->capture_default_str();
+  c->add_option("--updates", o->updates, "minibatch updates per timed repeat")
+      ->capture_default_str();
+  c->add_option("--repeats", o->repeats, "repetitions (the best is reported)")
+      ->capture_default_str();
   c->add_option("--sizes", o->sizes, "hidden widths, comma-separated (two layers each)")
       ->capture_default_str();
   c->add_option("--python", o->python, "Python PyTorch loop to time beside it (\"\" = none)")
       ->capture_default_str();
+  c->add_flag("--project-only", o->project_only, "time only the project's update (for profilers)");
   c->add_option("--seed", o->seed, "seed")->capture_default_str();
   c->callback([o, exit_code] { *exit_code = RunBenchLearner(*o); });
 }

@@ -39,9 +39,10 @@ int RunBenchRollout(const BenchRolloutOptions& o) {
     }
   }
   using Clock = std::chrono::steady_clock;
-  std::printf("bench rollout: Sampler (inference + env), %d LibTorch thread(s), fragment_length %d, "
-              "model hidden %zu layers\n",
-              o.threads, cfg->train.fragment_length, cfg->model.hidden.size());
+  std::printf(
+      "bench rollout: Sampler (inference + env), %d LibTorch thread(s), fragment_length %d, "
+      "model hidden %zu layers\n",
+      o.threads, cfg->train.fragment_length, cfg->model.hidden.size());
   for (int e : es) {
     Sampler sampler(*cfg, e, o.seed);
     Fragment f;
@@ -56,9 +57,10 @@ int RunBenchRollout(const BenchRolloutOptions& o) {
       ++fragments;
       elapsed = std::chrono::duration<double>(Clock::now() - start).count();
     }
-    std::printf("  E=%-4d %10.0f actor steps/s  (%lld steps in %lld fragments, %.2f s, %.2f us/step)\n",
-                e, steps / elapsed, static_cast<long long>(steps),
-                static_cast<long long>(fragments), elapsed, 1e6 * elapsed / steps);
+    std::printf(
+        "  E=%-4d %10.0f actor steps/s  (%lld steps in %lld fragments, %.2f s, %.2f us/step)\n", e,
+        steps / elapsed, static_cast<long long>(steps), static_cast<long long>(fragments), elapsed,
+        1e6 * elapsed / steps);
     std::fflush(stdout);
   }
   return 0;

@@ -9,7 +9,7 @@ namespace cotrain {
 void AddTrainLocalCommand(CLI::App& app, int* exit_code);
 void AddExportCommand(CLI::App& app, int* exit_code);
 void AddBenchLearnerCommand(CLI::App& bench, int* exit_code);
-// Issue 9 (tools/exploit_command.cc).
+// Tools/exploit_command.cc.
 void AddExploitCommand(CLI::App& app, int* exit_code);
 // Service (tools/bench_rollout_command.cc).
 void AddBenchRolloutCommand(CLI::App& bench, int* exit_code);

@@ -1,7 +1,4 @@
 # actor/client/: the cotrain-actor process: connect, sample with the Sampler, stream, apply weights.
-if(NOT TARGET cotrain_sampler)
-  return()  # the Sampler library (actor/CMakeLists.txt) is not there yet
-endif()
 add_library(cotrain_actor_client STATIC actor_client.cc session_stream.cc)
 target_link_libraries(cotrain_actor_client PUBLIC cotrain_sampler cotrain_wire spdlog::spdlog
                       PRIVATE cotrain_warnings)

@@ -14,9 +14,9 @@
 #include "actor/sampler.h"
 #include "common/config/config.h"
 #include "cotrain/v1/learner.grpc.pb.h"
-#include "proto/wire/auth.h"
 #include "proto/wire/convert.h"
 #include "proto/wire/protocol.h"
+#include "proto/wire/security.h"
 
 namespace cotrain::actor {
 namespace {
@@ -90,8 +90,8 @@ SessionStream::Metadata CallMetadata(const ActorOptions& o) {
 // library's reason in the message.)
 bool IsCertificateFailure(const grpc::Status& st) {
   const std::string& m = st.error_message();
-  for (const char* needle : {"CERTIFICATE_VERIFY_FAILED", "certificate verify failed",
-                             "Peer name", "not in peer certificate", "Hostname Verification"}) {
+  for (const char* needle : {"CERTIFICATE_VERIFY_FAILED", "certificate verify failed", "Peer name",
+                             "not in peer certificate", "Hostname Verification"}) {
     if (m.find(needle) != std::string::npos) return true;
   }
   return false;
@@ -108,11 +108,14 @@ enum class SessionEnd { kStop, kLocalStop, kBroken, kRefused, kUnauthenticated }
 
 int ExitCodeOf(SessionEnd end) {
   switch (end) {
-    case SessionEnd::kRefused: return kExitRefused;
-    case SessionEnd::kUnauthenticated: return kExitUnauthenticated;
+    case SessionEnd::kRefused:
+      return kExitRefused;
+    case SessionEnd::kUnauthenticated:
+      return kExitUnauthenticated;
     case SessionEnd::kStop:
     case SessionEnd::kLocalStop:
-    case SessionEnd::kBroken: break;
+    case SessionEnd::kBroken:
+      break;
   }
   return kExitOk;
 }
@@ -206,11 +209,11 @@ class Actor {
       return kExitUnauthenticated;
     }
     if (!o_.tls_ca_pem.empty() && IsCertificateFailure(st)) {
-      spdlog::error("actor {}: the learner {} is not trusted: its TLS certificate does not verify "
-                    "against --tls-ca or does not name '{}' (--tls-server-name): {} (exit {})",
-                    o_.name, o_.learner,
-                    o_.tls_server_name.empty() ? HostOf(o_.learner) : o_.tls_server_name,
-                    st.error_message(), kExitTlsFailed);
+      spdlog::error(
+          "actor {}: the learner {} is not trusted: its TLS certificate does not verify "
+          "against --tls-ca or does not name '{}' (--tls-server-name): {} (exit {})",
+          o_.name, o_.learner, o_.tls_server_name.empty() ? HostOf(o_.learner) : o_.tls_server_name,
+          st.error_message(), kExitTlsFailed);
       return kExitTlsFailed;
     }
     if (IsRefusal(st)) {

@@ -16,24 +16,24 @@ struct ActorOptions {
   std::string learner = "127.0.0.1:50051";  // HOST:PORT
   int envs = 64;                            // E
   uint64_t seed = 0;
-  std::string name;            // for the learner's logs; default "host:pid"
-  int max_message_mb = 64;     // receive/send limit until the learner's value is known, MiB
-  double hello_deadline_s = 5.0;   // deadline of one Hello call, s
-  double max_backoff_s = 2.0;      // retry delay grows 0.1 s, 0.2 s, ... up to this, s
-  double give_up_s = 0.0;          // 0: retry forever; else exit 3 after this long unconnected, s
-  std::string tls_ca_pem;       // PEM CA certificates to verify the learner with; "" = plaintext
-  std::string tls_server_name;  // name checked in the learner's certificate; "" = the host of
-                                // `learner`
-  std::string token;            // shared token sent with every call; "" = none
+  std::string name;               // for the learner's logs; default "host:pid"
+  int max_message_mb = 64;        // receive/send limit until the learner's value is known, MiB
+  double hello_deadline_s = 5.0;  // deadline of one Hello call, s
+  double max_backoff_s = 2.0;     // retry delay grows 0.1 s, 0.2 s, ... up to this, s
+  double give_up_s = 0.0;         // 0: retry forever; else exit 3 after this long unconnected, s
+  std::string tls_ca_pem;         // PEM CA certificates to verify the learner with; "" = plaintext
+  std::string tls_server_name;    // name checked in the learner's certificate; "" = the host of
+                                  // `learner`
+  std::string token;              // shared token sent with every call; "" = none
   const std::atomic<bool>* stop = nullptr;  // set by a signal handler or a test
 };
 
 // Process exit codes.
-inline constexpr int kExitOk = 0;           // Stop from the learner, or *stop
-inline constexpr int kExitRefused = 2;      // the learner refused us permanently (protocol, shapes)
-inline constexpr int kExitGaveUp = 3;       // could not reach a learner within give_up_s
+inline constexpr int kExitOk = 0;       // Stop from the learner, or *stop
+inline constexpr int kExitRefused = 2;  // the learner refused us permanently (protocol, shapes)
+inline constexpr int kExitGaveUp = 3;   // could not reach a learner within give_up_s
 inline constexpr int kExitUnauthenticated = 4;  // the learner refused our token (UNAUTHENTICATED)
-inline constexpr int kExitTlsFailed = 5;    // the learner's certificate did not verify (CA, name)
+inline constexpr int kExitTlsFailed = 5;  // the learner's certificate did not verify (CA, name)
 
 struct ActorStats {
   int64_t fragments_sent = 0;

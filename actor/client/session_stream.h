@@ -108,7 +108,7 @@ class SessionStream final
   const int max_unacked_;
   const std::atomic<bool>* const stop_;
   grpc::ClientContext context_;
-  cotrain::v1::LearnerMessage in_;   // owned by the one outstanding read
+  cotrain::v1::LearnerMessage in_;    // owned by the one outstanding read
   cotrain::v1::RolloutFragment out_;  // owned by gRPC while writing_, else by the sampling thread
   bool closed_ = false;               // Close() was called; sampling thread only
 
@@ -116,7 +116,7 @@ class SessionStream final
   std::condition_variable cv_;  // notified whenever a member guarded by mu_ changes
   // Guarded by mu_:
   std::optional<cotrain::v1::WeightsUpdate> weights_;  // newest version not yet taken by Await
-  int64_t acked_ = -1;         // highest sequence the learner acknowledged
+  int64_t acked_ = -1;                                 // highest sequence the learner acknowledged
   uint64_t sent_ = 0;          // writes started, i.e. the next sequence number
   bool writing_ = false;       // a write is outstanding
   int64_t writing_steps_ = 0;  // env steps of the outstanding write

@@ -19,8 +19,9 @@ Status ValidateComponents(const Config& c) {
   COTRAIN_RETURN_IF_ERROR(ValidatePoolConfig(c));
   if (c.pool.enabled && !(c.frozen.observer.empty() && c.frozen.target.empty())) {
     return InvalidArgument("pool.enabled = true with frozen." +
-                           std::string(c.frozen.observer.empty() ? "target = '" + c.frozen.target
-                                                                 : "observer = '" + c.frozen.observer) +
+                           std::string(c.frozen.observer.empty()
+                                           ? "target = '" + c.frozen.target
+                                           : "observer = '" + c.frozen.observer) +
                            "': the opponent pool needs both agents trained");
   }
   return OkStatus();

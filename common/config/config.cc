@@ -69,7 +69,8 @@ Result<Config> LoadConfigFromString(const std::string& yaml, const std::string& 
     COTRAIN_RETURN_IF_ERROR(ValidateConfig(config));
     return config;
   }
-  if (!root.IsMap()) return InvalidArgument(origin + ": the top level must be a mapping of sections");
+  if (!root.IsMap())
+    return InvalidArgument(origin + ": the top level must be a mapping of sections");
   YamlLoader loader(root, "");
   VisitFields(config, loader);
   loader.CheckUnknownKeys();

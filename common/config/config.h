@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
-#include "common/config/fields.h"
 #include "common/config/eval_config.h"
+#include "common/config/fields.h"
 #include "common/config/frozen_config.h"
 #include "common/config/pool_config.h"
 #include "common/config/ppo_config.h"
@@ -35,21 +35,21 @@ void VisitFields(PlatformConfig& c, V& v) {
 
 // The tracking environment (SPEC sections 1-6, 8).
 struct EnvConfig {
-  double fov = 1.4;                 // alpha, full opening of the radar's field of view, rad
-  double sigma_range = 40.0;        // sigma_d, m
-  double sigma_bearing = 0.005;     // sigma_theta, rad
-  double kappa_base = 1.05;         // k in kappa = k^(-dt_z), > 1
-  double entropy_max = 50.0;        // S_max, nats
-  double d_max = 5000.0;            // termination distance, m
-  double t_max = 1200.0;            // episode length limit, s (600 steps at tau = 0.5 Hz)
-  double tau = 0.5;                 // simulation frequency, Hz (dt = 1/tau)
-  double sigma_accel = 2.0;         // EKF white-acceleration process noise, m/s^2
-  double init_pos_sigma = 100.0;    // initial track position error and sigma, m
-  double init_vel_sigma = 20.0;     // initial track velocity sigma, m/s
-  double init_range_min = 1000.0;   // initial observer-target range, m
-  double init_range_max = 3000.0;   // m
-  double init_heading_jitter = 0.5; // observer heading = toward target + U(-j, j), rad
-  double ospa_cutoff = 500.0;       // OSPA cut-off c, m
+  double fov = 1.4;                  // alpha, full opening of the radar's field of view, rad
+  double sigma_range = 40.0;         // sigma_d, m
+  double sigma_bearing = 0.005;      // sigma_theta, rad
+  double kappa_base = 1.05;          // k in kappa = k^(-dt_z), > 1
+  double entropy_max = 50.0;         // S_max, nats
+  double d_max = 5000.0;             // termination distance, m
+  double t_max = 1200.0;             // episode length limit, s (600 steps at tau = 0.5 Hz)
+  double tau = 0.5;                  // simulation frequency, Hz (dt = 1/tau)
+  double sigma_accel = 2.0;          // EKF white-acceleration process noise, m/s^2
+  double init_pos_sigma = 100.0;     // initial track position error and sigma, m
+  double init_vel_sigma = 20.0;      // initial track velocity sigma, m/s
+  double init_range_min = 1000.0;    // initial observer-target range, m
+  double init_range_max = 3000.0;    // m
+  double init_heading_jitter = 0.5;  // observer heading = toward target + U(-j, j), rad
+  double ospa_cutoff = 500.0;        // OSPA cut-off c, m
   PlatformConfig observer{-0.25, 0.25, 50.0};
   PlatformConfig target{-0.75, 0.75, 20.0};
 
@@ -100,8 +100,8 @@ struct Config {
   TrainConfig train;
   ServiceConfig service;
   EvalConfig eval;
-  FrozenConfig frozen;  // issue 9: an agent fixed to a policy spec, never trained
-  PoolConfig pool;      // issue 9: opponent pool (prioritised fictitious self-play)
+  FrozenConfig frozen;          // an agent fixed to a policy spec, never trained
+  PoolConfig pool;              // opponent pool (prioritised fictitious self-play)
   unsigned long long seed = 0;  // base seed of the run
 };
 
@@ -123,7 +123,8 @@ void VisitFields(Config& c, V& v) {
 Status ValidateConfig(const Config& c);
 
 // Parses YAML text. `origin` names the source in error messages (a file path or "<string>").
-Result<Config> LoadConfigFromString(const std::string& yaml, const std::string& origin = "<string>");
+Result<Config> LoadConfigFromString(const std::string& yaml,
+                                    const std::string& origin = "<string>");
 Result<Config> LoadConfigFromFile(const std::string& path);
 
 // The complete configuration as YAML (every key), loadable by LoadConfigFromString.

@@ -1,4 +1,4 @@
-// Evaluation during training (issue 5): every `every` iterations the learner plays `episodes`
+// Evaluation during training: every `every` iterations the learner plays `episodes`
 // deterministic episodes of the current observer, the P-controller observer and the random observer
 // against the current target, episode i seeded seed + i (learner/eval/periodic_evaluator.h).
 #pragma once
@@ -8,10 +8,10 @@
 namespace cotrain {
 
 struct EvalConfig {
-  int every = 0;           // iterations between evaluations; 0 = off
-  int episodes = 20;       // episodes per opponent pairing
+  int every = 0;                      // iterations between evaluations; 0 = off
+  int episodes = 20;                  // episodes per opponent pairing
   unsigned long long seed = 1000003;  // base seed of evaluation episodes (fixed across the run)
-  int num_envs = 16;       // environment copies stepped together (does not change the numbers)
+  int num_envs = 16;  // environment copies stepped together (does not change the numbers)
 };
 
 template <class V>

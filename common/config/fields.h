@@ -1,6 +1,7 @@
 // Field visitors: each config struct lists its fields once, in a VisitFields(struct, visitor)
-// function, and that list serves loading (with range checks and unknown-key errors), dumping to YAML
-// and comparison. A field carries its key, a pointer to the value, an allowed range and a help text.
+// function, and that list serves loading (with range checks and unknown-key errors), dumping to
+// YAML and comparison. A field carries its key, a pointer to the value, an allowed range and a help
+// text.
 #pragma once
 
 #include <cstdint>
@@ -19,11 +20,15 @@ struct Bounds {
 
   static Bounds Any() { return {}; }
   static Bounds Positive() { return {0.0, std::numeric_limits<double>::infinity(), true, false}; }
-  static Bounds NonNegative() { return {0.0, std::numeric_limits<double>::infinity(), false, false}; }
+  static Bounds NonNegative() {
+    return {0.0, std::numeric_limits<double>::infinity(), false, false};
+  }
   static Bounds Closed(double lo, double hi) { return {lo, hi, false, false}; }
   static Bounds LeftOpen(double lo, double hi) { return {lo, hi, true, false}; }
   static Bounds Open(double lo, double hi) { return {lo, hi, true, true}; }
-  static Bounds AtLeast(double lo) { return {lo, std::numeric_limits<double>::infinity(), false, false}; }
+  static Bounds AtLeast(double lo) {
+    return {lo, std::numeric_limits<double>::infinity(), false, false};
+  }
 
   bool Contains(double v) const {
     if (!(v == v)) return false;  // NaN

@@ -45,12 +45,14 @@ Status ValidatePoolConfig(const Config& c) {
     }
   }
   if (members && !p.enabled) {
-    return InvalidArgument("pool.fixed_targets / pool.fixed_observers are set but pool.enabled is "
-                           "false: fixed members are part of the opponent pool");
+    return InvalidArgument(
+        "pool.fixed_targets / pool.fixed_observers are set but pool.enabled is "
+        "false: fixed members are part of the opponent pool");
   }
   if (members && p.fixed_probability <= 0.0) {
-    return InvalidArgument("pool.fixed_targets / pool.fixed_observers are set but "
-                           "pool.fixed_probability = 0: they would never be played");
+    return InvalidArgument(
+        "pool.fixed_targets / pool.fixed_observers are set but "
+        "pool.fixed_probability = 0: they would never be played");
   }
   if (!members && p.fixed_probability > 0.0) {
     return InvalidArgument("pool.fixed_probability = " + std::to_string(p.fixed_probability) +

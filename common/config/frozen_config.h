@@ -1,4 +1,4 @@
-// Frozen agents (issue 9): one agent can be fixed to a policy SPEC ("p", "random", "ts:FILE.pt",
+// Frozen agents: one agent can be fixed to a policy SPEC ("p", "random", "ts:FILE.pt",
 // "ckpt:RUN_DIR", exactly as `cotrain eval` accepts them) so that it acts in every environment copy
 // but is never updated, while the other agent trains as usual. Used by `cotrain exploit` to train a
 // best response. Empty strings (the default) keep both agents training.

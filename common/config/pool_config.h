@@ -1,4 +1,4 @@
-// Opponent pool (prioritised fictitious self-play, issue 9): snapshots of both agents kept by the
+// Opponent pool (prioritised fictitious self-play): snapshots of both agents kept by the
 // learner; an episode of an env copy plays either both latest policies or one learning agent
 // against a snapshot of the other. Disabled by default (today's behaviour).
 #pragma once
@@ -12,12 +12,12 @@
 namespace cotrain {
 
 struct PoolConfig {
-  bool enabled = false;        // off: every episode plays both latest policies
-  int snapshot_every = 10;     // iterations between snapshots of both agents
-  int capacity = 8;            // snapshots kept per agent; the oldest is evicted
-  double probability = 0.5;    // p: chance that an episode plays a pool snapshot
-  double priority_power = 2.0; // weight of a snapshot = (1 - learner's score vs it)^power
-  double score_decay = 0.9;    // EMA factor of a snapshot's score per recorded episode
+  bool enabled = false;         // off: every episode plays both latest policies
+  int snapshot_every = 10;      // iterations between snapshots of both agents
+  int capacity = 8;             // snapshots kept per agent; the oldest is evicted
+  double probability = 0.5;     // p: chance that an episode plays a pool snapshot
+  double priority_power = 2.0;  // weight of a snapshot = (1 - learner's score vs it)^power
+  double score_decay = 0.9;     // EMA factor of a snapshot's score per recorded episode
   // Fixed members (league style): policies that never change, met besides the snapshots, so that
   // an agent also learns against opponents its partner never plays. Policy SPECs as `cotrain
   // eval` takes them (p, random, ts:FILE, ckpt:RUN_DIR). An episode plays a fixed member with

@@ -1,5 +1,5 @@
-// Configuration of the distributed service: the learner's server and the actors (issue 4). Owned by
-// the service work; every key declared once in its VisitFields.
+// Configuration of the distributed service: the learner's server and the actors; every key
+// declared once in its VisitFields.
 #pragma once
 
 #include "common/config/fields.h"
@@ -8,11 +8,11 @@
 namespace cotrain {
 
 struct ServiceConfig {
-  int max_policy_lag = 1;          // fragments acted this many versions behind are still trained on
-  bool sync = false;               // RLlib's strictly on-policy loop
+  int max_policy_lag = 1;  // fragments acted this many versions behind are still trained on
+  bool sync = false;       // RLlib's strictly on-policy loop
   int rollout_queue_fragments = 2;  // bounded queue between the gRPC edge and the trainer
-  int max_unacked_fragments = 1;   // per actor: fragments sent but not yet queued by the learner
-  int max_message_mb = 64;         // gRPC message size limit on both ends, MiB
+  int max_unacked_fragments = 1;    // per actor: fragments sent but not yet queued by the learner
+  int max_message_mb = 64;          // gRPC message size limit on both ends, MiB
 };
 
 template <class V>

@@ -58,8 +58,9 @@ class YamlLoader {
     if (!status_.ok()) return;
     for (auto it = node_.begin(); it != node_.end(); ++it) {
       if (!it->first.IsScalar()) {  // e.g. "? {a: 1}": a mapping used as a key
-        status_ = InvalidArgument("a key under '" + (prefix_.empty() ? std::string("<top>") : prefix_) +
-                                  "' is not a plain name");
+        status_ =
+            InvalidArgument("a key under '" + (prefix_.empty() ? std::string("<top>") : prefix_) +
+                            "' is not a plain name");
         return;
       }
       const std::string k = it->first.Scalar();
@@ -96,8 +97,8 @@ class YamlLoader {
   }
 
   template <class I>
-    requires std::is_integral_v<I> && (!std::is_same_v<I, bool>)
-  static Status Parse(const YAML::Node& n, const std::string& key, I* out) {
+  requires std::is_integral_v<I> &&(!std::is_same_v<I, bool>)static Status
+      Parse(const YAML::Node& n, const std::string& key, I* out) {
     if (!n.IsScalar()) return TypeError(key, "an integer", n);
     try {
       // Parse wide first so that "1.5" or "1e3" is a type error, not a silent truncation.

@@ -56,8 +56,8 @@ void TrackingEnv::Reset(float* obs_observer, float* obs_target) {
 StepResult TrackingEnv::Step(double action_observer, double action_target, float* obs_observer,
                              float* obs_target) {
   COTRAIN_CHECK(!done_);
-  const double omega_o = ActionToTurnRate(action_observer, config_.observer.omega_min,
-                                          config_.observer.omega_max);
+  const double omega_o =
+      ActionToTurnRate(action_observer, config_.observer.omega_min, config_.observer.omega_max);
   const double omega_t =
       ActionToTurnRate(action_target, config_.target.omega_min, config_.target.omega_max);
   MovePlatform(observer_, config_.observer.speed, omega_o, dt_);

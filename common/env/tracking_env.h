@@ -1,19 +1,17 @@
 // The observer-target tracking environment of SPEC sections 1-6 and 8. Plain code: Reset/Step write
-// into buffers the caller owns; no I/O, no threads, no allocation after construction. Each copy owns
-// its random number generator, seeded by the caller (a vector env seeds copy i with seed + i).
+// into buffers the caller owns; no I/O, no threads, no allocation after construction. Each copy
+// owns its random number generator, seeded by the caller (a vector env seeds copy i with seed + i).
 #pragma once
 
 #include <cstdint>
 
 #include "common/config/config.h"
+#include "common/core/agents.h"
 #include "common/env/ekf.h"
 #include "common/env/geometry.h"
 #include "common/util/rng.h"
 
 namespace cotrain {
-
-inline constexpr int kObserverObsDim = 6;
-inline constexpr int kTargetObsDim = 4;
 
 // What one step earned and whether it ended the episode.
 struct StepResult {
@@ -59,16 +57,16 @@ class TrackingEnv {
   const Track& track() const { return track_; }
   int t() const { return t_; }
   bool done() const { return done_; }
-  bool measured() const { return measured_; }      // a measurement was registered at t
+  bool measured() const { return measured_; }     // a measurement was registered at t
   const Vec2& measurement() const { return z_; }  // (range m, bearing rad), valid if measured()
   int steps_since_measurement() const { return dt_z_; }
   double kappa() const { return kappa_; }
   double entropy() const { return entropy_; }
-  double distance() const { return d_; }               // true observer-target range d, m
-  double track_distance() const { return d_tilde_; }   // |p_hat - p_O|, m
+  double distance() const { return d_; }                        // true observer-target range d, m
+  double track_distance() const { return d_tilde_; }            // |p_hat - p_O|, m
   double true_bearing_to_target() const { return theta_t_; }    // bearing(observer, target)
   double true_bearing_to_observer() const { return theta_o_; }  // bearing(target, observer)
-  double position_error() const;  // |p_T - p_hat|, m
+  double position_error() const;                                // |p_T - p_hat|, m
   // Valid once done(): the statistics of the episode that just ended.
   EpisodeStats episode_stats() const;
   // Reward function of the current state: 1 - min(S, S_max) / S_max.

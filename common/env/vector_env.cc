@@ -20,7 +20,8 @@ VectorEnv::VectorEnv(const EnvConfig& config, int num_envs, uint64_t seed, Episo
     bearing_[a].assign(num_envs, 0.0);
     policy_rng_[a].resize(num_envs);
     for (int i = 0; i < num_envs; ++i) {
-      policy_rng_[a][i].Seed(PolicyStreamSeed(seed + static_cast<uint64_t>(i), static_cast<AgentId>(a)));
+      policy_rng_[a][i].Seed(
+          PolicyStreamSeed(seed + static_cast<uint64_t>(i), static_cast<AgentId>(a)));
     }
   }
   terminated_.assign(num_envs, 0);

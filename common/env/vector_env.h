@@ -12,17 +12,9 @@
 
 namespace cotrain {
 
-enum class AgentId : int { kObserver = 0, kTarget = 1 };
-inline constexpr int kNumAgents = 2;
-inline int ObsDim(AgentId a) { return a == AgentId::kObserver ? kObserverObsDim : kTargetObsDim; }
-inline const char* AgentName(AgentId a) { return a == AgentId::kObserver ? "observer" : "target"; }
-inline AgentId OtherAgent(AgentId a) {
-  return a == AgentId::kObserver ? AgentId::kTarget : AgentId::kObserver;
-}
-
 struct FinishedEpisode {
-  int env_index = 0;        // copy that finished
-  int64_t episode_id = 0;   // see EpisodeSeeding
+  int env_index = 0;       // copy that finished
+  int64_t episode_id = 0;  // see EpisodeSeeding
   EpisodeStats stats;
 };
 
@@ -30,16 +22,17 @@ struct FinishedEpisode {
 enum class EpisodeSeeding {
   // Copy i is seeded once with seed + i and its later episodes continue that stream (training).
   kPerCopy,
-  // Every episode gets an id 0, 1, 2, ... in the order episodes start (copies in index order) and is
-  // seeded with seed + id, so an episode's outcome does not depend on the number of copies
-  // (evaluation).
+  // Every episode gets an id 0, 1, 2, ... in the order episodes start (copies in index order)
+  // and is seeded with seed + id, so an episode's outcome does not depend on the number of
+  // copies (evaluation).
   kPerEpisode,
 };
 
 // Seeds of the per-episode random streams that policies may draw from (the random baseline), one
 // per agent, derived from the environment seed of that copy or episode.
 inline uint64_t PolicyStreamSeed(uint64_t env_seed, AgentId agent) {
-  return StreamSeed(env_seed, 1 + static_cast<int>(agent));
+  return StreamSeed(env_seed,
+                    agent == AgentId::kObserver ? kStreamObserverPolicy : kStreamTargetPolicy);
 }
 
 class VectorEnv {

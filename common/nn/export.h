@@ -24,8 +24,7 @@ std::vector<std::string> ObservationNames(AgentId agent);
 torch::jit::Module BuildScriptModule(GaussianPolicy& pi, AgentId agent);
 
 // meta.json text.
-std::string ExportMetaJson(AgentId agent, const Config& config, int64_t env_steps,
-                           int64_t version);
+std::string ExportMetaJson(AgentId agent, const Config& config, int64_t env_steps, int64_t version);
 
 // Writes `path` (e.g. ".../observer.pt").
 Status ExportPolicy(GaussianPolicy& pi, AgentId agent, const Config& config, int64_t env_steps,

@@ -1,4 +1,4 @@
-// Frozen agents (config.frozen, issue 9): one agent acts with a fixed policy SPEC and is never
+// Frozen agents (config.frozen): one agent acts with a fixed policy SPEC and is never
 // trained. Shared by the samplers (which act with it), the learner (which checks at start-up that
 // it loads and skips the agent's update) and the tools.
 #pragma once

@@ -1,9 +1,25 @@
 #include "common/nn/models.h"
 
+#include <ATen/CPUGeneratorImpl.h>
+
 #include <cmath>
+#include <mutex>
 #include <string>
 
 namespace cotrain {
+
+ScopedTorchSeed::ScopedTorchSeed(uint64_t seed) {
+  at::Generator gen = at::detail::getDefaultCPUGenerator();
+  std::lock_guard<std::mutex> lock(gen.mutex());
+  saved_state_ = gen.get_state();
+  gen.set_current_seed(seed);  // what torch::manual_seed does for the CPU generator
+}
+
+ScopedTorchSeed::~ScopedTorchSeed() {
+  at::Generator gen = at::detail::getDefaultCPUGenerator();
+  std::lock_guard<std::mutex> lock(gen.mutex());
+  gen.set_state(saved_state_);
+}
 
 MlpImpl::MlpImpl(int in, const std::vector<int>& hidden, int out, bool orthogonal,
                  double out_gain) {
@@ -31,8 +47,8 @@ torch::Tensor MlpImpl::forward(torch::Tensor x) {
 
 GaussianPolicyImpl::GaussianPolicyImpl(int obs_dim_, const ModelConfig& config)
     : obs_dim(obs_dim_), free_log_std(config.free_log_std), log_std_max(config.log_std_max) {
-  net = register_module("net", Mlp(obs_dim, config.hidden, free_log_std ? 1 : 2,
-                                   config.orthogonal_init, 0.01));
+  net = register_module(
+      "net", Mlp(obs_dim, config.hidden, free_log_std ? 1 : 2, config.orthogonal_init, 0.01));
   if (free_log_std) {
     log_std = register_parameter("log_std", torch::full({1, 1}, config.init_log_std));
   } else {

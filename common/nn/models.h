@@ -1,4 +1,4 @@
-// Actor-critic modules of one agent (issue 3): a Gaussian policy MLP with tanh hidden layers whose
+// Actor-critic modules of one agent: a Gaussian policy MLP with tanh hidden layers whose
 // linear output holds the mean and log-std of a 1-d action (or the mean only, with a free,
 // state-independent log-std parameter), and a separate value MLP. LibTorch style: FooImpl +
 // TORCH_MODULE(Foo).
@@ -13,6 +13,21 @@
 #include "common/env/vector_env.h"
 
 namespace cotrain {
+
+// While alive, LibTorch's default CPU generator (which module initialisation draws from) is seeded
+// with `seed`; its previous state is restored on destruction, so that building modules leaves the
+// process's global random state as it was. Not for concurrent use with other users of that
+// generator.
+class ScopedTorchSeed {
+ public:
+  explicit ScopedTorchSeed(uint64_t seed);
+  ~ScopedTorchSeed();
+  ScopedTorchSeed(const ScopedTorchSeed&) = delete;
+  ScopedTorchSeed& operator=(const ScopedTorchSeed&) = delete;
+
+ private:
+  at::Tensor saved_state_;
+};
 
 // Linear layers with tanh between them (none after the last). Parameters are "l<i>.weight" and
 // "l<i>.bias".

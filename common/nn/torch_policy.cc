@@ -9,16 +9,16 @@ namespace cotrain {
 
 void ModulePolicy::Act(const ActInput& in, float* actions) {
   torch::NoGradGuard ng;
-  const torch::Tensor obs = torch::from_blob(const_cast<float*>(in.obs),
-                                             {in.batch, ObsDim(agent_)}, torch::kFloat32);
+  const torch::Tensor obs =
+      torch::from_blob(const_cast<float*>(in.obs), {in.batch, ObsDim(agent_)}, torch::kFloat32);
   const torch::Tensor mean = pi_->forward(obs).first.clamp(-1.0, 1.0).contiguous();
   std::copy(mean.data_ptr<float>(), mean.data_ptr<float>() + in.batch, actions);
 }
 
 void ScriptPolicy::Act(const ActInput& in, float* actions) {
   torch::NoGradGuard ng;
-  const torch::Tensor obs = torch::from_blob(const_cast<float*>(in.obs),
-                                             {in.batch, ObsDim(agent_)}, torch::kFloat32);
+  const torch::Tensor obs =
+      torch::from_blob(const_cast<float*>(in.obs), {in.batch, ObsDim(agent_)}, torch::kFloat32);
   const torch::Tensor a = module_.forward({obs}).toTensor().contiguous();
   std::copy(a.data_ptr<float>(), a.data_ptr<float>() + in.batch, actions);
 }
@@ -36,10 +36,10 @@ Result<std::unique_ptr<Policy>> LoadScriptPolicy(const std::string& file, AgentI
     const torch::Tensor out = m.forward({probe}).toTensor();
     if (out.scalar_type() != torch::kFloat32 || out.dim() != 2 || out.size(0) != 2 ||
         out.size(1) != 1) {
-      return InvalidArgument("TorchScript policy '" + file + "' maps [2, " +
-                             std::to_string(ObsDim(agent)) +
-                             "] observations to a tensor of the wrong shape or dtype (not a float32 [2, 1]; not the " +
-                             AgentName(agent) + "'s policy?)");
+      return InvalidArgument(
+          "TorchScript policy '" + file + "' maps [2, " + std::to_string(ObsDim(agent)) +
+          "] observations to a tensor of the wrong shape or dtype (not a float32 [2, 1]; not the " +
+          AgentName(agent) + "'s policy?)");
     }
     return std::unique_ptr<Policy>(new ScriptPolicy(std::move(m), agent, "ts:" + file));
   } catch (const std::exception& e) {
@@ -55,7 +55,8 @@ Result<GaussianPolicy> LoadCheckpointPolicyNet(const std::string& dir, AgentId a
   if (!cfg.ok()) return cfg.status();
   ActorCritic ac(ObsDim(agent), CriticInputDim(agent, cfg->model), cfg->model);
   try {
-    LoadModuleChecked(*ac, (std::filesystem::path(*resolved) / CheckpointModelFile(agent)).string());
+    LoadModuleChecked(*ac,
+                      (std::filesystem::path(*resolved) / CheckpointModelFile(agent)).string());
   } catch (const std::exception& e) {
     return DataLoss("checkpoint '" + *resolved + "': cannot load the " + AgentName(agent) +
                     " model: " + std::string(e.what()).substr(0, 400));

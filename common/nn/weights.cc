@@ -34,8 +34,8 @@ Status NamedTensorsToModule(const std::vector<NamedTensor>& tensors, torch::nn::
                             const std::string& what) {
   auto params = module.named_parameters(/*recurse=*/true);
   if (params.size() != tensors.size()) {
-    return InvalidArgument(what + ": expected " + std::to_string(params.size()) +
-                           " tensors, got " + std::to_string(tensors.size()));
+    return InvalidArgument(what + ": expected " + std::to_string(params.size()) + " tensors, got " +
+                           std::to_string(tensors.size()));
   }
   for (size_t i = 0; i < tensors.size(); ++i) {
     const auto& p = params[i];
@@ -55,13 +55,15 @@ Status NamedTensorsToModule(const std::vector<NamedTensor>& tensors, torch::nn::
                              std::to_string(p.value().numel()));
     }
     for (float x : nt.data) {
-      if (!std::isfinite(x)) return InvalidArgument(what + ": tensor '" + nt.name + "' is not finite");
+      if (!std::isfinite(x))
+        return InvalidArgument(what + ": tensor '" + nt.name + "' is not finite");
     }
   }
   torch::NoGradGuard ng;
   for (size_t i = 0; i < tensors.size(); ++i) {
     torch::Tensor dst = params[i].value();
-    std::memcpy(dst.data_ptr<float>(), tensors[i].data.data(), tensors[i].data.size() * sizeof(float));
+    std::memcpy(dst.data_ptr<float>(), tensors[i].data.data(),
+                tensors[i].data.size() * sizeof(float));
   }
   return OkStatus();
 }

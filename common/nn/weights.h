@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "common/rollout/fragment.h"
+#include "common/rollout/weights.h"
 #include "common/util/status.h"
 
 namespace cotrain {

@@ -1,5 +1,6 @@
 // Checks for broken invariants (programming errors, never bad input). On failure they print the
-// expression, both operands and the location, then abort. Bad input is reported with Status instead.
+// expression, both operands and the location, then abort. Bad input is reported with Status
+// instead.
 #pragma once
 
 #include <cstdlib>
@@ -25,10 +26,10 @@ std::string CheckOpMessage(const char* expr, const A& a, const B& b) {
 #define COTRAIN_CHECK(cond) \
   ((cond) ? (void)0 : ::cotrain::internal::CheckFail(__FILE__, __LINE__, #cond))
 
-#define COTRAIN_CHECK_OP(op, a, b)                                                            \
-  (((a)op(b)) ? (void)0                                                                       \
-              : ::cotrain::internal::CheckFail(                                               \
-                    __FILE__, __LINE__,                                                       \
+#define COTRAIN_CHECK_OP(op, a, b)              \
+  (((a)op(b)) ? (void)0                         \
+              : ::cotrain::internal::CheckFail( \
+                    __FILE__, __LINE__,         \
                     ::cotrain::internal::CheckOpMessage(#a " " #op " " #b, (a), (b))))
 
 #define COTRAIN_CHECK_EQ(a, b) COTRAIN_CHECK_OP(==, a, b)

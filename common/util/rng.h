@@ -68,7 +68,19 @@ class Rng {
   bool has_spare_ = false;
 };
 
-// Derives an independent stream seed from a base seed and a stream id (agent, purpose).
+// The stream ids of StreamSeed, one per purpose. The values are part of every run's determinism
+// (a changed id changes every trained policy): add new ones, never renumber.
+enum RandomStream : uint64_t {
+  kStreamObserverPolicy = 1,         // per env copy: the observer policy's sampling noise
+  kStreamTargetPolicy = 2,           // per env copy: the target policy's sampling noise
+  kStreamTrainerObserverBatch = 77,  // CoTrainer: the observer's minibatch shuffles
+  kStreamTrainerTargetBatch = 78,    // CoTrainer: the target's minibatch shuffles
+  kStreamOpponentPool = 555,         // CoTrainer: the opponent pool's choices
+  kStreamSamplerInitWeights = 991,   // Sampler: initial weights before the first SetWeights
+  kStreamSamplerPool = 4243,         // Sampler: what each episode of a copy plays
+};
+
+// Derives an independent stream seed from a base seed and a stream id (a RandomStream).
 inline uint64_t StreamSeed(uint64_t seed, uint64_t stream) {
   uint64_t x = seed ^ (0xd1b54a32d192ed03ULL * (stream + 1));
   return SplitMix64(x);

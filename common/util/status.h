@@ -1,5 +1,5 @@
-// Recoverable errors as values: Status and Result<T>. Turned into grpc::Status or an exit code at the
-// edges of the program; never thrown across module boundaries.
+// Recoverable errors as values: Status and Result<T>. Turned into grpc::Status or an exit code at
+// the edges of the program; never thrown across module boundaries.
 #pragma once
 
 #include <optional>
@@ -35,7 +35,9 @@ class Status {
 };
 
 inline Status OkStatus() { return Status(); }
-inline Status InvalidArgument(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
+inline Status InvalidArgument(std::string m) {
+  return {StatusCode::kInvalidArgument, std::move(m)};
+}
 inline Status NotFound(std::string m) { return {StatusCode::kNotFound, std::move(m)}; }
 inline Status FailedPrecondition(std::string m) {
   return {StatusCode::kFailedPrecondition, std::move(m)};
@@ -48,7 +50,7 @@ inline Status Unavailable(std::string m) { return {StatusCode::kUnavailable, std
 template <class T>
 class Result {
  public:
-  Result(T value) : v_(std::move(value)) {}  // NOLINT: implicit by design
+  Result(T value) : v_(std::move(value)) {}         // NOLINT: implicit by design
   Result(Status status) : v_(std::move(status)) {}  // NOLINT: must not be OK
 
   bool ok() const { return std::holds_alternative<T>(v_); }
@@ -68,10 +70,10 @@ class Result {
   std::variant<T, Status> v_;
 };
 
-#define COTRAIN_RETURN_IF_ERROR(expr)        \
-  do {                                       \
-    ::cotrain::Status _st = (expr);          \
-    if (!_st.ok()) return _st;               \
+#define COTRAIN_RETURN_IF_ERROR(expr) \
+  do {                                \
+    ::cotrain::Status _st = (expr);   \
+    if (!_st.ok()) return _st;        \
   } while (0)
 
 }  // namespace cotrain

@@ -14,9 +14,9 @@ PeriodicEvaluator::PeriodicEvaluator(const Config& config)
     : config_(config), every_(config.eval.every) {}
 
 const std::vector<std::string>& PeriodicEvaluator::ColumnNames() {
-  static const std::vector<std::string> names = {
-      "eval_cotrained_return", "eval_cotrained_ospa", "eval_p_return",
-      "eval_p_ospa",           "eval_random_return",  "eval_random_ospa"};
+  static const std::vector<std::string> names = {"eval_cotrained_return", "eval_cotrained_ospa",
+                                                 "eval_p_return",         "eval_p_ospa",
+                                                 "eval_random_return",    "eval_random_ospa"};
   return names;
 }
 
@@ -51,8 +51,7 @@ Result<PeriodicEvalResult> PeriodicEvaluator::Run(const PolicyWeights& weights, 
   return r;
 }
 
-Status PeriodicEvaluator::Update(int64_t iteration, const PolicyWeights& weights,
-                                 MetricsRow* row) {
+Status PeriodicEvaluator::Update(int64_t iteration, const PolicyWeights& weights, MetricsRow* row) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   double v[6] = {nan, nan, nan, nan, nan, nan};
   Status status;

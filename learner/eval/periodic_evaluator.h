@@ -1,4 +1,4 @@
-// Evaluation during training (issue 5, the paper's training-curve figure): every eval.every
+// Evaluation during training (the paper's training-curve figure): every eval.every
 // iterations, eval.episodes deterministic episodes (mean actions, clamped) of
 //   the current observer, the P-controller observer and the random observer
 // against the current target, with the fixed seeds eval.seed + i of common/policy Evaluate(), so
@@ -20,6 +20,7 @@
 #include "common/config/config.h"
 #include "common/policy/evaluate.h"
 #include "common/rollout/fragment.h"
+#include "common/rollout/weights.h"
 #include "common/util/status.h"
 #include "learner/co_trainer.h"
 #include "learner/metrics.h"
@@ -45,7 +46,9 @@ class PeriodicEvaluator {
 
   bool enabled() const { return every_ > 0; }
   // True when an evaluation is due after `iteration` (a positive multiple of eval.every).
-  bool Due(int64_t iteration) const { return every_ > 0 && iteration > 0 && iteration % every_ == 0; }
+  bool Due(int64_t iteration) const {
+    return every_ > 0 && iteration > 0 && iteration % every_ == 0;
+  }
 
   // Plays the three cells now with these weights (names and shapes as CoTrainer::Weights()).
   Result<PeriodicEvalResult> Run(const PolicyWeights& weights, int64_t iteration = 0);

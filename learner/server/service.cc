@@ -6,8 +6,8 @@
 #include <algorithm>
 #include <string_view>
 
-#include "proto/wire/auth.h"
 #include "proto/wire/convert.h"
+#include "proto/wire/security.h"
 
 namespace cotrain::server {
 
@@ -67,7 +67,8 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
       FinishLocked(ToGrpc(st));
       return;
     }
-    if (in_.sequence() > next_sequence_) s_->counters_.sequence_gaps += in_.sequence() - next_sequence_;
+    if (in_.sequence() > next_sequence_)
+      s_->counters_.sequence_gaps += in_.sequence() - next_sequence_;
     next_sequence_ = in_.sequence() + 1;
     if (stopping) {  // keep draining until the actor closes; nothing is queued any more
       std::lock_guard<std::recursive_mutex> l(s_->mu_);
@@ -238,13 +239,18 @@ void LearnerService::BeginStop(const std::string& reason) {
 void LearnerService::CancelAllSessions() {
   std::lock_guard<std::recursive_mutex> l(mu_);
   std::vector<SessionReactor*> all(sessions_.begin(), sessions_.end());
-  for (SessionReactor* r : all) r->FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE,
-                                                             "learner shutting down"));
+  for (SessionReactor* r : all)
+    r->FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, "learner shutting down"));
 }
 
 size_t LearnerService::NumSessions() const {
   std::lock_guard<std::recursive_mutex> l(mu_);
   return sessions_.size();
+}
+
+size_t LearnerService::NumRegisteredActors() const {
+  std::lock_guard<std::recursive_mutex> l(mu_);
+  return actors_.size();
 }
 
 bool LearnerService::AllActorsStopped() const {
@@ -275,7 +281,8 @@ grpc::Status LearnerService::CheckToken(grpc::CallbackServerContext* ctx, const 
   int64_t suppressed = 0;
   if (auth_log_limiter_.Allow(LogLimiter::Clock::now(), &suppressed)) {
     spdlog::warn("refused {} from {}: {} (UNAUTHENTICATED){}", rpc, ctx->peer(),
-                 present ? "wrong token" : "no token", suppressed > 0
+                 present ? "wrong token" : "no token",
+                 suppressed > 0
                      ? " [" + std::to_string(suppressed) + " more refused calls were not logged]"
                      : std::string());
   }
@@ -310,8 +317,9 @@ void LearnerService::Unregister(SessionReactor* r, bool lost) {
   }
   if (lost) {
     counters_.sessions_lost++;
-    spdlog::warn("an actor session was lost (cancelled or broken connection); "
-                 "the fragment it was sending, if any, is lost");
+    spdlog::warn(
+        "an actor session was lost (cancelled or broken connection); "
+        "the fragment it was sending, if any, is lost");
   } else {
     counters_.sessions_closed++;
   }
@@ -319,8 +327,10 @@ void LearnerService::Unregister(SessionReactor* r, bool lost) {
 
 void LearnerService::CountRefusal(const Status& s) {
   counters_.fragments_refused++;
-  if (s.code() == StatusCode::kFailedPrecondition) counters_.refused_failed_precondition++;
-  else counters_.refused_invalid_argument++;
+  if (s.code() == StatusCode::kFailedPrecondition)
+    counters_.refused_failed_precondition++;
+  else
+    counters_.refused_invalid_argument++;
 }
 
 grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx,
@@ -335,8 +345,10 @@ grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx
   if (!st.ok()) {
     spdlog::warn("refused Hello from {} ({}): {}", ctx->peer(), req->actor_name(), st.message());
     counters_.hellos_refused++;
-    if (st.code() == StatusCode::kFailedPrecondition) counters_.refused_failed_precondition++;
-    else counters_.refused_invalid_argument++;
+    if (st.code() == StatusCode::kFailedPrecondition)
+      counters_.refused_failed_precondition++;
+    else
+      counters_.refused_invalid_argument++;
     reactor->Finish(ToGrpc(st));
     return reactor;
   }
@@ -397,7 +409,7 @@ grpc::ServerBidiReactor<RolloutFragment, LearnerMessage>* LearnerService::Sessio
 
 std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::string& listen,
                                           int max_message_mb, int* bound_port,
-                                          const ServerSecurity* security) {
+                                          const wire::ServerSecurity* security) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder b;
   std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();

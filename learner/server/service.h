@@ -3,6 +3,8 @@
 // Torch-free: the trainer (learner_run.h) pops fragments and publishes weights through this class.
 #pragma once
 
+#include <grpcpp/grpcpp.h>
+
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -13,14 +15,14 @@
 #include <string>
 #include <vector>
 
-#include <grpcpp/grpcpp.h>
-
 #include "common/config/config.h"
 #include "common/rollout/fragment.h"
+#include "common/rollout/weights.h"
 #include "cotrain/v1/learner.grpc.pb.h"
+#include "learner/server/log_limiter.h"
 #include "learner/server/rollout_queue.h"
-#include "learner/server/security.h"
 #include "learner/server/validate.h"
+#include "proto/wire/security.h"
 
 namespace cotrain::server {
 
@@ -36,7 +38,7 @@ struct ServiceOptions {
 
 // Monotonic counters, readable at any time.
 struct ServiceCounters {
-  std::atomic<int64_t> hellos{0};                // accepted Hello calls
+  std::atomic<int64_t> hellos{0};  // accepted Hello calls
   std::atomic<int64_t> hellos_refused{0};
   std::atomic<int64_t> sessions_opened{0};
   std::atomic<int64_t> sessions_closed{0};       // ended cleanly by the actor or by Stop
@@ -47,10 +49,10 @@ struct ServiceCounters {
   std::atomic<int64_t> fragments_refused{0};     // refused by validation (session ended)
   std::atomic<int64_t> refused_invalid_argument{0};
   std::atomic<int64_t> refused_failed_precondition{0};
-  std::atomic<int64_t> sequence_gaps{0};         // fragments missing inside a session
-  std::atomic<int64_t> backpressure_waits{0};    // times a session stopped reading (queue full)
-  std::atomic<int64_t> fragments_discarded{0};   // left in the queue at shutdown
-  std::atomic<int64_t> fragments_after_stop{0};  // valid but arrived after Stop: not queued
+  std::atomic<int64_t> sequence_gaps{0};          // fragments missing inside a session
+  std::atomic<int64_t> backpressure_waits{0};     // times a session stopped reading (queue full)
+  std::atomic<int64_t> fragments_discarded{0};    // left in the queue at shutdown
+  std::atomic<int64_t> fragments_after_stop{0};   // valid but arrived after Stop: not queued
   std::atomic<int64_t> calls_unauthenticated{0};  // Hello/Session refused for a missing/wrong token
   std::atomic<int64_t> hellos_after_stop{0};      // Hello answered "run finished" (after Stop)
 };
@@ -76,6 +78,7 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
   // Ends every remaining session (after BeginStop and a grace period).
   void CancelAllSessions();
   size_t NumSessions() const;
+  size_t NumRegisteredActors() const;  // actors that passed Hello in this run
   // After BeginStop: true when no session is open and every actor registered by Hello in this
   // run has had Stop delivered on a session that then closed. False while some registered actor
   // might still come back (its session broke, or it has not opened one yet): the learner then
@@ -126,7 +129,7 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
   std::shared_ptr<const cotrain::v1::LearnerMessage> weights_msg_;  // guarded by mu_
   std::shared_ptr<const cotrain::v1::LearnerMessage> stop_msg_;     // guarded by mu_
   int next_actor_ = 0;                                              // guarded by mu_
-  LogLimiter auth_log_limiter_{10, std::chrono::seconds(60)};        // refused-token log lines
+  LogLimiter auth_log_limiter_{10, std::chrono::seconds(60)};       // refused-token log lines
 };
 
 // Starts a server on `listen` (HOST:PORT; port 0 picks a free one) with the limits of the config:
@@ -135,7 +138,7 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
 // certificates); the token is LearnerService's (ServiceOptions::token).
 std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::string& listen,
                                           int max_message_mb, int* bound_port,
-                                          const ServerSecurity* security = nullptr);
+                                          const wire::ServerSecurity* security = nullptr);
 
 // Starts a plaintext server on `addr` that serves only the standard grpc.health.v1.Health service
 // (for probes that speak neither TLS nor tokens, e.g. a kubelet grpc probe); "cotrain.v1.Learner"

@@ -57,7 +57,8 @@ size_t FragmentBytesEstimate(const ExpectedShapes& s) {
   for (int a = 0; a < 2; ++a) {
     // obs + truncated_obs (worst case every step) + 5 per-step floats, 3 flag bytes (terminated,
     // truncated, trainable), last_obs.
-    bytes += 4 * (2 * steps * s.obs_dim[a] + 5 * steps + s.num_envs * s.obs_dim[a]) + 3 * steps + 64;
+    bytes +=
+        4 * (2 * steps * s.obs_dim[a] + 5 * steps + s.num_envs * s.obs_dim[a]) + 3 * steps + 64;
   }
   return bytes;
 }
@@ -102,14 +103,14 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
   }
   if (m.num_envs() != s.num_envs || m.length() != s.fragment_length) {
     std::ostringstream o;
-    o << where << ": shape " << m.length() << " steps x " << m.num_envs()
-      << " envs, expected " << s.fragment_length << " x " << s.num_envs;
+    o << where << ": shape " << m.length() << " steps x " << m.num_envs() << " envs, expected "
+      << s.fragment_length << " x " << s.num_envs;
     return InvalidArgument(o.str());
   }
   if (m.policy_version() < 0 || m.policy_version() > current_version) {
     std::ostringstream o;
-    o << where << ": policy_version " << m.policy_version() << " is outside [0, "
-      << current_version << "] (the learner's current version)";
+    o << where << ": policy_version " << m.policy_version() << " is outside [0, " << current_version
+      << "] (the learner's current version)";
     return InvalidArgument(o.str());
   }
   if (m.agents_size() != 2) {
@@ -125,8 +126,8 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
     const cotrain::v1::AgentArrays& g = m.agents(a);
     const char* name = AgentName(static_cast<AgentId>(a));
     if (static_cast<int>(g.agent()) != a) {
-      return InvalidArgument(where + ": agent arrays out of order, position " +
-                             std::to_string(a) + " must be " + name);
+      return InvalidArgument(where + ": agent arrays out of order, position " + std::to_string(a) +
+                             " must be " + name);
     }
     if (g.obs_dim() != s.obs_dim[a]) {
       std::ostringstream o;
@@ -142,7 +143,8 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
     COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "rewards", g.rewards_size(), steps));
     COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "terminated", g.terminated().size(), steps));
     COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "truncated", g.truncated().size(), steps));
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "last_obs", g.last_obs_size(), s.num_envs * od));
+    COTRAIN_RETURN_IF_ERROR(
+        CheckCount(where, name, "last_obs", g.last_obs_size(), s.num_envs * od));
     size_t num_truncated = 0;
     for (size_t i = 0; i < steps; ++i) {
       const unsigned char te = static_cast<unsigned char>(g.terminated()[i]);
@@ -157,8 +159,8 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
     }
     COTRAIN_RETURN_IF_ERROR(
         CheckCount(where, name, "truncated_obs", g.truncated_obs_size(), num_truncated * od));
-    if (a == 1 && (g.terminated() != m.agents(0).terminated() ||
-                   g.truncated() != m.agents(0).truncated())) {
+    if (a == 1 &&
+        (g.terminated() != m.agents(0).terminated() || g.truncated() != m.agents(0).truncated())) {
       return InvalidArgument(where + ": observer and target episode flags differ");
     }
     COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "obs", g.obs()));
@@ -179,7 +181,8 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
             << ", must be 0 or 1";
           return InvalidArgument(o.str());
         }
-        if (a == 1 && t == 0 && !m.agents(0).trainable().empty() && m.agents(0).trainable()[i] == 0) {
+        if (a == 1 && t == 0 && !m.agents(0).trainable().empty() &&
+            m.agents(0).trainable()[i] == 0) {
           std::ostringstream o;
           o << where << ": step " << i << " is untrainable for both agents (at most one agent "
             << "plays a pool snapshot)";
@@ -188,7 +191,8 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
       }
     }
   }
-  if (static_cast<size_t>(m.episodes_size()) + static_cast<size_t>(m.pool_episodes_size()) > steps) {
+  if (static_cast<size_t>(m.episodes_size()) + static_cast<size_t>(m.pool_episodes_size()) >
+      steps) {
     return InvalidArgument(where + ": more finished episodes than steps");
   }
   const auto check_stats = [&](const cotrain::v1::EpisodeStats& e, const char* kind, int i) {
@@ -210,11 +214,11 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
     const bool agent =
         pe.learner() == cotrain::v1::AGENT_OBSERVER || pe.learner() == cotrain::v1::AGENT_TARGET;
     // The opponent's fixed members: pe.learner() is the other agent.
-    const int members = agent ? s.fixed_members[pe.learner() == cotrain::v1::AGENT_OBSERVER ? 1 : 0]
-                              : 0;
+    const int members =
+        agent ? s.fixed_members[pe.learner() == cotrain::v1::AGENT_OBSERVER ? 1 : 0] : 0;
     const bool snapshot = pe.fixed_member() == 0 && pe.snapshot_id() >= 0;
-    const bool fixed = pe.fixed_member() >= 1 && pe.fixed_member() <= members &&
-                       pe.snapshot_id() == -1;
+    const bool fixed =
+        pe.fixed_member() >= 1 && pe.fixed_member() <= members && pe.snapshot_id() == -1;
     if (!agent || !(snapshot || fixed) || !pe.has_stats()) {
       std::ostringstream o;
       o << where << ": pool episode " << i << " has learner " << static_cast<int>(pe.learner())
@@ -230,14 +234,20 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
 
 grpc::Status ToGrpc(const Status& s) {
   switch (s.code()) {
-    case StatusCode::kOk: return grpc::Status::OK;
-    case StatusCode::kInvalidArgument: return {grpc::StatusCode::INVALID_ARGUMENT, s.message()};
+    case StatusCode::kOk:
+      return grpc::Status::OK;
+    case StatusCode::kInvalidArgument:
+      return {grpc::StatusCode::INVALID_ARGUMENT, s.message()};
     case StatusCode::kFailedPrecondition:
       return {grpc::StatusCode::FAILED_PRECONDITION, s.message()};
-    case StatusCode::kNotFound: return {grpc::StatusCode::NOT_FOUND, s.message()};
-    case StatusCode::kUnavailable: return {grpc::StatusCode::UNAVAILABLE, s.message()};
-    case StatusCode::kDataLoss: return {grpc::StatusCode::DATA_LOSS, s.message()};
-    case StatusCode::kInternal: return {grpc::StatusCode::INTERNAL, s.message()};
+    case StatusCode::kNotFound:
+      return {grpc::StatusCode::NOT_FOUND, s.message()};
+    case StatusCode::kUnavailable:
+      return {grpc::StatusCode::UNAVAILABLE, s.message()};
+    case StatusCode::kDataLoss:
+      return {grpc::StatusCode::DATA_LOSS, s.message()};
+    case StatusCode::kInternal:
+      return {grpc::StatusCode::INTERNAL, s.message()};
   }
   return {grpc::StatusCode::UNKNOWN, s.message()};
 }

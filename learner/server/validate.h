@@ -25,10 +25,10 @@ inline constexpr int kMaxEnvsPerActor = 65536;
 
 // What the learner accepts from one actor.
 struct ExpectedShapes {
-  int num_envs = 0;         // E announced in Hello
-  int fragment_length = 0;  // L of the config
-  int obs_dim[2] = {0, 0};  // per agent
-  int max_episode_steps = 0;  // an episode's length is at most this
+  int num_envs = 0;               // E announced in Hello
+  int fragment_length = 0;        // L of the config
+  int obs_dim[2] = {0, 0};        // per agent
+  int max_episode_steps = 0;      // an episode's length is at most this
   int fixed_members[2] = {0, 0};  // per agent: its fixed opponent-pool members (pool.fixed_*)
 };
 

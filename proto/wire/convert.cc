@@ -15,7 +15,9 @@ std::vector<T> Get(const google::protobuf::RepeatedField<T>& r) {
 }
 
 std::string Bytes(const std::vector<uint8_t>& v) { return std::string(v.begin(), v.end()); }
-std::vector<uint8_t> Bytes(const std::string& s) { return std::vector<uint8_t>(s.begin(), s.end()); }
+std::vector<uint8_t> Bytes(const std::string& s) {
+  return std::vector<uint8_t>(s.begin(), s.end());
+}
 
 void StatsToProto(const EpisodeStats& e, cotrain::v1::EpisodeStats* m) {
   m->set_observer_return(e.observer_return);

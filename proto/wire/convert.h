@@ -7,6 +7,7 @@
 #include <string>
 
 #include "common/rollout/fragment.h"
+#include "common/rollout/weights.h"
 #include "cotrain/v1/learner.pb.h"
 
 namespace cotrain::wire {

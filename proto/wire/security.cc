@@ -1,5 +1,6 @@
-#include "proto/wire/auth.h"
+#include "proto/wire/security.h"
 
+#include <arpa/inet.h>
 #include <openssl/bio.h>
 #include <openssl/err.h>
 #include <openssl/evp.h>
@@ -8,6 +9,8 @@
 #include <spdlog/spdlog.h>
 #include <sys/stat.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -22,7 +25,8 @@ constexpr size_t kMaxPemBytes = 1 << 20;  // certificate chains and keys are a f
 std::string Trim(std::string_view s) {
   size_t b = 0, e = s.size();
   while (b < e && (s[b] == ' ' || s[b] == '\t' || s[b] == '\r' || s[b] == '\n')) ++b;
-  while (e > b && (s[e - 1] == ' ' || s[e - 1] == '\t' || s[e - 1] == '\r' || s[e - 1] == '\n')) --e;
+  while (e > b && (s[e - 1] == ' ' || s[e - 1] == '\t' || s[e - 1] == '\r' || s[e - 1] == '\n'))
+    --e;
   return std::string(s.substr(b, e - b));
 }
 
@@ -49,7 +53,9 @@ using BioPtr = std::unique_ptr<BIO, BioFree>;
 using X509Ptr = std::unique_ptr<X509, X509Free>;
 using PkeyPtr = std::unique_ptr<EVP_PKEY, PkeyFree>;
 
-BioPtr MemBio(const std::string& s) { return BioPtr(BIO_new_mem_buf(s.data(), static_cast<int>(s.size()))); }
+BioPtr MemBio(const std::string& s) {
+  return BioPtr(BIO_new_mem_buf(s.data(), static_cast<int>(s.size())));
+}
 
 // No passphrase prompt on the terminal: an encrypted key is an error.
 int NoPassword(char*, int, int, void*) { return -1; }
@@ -69,14 +75,17 @@ Status ValidateToken(std::string_view token, const std::string& source) {
   for (size_t i = 0; i < token.size(); ++i) {
     const unsigned char c = static_cast<unsigned char>(token[i]);
     if (c < 0x21 || c > 0x7e) {
-      return InvalidArgument("the token from " + source + " has a character that is not printable "
-                             "ASCII (or a space) at position " + std::to_string(i));
+      return InvalidArgument("the token from " + source +
+                             " has a character that is not printable "
+                             "ASCII (or a space) at position " +
+                             std::to_string(i));
     }
   }
   return OkStatus();
 }
 
-Result<std::string> ReadSmallFile(const std::string& path, size_t max_bytes, const std::string& what) {
+Result<std::string> ReadSmallFile(const std::string& path, size_t max_bytes,
+                                  const std::string& what) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     return NotFound("cannot read " + what + " file '" + path + "': " + std::strerror(errno));
@@ -101,7 +110,7 @@ Result<std::string> LoadToken(const std::string& token_file, const char* env_val
     source = "--token-file '" + token_file + "'";
     Result<std::string> data = ReadSmallFile(token_file, kMaxTokenChars + 64, "token");
     if (!data.ok()) return data.status();
-    struct stat st{};
+    struct stat st {};
     if (stat(token_file.c_str(), &st) == 0 && (st.st_mode & 077) != 0) {
       spdlog::warn("token file '{}' is readable by group or others (mode {:o}); chmod 600 it",
                    token_file, st.st_mode & 0777);
@@ -159,11 +168,12 @@ Status CheckKeyMatchesCertificate(const std::string& cert_pem, const std::string
   X509Ptr cert(PEM_read_bio_X509(cb.get(), nullptr, NoPassword, nullptr));
   PkeyPtr key(PEM_read_bio_PrivateKey(kb.get(), nullptr, NoPassword, nullptr));
   ERR_clear_error();
-  if (!cert || !key) return InvalidArgument("cannot parse '" + cert_path + "' or '" + key_path + "'");
+  if (!cert || !key)
+    return InvalidArgument("cannot parse '" + cert_path + "' or '" + key_path + "'");
   if (X509_check_private_key(cert.get(), key.get()) != 1) {
     ERR_clear_error();
-    return InvalidArgument("the private key '" + key_path + "' does not belong to the certificate '" +
-                           cert_path + "'");
+    return InvalidArgument("the private key '" + key_path +
+                           "' does not belong to the certificate '" + cert_path + "'");
   }
   return OkStatus();
 }
@@ -175,6 +185,95 @@ bool ConstantTimeEquals(std::string_view given, std::string_view expected) {
     diff = diff | (g ^ static_cast<unsigned char>(expected[i]));
   }
   return diff == 0;
+}
+
+Result<std::string> ListenHost(const std::string& listen) {
+  if (listen.rfind("unix:", 0) == 0 || listen.rfind("unix-abstract:", 0) == 0)
+    return std::string("unix:");
+  std::string host;
+  std::string port;
+  if (!listen.empty() && listen[0] == '[') {
+    const size_t close = listen.find(']');
+    if (close == std::string::npos || close + 1 >= listen.size() || listen[close + 1] != ':') {
+      return InvalidArgument("--listen '" + listen + "': expected [IPV6]:PORT");
+    }
+    host = listen.substr(1, close - 1);
+    port = listen.substr(close + 2);
+  } else {
+    const size_t colon = listen.rfind(':');
+    if (colon == std::string::npos) {
+      return InvalidArgument("--listen '" + listen + "': expected HOST:PORT");
+    }
+    host = listen.substr(0, colon);
+    port = listen.substr(colon + 1);
+    if (host.find(':') != std::string::npos) {
+      return InvalidArgument("--listen '" + listen + "': write an IPv6 address as [ADDRESS]:PORT");
+    }
+  }
+  if (port.empty() || port.size() > 5 ||
+      !std::all_of(port.begin(), port.end(), [](unsigned char c) { return std::isdigit(c); }) ||
+      std::stoi(port) > 65535) {
+    return InvalidArgument("--listen '" + listen + "': the port must be a number in [0, 65535]");
+  }
+  return host;
+}
+
+bool IsLoopbackHost(const std::string& host) {
+  if (host == "unix:") return true;
+  std::string lower = host;
+  std::transform(lower.begin(), lower.end(), lower.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (lower == "localhost") return true;
+  in_addr v4{};
+  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) {
+    return (ntohl(v4.s_addr) >> 24) == 127;
+  }
+  in6_addr v6{};
+  if (inet_pton(AF_INET6, host.c_str(), &v6) == 1) {
+    static const unsigned char kLoop[16] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1};
+    if (std::memcmp(v6.s6_addr, kLoop, 16) == 0) return true;
+    static const unsigned char kMapped[12] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff, 0xff};
+    return std::memcmp(v6.s6_addr, kMapped, 12) == 0 && v6.s6_addr[12] == 127;
+  }
+  return false;  // a host name other than localhost, or an empty host (all interfaces)
+}
+
+Status CheckListenPolicy(const std::string& listen, bool tls, bool token, bool insecure) {
+  Result<std::string> host = ListenHost(listen);
+  if (!host.ok()) return host.status();
+  if (IsLoopbackHost(*host) || insecure || (tls && token)) return OkStatus();
+  std::string missing = !tls && !token ? "TLS (--tls-cert, --tls-key) and a token (--token-file or "
+                                         "COTRAIN_TOKEN)"
+                        : !tls         ? "TLS (--tls-cert, --tls-key)"
+                                       : "a token (--token-file or COTRAIN_TOKEN)";
+  return FailedPrecondition("refusing to listen on non-loopback address '" + listen + "' without " +
+                            missing +
+                            ": anyone who can reach it could feed the run data. Make "
+                            "certificates and a token with scripts/make_certs.sh, or pass "
+                            "--insecure to accept the risk explicitly");
+}
+
+Result<ServerSecurity> LoadServerSecurity(const SecurityFlags& f) {
+  ServerSecurity s;
+  if (f.tls_cert_file.empty() != f.tls_key_file.empty()) {
+    return InvalidArgument(f.tls_cert_file.empty() ? "--tls-key given without --tls-cert"
+                                                   : "--tls-cert given without --tls-key");
+  }
+  if (!f.tls_cert_file.empty()) {
+    Result<std::string> cert = ReadCertificatesPem(f.tls_cert_file, "--tls-cert");
+    if (!cert.ok()) return cert.status();
+    Result<std::string> key = ReadPrivateKeyPem(f.tls_key_file, "--tls-key");
+    if (!key.ok()) return key.status();
+    COTRAIN_RETURN_IF_ERROR(
+        CheckKeyMatchesCertificate(*cert, *key, f.tls_cert_file, f.tls_key_file));
+    s.tls_cert_pem = std::move(*cert);
+    s.tls_key_pem = std::move(*key);
+  }
+  Result<std::string> token = LoadToken(f.token_file, f.env_token);
+  if (!token.ok()) return token.status();
+  s.token = std::move(*token);
+  COTRAIN_RETURN_IF_ERROR(CheckListenPolicy(f.listen, s.tls(), !s.token.empty(), f.insecure));
+  return s;
 }
 
 }  // namespace cotrain::wire

@@ -1,6 +1,7 @@
-// Transport security shared by the learner and the actors (docs/service.md, "Security"): the shared
-// token and how it travels (call metadata), and loading TLS certificate/key files with errors that
-// name the file. Torch-free; no gRPC types.
+// Transport security, all of it (docs/service.md, "Security"): the shared token and how it travels
+// (call metadata), loading TLS certificate/key files with errors that name the file, the
+// learner's credentials and the rule that a non-loopback address needs TLS and a token (or an
+// explicit --insecure). Used by both processes; torch-free; no gRPC types.
 #pragma once
 
 #include <cstddef>
@@ -35,7 +36,8 @@ Status ValidateToken(std::string_view token, const std::string& source);
 Result<std::string> LoadToken(const std::string& token_file, const char* env_value);
 
 // Reads a file of at most `max_bytes`; errors say `what` the file is and name its path.
-Result<std::string> ReadSmallFile(const std::string& path, size_t max_bytes, const std::string& what);
+Result<std::string> ReadSmallFile(const std::string& path, size_t max_bytes,
+                                  const std::string& what);
 
 // Reads a PEM file of one or more X.509 certificates and checks that each parses (OpenSSL).
 // Returns the file's text. `what` names the flag, e.g. "--tls-cert".
@@ -49,5 +51,36 @@ Status CheckKeyMatchesCertificate(const std::string& cert_pem, const std::string
 // Equality whose running time depends only on the length of `expected`, not on where `given`
 // first differs (so a network peer cannot find the token byte by byte by timing).
 bool ConstantTimeEquals(std::string_view given, std::string_view expected);
+
+// What StartServer needs; every field empty means plaintext without a token.
+struct ServerSecurity {
+  std::string tls_cert_pem;  // the learner's certificate chain, PEM
+  std::string tls_key_pem;   // its private key, PEM
+  std::string token;         // shared token every Hello/Session must carry; "" = none
+  bool tls() const { return !tls_cert_pem.empty(); }
+};
+
+// The learner's command-line view of security.
+struct SecurityFlags {
+  std::string listen;               // --listen HOST:PORT
+  std::string tls_cert_file;        // --tls-cert
+  std::string tls_key_file;         // --tls-key
+  std::string token_file;           // --token-file
+  const char* env_token = nullptr;  // value of COTRAIN_TOKEN, nullptr when unset
+  bool insecure = false;            // --insecure
+};
+
+// The host part of a gRPC listen address: "H:P" -> H, "[V6]:P" -> V6, "unix:..." -> "unix:".
+// Errors for an address without a port or an unbracketed IPv6 address.
+Result<std::string> ListenHost(const std::string& listen);
+// True for 127.0.0.0/8, ::1 (also as ::ffff:127.x.y.z), "localhost" and unix sockets.
+bool IsLoopbackHost(const std::string& host);
+// The rule: a non-loopback `listen` needs TLS and a token unless `insecure`. Loopback addresses
+// may use any combination (scripts/train.sh runs on 127.0.0.1 in plaintext).
+Status CheckListenPolicy(const std::string& listen, bool tls, bool token, bool insecure);
+
+// Reads and checks the files (certificate and key must both be given, parse, and match), loads
+// the token (file, else COTRAIN_TOKEN) and applies CheckListenPolicy. Errors name the file or flag.
+Result<ServerSecurity> LoadServerSecurity(const SecurityFlags& flags);
 
 }  // namespace cotrain::wire

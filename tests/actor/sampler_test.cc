@@ -1,9 +1,10 @@
 // Sampler: fragment shapes and contents consistent with the environment, weights, determinism.
+#include "actor/sampler.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "actor/sampler.h"
 #include "common/nn/weights.h"
 #include "learner/co_trainer.h"
 
@@ -66,7 +67,8 @@ TEST(Sampler, FragmentShapesAndContentsMatchTheEnv) {
   // The first fragment's first observations are the env's reset observations.
   VectorEnv ref(cfg.env, E, 7);
   ref.Reset();
-  for (int k = 0; k < E * kObserverObsDim; ++k) EXPECT_EQ(f.agents[0].obs[k], ref.obs(AgentId::kObserver)[k]);
+  for (int k = 0; k < E * kObserverObsDim; ++k)
+    EXPECT_EQ(f.agents[0].obs[k], ref.obs(AgentId::kObserver)[k]);
   // Replaying the recorded actions in a fresh env reproduces rewards and observations.
   for (int t = 0; t < L; ++t) {
     for (int k = 0; k < E * kTargetObsDim; ++k) {

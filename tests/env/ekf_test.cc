@@ -12,7 +12,8 @@ namespace {
 
 void ExpectMatNear(const Mat4& a, const Mat4& b, double tol) {
   for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j) EXPECT_NEAR(a(i, j), b(i, j), tol) << "at (" << i << "," << j << ")";
+    for (int j = 0; j < 4; ++j)
+      EXPECT_NEAR(a(i, j), b(i, j), tol) << "at (" << i << "," << j << ")";
 }
 
 TEST(Ekf, PredictMatchesHandComputation) {
@@ -100,7 +101,8 @@ TEST(Ekf, EntropyClosedForm) {
   // S = 0.5 ln det(2 pi e P); for P = I: 2 ln(2 pi e).
   EXPECT_NEAR(TrackEntropy(Mat4::Identity()), 2.0 * std::log(2.0 * kPi * std::exp(1.0)), 1e-12);
   const Mat4 P = Vec4(1e4, 1e4, 400.0, 400.0).asDiagonal();
-  const double expected = 0.5 * (4.0 * std::log(2.0 * kPi) + 4.0 + std::log(1e4 * 1e4 * 400.0 * 400.0));
+  const double expected =
+      0.5 * (4.0 * std::log(2.0 * kPi) + 4.0 + std::log(1e4 * 1e4 * 400.0 * 400.0));
   EXPECT_NEAR(TrackEntropy(P), expected, 1e-12);
   EXPECT_NEAR(TrackEntropy(P), 20.87, 0.01);
   // A correlated P: det computed by hand: [[2,1],[1,2]] blocks have det 3, so det P = 9.

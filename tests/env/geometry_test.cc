@@ -22,9 +22,9 @@ TEST(WrapAngle, MapsIntoHalfOpenInterval) {
 
 TEST(Bearing, PositiveIsLeft) {
   Platform o{0.0, 0.0, 0.0, 0.0};
-  EXPECT_DOUBLE_EQ(Bearing(o, 0.0, 10.0), 0.5 * kPi);   // north of an east-facing observer: left
-  EXPECT_DOUBLE_EQ(Bearing(o, 0.0, -10.0), -0.5 * kPi); // south: right
-  EXPECT_DOUBLE_EQ(Bearing(o, 10.0, 0.0), 0.0);         // dead ahead
+  EXPECT_DOUBLE_EQ(Bearing(o, 0.0, 10.0), 0.5 * kPi);    // north of an east-facing observer: left
+  EXPECT_DOUBLE_EQ(Bearing(o, 0.0, -10.0), -0.5 * kPi);  // south: right
+  EXPECT_DOUBLE_EQ(Bearing(o, 10.0, 0.0), 0.0);          // dead ahead
   o.phi = 0.5 * kPi;                                     // facing north
   EXPECT_NEAR(Bearing(o, 10.0, 0.0), -0.5 * kPi, 1e-15);
   EXPECT_NEAR(Bearing(o, -10.0, 0.0), 0.5 * kPi, 1e-15);
@@ -38,10 +38,10 @@ TEST(Bearing, PositiveIsLeft) {
 
 TEST(FieldOfView, EdgesAreOutside) {
   const double fov = 1.4;
-  EXPECT_TRUE(InFieldOfView(0.0, fov));     // dead ahead
-  EXPECT_FALSE(InFieldOfView(kPi, fov));    // behind
-  EXPECT_FALSE(InFieldOfView(0.7, fov));    // exactly +alpha/2
-  EXPECT_FALSE(InFieldOfView(-0.7, fov));   // exactly -alpha/2
+  EXPECT_TRUE(InFieldOfView(0.0, fov));    // dead ahead
+  EXPECT_FALSE(InFieldOfView(kPi, fov));   // behind
+  EXPECT_FALSE(InFieldOfView(0.7, fov));   // exactly +alpha/2
+  EXPECT_FALSE(InFieldOfView(-0.7, fov));  // exactly -alpha/2
   EXPECT_TRUE(InFieldOfView(0.6999999, fov));
   EXPECT_TRUE(InFieldOfView(-0.6999999, fov));
   EXPECT_FALSE(InFieldOfView(0.7000001, fov));

@@ -75,7 +75,8 @@ TEST(TrackingEnv, StepFollowsKinematicsAndSpec) {
     const double ao = rng.Uniform(-1.2, 1.2), at = rng.Uniform(-1.2, 1.2);
     const StepResult r = env.Step(ao, at, oo, ot);
     ++steps;
-    const double om = ActionToTurnRate(ao, -0.25, 0.25), ot_rate = ActionToTurnRate(at, -0.75, 0.75);
+    const double om = ActionToTurnRate(ao, -0.25, 0.25),
+                 ot_rate = ActionToTurnRate(at, -0.75, 0.75);
     EXPECT_NEAR(env.observer().x, o0.x + 2.0 * 50.0 * std::cos(o0.phi), 1e-9);
     EXPECT_NEAR(env.observer().y, o0.y + 2.0 * 50.0 * std::sin(o0.phi), 1e-9);
     EXPECT_NEAR(env.observer().phi, WrapAngle(o0.phi + 2.0 * om), 1e-12);

@@ -43,8 +43,10 @@ TEST(VectorEnv, CopiesMatchLoneEnvsAndKeepFinalObservations) {
       EXPECT_EQ(venv.terminated()[i], r.terminated);
       EXPECT_EQ(venv.truncated()[i], r.truncated);
       if (r.done()) {
-        for (int d = 0; d < 6; ++d) EXPECT_EQ(venv.final_obs(AgentId::kObserver)[i * 6 + d], lo[i][d]);
-        for (int d = 0; d < 4; ++d) EXPECT_EQ(venv.final_obs(AgentId::kTarget)[i * 4 + d], lt[i][d]);
+        for (int d = 0; d < 6; ++d)
+          EXPECT_EQ(venv.final_obs(AgentId::kObserver)[i * 6 + d], lo[i][d]);
+        for (int d = 0; d < 4; ++d)
+          EXPECT_EQ(venv.final_obs(AgentId::kTarget)[i * 4 + d], lt[i][d]);
         ASSERT_LT(f, venv.finished().size());
         const FinishedEpisode& fe = venv.finished()[f++];
         EXPECT_EQ(fe.env_index, i);

@@ -1,14 +1,14 @@
-// Frozen agents (issue 9): a frozen agent acts with its fixed policy in the Sampler, ignores the
+// Frozen agents: a frozen agent acts with its fixed policy in the Sampler, ignores the
 // weights it is sent, and is never updated by CoTrainer; the other agent trains as usual.
 #include <gtest/gtest.h>
 
 #include <filesystem>
 
 #include "actor/sampler.h"
+#include "common/nn/frozen_policy.h"
 #include "common/nn/torch_policy.h"
 #include "common/nn/weights.h"
 #include "learner/co_trainer.h"
-#include "common/nn/frozen_policy.h"
 
 namespace cotrain {
 namespace {

@@ -1,4 +1,4 @@
-// The frozen.* config keys (issue 9): defaults keep both agents training, bad specs and unknown
+// The frozen.* config keys: defaults keep both agents training, bad specs and unknown
 // keys are errors at load naming the key and the value, and the section round-trips.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -59,14 +59,13 @@ const Template& GetTemplate() {
     t->dir = t->run / "checkpoints" / cotrain::CheckpointDirName(0);
     cotrain::Config cfg;
     cfg.model.hidden = {8};
-    const std::string names[kNumFiles] = {
-        cotrain::kCheckpointState,
-        cotrain::kCheckpointConfig,
-        cotrain::kCheckpointMarker,
-        cotrain::CheckpointModelFile(cotrain::AgentId::kObserver),
-        cotrain::CheckpointOptimFile(cotrain::AgentId::kObserver),
-        cotrain::CheckpointModelFile(cotrain::AgentId::kTarget),
-        cotrain::CheckpointOptimFile(cotrain::AgentId::kTarget)};
+    const std::string names[kNumFiles] = {cotrain::kCheckpointState,
+                                          cotrain::kCheckpointConfig,
+                                          cotrain::kCheckpointMarker,
+                                          cotrain::CheckpointModelFile(cotrain::AgentId::kObserver),
+                                          cotrain::CheckpointOptimFile(cotrain::AgentId::kObserver),
+                                          cotrain::CheckpointModelFile(cotrain::AgentId::kTarget),
+                                          cotrain::CheckpointOptimFile(cotrain::AgentId::kTarget)};
     for (int i = 0; i < kNumFiles; ++i) t->names[i] = names[i];
     // What CoTrainer::SaveCheckpoint writes (learner/co_trainer.cc), for a fresh trainer.
     t->bytes[0] =
@@ -92,9 +91,9 @@ const Template& GetTemplate() {
         if (i != 2) sizes += names[i] + " " + std::to_string(t->bytes[i].size()) + "\n";
       }
       write("marker_sizes.bin", Record(2, sizes));
-      write("marker_hash.bin", Record(2, cotrain::CheckpointDirName(0) + "\nstate.json " +
-                                              std::to_string(t->bytes[0].size()) +
-                                              " 0123456789abcdef\n"));
+      write("marker_hash.bin",
+            Record(2, cotrain::CheckpointDirName(0) + "\nstate.json " +
+                          std::to_string(t->bytes[0].size()) + " 0123456789abcdef\n"));
       write("marker_wrong_size.bin", Record(2, cotrain::CheckpointDirName(0) + "\nstate.json 1\n"));
       write("state_wrong_types.bin", Record(0, "{\"version\": \"x\", \"counters\": []}"));
       write("config_huge_model.bin",
@@ -140,8 +139,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!st.ok() && st.status().message().empty()) std::abort();
   if (st.ok()) {
     const cotrain::CheckpointState& s = *st;
-    if (s.version < 0 || s.env_steps < 0 || s.iterations < 0 || s.episodes < 0 ||
-        s.fragments < 0 || s.stale_fragments < 0) {
+    if (s.version < 0 || s.env_steps < 0 || s.iterations < 0 || s.episodes < 0 || s.fragments < 0 ||
+        s.stale_fragments < 0) {
       std::abort();
     }
     for (const double k : s.kl_coeff) {

@@ -48,7 +48,7 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::ofstream(dir + "/fragment/valid.bin", std::ios::binary) << m.SerializeAsString();
-  // The same with the opponent-pool fields (issue 9): per-step trainable masks (the target
+  // The same with the opponent-pool fields: per-step trainable masks (the target
   // played a snapshot in copy 1) and one pool episode.
   for (int a = 0; a < cotrain::kNumAgents; ++a) f.agents[a].trainable.assign(8, 1);
   for (int t = 0; t < 4; ++t) f.agents[1].trainable[t * 2 + 1] = 0;

@@ -1,5 +1,5 @@
 // The COMPLETE marker's file sizes, the newest-first scan used by --resume, the extra counters
-// saved with a checkpoint and the loader's model-size limit (issue 7 items 1 and 3).
+// saved with a checkpoint and the loader's model-size limit.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -203,7 +203,7 @@ TEST(CheckpointMarker, MutatedTorchFilesAreDataLossNotCrashes) {
   EXPECT_EQ(loads, 4 * 56);
   EXPECT_GE(errors, 4 * 50);
   EXPECT_EQ(u.Weights().agents[0][0].data, before.agents[0][0].data);  // unchanged
-  ASSERT_TRUE(u.LoadCheckpoint(dir.string()).ok());  // the restored files load
+  ASSERT_TRUE(u.LoadCheckpoint(dir.string()).ok());                    // the restored files load
   fs::remove_all(run);
 }
 

@@ -1,8 +1,9 @@
 // PPO maths: GAE, clipped surrogate, KL term and coefficient rule, value clip, one update.
+#include "learner/ppo.h"
+
 #include <gtest/gtest.h>
 
 #include "actor/sampler.h"
-#include "learner/ppo.h"
 
 namespace cotrain {
 namespace {
@@ -92,7 +93,8 @@ TEST(PpoLoss, ClippedSurrogateHasZeroGradientWhereClipped) {
   EXPECT_NE(c.mean.grad()[1][0].item<float>(), 0.0f);
   // Negative advantage and ratio below 1 - clip: clipped too; above 1 + clip: not clipped.
   LossCase d = MakeCase(0.5, 1.5, -1.0, -1.0);
-  t = PpoLoss(d.act, d.old_logp, d.old_mean, d.old_ls, d.adv, d.vt, d.mean, d.ls, d.value, ppo, 0.0);
+  t = PpoLoss(d.act, d.old_logp, d.old_mean, d.old_ls, d.adv, d.vt, d.mean, d.ls, d.value, ppo,
+              0.0);
   (-t.surrogate).backward();
   EXPECT_EQ(d.mean.grad()[0][0].item<float>(), 0.0f);
   EXPECT_NE(d.mean.grad()[1][0].item<float>(), 0.0f);
@@ -178,17 +180,18 @@ TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
     auto dst = ref->parameters();
     for (size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
   }
-  torch::optim::Adam opt(ref->parameters(), torch::optim::AdamOptions(cfg.ppo.lr).eps(cfg.ppo.adam_eps));
+  torch::optim::Adam opt(ref->parameters(),
+                         torch::optim::AdamOptions(cfg.ppo.lr).eps(cfg.ppo.adam_eps));
   const torch::Tensor packed = learner.PackBatch({&frag.agents[1]}, nullptr);
   for (int step = 0; step < 3; ++step) {
     const torch::Tensor rows = packed.narrow(0, step * 16, 16);
     learner.UpdateMinibatch(rows, cfg.ppo.lr, nullptr);
     const int d = kTargetObsDim;
     auto [mean, ls] = ref->pi->forward(rows.narrow(1, 0, d));
-    PpoLossTerms t = PpoLoss(rows.narrow(1, d, 1), rows.narrow(1, d + 1, 1), rows.narrow(1, d + 2, 1),
-                             rows.narrow(1, d + 3, 1), rows.narrow(1, d + 4, 1),
-                             rows.narrow(1, d + 5, 1), mean, ls,
-                             ref->vf->net->forward(rows.narrow(1, 0, d)), cfg.ppo, 0.0);
+    PpoLossTerms t =
+        PpoLoss(rows.narrow(1, d, 1), rows.narrow(1, d + 1, 1), rows.narrow(1, d + 2, 1),
+                rows.narrow(1, d + 3, 1), rows.narrow(1, d + 4, 1), rows.narrow(1, d + 5, 1), mean,
+                ls, ref->vf->net->forward(rows.narrow(1, 0, d)), cfg.ppo, 0.0);
     opt.zero_grad();
     t.total.backward();
     opt.step();
@@ -236,7 +239,8 @@ TEST(CentralCritic, PackedRowsHoldBothObservationsAndTheValuesUseThem) {
     }
     // The critic is trained through the same columns.
     Rng rng(1);
-    const AgentTrainStats s = learner.Train({&frag.agents[a]}, cfg.ppo.lr, rng, {&frag.agents[1 - a]});
+    const AgentTrainStats s =
+        learner.Train({&frag.agents[a]}, cfg.ppo.lr, rng, {&frag.agents[1 - a]});
     EXPECT_TRUE(std::isfinite(s.vf_loss));
   }
 }

@@ -52,7 +52,8 @@ AgentFragment RegressionFragment(Rng& rng, int envs, int length) {
     o[2] = static_cast<float>(std::sin(bearing));
     o[3] = static_cast<float>(std::cos(bearing));
     const double far = 1.0 / (1.0 + std::exp(-15.0 * (d - 0.55)));
-    f.rewards[i] = static_cast<float>(-27.0 * (1.0 - far) + (11.0 * (1.0 - far) + 1.0) * rng.Normal());
+    f.rewards[i] =
+        static_cast<float>(-27.0 * (1.0 - far) + (11.0 * (1.0 - far) + 1.0) * rng.Normal());
   }
   f.actions.assign(n, 0.0f);
   f.mean.assign(n, 0.0f);
@@ -94,10 +95,11 @@ AgentTrainStats CriticAfterTraining(bool normalise, int batches) {
 TEST(ValueNormalization, RawTargetsOfTheTargetsScaleSaturateTheCriticNormalisedOnesDoNot) {
   const AgentTrainStats raw = CriticAfterTraining(false, 30);
   const AgentTrainStats normalised = CriticAfterTraining(true, 30);
-  std::printf("after 30 batches: raw targets: explained variance %.3f, last hidden layer %.2f "
-              "saturated; normalised: %.3f, %.2f\n",
-              raw.explained_var, raw.vf_saturation.back(), normalised.explained_var,
-              normalised.vf_saturation.back());
+  std::printf(
+      "after 30 batches: raw targets: explained variance %.3f, last hidden layer %.2f "
+      "saturated; normalised: %.3f, %.2f\n",
+      raw.explained_var, raw.vf_saturation.back(), normalised.explained_var,
+      normalised.vf_saturation.back());
   EXPECT_LT(raw.explained_var, 0.05);
   EXPECT_GT(raw.vf_saturation.back(), 0.9);
   EXPECT_GT(normalised.explained_var, 0.35);

@@ -13,7 +13,8 @@
 #include "learner/co_trainer.h"
 
 int main(int argc, char** argv) {
-  if (argc != 2 || (std::strcmp(argv[1], "configured") != 0 && std::strcmp(argv[1], "default") != 0)) {
+  if (argc != 2 ||
+      (std::strcmp(argv[1], "configured") != 0 && std::strcmp(argv[1], "default") != 0)) {
     std::fprintf(stderr, "usage: compute_threads_probe configured|default\n");
     return 2;
   }

@@ -1,5 +1,7 @@
 // The compute threads as configured: OpenBLAS's own pool stopped, LibTorch's intra-op pool as
 // given, and after an update of both agents on two agent threads no thread left but the main one.
+#include "common/nn/compute_threads.h"
+
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -7,8 +9,6 @@
 #include <filesystem>
 #include <string>
 #include <thread>
-
-#include "common/nn/compute_threads.h"
 
 namespace cotrain {
 namespace {

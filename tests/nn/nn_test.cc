@@ -19,7 +19,8 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path TempDir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cotrain_nn_test_" + name + "_" + std::to_string(::getpid()));
+  fs::path p =
+      fs::temp_directory_path() / ("cotrain_nn_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -44,10 +45,9 @@ TEST(Gaussian, LogProbMatchesClosedForm) {
 TEST(Gaussian, KlClosedFormAndNonNegative) {
   const double m1 = 0.2, s1 = 0.5, m2 = -0.3, s2 = 1.3;
   const double want = std::log(s2 / s1) + (s1 * s1 + (m1 - m2) * (m1 - m2)) / (2 * s2 * s2) - 0.5;
-  const auto kl = GaussianKl(torch::tensor({m1}, torch::kFloat64),
-                             torch::tensor({std::log(s1)}, torch::kFloat64),
-                             torch::tensor({m2}, torch::kFloat64),
-                             torch::tensor({std::log(s2)}, torch::kFloat64));
+  const auto kl = GaussianKl(
+      torch::tensor({m1}, torch::kFloat64), torch::tensor({std::log(s1)}, torch::kFloat64),
+      torch::tensor({m2}, torch::kFloat64), torch::tensor({std::log(s2)}, torch::kFloat64));
   EXPECT_NEAR(kl.item<double>(), want, 1e-12);
   const auto same = GaussianKl(torch::tensor({m1}), torch::tensor({0.1}), torch::tensor({m1}),
                                torch::tensor({0.1}));
@@ -86,6 +86,30 @@ TEST(Models, LogStdCapInForwardAndExport) {
   }
 }
 
+// Building a CoTrainer (its initial weights come from config.seed) leaves LibTorch's global
+// generator where it was, and the same seed gives the same initial weights.
+TEST(Models, InitialWeightsLeaveTheGlobalGeneratorAlone) {
+  torch::manual_seed(123);
+  const torch::Tensor expected = torch::rand({8});
+  torch::manual_seed(123);
+  Config cfg;
+  cfg.seed = 7;
+  std::vector<NamedTensor> first;
+  {
+    CoTrainer a(cfg);
+    first = a.Weights().agents[0];
+  }
+  EXPECT_TRUE(torch::equal(torch::rand({8}), expected));
+  CoTrainer b(cfg);
+  ASSERT_EQ(b.Weights().agents[0].size(), first.size());
+  for (size_t i = 0; i < first.size(); ++i) {
+    EXPECT_EQ(b.Weights().agents[0][i].data, first[i].data) << first[i].name;
+  }
+  cfg.seed = 8;
+  CoTrainer c(cfg);
+  EXPECT_NE(c.Weights().agents[0][0].data, first[0].data);
+}
+
 TEST(Models, ShapesAndFreeLogStd) {
   ModelConfig mc;
   mc.hidden = {16, 8};
@@ -119,7 +143,8 @@ TEST(Weights, RoundTripAndMismatch) {
   EXPECT_FALSE(NamedTensorsToModule(w, *c, "c").ok());
 }
 
-// Exported files: C++ jit load matches the module; /usr/bin/python3 (Debian torch) loads them and matches to 1e-6.
+// Exported files: C++ jit load matches the module; /usr/bin/python3 (Debian torch) loads them and
+// matches to 1e-6.
 TEST(Export, TorchScriptMatchesInCppAndPython) {
   Config cfg;
   cfg.seed = 3;
@@ -171,8 +196,8 @@ TEST(Export, TorchScriptMatchesInCppAndPython) {
     std::ofstream(script) << py.str();
     std::ostringstream os;
     os.precision(9);
-    const std::string cmd = "/usr/bin/python3 " + script.string() + " > " +
-                            (dir / "py.out").string() + " 2>&1";
+    const std::string cmd =
+        "/usr/bin/python3 " + script.string() + " > " + (dir / "py.out").string() + " 2>&1";
     const int rc = std::system(cmd.c_str());
     std::ifstream in(dir / "py.out");
     std::stringstream out;

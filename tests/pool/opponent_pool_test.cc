@@ -1,6 +1,8 @@
-// OpponentPool (issue 9): snapshots every K iterations with eviction, the per-episode choice
+// OpponentPool: snapshots every K iterations with eviction, the per-episode choice
 // follows its configured probabilities (binomial tolerance, fixed seed), scores steer the
 // weighting, and the pool survives Save + Load into a checkpoint directory.
+#include "learner/opponent_pool.h"
+
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -10,7 +12,6 @@
 #include <map>
 
 #include "common/config/config.h"
-#include "learner/opponent_pool.h"
 
 namespace cotrain {
 namespace {

@@ -1,4 +1,4 @@
-// The opponent pool wired into sampling and learning (issue 9): steps an agent plays as a pool
+// The opponent pool wired into sampling and learning: steps an agent plays as a pool
 // snapshot are masked out of its PPO loss and change nothing of its update; a Sampler plays a
 // snapshot with the probability it is sent, masks and reports those episodes; CoTrainer scores,
 // snapshots, checkpoints and restores the pool.
@@ -44,8 +44,8 @@ Config PoolConfigOn() {
 }
 
 fs::path TempDir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() /
-               ("cotrain_pool_test_" + name + "_" + std::to_string(::getpid()));
+  fs::path p =
+      fs::temp_directory_path() / ("cotrain_pool_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -268,7 +268,8 @@ TEST(PoolConfig, FixedMembersNeedThePoolAProbabilityAndValidSpecs) {
   const auto load = [](const std::string& pool) {
     return LoadConfigFromString("pool:\n" + pool, "<test>");
   };
-  EXPECT_TRUE(load("  enabled: true\n  fixed_targets: [random, p]\n  fixed_probability: 0.2\n").ok());
+  EXPECT_TRUE(
+      load("  enabled: true\n  fixed_targets: [random, p]\n  fixed_probability: 0.2\n").ok());
   const auto error = [&](const std::string& pool) {
     Result<Config> c = load(pool);
     return c.ok() ? std::string() : c.status().message();

@@ -1,10 +1,5 @@
 # tests/repro: evaluation during training (PeriodicEvaluator) and the reproduction pipeline
-# (scripts/reproduce.sh, scripts/repro_*.py, scripts/plot_*.py), issue 5.
-if(NOT TARGET cotrain_periodic_eval)
-  # Until learner/CMakeLists.txt adds learner/eval itself.
-  add_subdirectory(${PROJECT_SOURCE_DIR}/learner/eval ${CMAKE_BINARY_DIR}/learner/eval)
-endif()
-
+# (scripts/reproduce.sh, scripts/repro_*.py, scripts/plot_*.py).
 cotrain_test(periodic_eval_test COMPUTE SOURCES periodic_evaluator_test.cc LIBS cotrain_periodic_eval)
 target_precompile_headers(periodic_eval_test REUSE_FROM cotrain_nn)
 
@@ -16,7 +11,5 @@ add_test(NAME repro_pipeline
 set_tests_properties(repro_pipeline PROPERTIES
                      ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin;MPLBACKEND=Agg"
                      TIMEOUT 480)
-if(TARGET cotrain)
-  # The pipeline test runs the cotrain binary.
-  add_dependencies(periodic_eval_test cotrain)
-endif()
+# The pipeline test runs the cotrain binary.
+add_dependencies(periodic_eval_test cotrain)

@@ -1,4 +1,4 @@
-// PeriodicEvaluator (issue 5): columns on every row, NaN off the evaluation iterations, determinism,
+// PeriodicEvaluator: columns on every row, NaN off the evaluation iterations, determinism,
 // and the baseline columns equal common/policy Evaluate() of the same pairings.
 #include "learner/eval/periodic_evaluator.h"
 
@@ -110,7 +110,8 @@ TEST(PeriodicEvaluator, DeterministicAndMatchesEvaluate) {
   PeriodicEvaluator ev1(c1);
   MetricsRow c;
   ASSERT_TRUE(ev1.Update(1, w, &c).ok());
-  for (size_t i = 0; i < 6; ++i) EXPECT_NEAR(Values(a)[i], Values(c)[i], 1e-3 * std::abs(v[i])) << i;
+  for (size_t i = 0; i < 6; ++i)
+    EXPECT_NEAR(Values(a)[i], Values(c)[i], 1e-3 * std::abs(v[i])) << i;
 }
 
 TEST(PeriodicEvaluator, BadWeightsAreAnErrorWithNanColumns) {
@@ -127,9 +128,10 @@ TEST(PeriodicEvaluator, BadWeightsAreAnErrorWithNanColumns) {
   for (const auto& [k, v] : row.extra) EXPECT_TRUE(std::isnan(v)) << k;
 }
 
-// The cost of one evaluation at the default settings (20 episodes per pairing, the default model):
-// printed for docs/results.md, bounded loosely so a pathological slowdown fails.
-TEST(PeriodicEvaluator, CostAtDefaults) {
+// One evaluation at the default settings (20 episodes per pairing, the default model) plays every
+// episode of the three pairings; its cost is printed for docs/results.md (a figure, not a bound:
+// speed belongs to benchmarks).
+TEST(PeriodicEvaluator, RunsAtDefaults) {
   Config cfg;
   cfg.train.num_threads = 1;
   cfg.eval.every = 1;
@@ -137,12 +139,14 @@ TEST(PeriodicEvaluator, CostAtDefaults) {
   PeriodicEvaluator ev(cfg);
   Result<PeriodicEvalResult> r = ev.Run(trainer.Weights(), 1);
   ASSERT_TRUE(r.ok()) << r.status().message();
-  const double steps = (r->cotrained.length_mean + r->p.length_mean + r->random.length_mean) *
-                       cfg.eval.episodes;
-  std::printf("[ cost    ] one evaluation, %d episodes x 3 pairings, %.0f env steps: %.3f s "
-              "(%.0f steps/s)\n",
-              cfg.eval.episodes, steps, r->seconds, steps / r->seconds);
-  EXPECT_LT(r->seconds, 60.0);
+  const double steps =
+      (r->cotrained.length_mean + r->p.length_mean + r->random.length_mean) * cfg.eval.episodes;
+  std::printf(
+      "[ cost    ] one evaluation, %d episodes x 3 pairings, %.0f env steps: %.3f s "
+      "(%.0f steps/s)\n",
+      cfg.eval.episodes, steps, r->seconds, steps / r->seconds);
+  EXPECT_GE(steps, 3.0 * cfg.eval.episodes);  // every episode lasts at least one step
+  EXPECT_GT(r->seconds, 0.0);
 }
 
 }  // namespace

@@ -1,8 +1,8 @@
-"""Tests of the reproduction pipeline (issue 5): aggregation against hand-computed values, the plot
+"""Tests of the reproduction pipeline: aggregation against hand-computed values, the plot
 scripts headless on synthetic inputs, and scripts/reproduce.sh end to end on a tiny budget.
 
 Run from the repository root: /usr/bin/python3 -m unittest discover -s tests/repro -p 'test_*.py'
-The pipeline test needs $COTRAIN_BIN (default build/bin) with `cotrain train-local`.
+The pipeline tests need $COTRAIN_BIN (default build/bin) with the three binaries.
 """
 import csv
 import json
@@ -261,17 +261,9 @@ def cotrain_bin():
     return os.environ.get("COTRAIN_BIN", os.path.join(ROOT, "build", "bin"))
 
 
-def has_train_local():
-    exe = os.path.join(cotrain_bin(), "cotrain")
-    if not os.access(exe, os.X_OK):
-        return False
-    p = subprocess.run([exe, "--help"], capture_output=True, text=True)
-    return any(ln.split()[:1] == ["train-local"] for ln in p.stdout.splitlines())
-
-
 class PipelineTest(unittest.TestCase):
-    @unittest.skipUnless(has_train_local(), "needs $COTRAIN_BIN/cotrain with train-local")
     def test_tiny_pipeline(self):
+        self.assertTrue(os.access(os.path.join(cotrain_bin(), "cotrain"), os.X_OK), cotrain_bin())
         with tempfile.TemporaryDirectory() as d:
             cfg = os.path.join(d, "tiny.yaml")
             with open(cfg, "w") as f:
@@ -361,6 +353,38 @@ class PipelineTest(unittest.TestCase):
             for name in ("table1.md", "table2.md", "table3.md", "training_curve.png", "episode.png",
                          "crossplay.png"):
                 self.assertTrue(os.path.getsize(os.path.join(out, name)) > 0, name)
+
+    def test_train_sh_waits_for_its_processes(self):
+        """train.sh returns only when every process it started has ended and learner.log is whole."""
+        with tempfile.TemporaryDirectory() as d:
+            cfg = os.path.join(d, "tiny.yaml")
+            with open(cfg, "w") as f:
+                f.write(TINY_CONFIG)
+            run = os.path.join(d, "run")
+            env = dict(os.environ, COTRAIN_BUILD_DIR=os.path.dirname(cotrain_bin()),
+                       COTRAIN_SKIP_BUILD="1")
+            p = subprocess.Popen([os.path.join(ROOT, "scripts", "train.sh"), "--steps", "4096",
+                                  "--config", cfg, "--run-dir", run], stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT, text=True, env=env,
+                                 start_new_session=True)
+            out, _ = p.communicate(timeout=240)
+            self.assertEqual(p.returncode, 0, out)
+            group = p.pid  # start_new_session: train.sh leads its own process group
+            left = []
+            for pid in os.listdir("/proc"):
+                if not pid.isdigit():
+                    continue
+                try:
+                    with open("/proc/%s/stat" % pid) as f:
+                        fields = f.read().rsplit(")", 1)[1].split()
+                except OSError:
+                    continue
+                if int(fields[2]) == group and fields[0] != "Z":
+                    left.append(pid)
+            self.assertEqual(left, [], "processes of train.sh still running after it returned")
+            with open(os.path.join(run, "learner.log")) as f:
+                lines = f.read().splitlines()
+            self.assertTrue(any("learner done" in line for line in lines[-3:]), lines[-3:])
 
     def test_bad_arguments(self):
         sh = os.path.join(ROOT, "scripts", "reproduce.sh")

@@ -7,7 +7,7 @@ if(TARGET cotrain_learner_server AND TARGET cotrain_actor_client)
   add_dependencies(service_run_test cotrain-learner cotrain-actor)
 endif()
 
-# Issue 7: kill -9 and --resume of the learner binary with running actors; bounded memory and
+# Kill -9 and --resume of the learner binary with running actors; bounded memory and
 # actor backpressure with a throttled learner and 8 actors.
 if(TARGET cotrain-learner AND TARGET cotrain-actor)
   cotrain_test(service_resume_test SOURCES resume_test.cc

@@ -13,11 +13,11 @@
 
 #include "cotrain/v1/learner.grpc.pb.h"
 #include "health/health.grpc.pb.h"
-#include "learner/server/security.h"
+#include "learner/server/log_limiter.h"
 #include "learner/server/service.h"
-#include "proto/wire/auth.h"
 #include "proto/wire/convert.h"
 #include "proto/wire/protocol.h"
+#include "proto/wire/security.h"
 #include "tests/service/test_certs.h"
 
 namespace cotrain::server {
@@ -32,32 +32,38 @@ using cotrain::testing::TempDir;
 using cotrain::testing::WriteFile;
 using Clock = std::chrono::steady_clock;
 
-bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+bool Contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
 
 // ---- pure functions ----
 
 TEST(ListenPolicyTest, LoopbackIsAlwaysAllowedOtherAddressesNeedTlsAndToken) {
   for (const char* ok : {"127.0.0.1:50051", "127.3.4.5:0", "localhost:1", "LOCALHOST:1", "[::1]:5",
                          "[::ffff:127.0.0.1]:5", "unix:/tmp/cotrain.sock"}) {
-    EXPECT_TRUE(CheckListenPolicy(ok, false, false, false).ok()) << ok;
+    EXPECT_TRUE(wire::CheckListenPolicy(ok, false, false, false).ok()) << ok;
   }
   for (const char* open : {"0.0.0.0:50051", "[::]:50051", ":50051", "10.1.2.3:1", "learner.test:1",
                            "128.0.0.1:1", "[::2]:1"}) {
-    const Status none = CheckListenPolicy(open, false, false, false);
+    const Status none = wire::CheckListenPolicy(open, false, false, false);
     EXPECT_EQ(none.code(), StatusCode::kFailedPrecondition) << open;
     EXPECT_TRUE(Contains(none.message(), "refusing to listen on non-loopback")) << none.message();
     EXPECT_TRUE(Contains(none.message(), "--insecure")) << none.message();
-    EXPECT_FALSE(CheckListenPolicy(open, true, false, false).ok()) << open;   // TLS, no token
-    EXPECT_FALSE(CheckListenPolicy(open, false, true, false).ok()) << open;   // token, no TLS
-    EXPECT_TRUE(CheckListenPolicy(open, true, true, false).ok()) << open;     // both
-    EXPECT_TRUE(CheckListenPolicy(open, false, false, true).ok()) << open;    // --insecure
+    EXPECT_FALSE(wire::CheckListenPolicy(open, true, false, false).ok()) << open;  // TLS, no token
+    EXPECT_FALSE(wire::CheckListenPolicy(open, false, true, false).ok()) << open;  // token, no TLS
+    EXPECT_TRUE(wire::CheckListenPolicy(open, true, true, false).ok()) << open;    // both
+    EXPECT_TRUE(wire::CheckListenPolicy(open, false, false, true).ok()) << open;   // --insecure
   }
-  EXPECT_TRUE(Contains(CheckListenPolicy("0.0.0.0:1", true, false, false).message(), "a token"));
-  EXPECT_EQ(CheckListenPolicy("no-port", false, false, true).code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(CheckListenPolicy("::1:5", false, false, true).code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(CheckListenPolicy("127.0.0.1:99999", false, false, true).code(),
+  EXPECT_TRUE(
+      Contains(wire::CheckListenPolicy("0.0.0.0:1", true, false, false).message(), "a token"));
+  EXPECT_EQ(wire::CheckListenPolicy("no-port", false, false, true).code(),
             StatusCode::kInvalidArgument);
-  EXPECT_EQ(CheckListenPolicy("[::1]5", false, false, true).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(wire::CheckListenPolicy("::1:5", false, false, true).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(wire::CheckListenPolicy("127.0.0.1:99999", false, false, true).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(wire::CheckListenPolicy("[::1]5", false, false, true).code(),
+            StatusCode::kInvalidArgument);
 }
 
 TEST(TokenTest, FromFileOrEnvironmentTrimmedAndChecked) {
@@ -105,7 +111,8 @@ TEST(LogLimiterTest, AllowsABurstPerWindowAndCountsTheRest) {
   int64_t suppressed = -1;
   for (int i = 0; i < 3; ++i) EXPECT_TRUE(lim.Allow(t0 + std::chrono::seconds(i), &suppressed));
   EXPECT_EQ(suppressed, 0);
-  for (int i = 0; i < 1000; ++i) EXPECT_FALSE(lim.Allow(t0 + std::chrono::seconds(10), &suppressed));
+  for (int i = 0; i < 1000; ++i)
+    EXPECT_FALSE(lim.Allow(t0 + std::chrono::seconds(10), &suppressed));
   EXPECT_TRUE(lim.Allow(t0 + std::chrono::seconds(61), &suppressed));  // next window
   EXPECT_EQ(suppressed, 1000);
   EXPECT_TRUE(lim.Allow(t0 + std::chrono::seconds(62), &suppressed));
@@ -114,57 +121,58 @@ TEST(LogLimiterTest, AllowsABurstPerWindowAndCountsTheRest) {
 
 TEST(ServerSecurityTest, LoadsMadeCertificatesAndNamesBadFiles) {
   const auto& c = Certs();
-  SecurityFlags f;
+  wire::SecurityFlags f;
   f.listen = "0.0.0.0:0";
   f.tls_cert_file = c.cert().string();
   f.tls_key_file = c.key().string();
   f.token_file = c.token_file().string();
-  Result<ServerSecurity> s = LoadServerSecurity(f);
+  Result<wire::ServerSecurity> s = wire::LoadServerSecurity(f);
   ASSERT_TRUE(s.ok()) << s.status().message();
   EXPECT_TRUE(s->tls());
   EXPECT_EQ(s->token, c.token);
   EXPECT_EQ(s->token.size(), 64u);  // 32 random bytes in hex
 
   const auto dir = TempDir("badpem");
-  WriteFile(dir / "garbage.pem", "-----BEGIN CERTIFICATE-----\nnot base64 at all!\n-----END CERTIFICATE-----\n");
+  WriteFile(dir / "garbage.pem",
+            "-----BEGIN CERTIFICATE-----\nnot base64 at all!\n-----END CERTIFICATE-----\n");
   WriteFile(dir / "text.pem", "hello\n");
-  SecurityFlags bad = f;
+  wire::SecurityFlags bad = f;
   bad.tls_cert_file = (dir / "garbage.pem").string();
-  s = LoadServerSecurity(bad);
+  s = wire::LoadServerSecurity(bad);
   ASSERT_FALSE(s.ok());
   EXPECT_TRUE(Contains(s.status().message(), "--tls-cert")) << s.status().message();
   EXPECT_TRUE(Contains(s.status().message(), "garbage.pem")) << s.status().message();
   bad.tls_cert_file = (dir / "text.pem").string();
-  s = LoadServerSecurity(bad);
+  s = wire::LoadServerSecurity(bad);
   ASSERT_FALSE(s.ok());
   EXPECT_TRUE(Contains(s.status().message(), "no PEM certificate")) << s.status().message();
   bad = f;
   bad.tls_key_file = (dir / "text.pem").string();
-  s = LoadServerSecurity(bad);
+  s = wire::LoadServerSecurity(bad);
   ASSERT_FALSE(s.ok());
   EXPECT_TRUE(Contains(s.status().message(), "--tls-key")) << s.status().message();
   EXPECT_TRUE(Contains(s.status().message(), "text.pem")) << s.status().message();
   bad = f;
   bad.tls_key_file = OtherCerts().key().string();  // a valid key of another certificate
-  s = LoadServerSecurity(bad);
+  s = wire::LoadServerSecurity(bad);
   ASSERT_FALSE(s.ok());
   EXPECT_TRUE(Contains(s.status().message(), "does not belong")) << s.status().message();
   bad = f;
   bad.tls_cert_file = (dir / "nope.pem").string();
-  s = LoadServerSecurity(bad);
+  s = wire::LoadServerSecurity(bad);
   ASSERT_FALSE(s.ok());
   EXPECT_TRUE(Contains(s.status().message(), "nope.pem")) << s.status().message();
   bad = f;
   bad.tls_key_file.clear();
-  EXPECT_TRUE(Contains(LoadServerSecurity(bad).status().message(), "without --tls-key"));
+  EXPECT_TRUE(Contains(wire::LoadServerSecurity(bad).status().message(), "without --tls-key"));
   // Non-loopback without the token: refused; with --insecure: accepted.
   bad = f;
   bad.token_file.clear();
-  s = LoadServerSecurity(bad);
+  s = wire::LoadServerSecurity(bad);
   ASSERT_FALSE(s.ok());
   EXPECT_TRUE(Contains(s.status().message(), "refusing to listen")) << s.status().message();
   bad.insecure = true;
-  EXPECT_TRUE(LoadServerSecurity(bad).ok());
+  EXPECT_TRUE(wire::LoadServerSecurity(bad).ok());
   std::filesystem::remove_all(dir);
 }
 
@@ -182,7 +190,7 @@ TEST(MakeCertsTest, IdempotentKeysAndTokenPrivate) {
   EXPECT_FALSE(Contains(second_log, "wrote")) << second_log;
   for (const auto& [f, text] : before) EXPECT_EQ(Slurp(dir / f), text) << f;
   for (const char* f : {"ca.key", "server.key", "token"}) {
-    struct stat st{};
+    struct stat st {};
     ASSERT_EQ(stat((dir / f).c_str(), &st), 0);
     EXPECT_EQ(st.st_mode & 0777, 0600u) << f;
   }
@@ -298,7 +306,7 @@ class SecureServiceTest : public ::testing::Test {
 
   std::string Bearer(const std::string& token) { return "Bearer " + token; }
 
-  ServerSecurity security_;
+  wire::ServerSecurity security_;
   std::unique_ptr<LearnerService> service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
@@ -397,8 +405,8 @@ TEST_F(SecureServiceTest, HealthNeedsNoTokenAndHasAPlaintextPort) {
   auto hs = StartHealthServer("127.0.0.1:0", &hport);
   ASSERT_TRUE(hs);
   ASSERT_GT(hport, 0);
-  auto plain = grpc::CreateChannel("127.0.0.1:" + std::to_string(hport),
-                                   grpc::InsecureChannelCredentials());
+  auto plain =
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(hport), grpc::InsecureChannelCredentials());
   EXPECT_EQ(Check(plain, "", &st), health::HealthCheckResponse::SERVING);
   EXPECT_TRUE(st.ok()) << st.error_message();
   EXPECT_EQ(Check(plain, "cotrain.v1.Learner", &st), health::HealthCheckResponse::SERVING);

@@ -1,4 +1,4 @@
-// Bounded resources (issue 7 item 4): a learner throttled with --debug-train-delay-ms and 8
+// Bounded resources: a learner throttled with --debug-train-delay-ms and 8
 // cotrain-actor processes that could sample ~100x faster than it trains. The learner's memory must
 // plateau once its rollout queue is full, and the actors must wait (flow control) instead of
 // sampling ahead: what they sent is what the learner took in, plus at most one unacknowledged
@@ -10,7 +10,7 @@
 #include <regex>
 
 #include "common/config/config.h"
-#include "tests/service/proc_util.h"
+#include "tests/testing/process.h"
 
 namespace cotrain {
 namespace {
@@ -20,7 +20,7 @@ using namespace testproc;  // NOLINT: test helpers
 constexpr int kActors = 8;
 constexpr int kEnvs = 64;              // per actor; a fragment is 64 x 64 env steps (~0.4 MiB)
 constexpr int kDelayMs = 300;          // learner sleep after every iteration
-constexpr double kWindowS = 12.0;      // RSS sampled this long after the queue filled, s
+constexpr int kWindowIterations = 30;  // RSS sampled over this many iterations after the fill
 constexpr long long kMaxGrowthKb = 48 * 1024;  // allowed RSS growth after the queue filled
 
 Config BoundedConfig() {
@@ -46,21 +46,23 @@ long long Sum(const std::string& text, const std::regex& re) {
 
 TEST(BoundedTest, SlowLearnerWithEightActorsKeepsMemoryFlat) {
   const fs::path dir = TempDir("bounded");
-  const int port = FreePort();
   const fs::path config = dir / "config.yaml";
   std::ofstream(config) << DumpConfig(BoundedConfig());
-  const std::string addr = "127.0.0.1:" + std::to_string(port);
   const pid_t learner =
-      Spawn({Bin("cotrain-learner"), "--config", config.string(), "--listen", addr, "--run-dir",
-             (dir / "run").string(), "--debug-train-delay-ms", std::to_string(kDelayMs)},
+      Spawn({Bin("cotrain-learner"), "--config", config.string(), "--listen", "127.0.0.1:0",
+             "--port-file", (dir / "port").string(), "--run-dir", (dir / "run").string(),
+             "--debug-train-delay-ms", std::to_string(kDelayMs)},
             dir / "learner.log");
   ASSERT_GT(learner, 0);
+  const int port = LearnerPort(dir / "port", learner, 60);
+  ASSERT_GT(port, 0) << Slurp(dir / "learner.log");
+  const std::string addr = "127.0.0.1:" + std::to_string(port);
   std::vector<pid_t> actors;
   for (int i = 0; i < kActors; ++i) {
-    actors.push_back(Spawn({Bin("cotrain-actor"), "--learner", addr, "--envs",
-                            std::to_string(kEnvs), "--seed", std::to_string(i), "--give-up-after",
-                            "30"},
-                           dir / ("actor" + std::to_string(i) + ".log")));
+    actors.push_back(
+        Spawn({Bin("cotrain-actor"), "--learner", addr, "--envs", std::to_string(kEnvs), "--seed",
+               std::to_string(i), "--give-up-after", "30"},
+              dir / ("actor" + std::to_string(i) + ".log")));
     ASSERT_GT(actors.back(), 0);
   }
 
@@ -86,16 +88,21 @@ TEST(BoundedTest, SlowLearnerWithEightActorsKeepsMemoryFlat) {
   const long long rss_at_fill = ProcStatusKb(learner, "VmRSS");
   ASSERT_GT(rss_at_fill, 0);
   long long peak = rss_at_fill;
-  const auto window_end = Clock::now() + std::chrono::duration<double>(kWindowS);
-  while (Clock::now() < window_end) {
-    peak = std::max(peak, ProcStatusKb(learner, "VmRSS"));
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
+  const size_t rows_at_fill = ReadCsv(dir / "run" / "metrics.csv").size();
+  // A window of iterations, not of seconds: on a busy machine it just takes longer (the bound is
+  // a hang guard).
+  EXPECT_TRUE(WaitUntil(
+      [&] {
+        peak = std::max(peak, ProcStatusKb(learner, "VmRSS"));
+        return ReadCsv(dir / "run" / "metrics.csv").size() >= rows_at_fill + kWindowIterations;
+      },
+      300));
   const long long hwm = ProcStatusKb(learner, "VmHWM");
   const size_t rows_at_end = ReadCsv(dir / "run" / "metrics.csv").size();
-  std::printf("learner VmRSS when the queue filled %.1f MiB, peak over the next %.0f s %.1f MiB, "
-              "VmHWM %.1f MiB; %zu iterations\n",
-              rss_at_fill / 1024.0, kWindowS, peak / 1024.0, hwm / 1024.0, rows_at_end - 1);
+  std::printf(
+      "learner VmRSS when the queue filled %.1f MiB, peak over the next %d iterations %.1f MiB, "
+      "VmHWM %.1f MiB; %zu iterations\n",
+      rss_at_fill / 1024.0, kWindowIterations, peak / 1024.0, hwm / 1024.0, rows_at_end - 1);
   RecordProperty("rss_at_fill_kb", std::to_string(rss_at_fill));
   RecordProperty("rss_peak_kb", std::to_string(peak));
   RecordProperty("vm_hwm_kb", std::to_string(hwm));
@@ -115,14 +122,14 @@ TEST(BoundedTest, SlowLearnerWithEightActorsKeepsMemoryFlat) {
   ASSERT_TRUE(std::regex_search(log, m, std::regex(R"((\d+) fragments discarded)"))) << log;
   const long long discarded = std::stoll(m[1].str());
   const long long sent = Sum(actor_logs, std::regex(R"(actor exits \d+: (\d+) fragments)"));
-  std::printf("actors sent %lld fragments, the learner took %lld off its queue and discarded %lld "
-              "at the stop\n",
-              sent, received, discarded);
+  std::printf(
+      "actors sent %lld fragments, the learner took %lld off its queue and discarded %lld "
+      "at the stop\n",
+      sent, received, discarded);
   EXPECT_GT(received, 0);
   // Flow control: at most one unacknowledged fragment per actor was in flight at the stop.
   EXPECT_GE(sent, received + discarded);
-  EXPECT_LE(sent - (received + discarded),
-            kActors * BoundedConfig().service.max_unacked_fragments);
+  EXPECT_LE(sent - (received + discarded), kActors * BoundedConfig().service.max_unacked_fragments);
   fs::remove_all(dir);
 }
 

@@ -12,6 +12,7 @@
 #include "learner/server/validate.h"
 #include "proto/wire/convert.h"
 #include "proto/wire/protocol.h"
+#include "tests/testing/process.h"
 
 namespace cotrain::server {
 namespace {
@@ -130,7 +131,7 @@ TEST(ValidateTest, RefusesWithMessagesNamingTheProblem) {
   }
 }
 
-// The opponent-pool fields (issue 9): per-step trainable masks, pool episodes, pool snapshots.
+// The opponent-pool fields: per-step trainable masks, pool episodes, pool snapshots.
 TEST(ValidateTest, PoolFieldsRoundTripAndAreChecked) {
   const Config c = SmallConfig();
   const ExpectedShapes s = ShapesFor(c, 4);
@@ -208,7 +209,8 @@ TEST(ValidateTest, PoolFieldsRoundTripAndAreChecked) {
     ok.mutable_pool_episodes(0)->set_fixed_member(3);
     EXPECT_EQ(ValidateFragment(ok, &sf, 0, 1 << 20).code(), StatusCode::kInvalidArgument);
     ok.mutable_pool_episodes(0)->set_fixed_member(1);
-    ok.mutable_pool_episodes(0)->set_learner(v1::AGENT_TARGET);  // the target has no fixed observers
+    ok.mutable_pool_episodes(0)->set_learner(
+        v1::AGENT_TARGET);  // the target has no fixed observers
     EXPECT_EQ(ValidateFragment(ok, &sf, 0, 1 << 20).code(), StatusCode::kInvalidArgument);
   }
   {
@@ -297,7 +299,8 @@ class ServiceTest : public ::testing::Test {
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
     auto stream = stub_->Session(&ctx);
     v1::LearnerMessage in;
-    if (stream->Read(&in) && in.has_weights() && first_version) *first_version = in.weights().version();
+    if (stream->Read(&in) && in.has_weights() && first_version)
+      *first_version = in.weights().version();
     for (const auto& m : msgs) {
       if (!stream->Write(m)) break;
     }
@@ -333,7 +336,8 @@ TEST_F(ServiceTest, RefusesWrongProtocolVersion) {
   v1::HelloReply r;
   const grpc::Status st = Hello(wire::kProtocolVersion + 41, 4, &r);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
-  EXPECT_NE(st.error_message().find("protocol version 42"), std::string::npos) << st.error_message();
+  EXPECT_NE(st.error_message().find("protocol version 42"), std::string::npos)
+      << st.error_message();
   EXPECT_EQ(service_->counters().hellos_refused.load(), 1);
 }
 
@@ -391,8 +395,13 @@ TEST_F(ServiceTest, FullQueueStopsReadingUntilSpaceAndWeightsReachSessions) {
   ASSERT_TRUE(stream->Read(&in));
   ASSERT_TRUE(in.has_weights());
   for (uint64_t i = 0; i < 5; ++i) ASSERT_TRUE(stream->Write(MakeMsg(r.actor_id(), 4, 8, 0, i)));
-  // Capacity 2: two queued, one pending in the reactor, the rest in flight.
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // Capacity 2: two queued, one pending in the reactor (it waits: backpressure), the rest in
+  // flight; the queue never holds more.
+  EXPECT_TRUE(testproc::WaitUntil(
+      [&] {
+        return service_->QueueSize() == 2u && service_->counters().backpressure_waits.load() >= 1;
+      },
+      30));
   EXPECT_EQ(service_->QueueSize(), 2u);
   EXPECT_GE(service_->counters().backpressure_waits.load(), 1);
   QueuedFragment q;

@@ -1,4 +1,4 @@
-// Learner crash and resume with the binaries (issue 7 item 1): cotrain-learner is killed with
+// Learner crash and resume with the binaries: cotrain-learner is killed with
 // SIGKILL mid-run and restarted with --resume while the same two cotrain-actor processes keep
 // running; they reconnect by themselves, every counter continues and the run ends at the budget.
 // Then the newest checkpoints are damaged (a truncated file, a missing COMPLETE marker) and a
@@ -8,21 +8,16 @@
 #include <nlohmann/json.hpp>
 
 #include "common/config/config.h"
-#include "tests/service/proc_util.h"
+#include "tests/testing/process.h"
 
 namespace cotrain {
 namespace {
 
 using namespace testproc;  // NOLINT: test helpers
 
-constexpr long long kBudget = 12288;   // 24 iterations of 512 env steps
-constexpr int kCheckpointEvery = 2;    // iterations
-constexpr int kDelayMs = 40;           // --debug-train-delay-ms: the kill lands mid-run
-// The resumed learner's delay: its 14 remaining iterations take at least 7 s, so that an actor
-// that is between two reconnect attempts (up to 2 s backoff plus a 5 s Hello deadline) when it
-// starts still registers before the budget is reached. With 40 ms a loaded CI machine lost that
-// race: the run finished on one actor while the other was still napping.
-constexpr int kResumeDelayMs = 500;
+constexpr long long kBudget = 12288;  // 24 iterations of 512 env steps
+constexpr int kCheckpointEvery = 2;   // iterations
+constexpr int kDelayMs = 40;          // --debug-train-delay-ms: the kill lands mid-run
 
 Config ResumeConfig() {
   Config c;
@@ -48,20 +43,36 @@ RunFiles PrepareRun(const std::string& name) {
   RunFiles r;
   r.dir = TempDir("resume_" + name);
   r.run = r.dir / "run";
-  r.port = FreePort();
   r.config = r.dir / "config.yaml";
   std::ofstream(r.config) << DumpConfig(ResumeConfig());
   return r;
 }
 
-pid_t StartLearner(const RunFiles& r, long long steps, bool resume, const std::string& log,
-                   int delay_ms = kDelayMs) {
-  std::vector<std::string> args = {Bin("cotrain-learner"), "--config", r.config.string(),
-                                   "--listen", "127.0.0.1:" + std::to_string(r.port), "--run-dir",
-                                   r.run.string(), "--steps", std::to_string(steps),
-                                   "--debug-train-delay-ms", std::to_string(delay_ms)};
+// The first learner of a run picks its port (--listen 127.0.0.1:0, read back from --port-file);
+// later learners of the run listen on that same port, where the running actors keep retrying.
+// Training starts once `wait_for_actors` actors have registered.
+pid_t StartLearner(RunFiles* r, long long steps, bool resume, const std::string& log,
+                   int delay_ms = kDelayMs, int wait_for_actors = 0) {
+  const fs::path port_file = r->dir / (log + ".port");
+  std::vector<std::string> args = {Bin("cotrain-learner"),
+                                   "--config",
+                                   r->config.string(),
+                                   "--listen",
+                                   "127.0.0.1:" + std::to_string(r->port),
+                                   "--port-file",
+                                   port_file.string(),
+                                   "--run-dir",
+                                   r->run.string(),
+                                   "--steps",
+                                   std::to_string(steps),
+                                   "--debug-train-delay-ms",
+                                   std::to_string(delay_ms),
+                                   "--wait-for-actors",
+                                   std::to_string(wait_for_actors)};
   if (resume) args.push_back("--resume");
-  return Spawn(args, r.dir / log);
+  const pid_t pid = Spawn(args, r->dir / log);
+  if (r->port == 0) r->port = std::max(0, LearnerPort(port_file, pid, 60));
+  return pid;
 }
 
 pid_t StartActor(const RunFiles& r, int i) {
@@ -113,9 +124,10 @@ long long ResumedIteration(const std::string& log) {
 }
 
 TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
-  const RunFiles r = PrepareRun("kill9");
-  const pid_t learner = StartLearner(r, kBudget, false, "learner1.log");
+  RunFiles r = PrepareRun("kill9");
+  const pid_t learner = StartLearner(&r, kBudget, false, "learner1.log");
   ASSERT_GT(learner, 0);
+  ASSERT_GT(r.port, 0) << Slurp(r.dir / "learner1.log");
   const pid_t actors[2] = {StartActor(r, 1), StartActor(r, 2)};
   ASSERT_GT(actors[0], 0);
   ASSERT_GT(actors[1], 0);
@@ -126,7 +138,8 @@ TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
   while (Clock::now() < deadline && !fs::exists(half) && Poll(learner) == -1)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   ASSERT_TRUE(fs::exists(half)) << Slurp(r.dir / "learner1.log");
-  std::this_thread::sleep_for(std::chrono::milliseconds(60));  // some work after the checkpoint
+  // Some work after the checkpoint: the rows of iteration 11 and later are lost with the kill.
+  EXPECT_TRUE(WaitUntil([&] { return ReadCsv(r.run / "metrics.csv").size() >= 12; }, 30));
   ASSERT_EQ(kill(learner, SIGKILL), 0);
   EXPECT_EQ(WaitFor(learner, 10), 128 + SIGKILL);
   const auto before = ReadCsv(r.run / "metrics.csv");
@@ -134,12 +147,18 @@ TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
   const long long last_before = std::stoll(before.back()[0]);
   EXPECT_LT(last_before, kBudget / 512) << "the kill must land before the budget";
 
-  // The actors stay up on their own while no learner is there.
-  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
-  EXPECT_EQ(Poll(actors[0]), -1) << Slurp(r.dir / "actor1.log");
-  EXPECT_EQ(Poll(actors[1]), -1) << Slurp(r.dir / "actor2.log");
+  // The actors stay up on their own while no learner is there: each notices the lost session
+  // and keeps retrying.
+  for (int i = 0; i < 2; ++i) {
+    const fs::path log = r.dir / ("actor" + std::to_string(i + 1) + ".log");
+    EXPECT_TRUE(
+        WaitUntil([&] { return Slurp(log).find("not reachable") != std::string::npos; }, 30))
+        << Slurp(log);
+    EXPECT_EQ(Poll(actors[i]), -1) << Slurp(log);
+  }
 
-  const pid_t learner2 = StartLearner(r, kBudget, true, "learner2.log", kResumeDelayMs);
+  // The resumed learner trains once both actors have registered with it again.
+  const pid_t learner2 = StartLearner(&r, kBudget, true, "learner2.log", 0, /*wait_for_actors=*/2);
   ASSERT_GT(learner2, 0);
   EXPECT_EQ(WaitFor(learner2, 60), 0) << Slurp(r.dir / "learner2.log");
   for (int i = 0; i < 2; ++i) {
@@ -186,9 +205,9 @@ TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
   EXPECT_EQ(st["extra"]["dropped_steps"].get<long long>(), std::stoll(rows.back()[dropped_col]));
   // At the budget nothing is left in a batch: every env step the learner took off its queue (in
   // the processes whose work the checkpoint holds) was trained or dropped for policy lag.
-  EXPECT_EQ(st["extra"]["received_steps"].get<long long>(),
-            st["counters"]["env_steps"].get<long long>() +
-                st["extra"]["dropped_steps"].get<long long>())
+  EXPECT_EQ(
+      st["extra"]["received_steps"].get<long long>(),
+      st["counters"]["env_steps"].get<long long>() + st["extra"]["dropped_steps"].get<long long>())
       << st.dump();
   EXPECT_TRUE(fs::exists(r.run / "export" / "observer.pt"));
   EXPECT_TRUE(fs::exists(r.run / "export" / "target.pt"));
@@ -209,12 +228,11 @@ TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
   fs::resize_file(newest / "observer_model.pt", fs::file_size(newest / "observer_model.pt") / 2);
   fs::remove(second / "COMPLETE");
   const pid_t a3 = StartActor(r, 3);
-  const pid_t learner3 = StartLearner(r, kBudget + 1024, true, "learner3.log");
+  const pid_t learner3 = StartLearner(&r, kBudget + 1024, true, "learner3.log", 0, 1);
   EXPECT_EQ(WaitFor(learner3, 60), 0) << Slurp(r.dir / "learner3.log");
   EXPECT_EQ(WaitFor(a3, 30), 0) << Slurp(r.dir / "actor3.log");
   const std::string log3 = Slurp(r.dir / "learner3.log");
-  EXPECT_NE(log3.find(newest.string() + "': observer_model.pt has"), std::string::npos)
-      << log3;
+  EXPECT_NE(log3.find(newest.string() + "': observer_model.pt has"), std::string::npos) << log3;
   EXPECT_NE(log3.find(second.string() + "' is partial"), std::string::npos) << log3;
   EXPECT_EQ(ResumedIteration(log3), third_it) << log3;
   const auto rows3 = CheckMetrics(r);
@@ -223,10 +241,10 @@ TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
 }
 
 TEST(ResumeTest, NoLoadableCheckpointIsAClearError) {
-  const RunFiles r = PrepareRun("none");
+  RunFiles r = PrepareRun("none");
   // An empty run dir.
   fs::create_directories(r.run);
-  const pid_t l1 = StartLearner(r, kBudget, true, "empty.log");
+  const pid_t l1 = StartLearner(&r, kBudget, true, "empty.log");
   EXPECT_EQ(WaitFor(l1, 60), 1) << Slurp(r.dir / "empty.log");
   const std::string empty = Slurp(r.dir / "empty.log");
   EXPECT_NE(empty.find("no checkpoint in"), std::string::npos) << empty;
@@ -243,7 +261,7 @@ TEST(ResumeTest, NoLoadableCheckpointIsAClearError) {
   }
   std::ofstream(ck / "config.yaml") << DumpConfig(ResumeConfig());
   std::ofstream(ck / "COMPLETE") << "ckpt-00000002\n";
-  const pid_t l2 = StartLearner(r, kBudget, true, "corrupt.log");
+  const pid_t l2 = StartLearner(&r, kBudget, true, "corrupt.log");
   EXPECT_EQ(WaitFor(l2, 60), 1) << Slurp(r.dir / "corrupt.log");
   const std::string corrupt = Slurp(r.dir / "corrupt.log");
   EXPECT_NE(corrupt.find("no loadable checkpoint"), std::string::npos) << corrupt;

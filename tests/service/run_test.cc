@@ -23,8 +23,7 @@
 #include "common/config/config.h"
 #include "common/nn/checkpoint_layout.h"
 #include "learner/server/learner_run.h"
-#include "tests/service/proc_util.h"
-
+#include "tests/testing/process.h"
 
 namespace cotrain {
 namespace {
@@ -33,12 +32,13 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 using testproc::Bin;
 using testproc::Column;
-using testproc::FreePort;
+using testproc::LearnerPort;
 using testproc::ReadCsv;
 using testproc::Slurp;
 using testproc::Spawn;
 using testproc::TempDir;
 using testproc::WaitFor;
+using testproc::WaitUntil;
 
 Config TinyConfig(long long steps) {
   Config c;
@@ -134,7 +134,7 @@ TEST(LearnerInProcessTest, TwoActorsTrainToTheBudgetAndTotalsAddUp) {
   fs::remove_all(dir);
 }
 
-// Issue 9: with the opponent pool on, snapshots travel to the actor with the weights, the actor
+// With the opponent pool on, snapshots travel to the actor with the weights, the actor
 // plays them and sends the episodes back, and the learner scores them and reports the pool.
 TEST(LearnerInProcessTest, OpponentPoolSnapshotsReachTheActorAndEpisodesComeBack) {
   const fs::path dir = TempDir("pool");
@@ -225,14 +225,13 @@ TEST(LearnerInProcessTest, SyncModeTrainsOnlyOnCurrentVersionFragments) {
 
 struct RunFiles {
   fs::path dir;
-  int port = 0;
+  int port = 0;  // set by StartLearner from the learner's --port-file
   fs::path config;
 };
 
 RunFiles PrepareRun(const std::string& name) {
   RunFiles r;
   r.dir = TempDir(name);
-  r.port = FreePort();
   r.config = r.dir / "config.yaml";
   std::ofstream(r.config) << DumpConfig(TinyConfig(4096));
   return r;
@@ -244,32 +243,60 @@ pid_t StartActor(const RunFiles& r, int i) {
                r.dir / ("actor" + std::to_string(i) + ".log"));
 }
 
-pid_t StartLearner(const RunFiles& r, long long steps, bool resume, const std::string& log,
-                   int delay_ms = 0) {
-  std::vector<std::string> args = {Bin("cotrain-learner"), "--config", r.config.string(),
-                                   "--listen", "127.0.0.1:" + std::to_string(r.port), "--run-dir",
-                                   (r.dir / "run").string(), "--steps", std::to_string(steps)};
+// Starts the learner on a port of its own choosing (--listen 127.0.0.1:0) and waits for its
+// --port-file, so that parallel tests never race for a port; r->port is then set.
+pid_t StartLearner(RunFiles* r, long long steps, bool resume, const std::string& log,
+                   int wait_for_actors = 0, int delay_ms = 0) {
+  const fs::path port_file = r->dir / (log + ".port");
+  fs::remove(port_file);
+  std::vector<std::string> args = {Bin("cotrain-learner"),
+                                   "--config",
+                                   r->config.string(),
+                                   "--listen",
+                                   "127.0.0.1:0",
+                                   "--port-file",
+                                   port_file.string(),
+                                   "--run-dir",
+                                   (r->dir / "run").string(),
+                                   "--steps",
+                                   std::to_string(steps),
+                                   "--wait-for-actors",
+                                   std::to_string(wait_for_actors)};
   if (resume) args.push_back("--resume");
   if (delay_ms > 0) {
     args.push_back("--debug-train-delay-ms");
     args.push_back(std::to_string(delay_ms));
   }
-  return Spawn(args, r.dir / log);
+  const pid_t pid = Spawn(args, r->dir / log);
+  r->port = LearnerPort(port_file, pid, 60);
+  return pid;
+}
+
+// An exception that escapes every handler still ends the process with one error line and exit 1,
+// not an abort with a stack trace.
+TEST(EndToEndTest, AnEscapedExceptionIsAnErrorLineAndExitOne) {
+  const fs::path dir = TempDir("throw");
+  const pid_t l =
+      Spawn({Bin("cotrain-learner"), "--run-dir", (dir / "run").string(), "--debug-throw"},
+            dir / "learner.log");
+  ASSERT_GT(l, 0);
+  EXPECT_EQ(WaitFor(l, 60), 1) << Slurp(dir / "learner.log");
+  EXPECT_NE(Slurp(dir / "learner.log").find("cotrain-learner: internal error: --debug-throw"),
+            std::string::npos)
+      << Slurp(dir / "learner.log");
+  fs::remove_all(dir);
 }
 
 TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
-  const RunFiles r = PrepareRun("e2e");
-  // Actors first: they must wait and retry until the learner is up.
+  RunFiles r = PrepareRun("e2e");
+  // The budget starts once both actors have registered (--wait-for-actors 2): however fast the
+  // 16 iterations run, both actors take part in the run and get its Stop.
+  const pid_t l = StartLearner(&r, 8192, false, "learner.log", /*wait_for_actors=*/2);
+  ASSERT_GT(l, 0);
+  ASSERT_GT(r.port, 0) << Slurp(r.dir / "learner.log");
   const pid_t a0 = StartActor(r, 0), a1 = StartActor(r, 1);
   ASSERT_GT(a0, 0);
   ASSERT_GT(a1, 0);
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  // 16 iterations of at least 500 ms keep the learner up for 8 s or more, so that both actors
-  // (in retry backoff, up to 2 s, since they started first) connect before it ends. Without the
-  // delay the 16 iterations took 0.2 s on a loaded CI machine and one actor missed the whole run
-  // and waited out --give-up-after (seen twice in CI, with 6 and with 16 undelayed iterations).
-  const pid_t l = StartLearner(r, 8192, false, "learner.log", 500);
-  ASSERT_GT(l, 0);
   EXPECT_EQ(WaitFor(l, 60), 0) << Slurp(r.dir / "learner.log");
   // Both actors exit 0: on Stop, or, when one arrives while the learner is stopping, because
   // the learner's grace period tells it the run finished (docs/service.md).
@@ -288,8 +315,9 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
   EXPECT_NE(log.find("it 1 |"), std::string::npos) << log;
 
   // Resume with a larger budget: continues the iterations, appends to metrics.csv.
+  const pid_t l2 = StartLearner(&r, 10240, true, "learner2.log", /*wait_for_actors=*/1);
+  ASSERT_GT(r.port, 0) << Slurp(r.dir / "learner2.log");
   const pid_t a2 = StartActor(r, 2);
-  const pid_t l2 = StartLearner(r, 10240, true, "learner2.log");
   EXPECT_EQ(WaitFor(l2, 60), 0) << Slurp(r.dir / "learner2.log");
   EXPECT_EQ(WaitFor(a2, 35), 0) << Slurp(r.dir / "actor2.log");
   const std::string log2 = Slurp(r.dir / "learner2.log");
@@ -301,20 +329,19 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
 }
 
 TEST(EndToEndTest, AnActorKilledMidRunDoesNotStopTraining) {
-  const RunFiles r = PrepareRun("kill");
-  // 80 iterations of at least 50 ms: the learner is still training when the kill lands (an
-  // undelayed iteration can take ~12 ms here, which would leave well under a second).
-  const pid_t l = StartLearner(r, 40960, false, "learner.log", 50);
+  RunFiles r = PrepareRun("kill");
+  // 80 iterations of at least 50 ms (a deliberately slow learner): still training when the kill
+  // lands, two iterations after both actors registered.
+  const pid_t l = StartLearner(&r, 40960, false, "learner.log", /*wait_for_actors=*/2, 50);
+  ASSERT_GT(r.port, 0) << Slurp(r.dir / "learner.log");
   const pid_t a0 = StartActor(r, 0), a1 = StartActor(r, 1);
-  // Wait for two iterations, then SIGKILL one actor.
-  const auto end = Clock::now() + std::chrono::seconds(30);
-  // ... and until both actors are registered and streaming.
-  while (Clock::now() < end && (ReadCsv(r.dir / "run" / "metrics.csv").size() < 3 ||
-                                Slurp(r.dir / "learner.log").find("registered as actor-2") ==
-                                    std::string::npos))
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  ASSERT_GE(ReadCsv(r.dir / "run" / "metrics.csv").size(), 3u) << Slurp(r.dir / "learner.log");
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        return ReadCsv(r.dir / "run" / "metrics.csv").size() >= 3 &&
+               Slurp(r.dir / "learner.log").find("registered as actor-2") != std::string::npos;
+      },
+      60))
+      << Slurp(r.dir / "learner.log");
   kill(a1, SIGKILL);
   EXPECT_EQ(WaitFor(a1, 5), 128 + SIGKILL);
   // Hang guards, not speed targets: the run takes ~5 s alone but >60 s at load average ~30.
@@ -327,12 +354,12 @@ TEST(EndToEndTest, AnActorKilledMidRunDoesNotStopTraining) {
 }
 
 TEST(EndToEndTest, SigtermCheckpointsStopsActorsAndExitsZero) {
-  const RunFiles r = PrepareRun("term");
-  const pid_t l = StartLearner(r, 10000000, false, "learner.log");
+  RunFiles r = PrepareRun("term");
+  const pid_t l = StartLearner(&r, 10000000, false, "learner.log");
+  ASSERT_GT(r.port, 0) << Slurp(r.dir / "learner.log");
   const pid_t a0 = StartActor(r, 0);
-  const auto end = Clock::now() + std::chrono::seconds(30);
-  while (Clock::now() < end && ReadCsv(r.dir / "run" / "metrics.csv").size() < 2)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_TRUE(WaitUntil([&] { return ReadCsv(r.dir / "run" / "metrics.csv").size() >= 2; }, 60))
+      << Slurp(r.dir / "learner.log");
   kill(l, SIGTERM);
   EXPECT_EQ(WaitFor(l, 30), 0) << Slurp(r.dir / "learner.log");
   EXPECT_EQ(WaitFor(a0, 10), 0) << Slurp(r.dir / "actor0.log");

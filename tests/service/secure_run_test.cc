@@ -21,9 +21,8 @@
 #include "common/config/config.h"
 #include "cotrain/v1/learner.grpc.pb.h"
 #include "learner/server/learner_run.h"
-#include "learner/server/security.h"
-#include "proto/wire/auth.h"
 #include "proto/wire/protocol.h"
+#include "proto/wire/security.h"
 #include "tests/service/test_certs.h"
 
 extern char** environ;
@@ -39,7 +38,9 @@ using cotrain::testing::OtherCerts;
 using cotrain::testing::Slurp;
 using cotrain::testing::TempDir;
 
-bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+bool Contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
 
 Config TinyConfig(long long steps) {
   Config c;
@@ -54,15 +55,15 @@ Config TinyConfig(long long steps) {
   return c;
 }
 
-server::ServerSecurity Security() {
-  server::SecurityFlags f;
+wire::ServerSecurity Security() {
+  wire::SecurityFlags f;
   f.listen = "127.0.0.1:0";
   f.tls_cert_file = Certs().cert().string();
   f.tls_key_file = Certs().key().string();
   f.token_file = Certs().token_file().string();
-  Result<server::ServerSecurity> s = server::LoadServerSecurity(f);
+  Result<wire::ServerSecurity> s = wire::LoadServerSecurity(f);
   EXPECT_TRUE(s.ok()) << s.status().message();
-  return s.ok() ? *s : server::ServerSecurity{};
+  return s.ok() ? *s : wire::ServerSecurity{};
 }
 
 // A learner in a thread; Start() returns its port.
@@ -183,8 +184,8 @@ TEST(GraceTest, AnActorArrivingWhileTheLearnerStopsIsToldToStopAndExitsZero) {
   l.o.stop = &learner_stop;
   l.o.stop_grace_s = 120;  // long: the test ends the grace by stopping every actor it registered
   const int port = l.Start();
-  auto stub = v1::Learner::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
-                                                       grpc::InsecureChannelCredentials()));
+  auto stub = v1::Learner::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
   auto hello = [&](v1::HelloReply* r) {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
@@ -235,53 +236,21 @@ TEST(GraceTest, AnActorArrivingWhileTheLearnerStopsIsToldToStopAndExitsZero) {
 
 // ---- the binaries ----
 
-std::string Bin(const std::string& name) {
-  const char* b = std::getenv("COTRAIN_BIN");
-  return (fs::path(b ? b : "build/bin") / name).string();
-}
-
-pid_t Spawn(const std::vector<std::string>& args, const fs::path& log,
-            const std::vector<std::string>& extra_env = {}) {
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  posix_spawn_file_actions_adddup2(&fa, 1, 2);
-  std::vector<char*> argv;
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  std::vector<char*> envp;
-  for (char** e = environ; *e; ++e) {
-    if (std::string(*e).rfind("COTRAIN_TOKEN=", 0) != 0) envp.push_back(*e);
-  }
-  for (const auto& e : extra_env) envp.push_back(const_cast<char*>(e.c_str()));
-  envp.push_back(nullptr);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), envp.data());
-  posix_spawn_file_actions_destroy(&fa);
-  return rc == 0 ? pid : -1;
-}
-
-int WaitFor(pid_t pid, double seconds) {
-  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
-  int status = 0;
-  while (Clock::now() < end) {
-    if (waitpid(pid, &status, WNOHANG) == pid)
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, &status, 0);
-  return -1;
-}
+using testproc::Bin;
+using testproc::Spawn;
+using testproc::WaitFor;
 
 TEST(SecureBinaryTest, NoTokenOnTheCommandLine) {
   const fs::path dir = TempDir("cli");
-  pid_t p = Spawn({Bin("cotrain-actor"), "--learner", "127.0.0.1:1", "--token",
-                   "0123456789abcdef0123"}, dir / "actor.log");
-  EXPECT_EQ(WaitFor(p, 30), 1);
-  EXPECT_TRUE(Contains(Slurp(dir / "actor.log"), "--token is not accepted")) << Slurp(dir / "actor.log");
+  pid_t p =
+      Spawn({Bin("cotrain-actor"), "--learner", "127.0.0.1:1", "--token", "0123456789abcdef0123"},
+            dir / "actor.log");
+  EXPECT_EQ(WaitFor(p, 30), 2);
+  EXPECT_TRUE(Contains(Slurp(dir / "actor.log"), "--token is not accepted"))
+      << Slurp(dir / "actor.log");
   p = Spawn({Bin("cotrain-learner"), "--run-dir", (dir / "run").string(), "--token",
-             "0123456789abcdef0123"}, dir / "learner.log");
+             "0123456789abcdef0123"},
+            dir / "learner.log");
   EXPECT_EQ(WaitFor(p, 30), 2);
   EXPECT_TRUE(Contains(Slurp(dir / "learner.log"), "--token is not accepted"))
       << Slurp(dir / "learner.log");
@@ -289,7 +258,8 @@ TEST(SecureBinaryTest, NoTokenOnTheCommandLine) {
   // --help lists the security flags.
   p = Spawn({Bin("cotrain-actor"), "--help"}, dir / "help.log");
   EXPECT_EQ(WaitFor(p, 30), 0);
-  for (const char* f : {"--tls-ca", "--tls-server-name", "--token-file", "COTRAIN_TOKEN", "Exit codes"})
+  for (const char* f :
+       {"--tls-ca", "--tls-server-name", "--token-file", "COTRAIN_TOKEN", "Exit codes"})
     EXPECT_TRUE(Contains(Slurp(dir / "help.log"), f)) << f;
   p = Spawn({Bin("cotrain-learner"), "--help"}, dir / "help2.log");
   EXPECT_EQ(WaitFor(p, 30), 0);
@@ -300,19 +270,23 @@ TEST(SecureBinaryTest, NoTokenOnTheCommandLine) {
 
 TEST(SecureBinaryTest, NonLoopbackPlaintextNeedsInsecure) {
   const fs::path dir = TempDir("insecure");
-  pid_t p = Spawn({Bin("cotrain-learner"), "--listen", "0.0.0.0:0", "--run-dir",
-                   (dir / "run").string()}, dir / "refused.log");
+  pid_t p =
+      Spawn({Bin("cotrain-learner"), "--listen", "0.0.0.0:0", "--run-dir", (dir / "run").string()},
+            dir / "refused.log");
   EXPECT_EQ(WaitFor(p, 30), 2);
   const std::string refused = Slurp(dir / "refused.log");
-  EXPECT_TRUE(Contains(refused, "refusing to listen on non-loopback address '0.0.0.0:0'")) << refused;
+  EXPECT_TRUE(Contains(refused, "refusing to listen on non-loopback address '0.0.0.0:0'"))
+      << refused;
   // A token alone (from COTRAIN_TOKEN) is not enough either.
   p = Spawn({Bin("cotrain-learner"), "--listen", "0.0.0.0:0", "--run-dir", (dir / "run").string()},
             dir / "token_only.log", {"COTRAIN_TOKEN=" + Certs().token});
   EXPECT_EQ(WaitFor(p, 30), 2);
-  EXPECT_TRUE(Contains(Slurp(dir / "token_only.log"), "without TLS")) << Slurp(dir / "token_only.log");
+  EXPECT_TRUE(Contains(Slurp(dir / "token_only.log"), "without TLS"))
+      << Slurp(dir / "token_only.log");
   // With --insecure it serves; SIGTERM ends it with 0.
   p = Spawn({Bin("cotrain-learner"), "--listen", "0.0.0.0:0", "--insecure", "--run-dir",
-             (dir / "run").string()}, dir / "insecure.log");
+             (dir / "run").string()},
+            dir / "insecure.log");
   ASSERT_GT(p, 0);
   const auto end = Clock::now() + std::chrono::seconds(60);
   while (Clock::now() < end && !Contains(Slurp(dir / "insecure.log"), "listening on"))
@@ -330,7 +304,8 @@ TEST(SecureBinaryTest, NonLoopbackPlaintextNeedsInsecure) {
   const auto end2 = Clock::now() + std::chrono::seconds(60);
   while (Clock::now() < end2 && !Contains(Slurp(dir / "secure.log"), "listening on"))
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  EXPECT_TRUE(Contains(Slurp(dir / "secure.log"), "TLS, token required")) << Slurp(dir / "secure.log");
+  EXPECT_TRUE(Contains(Slurp(dir / "secure.log"), "TLS, token required"))
+      << Slurp(dir / "secure.log");
   kill(p, SIGTERM);
   EXPECT_EQ(WaitFor(p, 60), 0) << Slurp(dir / "secure.log");
   // An unreadable certificate is named.

@@ -11,7 +11,7 @@
 #include <sstream>
 #include <string>
 
-#include "tests/service/proc_util.h"
+#include "tests/testing/process.h"
 
 namespace cotrain::testing {
 

@@ -1,12 +1,11 @@
-// Helpers of the tests that run the cotrain-learner and cotrain-actor binaries (COTRAIN_BIN) as
-// child processes: spawn with a log file, wait with a deadline, read logs, CSV and /proc.
+// Shared by every test that runs the binaries (COTRAIN_BIN) as child processes: spawn with a log
+// file, wait for a condition or an exit with a deadline (never a fixed sleep), the learner's port
+// from its --port-file (no probing for a free port), read logs, CSV and /proc.
 #pragma once
 
 #include <fcntl.h>
-#include <netinet/in.h>
 #include <signal.h>
 #include <spawn.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,6 +13,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -38,22 +38,21 @@ inline std::string Bin(const std::string& name) {
   return (fs::path(b ? b : "build/bin") / name).string();
 }
 
-// A TCP port of 127.0.0.1 that was free a moment ago.
-inline int FreePort() {
-  int s = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  bind(s, reinterpret_cast<sockaddr*>(&a), sizeof(a));
-  socklen_t len = sizeof(a);
-  getsockname(s, reinterpret_cast<sockaddr*>(&a), &len);
-  close(s);
-  return ntohs(a.sin_port);
+// True as soon as `done()` holds, false if it still does not after `seconds` (polled every 10 ms).
+inline bool WaitUntil(const std::function<bool()>& done, double seconds) {
+  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
+  while (!done()) {
+    if (Clock::now() >= end) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
 }
 
-// Starts `args` (args[0] a path) with stdout and stderr appended to `log`. -1 on failure.
-inline pid_t Spawn(const std::vector<std::string>& args, const fs::path& log) {
+// Starts `args` (args[0] a path) with stdout and stderr appended to `log`, in this process's
+// environment without COTRAIN_TOKEN (a token of the user's shell must not leak into a test) plus
+// `extra_env` ("NAME=value"). -1 on failure.
+inline pid_t Spawn(const std::vector<std::string>& args, const fs::path& log,
+                   const std::vector<std::string>& extra_env = {}) {
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
   posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
@@ -61,10 +60,40 @@ inline pid_t Spawn(const std::vector<std::string>& args, const fs::path& log) {
   std::vector<char*> argv;
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
+  std::vector<char*> envp;
+  for (char** e = environ; *e; ++e) {
+    if (std::string(*e).rfind("COTRAIN_TOKEN=", 0) != 0) envp.push_back(*e);
+  }
+  for (const auto& e : extra_env) envp.push_back(const_cast<char*>(e.c_str()));
+  envp.push_back(nullptr);
   pid_t pid = -1;
-  const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ);
+  const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), envp.data());
   posix_spawn_file_actions_destroy(&fa);
   return rc == 0 ? pid : -1;
+}
+
+// True when child `pid` has exited (a zombie, not yet reaped: WaitFor still gets its status).
+inline bool Exited(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat;
+  if (!std::getline(in, stat)) return true;
+  const size_t paren = stat.rfind(')');
+  return paren == std::string::npos || paren + 2 >= stat.size() || stat[paren + 2] == 'Z';
+}
+
+// The port a learner started with `--listen 127.0.0.1:0 --port-file FILE` bound, once FILE
+// exists (it is written atomically); -1 if it does not within `seconds` or `pid` exits first.
+inline int LearnerPort(const fs::path& port_file, pid_t pid, double seconds) {
+  int port = -1;
+  WaitUntil(
+      [&] {
+        std::ifstream in(port_file);
+        if (in >> port && port > 0) return true;
+        port = -1;
+        return pid > 0 && Exited(pid);  // exited without a port: give up
+      },
+      seconds);
+  return port;
 }
 
 // Exit code of a finished child, 128 + signal if it was killed; -1 if it still runs.

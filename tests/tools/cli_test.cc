@@ -1,16 +1,15 @@
 // Runs the built `cotrain` binary (path from COTRAIN_BIN, set by CTest).
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <string>
-
-#include <unistd.h>
 
 namespace {
 
@@ -43,7 +42,8 @@ RunResult Cotrain(const std::string& args) {
 }
 
 TEST(CotrainCli, EvalJsonHasFourCellsAndIsDeterministic) {
-  const std::string args = "eval --observer p,random --target p,random --episodes 30 --seed 1 --format json";
+  const std::string args =
+      "eval --observer p,random --target p,random --episodes 30 --seed 1 --format json";
   const RunResult a = Cotrain(args);
   ASSERT_EQ(a.code, 0) << a.err;
   const RunResult b = Cotrain(args);
@@ -70,7 +70,8 @@ TEST(CotrainCli, EvalMarkdownTable) {
 
 TEST(CotrainCli, BadArgumentsExitNonZeroWithOneLine) {
   for (const std::string args :
-       {"eval --observer bogus --target p --episodes 3", "eval --observer p --target p --episodes 0",
+       {"eval --observer bogus --target p --episodes 3",
+        "eval --observer p --target p --episodes 0",
         "eval --observer p --target p --config /nonexistent.yaml",
         "eval --observer p --target p --format xml", "eval --target p", "frobnicate",
         "rollout --observer p --target p --episodes 1 --trace /nonexistent/dir/t.csv"}) {

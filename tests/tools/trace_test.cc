@@ -19,11 +19,12 @@ std::vector<std::string> Split(const std::string& line) {
 
 TEST(Trace, HeaderHasSpecColumnsInOrder) {
   const std::vector<std::string> spec = {
-      "episode", "t", "obs_x", "obs_y", "obs_phi", "obs_omega", "tgt_x", "tgt_y", "tgt_phi",
-      "tgt_omega", "measured", "z_range", "z_bearing", "est_px", "est_py", "est_vx", "est_vy",
-      "p00", "p01", "p02", "p03", "p11", "p12", "p13", "p22", "p23", "p33", "entropy", "kappa",
-      "o_obs0", "o_obs1", "o_obs2", "o_obs3", "o_obs4", "o_obs5", "o_tgt0", "o_tgt1", "o_tgt2",
-      "o_tgt3", "r_obs", "r_tgt", "terminated", "truncated", "a_obs", "a_tgt"};
+      "episode", "t",          "obs_x",     "obs_y",   "obs_phi",   "obs_omega", "tgt_x",  "tgt_y",
+      "tgt_phi", "tgt_omega",  "measured",  "z_range", "z_bearing", "est_px",    "est_py", "est_vx",
+      "est_vy",  "p00",        "p01",       "p02",     "p03",       "p11",       "p12",    "p13",
+      "p22",     "p23",        "p33",       "entropy", "kappa",     "o_obs0",    "o_obs1", "o_obs2",
+      "o_obs3",  "o_obs4",     "o_obs5",    "o_tgt0",  "o_tgt1",    "o_tgt2",    "o_tgt3", "r_obs",
+      "r_tgt",   "terminated", "truncated", "a_obs",   "a_tgt"};
   EXPECT_EQ(Split(TraceHeader()), spec);
 }
 
