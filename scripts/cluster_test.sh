@@ -3,9 +3,12 @@
 # hosts, each joined to a bridge in the root namespace by a veth pair (10.213.0.1 learner,
 # .2 and .3 actors). The learner serves TLS with a token on its own address; the actors verify it
 # against the CA of scripts/make_certs.sh and present the token from a file. Mid-run the first
-# actor's link is cut for --cut seconds and restored: that actor must reconnect by itself and
-# training must go on. At the end: learner and both actors exited 0, the export exists, and the
-# bytes on each actor's link per env step and per weight update are printed.
+# actor's link is cut for --cut seconds (longer than the learner's keepalive) and restored: the
+# learner must mark that session lost while the link is down and count it, the actor must
+# reconnect by itself and training must go on. At the end: learner and both actors exited 0, the
+# export exists, and the bytes on each actor's link per env step and per weight update are printed.
+# Then the learner's own link is cut: shorter than the actors' --give-up-after they keep retrying
+# and reconnect; for good, they exit 3 and not before --give-up-after.
 # Also checked: the learner refuses a plaintext non-loopback listen, and an actor with a wrong
 # token is refused with UNAUTHENTICATED and gives up with a nonzero exit.
 # Everything it made (namespaces, links, processes) is removed on exit, also on failure.
@@ -17,10 +20,10 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BIN="${COTRAIN_BIN:-$ROOT/build/bin}"
 [[ "$BIN" = /* ]] || BIN="$ROOT/$BIN"
-STEPS=300000
+STEPS=600000           # >= 148 iterations of >= 0.25 s: the run outlasts the cut
 DELAY_MS=250
 ENVS=32
-CUT=15
+CUT=20                   # > the learner's keepalive (10 s ping + 5 s timeout)
 OUT=""
 CONFIG="$ROOT/configs/default.yaml"
 while [[ $# -gt 0 ]]; do
@@ -178,6 +181,9 @@ log "cutting a1's link at $before env steps for $CUT s"
 ip link set "${P}a1" down
 sleep "$CUT"
 during=$(steps_done)
+# The learner noticed the dead connection by its keepalive while the link was still down.
+grep -q "actor session 'actor-.*' ended before the stop (cancelled or broken)" "$OUT/learner.log" \
+  || fail "the learner did not mark a1's session lost within the $CUT s cut"
 ip link set "${P}a1" up
 a1_up_restored=$(cat "/sys/class/net/${P}a1/statistics/rx_bytes")
 log "link restored at $during env steps"
@@ -203,6 +209,9 @@ a1_up_end=$(cat "/sys/class/net/${P}a1/statistics/rx_bytes")
   || fail "a1 sent only $((a1_up_end - a1_up_restored)) bytes after the link came back"
 final=$(steps_done)
 (( final >= STEPS )) || fail "final env steps $final below the budget $STEPS"
+lost=$(/usr/bin/python3 -c 'import csv,sys; r=list(csv.DictReader(open(sys.argv[1]))); print(int(float(r[-1]["sessions_lost"])))' "$RUN/metrics.csv")
+(( lost >= 1 )) || fail "metrics.csv does not count the lost session (sessions_lost $lost)"
+log "the cut session was marked lost and counted (sessions_lost $lost)"
 
 # --- bytes on the wire ------------------------------------------------------------------------------
 stats() { cat "/sys/class/net/${P}$1/statistics/$2_bytes"; }
@@ -224,4 +233,49 @@ for name, (up, down, steps, upd) in (("a1", v[0:4]), ("a2", v[4:8])):
 EOF
 log "a1: $a1_sessions session(s); final $final env steps"
 grep -q "learner done" "$OUT/learner.log" || fail "the learner's log has no final summary"
+
+# --- the learner's link cut: the actors retry, and give up only after --give-up-after ----------------
+RUN2="$OUT/run2"
+GIVE_UP=30
+CUT2=20                  # < GIVE_UP, > the actors' keepalive (5 s ping + 5 s timeout)
+ip netns exec "${P}-l" "$BIN/cotrain-learner" --config "$CONFIG" --listen "$LADDR" --run-dir "$RUN2" \
+  --steps 100000000 --tls-cert "$CERTS/server.pem" --tls-key "$CERTS/server.key" \
+  --token-file "$CERTS/token" --debug-train-delay-ms "$DELAY_MS" >"$OUT/learner2.log" 2>&1 &
+L2=$!
+PIDS+=("$L2")
+for h in a1 a2; do
+  ip netns exec "${P}-$h" "$BIN/cotrain-actor" --learner "$LADDR" --envs "$ENVS" --seed 3000 \
+    --name "b-$h" --tls-ca "$CERTS/ca.pem" --token-file "$CERTS/token" --give-up-after "$GIVE_UP" \
+    >"$OUT/actor2-$h.log" 2>&1 &
+  PIDS+=("$!")
+done
+B1=${PIDS[-2]} B2=${PIDS[-1]}
+registered() { grep -c "registered as" "$1" 2>/dev/null || true; }
+wait_for() {  # seconds, then a condition (a command) to wait for
+  local limit=$1 t0=$SECONDS; shift
+  until "$@"; do (( SECONDS - t0 < limit )) || return 1; sleep 0.5; done
+}
+both_registered() { (( $(registered "$OUT/actor2-a1.log") >= $1 && $(registered "$OUT/actor2-a2.log") >= $1 )); }
+wait_for 120 both_registered 1 || fail "the second run's actors did not register"
+log "cutting the learner's link for $CUT2 s (actors give up after $GIVE_UP s)"
+ip link set "${P}l" down
+sleep "$CUT2"
+kill -0 "$B1" 2>/dev/null && kill -0 "$B2" 2>/dev/null \
+  || fail "an actor gave up during a $CUT2 s cut, before --give-up-after $GIVE_UP"
+ip link set "${P}l" up
+wait_for 120 both_registered 2 || fail "the actors did not reconnect after the learner's link came back"
+log "both actors reconnected after the learner's link came back"
+ip link set "${P}l" down
+t0=$SECONDS
+wait "$B1" && b1rc=0 || b1rc=$?
+wait "$B2" && b2rc=0 || b2rc=$?
+waited=$((SECONDS - t0))
+log "with the learner gone for good the actors exited $b1rc and $b2rc after $waited s"
+[[ $b1rc -eq 3 && $b2rc -eq 3 ]] || fail "the actors did not give up with exit 3 ($b1rc, $b2rc)"
+(( waited >= GIVE_UP )) || fail "the actors gave up after $waited s, before --give-up-after $GIVE_UP"
+ip link set "${P}l" up
+kill -TERM "$L2"
+wait "$L2" && l2rc=0 || l2rc=$?
+PIDS=()
+[[ $l2rc -eq 0 ]] || fail "the second learner exited $l2rc on SIGTERM"
 log "PASS ($OUT)"

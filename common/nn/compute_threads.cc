@@ -3,6 +3,7 @@
 #include <ATen/Context.h>
 #include <ATen/Parallel.h>
 #include <dlfcn.h>
+#include <malloc.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -29,6 +30,12 @@ void ConfigureComputeThreads(int intra_op_threads) {
   // With one thread OpenBLAS never hands work to its pool again; stopping it joins the workers
   // that the library's constructor started, so the process holds only the threads it was given.
   if (auto shutdown = Lookup<ShutdownFn>("blas_thread_shutdown_")) shutdown();
+  // Every minibatch allocates and frees tensors of a few hundred KiB. With glibc's defaults each
+  // is a fresh mmap whose pages the kernel faults in and zeroes again, then gives back (measured:
+  // ~1,600 page faults per iteration, a third of the update's time in system time); keeping freed
+  // memory in the heap for reuse removes that. The heap then keeps up to the trim threshold.
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   at::set_num_threads(std::max(1, intra_op_threads));
   try {
     at::set_num_interop_threads(1);

@@ -11,7 +11,9 @@ namespace cotrain {
 // Sets OpenBLAS to one thread (matrix products run on the calling thread) and stops its worker
 // threads, LibTorch's intra-op (OpenMP) pool to `intra_op_threads` per calling thread, its
 // inter-op pool to 1 (where not fixed yet), and flushes denormals to zero on the calling thread
-// (threads it starts later inherit the floating-point mode). Idempotent. intra_op_threads >= 1.
+// (threads it starts later inherit the floating-point mode), and keeps freed memory of up to 32 MiB
+// per block in the heap (glibc mallopt) instead of returning it to the kernel after every
+// minibatch. Idempotent. intra_op_threads >= 1.
 void ConfigureComputeThreads(int intra_op_threads);
 
 // The intra-op threads of each agent's update in a learner whose budget is `num_threads`
