@@ -9,6 +9,7 @@
 #include "common/nn/torch_policy.h"
 #include "common/nn/weights.h"
 #include "learner/co_trainer.h"
+#include "tests/testing/configs.h"
 
 namespace cotrain {
 namespace {
@@ -16,14 +17,7 @@ namespace {
 namespace fs = std::filesystem;
 
 Config SmallConfig() {
-  Config cfg;
-  cfg.seed = 5;
-  cfg.model.hidden = {16, 16};
-  cfg.model.vf_hidden = {16, 16};
-  cfg.train.fragment_length = 32;
-  cfg.ppo.num_sgd_iter = 2;
-  cfg.ppo.sgd_minibatch_size = 64;
-  cfg.ppo.train_batch_size = 256;
+  Config cfg = testing::SmallTrainingConfig(5, 32, 256);
   cfg.ppo.lr = 1e-2;
   return cfg;
 }

@@ -11,23 +11,14 @@
 #include "common/nn/torch_policy.h"
 #include "common/policy/policy.h"
 #include "learner/co_trainer.h"
+#include "tests/testing/configs.h"
 
 namespace cotrain {
 namespace {
 
 namespace fs = std::filesystem;
 
-Config SmallConfig() {
-  Config cfg;
-  cfg.seed = 11;
-  cfg.model.hidden = {16, 16};
-  cfg.model.vf_hidden = {16, 16};
-  cfg.train.fragment_length = 16;
-  cfg.ppo.num_sgd_iter = 2;
-  cfg.ppo.sgd_minibatch_size = 64;
-  cfg.ppo.train_batch_size = 128;
-  return cfg;
-}
+Config SmallConfig() { return testing::SmallTrainingConfig(11, 16, 128); }
 
 fs::path TempDir(const std::string& name) {
   fs::path p =

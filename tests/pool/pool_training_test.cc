@@ -15,6 +15,7 @@
 #include "learner/co_trainer.h"
 #include "learner/metrics.h"
 #include "learner/ppo.h"
+#include "tests/testing/configs.h"
 
 namespace cotrain {
 namespace {
@@ -22,14 +23,7 @@ namespace {
 namespace fs = std::filesystem;
 
 Config SmallConfig() {
-  Config cfg;
-  cfg.seed = 9;
-  cfg.model.hidden = {16, 16};
-  cfg.model.vf_hidden = {16, 16};
-  cfg.train.fragment_length = 32;
-  cfg.ppo.num_sgd_iter = 2;
-  cfg.ppo.sgd_minibatch_size = 64;
-  cfg.ppo.train_batch_size = 256;
+  Config cfg = testing::SmallTrainingConfig(9, 32, 256);
   cfg.env.t_max = 40.0;  // 20-step episodes: several per fragment
   return cfg;
 }

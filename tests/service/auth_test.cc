@@ -19,6 +19,8 @@
 #include "proto/wire/protocol.h"
 #include "proto/wire/security.h"
 #include "tests/service/test_certs.h"
+#include "tests/testing/configs.h"
+#include "tests/testing/fragments.h"
 
 namespace cotrain::server {
 namespace {
@@ -207,33 +209,10 @@ TEST(MakeCertsTest, IdempotentKeysAndTokenPrivate) {
 
 // ---- the service over TLS with a token ----
 
-Config SmallConfig() {
-  Config c;
-  c.train.fragment_length = 8;
-  c.service.max_message_mb = 1;
-  return c;
-}
+Config SmallConfig() { return testing::EdgeConfig(); }
 
 v1::RolloutFragment MakeMsg(const std::string& actor, int envs, int length, uint64_t seq) {
-  Fragment f;
-  f.policy_version = 0;
-  for (int a = 0; a < kNumAgents; ++a) {
-    AgentFragment& g = f.agents[a];
-    g.agent = static_cast<AgentId>(a);
-    g.num_envs = envs;
-    g.length = length;
-    g.obs_dim = ObsDim(g.agent);
-    const size_t n = static_cast<size_t>(envs) * length;
-    g.obs.assign(n * g.obs_dim, 0.1f);
-    g.actions.assign(n, 0.0f);
-    g.logp.assign(n, -1.0f);
-    g.mean.assign(n, 0.0f);
-    g.log_std.assign(n, -0.5f);
-    g.rewards.assign(n, 0.5f);
-    g.terminated.assign(n, 0);
-    g.truncated.assign(n, 0);
-    g.last_obs.assign(static_cast<size_t>(envs) * g.obs_dim, 0.2f);
-  }
+  const Fragment f = testing::UniformFragment(envs, length, 0);
   v1::RolloutFragment m;
   wire::ToProto(f, actor, seq, &m);
   return m;

@@ -12,6 +12,8 @@
 #include "learner/server/validate.h"
 #include "proto/wire/convert.h"
 #include "proto/wire/protocol.h"
+#include "tests/testing/configs.h"
+#include "tests/testing/fragments.h"
 #include "tests/testing/process.h"
 
 namespace cotrain::server {
@@ -19,33 +21,10 @@ namespace {
 
 namespace v1 = cotrain::v1;
 
-Config SmallConfig() {
-  Config c;
-  c.train.fragment_length = 8;
-  c.service.max_message_mb = 1;
-  return c;
-}
+Config SmallConfig() { return testing::EdgeConfig(); }
 
 Fragment MakeFragment(int envs, int length, int64_t version) {
-  Fragment f;
-  f.policy_version = version;
-  for (int a = 0; a < kNumAgents; ++a) {
-    AgentFragment& g = f.agents[a];
-    g.agent = static_cast<AgentId>(a);
-    g.num_envs = envs;
-    g.length = length;
-    g.obs_dim = ObsDim(g.agent);
-    const size_t n = static_cast<size_t>(envs) * length;
-    g.obs.assign(n * g.obs_dim, 0.1f);
-    g.actions.assign(n, 0.0f);
-    g.logp.assign(n, -1.0f);
-    g.mean.assign(n, 0.0f);
-    g.log_std.assign(n, -0.5f);
-    g.rewards.assign(n, 0.5f);
-    g.terminated.assign(n, 0);
-    g.truncated.assign(n, 0);
-    g.last_obs.assign(static_cast<size_t>(envs) * g.obs_dim, 0.2f);
-  }
+  Fragment f = testing::UniformFragment(envs, length, version);
   // One truncated step in env 0 at the last time step, with its final observation.
   for (int a = 0; a < kNumAgents; ++a) {
     f.agents[a].truncated[static_cast<size_t>(length - 1) * envs] = 1;

@@ -23,6 +23,7 @@
 #include "common/config/config.h"
 #include "common/nn/checkpoint_layout.h"
 #include "learner/server/learner_run.h"
+#include "tests/testing/configs.h"
 #include "tests/testing/process.h"
 
 namespace cotrain {
@@ -40,18 +41,7 @@ using testproc::TempDir;
 using testproc::WaitFor;
 using testproc::WaitUntil;
 
-Config TinyConfig(long long steps) {
-  Config c;
-  c.train.fragment_length = 16;
-  c.train.total_steps = steps;
-  c.train.checkpoint_every = 3;
-  c.train.num_threads = 1;
-  c.ppo.train_batch_size = 512;
-  c.ppo.sgd_minibatch_size = 256;
-  c.ppo.num_sgd_iter = 2;
-  c.service.rollout_queue_fragments = 2;
-  return c;
-}
+Config TinyConfig(long long steps) { return testing::TinyServiceConfig(steps); }
 
 // RunLearner(o) on its own thread: `port` once it listens, `rc` and `sum` after Join().
 struct LearnerThread {

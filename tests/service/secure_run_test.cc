@@ -24,6 +24,7 @@
 #include "proto/wire/protocol.h"
 #include "proto/wire/security.h"
 #include "tests/service/test_certs.h"
+#include "tests/testing/configs.h"
 
 extern char** environ;
 
@@ -42,18 +43,7 @@ bool Contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;
 }
 
-Config TinyConfig(long long steps) {
-  Config c;
-  c.train.fragment_length = 16;
-  c.train.total_steps = steps;
-  c.train.checkpoint_every = 3;
-  c.train.num_threads = 1;
-  c.ppo.train_batch_size = 512;
-  c.ppo.sgd_minibatch_size = 256;
-  c.ppo.num_sgd_iter = 2;
-  c.service.rollout_queue_fragments = 2;
-  return c;
-}
+Config TinyConfig(long long steps) { return testing::TinyServiceConfig(steps); }
 
 wire::ServerSecurity Security() {
   wire::SecurityFlags f;
