@@ -1,6 +1,5 @@
 // The `cotrain` command: evaluation, rollouts with traces, export, local training, benchmarks.
 #include <CLI/CLI.hpp>
-#include <cstdio>
 #include <iostream>
 
 #include "common/nn/compute_threads.h"

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/config/config.h"
+#include "tests/testing/configs.h"
 #include "tests/testing/process.h"
 
 namespace cotrain {
@@ -20,15 +21,8 @@ constexpr int kCheckpointEvery = 2;   // iterations
 constexpr int kDelayMs = 40;          // --debug-train-delay-ms: the kill lands mid-run
 
 Config ResumeConfig() {
-  Config c;
-  c.train.fragment_length = 16;
-  c.train.total_steps = kBudget;
+  Config c = testing::TinyServiceConfig(kBudget);
   c.train.checkpoint_every = kCheckpointEvery;
-  c.train.num_threads = 1;
-  c.ppo.train_batch_size = 512;
-  c.ppo.sgd_minibatch_size = 256;
-  c.ppo.num_sgd_iter = 2;
-  c.service.rollout_queue_fragments = 2;
   return c;
 }
 
