@@ -6,6 +6,8 @@
 #include <mutex>
 #include <string>
 
+#include "common/nn/fast_math.h"
+
 namespace cotrain {
 
 ScopedTorchSeed::ScopedTorchSeed(uint64_t seed) {
@@ -41,7 +43,19 @@ MlpImpl::MlpImpl(int in, const std::vector<int>& hidden, int out, bool orthogona
 
 torch::Tensor MlpImpl::forward(torch::Tensor x) {
   const size_t n = layers.size();
-  for (size_t i = 0; i + 1 < n; ++i) x = torch::tanh(layers[i]->forward(x));
+  // Without a graph to record (inference, GAE values, health probes) the hidden activations go
+  // through the vectorised tanh of fast_math.h, in place: LibTorch's costs 2.2 ns per element,
+  // more than the layer's matrix product at these sizes.
+  const bool fast =
+      !torch::GradMode::is_enabled() && x.scalar_type() == torch::kFloat32 && x.device().is_cpu();
+  for (size_t i = 0; i + 1 < n; ++i) {
+    x = layers[i]->forward(x);
+    if (fast && x.is_contiguous()) {
+      TanhInPlace(x.data_ptr<float>(), x.numel());
+    } else {
+      x = torch::tanh(x);
+    }
+  }
   return layers[n - 1]->forward(x);
 }
 
