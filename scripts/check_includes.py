@@ -40,7 +40,8 @@ ALLOWED = {
 # and the configs are built from, so that they build and test without it.
 TORCH_FREE = ["common/core", "common/util", "common/config", "common/env", "common/rollout", "common/policy",
               "proto", "learner/server/service", "learner/server/validate",
-              "learner/server/log_limiter", "learner/server/rollout_queue"]
+              "learner/server/log_limiter", "learner/server/rollout_queue",
+              "learner/server/session_hub"]
 
 SOURCE_DIRS = ["common", "proto", "learner", "actor", "tools"]
 INCLUDE = re.compile(r'^\s*#\s*include\s+([<"])([^>"]+)[>"]')

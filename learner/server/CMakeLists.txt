@@ -1,6 +1,6 @@
 # learner/server/: the learner's gRPC edge (validation, bounded queue, callback service; torch-free)
 # and the cotrain-learner process that drives the PPO library (cotrain_learner) with it.
-add_library(cotrain_learner_service STATIC validate.cc service.cc log_limiter.cc)
+add_library(cotrain_learner_service STATIC validate.cc session_hub.cc service.cc log_limiter.cc)
 target_link_libraries(cotrain_learner_service PUBLIC cotrain_wire cotrain_config spdlog::spdlog
                       PRIVATE cotrain_warnings)
 

@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <optional>
 #include <string_view>
 
 #include "proto/wire/convert.h"
@@ -14,28 +15,29 @@ namespace cotrain::server {
 using cotrain::v1::LearnerMessage;
 using cotrain::v1::RolloutFragment;
 
-// One per actor stream. Every member below is guarded by service->mu_, except in_ (owned by the
-// single outstanding read) and pending_ (written by the read reaction before it takes mu_, then
-// only under mu_).
-class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, LearnerMessage> {
+// One per actor stream. Its flags are guarded by the hub's lock, except in_ (owned by the single
+// outstanding read) and pending_ (written by the read reaction before it takes the lock, then only
+// under it).
+class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, LearnerMessage>,
+                             public SessionPeer {
  public:
-  SessionReactor(LearnerService* s, grpc::CallbackServerContext* ctx) : s_(s), ctx_(ctx) {
+  SessionReactor(SessionHub* hub, grpc::CallbackServerContext* ctx, size_t max_message_bytes)
+      : hub_(hub), ctx_(ctx), max_message_bytes_(max_message_bytes) {
     // The actor id from the call metadata (newer actors send it), so that a session that gets
     // Stop before its first fragment is still known to belong to its actor. Fragments must carry
     // the same id (checked in OnReadDone).
     const auto& md = ctx_->client_metadata();
     const auto it = md.find(wire::kActorIdMetadataKey);
     if (it != md.end()) actor_id_.assign(it->second.data(), it->second.size());
-    std::lock_guard<std::recursive_mutex> l(s_->mu_);
-    s_->sessions_.insert(this);
-    s_->counters_.sessions_opened++;
+    const auto l = hub_->Lock();
+    hub_->OpenLocked(this);
     StartRead(&in_);
-    MaybeWriteLocked();
+    WriteNextLocked();
   }
 
   void OnReadDone(bool ok) override {
     if (!ok) {  // the actor half-closed its side, or the stream broke
-      std::lock_guard<std::recursive_mutex> l(s_->mu_);
+      const auto l = hub_->Lock();
       FinishLocked(grpc::Status::OK);
       return;
     }
@@ -43,13 +45,9 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
     bool known = false;
     bool stopping = false;
     {
-      std::lock_guard<std::recursive_mutex> l(s_->mu_);
-      auto it = s_->actors_.find(in_.actor_id());
-      if (it != s_->actors_.end()) {
-        known = true;
-        shapes = it->second.shapes;
-      }
-      stopping = s_->stop_msg_ != nullptr;
+      const auto l = hub_->Lock();
+      known = hub_->ActorShapesLocked(in_.actor_id(), &shapes);
+      stopping = hub_->StoppingLocked();
       if (actor_id_.empty()) actor_id_ = in_.actor_id();
     }
     Status st;
@@ -57,117 +55,111 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
       st = FailedPrecondition("fragment " + std::to_string(in_.sequence()) + " carries actor id '" +
                               in_.actor_id() + "' but this session belongs to '" + actor_id_ + "'");
     } else {
-      st = ValidateFragment(in_, known ? &shapes : nullptr, s_->current_version(),
-                            s_->max_message_bytes_);
+      st = ValidateFragment(in_, known ? &shapes : nullptr, hub_->current_version(),
+                            max_message_bytes_);
     }
     if (!st.ok()) {
       spdlog::warn("refused from {}: {}", ctx_->peer(), st.message());
-      s_->CountRefusal(st);
-      std::lock_guard<std::recursive_mutex> l(s_->mu_);
+      hub_->CountRefusal(st);
+      const auto l = hub_->Lock();
       FinishLocked(ToGrpc(st));
       return;
     }
-    if (in_.sequence() > next_sequence_)
-      s_->counters_.sequence_gaps += in_.sequence() - next_sequence_;
+    if (in_.sequence() > next_sequence_) hub_->CountSequenceGap(in_.sequence() - next_sequence_);
     next_sequence_ = in_.sequence() + 1;
     if (stopping) {  // keep draining until the actor closes; nothing is queued any more
-      std::lock_guard<std::recursive_mutex> l(s_->mu_);
+      const auto l = hub_->Lock();
       DrainLocked();
       return;
     }
     pending_.fragment = wire::FromProto(in_);
     pending_.actor_id = in_.actor_id();
     pending_.sequence = in_.sequence();
-    std::lock_guard<std::recursive_mutex> l(s_->mu_);
-    TryPushLocked();
+    const auto l = hub_->Lock();
+    RetryPushLocked();
   }
 
   void OnWriteDone(bool ok) override {
-    std::lock_guard<std::recursive_mutex> l(s_->mu_);
+    const auto l = hub_->Lock();
     if (ok && out_ && out_->has_stop()) stop_delivered_ = true;
     writing_ = false;
     out_.reset();
-    if (ok) MaybeWriteLocked();
+    if (ok) WriteNextLocked();
   }
 
   void OnCancel() override {
-    std::lock_guard<std::recursive_mutex> l(s_->mu_);
+    const auto l = hub_->Lock();
     FinishLocked(grpc::Status::CANCELLED);
   }
 
   void OnDone() override {
-    s_->Unregister(this, ctx_->IsCancelled());
+    hub_->Close(this, ctx_->IsCancelled());
     delete this;
   }
 
-  // --- called by the service under mu_ ---
-  void TryPushLocked() {
+  // --- SessionPeer: called with the hub's lock held ---
+  void RetryPushLocked() override {
     if (finished_) return;
-    if (s_->stop_msg_) {  // stopping: the queue is closed
-      DrainLocked();
-      return;
-    }
-    const int64_t steps = pending_.fragment.env_steps();
-    if (s_->queue_.TryPush(pending_)) {
-      parked_ = false;
-      s_->counters_.fragments_received++;
-      s_->counters_.steps_received += steps;
-      StartRead(&in_);
-    } else if (!parked_) {
-      parked_ = true;
-      s_->parked_.push_back(this);
-      s_->counters_.backpressure_waits++;
-    } else {
-      s_->parked_.push_back(this);
+    switch (hub_->PushLocked(this, &pending_, parked_)) {
+      case SessionHub::PushOutcome::kQueued:
+        parked_ = false;
+        StartRead(&in_);
+        break;
+      case SessionHub::PushOutcome::kParked:
+        parked_ = true;
+        break;
+      case SessionHub::PushOutcome::kStopping:
+        DrainLocked();
+        break;
     }
   }
 
-  void MaybeWriteLocked() {
+  void WriteNextLocked() override {
     if (finished_ || writing_ || stop_sent_) return;
-    if (s_->stop_msg_) {
-      out_ = s_->stop_msg_;
+    bool is_stop = false;
+    std::shared_ptr<const LearnerMessage> next = hub_->NextMessageLocked(sent_version_, &is_stop);
+    if (is_stop) {
       stop_sent_ = true;
-    } else if (s_->weights_msg_ && s_->weights_msg_->weights().version() > sent_version_) {
-      out_ = s_->weights_msg_;
-      sent_version_ = out_->weights().version();
+    } else if (next) {
+      sent_version_ = next->weights().version();
     } else if (acked_ > sent_ack_) {
       auto ack = std::make_shared<LearnerMessage>();
       ack->mutable_ack()->set_sequence(static_cast<uint64_t>(acked_));
       sent_ack_ = acked_;
-      out_ = std::move(ack);
+      next = std::move(ack);
     } else {
       return;
     }
+    out_ = std::move(next);
     writing_ = true;
     StartWrite(out_.get());
   }
 
-  void FinishLocked(const grpc::Status& st) {
+  void FinishLocked(const grpc::Status& st) override {
     if (finished_) return;
     finished_ = true;
     Finish(st);
   }
 
   // After Stop: the pending fragment is discarded and the stream is drained until the actor closes.
-  void DrainLocked() {
+  void DrainLocked() override {
     parked_ = false;
     if (finished_) return;
-    s_->counters_.fragments_after_stop++;
+    hub_->CountAfterStop();
     StartRead(&in_);
   }
 
-  void AckLocked(uint64_t sequence) {
+  void AckLocked(uint64_t sequence) override {
     if (static_cast<int64_t>(sequence) > acked_) acked_ = static_cast<int64_t>(sequence);
-    MaybeWriteLocked();
+    WriteNextLocked();
   }
-  const std::string& actor_id() const { return actor_id_; }
-  bool stop_delivered() const { return stop_delivered_; }
-
-  bool parked_ = false;
+  const std::string& actor_id() const override { return actor_id_; }
+  bool stop_delivered() const override { return stop_delivered_; }
 
  private:
-  LearnerService* const s_;
+  SessionHub* const hub_;
   grpc::CallbackServerContext* const ctx_;
+  const size_t max_message_bytes_;
   RolloutFragment in_;
   QueuedFragment pending_;
   std::string actor_id_;
@@ -176,6 +168,7 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
   int64_t sent_version_ = -1;
   int64_t acked_ = -1;     // highest sequence the trainer is done with
   int64_t sent_ack_ = -1;  // highest sequence acknowledged to the actor
+  bool parked_ = false;    // waiting in the hub for queue space
   bool writing_ = false;
   bool stop_sent_ = false;
   bool stop_delivered_ = false;  // the Stop message was written to the transport
@@ -193,74 +186,35 @@ LearnerService::LearnerService(ServiceOptions options)
     : options_(std::move(options)),
       config_yaml_(DumpConfig(options_.config)),
       max_message_bytes_(static_cast<size_t>(options_.config.service.max_message_mb) << 20),
-      queue_(std::max<size_t>(1, options_.queue_capacity)) {
-  queue_.set_on_space([this] { OnQueueSpace(); });
-}
+      hub_(options_.queue_capacity) {}
 
 LearnerService::~LearnerService() = default;
-
-bool LearnerService::PopFragment(QueuedFragment* out, std::chrono::milliseconds timeout) {
-  return queue_.PopFor(out, timeout);
-}
 
 void LearnerService::PublishWeights(const PolicyWeights& w) {
   auto msg = std::make_shared<LearnerMessage>();
   wire::ToProto(w, msg->mutable_weights());
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  current_version_ = w.version;
-  weights_msg_ = std::move(msg);
-  for (SessionReactor* r : sessions_) r->MaybeWriteLocked();
+  hub_.PublishWeights(std::move(msg), w.version);
 }
 
 void LearnerService::Ack(const std::string& actor_id, uint64_t sequence) {
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  for (SessionReactor* r : sessions_) {
-    if (r->actor_id() == actor_id) r->AckLocked(sequence);
-  }
+  hub_.Ack(actor_id, sequence);
 }
 
 void LearnerService::BeginStop(const std::string& reason) {
   auto msg = std::make_shared<LearnerMessage>();
   msg->mutable_stop()->set_reason(reason);
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  if (stop_msg_) return;
-  stop_msg_ = std::move(msg);
-  counters_.fragments_discarded += static_cast<int64_t>(queue_.Close());
-  std::vector<SessionReactor*> parked;
-  parked.swap(parked_);
-  for (SessionReactor* r : parked) {
-    if (sessions_.count(r)) {
-      r->DrainLocked();
-    }
-  }
-  for (SessionReactor* r : sessions_) r->MaybeWriteLocked();
+  hub_.BeginStop(std::move(msg));
 }
 
 void LearnerService::CancelAllSessions() {
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  std::vector<SessionReactor*> all(sessions_.begin(), sessions_.end());
-  for (SessionReactor* r : all)
-    r->FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, "learner shutting down"));
+  hub_.CancelAllSessions(grpc::Status(grpc::StatusCode::UNAVAILABLE, "learner shutting down"));
 }
 
-size_t LearnerService::NumSessions() const {
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  return sessions_.size();
-}
+size_t LearnerService::NumSessions() const { return hub_.NumSessions(); }
 
-size_t LearnerService::NumRegisteredActors() const {
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  return actors_.size();
-}
+size_t LearnerService::NumRegisteredActors() const { return hub_.NumRegisteredActors(); }
 
-bool LearnerService::AllActorsStopped() const {
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  if (!stop_msg_ || !sessions_.empty()) return false;
-  for (const auto& [id, info] : actors_) {
-    if (!info.stopped) return false;
-  }
-  return true;
-}
+bool LearnerService::AllActorsStopped() const { return hub_.AllActorsStopped(); }
 
 grpc::Status LearnerService::CheckToken(grpc::CallbackServerContext* ctx, const char* rpc) {
   if (options_.token.empty()) return grpc::Status::OK;
@@ -277,7 +231,7 @@ grpc::Status LearnerService::CheckToken(grpc::CallbackServerContext* ctx, const 
     }
   }
   if (present && wire::ConstantTimeEquals(given, options_.token)) return grpc::Status::OK;
-  counters_.calls_unauthenticated++;
+  hub_.counters().calls_unauthenticated++;
   int64_t suppressed = 0;
   if (auth_log_limiter_.Allow(LogLimiter::Clock::now(), &suppressed)) {
     spdlog::warn("refused {} from {}: {} (UNAUTHENTICATED){}", rpc, ctx->peer(),
@@ -292,47 +246,6 @@ grpc::Status LearnerService::CheckToken(grpc::CallbackServerContext* ctx, const 
                                 "TOKEN'); give the actor --token-file FILE or COTRAIN_TOKEN");
 }
 
-void LearnerService::OnQueueSpace() {
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  if (parked_.empty()) return;
-  std::vector<SessionReactor*> parked;
-  parked.swap(parked_);
-  for (SessionReactor* r : parked) {
-    if (sessions_.count(r)) r->TryPushLocked();
-  }
-}
-
-void LearnerService::Unregister(SessionReactor* r, bool lost) {
-  std::lock_guard<std::recursive_mutex> l(mu_);
-  sessions_.erase(r);
-  parked_.erase(std::remove(parked_.begin(), parked_.end(), r), parked_.end());
-  if (r->stop_delivered()) {
-    auto it = actors_.find(r->actor_id());
-    if (it != actors_.end()) it->second.stopped = true;
-  }
-  if (!stop_msg_) {
-    counters_.sessions_ended_early++;
-    spdlog::warn("actor session '{}' ended before the stop ({}); training goes on with the others",
-                 r->actor_id(), lost ? "cancelled or broken" : "closed by the actor");
-  }
-  if (lost) {
-    counters_.sessions_lost++;
-    spdlog::warn(
-        "an actor session was lost (cancelled or broken connection); "
-        "the fragment it was sending, if any, is lost");
-  } else {
-    counters_.sessions_closed++;
-  }
-}
-
-void LearnerService::CountRefusal(const Status& s) {
-  counters_.fragments_refused++;
-  if (s.code() == StatusCode::kFailedPrecondition)
-    counters_.refused_failed_precondition++;
-  else
-    counters_.refused_invalid_argument++;
-}
-
 grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx,
                                                 const cotrain::v1::HelloRequest* req,
                                                 cotrain::v1::HelloReply* reply) {
@@ -344,36 +257,28 @@ grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx
   const Status st = ValidateHello(*req, options_.config, max_message_bytes_);
   if (!st.ok()) {
     spdlog::warn("refused Hello from {} ({}): {}", ctx->peer(), req->actor_name(), st.message());
-    counters_.hellos_refused++;
-    if (st.code() == StatusCode::kFailedPrecondition)
-      counters_.refused_failed_precondition++;
-    else
-      counters_.refused_invalid_argument++;
+    hub_.CountHelloRefusal(st);
     reactor->Finish(ToGrpc(st));
     return reactor;
   }
-  std::string id;
-  {
-    std::lock_guard<std::recursive_mutex> l(mu_);
-    if (stop_msg_) {  // the run is over: not registered, told to exit (HelloReply.finished_reason)
-      counters_.hellos_after_stop++;
-      spdlog::info("hello from {} ({}) after the run finished: told to stop", ctx->peer(),
-                   req->actor_name());
-      reply->set_run_id(options_.run_id);
-      reply->set_protocol_version(kProtocolVersion);
-      reply->set_finished_reason(stop_msg_->stop().reason().empty() ? "run finished"
-                                                                    : stop_msg_->stop().reason());
-      reactor->Finish(grpc::Status::OK);
-      return reactor;
-    }
-    id = "actor-" + std::to_string(++next_actor_);
-    ActorInfo info;
-    info.name = req->actor_name();
-    info.shapes = ShapesFor(options_.config, req->num_envs());
-    info.seed = req->seed();
-    actors_[id] = info;
+  ActorInfo info;
+  info.name = req->actor_name();
+  info.shapes = ShapesFor(options_.config, req->num_envs());
+  info.seed = req->seed();
+  std::string stop_reason;
+  const std::optional<std::string> registered = hub_.RegisterActor(std::move(info), &stop_reason);
+  if (!registered) {  // the run is over: not registered, told to exit (HelloReply.finished_reason)
+    hub_.counters().hellos_after_stop++;
+    spdlog::info("hello from {} ({}) after the run finished: told to stop", ctx->peer(),
+                 req->actor_name());
+    reply->set_run_id(options_.run_id);
+    reply->set_protocol_version(kProtocolVersion);
+    reply->set_finished_reason(stop_reason.empty() ? "run finished" : stop_reason);
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
   }
-  counters_.hellos++;
+  const std::string& id = *registered;
+  hub_.counters().hellos++;
   spdlog::info("hello from {} ({}, {} envs, seed {}, build {}): registered as {}", ctx->peer(),
                req->actor_name(), req->num_envs(), req->seed(), req->build(), id);
   reply->set_actor_id(id);
@@ -387,7 +292,7 @@ grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx
   sh->add_obs_dim(s.obs_dim[0]);
   sh->add_obs_dim(s.obs_dim[1]);
   sh->set_action_dim(1);
-  reply->set_policy_version(current_version_.load());
+  reply->set_policy_version(hub_.current_version());
   reply->set_sync(options_.config.service.sync);
   reply->set_max_message_mb(options_.config.service.max_message_mb);
   reply->set_max_unacked_fragments(options_.config.service.max_unacked_fragments);
@@ -404,7 +309,7 @@ grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx
 grpc::ServerBidiReactor<RolloutFragment, LearnerMessage>* LearnerService::Session(
     grpc::CallbackServerContext* ctx) {
   if (grpc::Status auth = CheckToken(ctx, "Session"); !auth.ok()) return new RefusedSession(auth);
-  return new SessionReactor(this, ctx);
+  return new SessionReactor(&hub_, ctx, max_message_bytes_);
 }
 
 std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::string& listen,

@@ -5,13 +5,9 @@
 
 #include <grpcpp/grpcpp.h>
 
-#include <atomic>
 #include <chrono>
 #include <cstdint>
-#include <map>
 #include <memory>
-#include <mutex>
-#include <set>
 #include <string>
 #include <vector>
 
@@ -21,6 +17,7 @@
 #include "cotrain/v1/learner.grpc.pb.h"
 #include "learner/server/log_limiter.h"
 #include "learner/server/rollout_queue.h"
+#include "learner/server/session_hub.h"
 #include "learner/server/validate.h"
 #include "proto/wire/security.h"
 
@@ -36,39 +33,18 @@ struct ServiceOptions {
   std::string token;
 };
 
-// Monotonic counters, readable at any time.
-struct ServiceCounters {
-  std::atomic<int64_t> hellos{0};  // accepted Hello calls
-  std::atomic<int64_t> hellos_refused{0};
-  std::atomic<int64_t> sessions_opened{0};
-  std::atomic<int64_t> sessions_closed{0};       // ended cleanly by the actor or by Stop
-  std::atomic<int64_t> sessions_lost{0};         // cancelled or broken (actor killed, network)
-  std::atomic<int64_t> sessions_ended_early{0};  // ended before the learner's Stop (any reason)
-  std::atomic<int64_t> fragments_received{0};    // accepted by validation and queued
-  std::atomic<int64_t> steps_received{0};        // env steps of those
-  std::atomic<int64_t> fragments_refused{0};     // refused by validation (session ended)
-  std::atomic<int64_t> refused_invalid_argument{0};
-  std::atomic<int64_t> refused_failed_precondition{0};
-  std::atomic<int64_t> sequence_gaps{0};          // fragments missing inside a session
-  std::atomic<int64_t> backpressure_waits{0};     // times a session stopped reading (queue full)
-  std::atomic<int64_t> fragments_discarded{0};    // left in the queue at shutdown
-  std::atomic<int64_t> fragments_after_stop{0};   // valid but arrived after Stop: not queued
-  std::atomic<int64_t> calls_unauthenticated{0};  // Hello/Session refused for a missing/wrong token
-  std::atomic<int64_t> hellos_after_stop{0};      // Hello answered "run finished" (after Stop)
-};
-
-class SessionReactor;
-
 class LearnerService final : public cotrain::v1::Learner::CallbackService {
  public:
   explicit LearnerService(ServiceOptions options);
   ~LearnerService() override;
 
   // --- trainer side ---
-  bool PopFragment(QueuedFragment* out, std::chrono::milliseconds timeout);
+  bool PopFragment(QueuedFragment* out, std::chrono::milliseconds timeout) {
+    return hub_.PopFragment(out, timeout);
+  }
   // Makes `w` the current version and starts sending it to every session.
   void PublishWeights(const PolicyWeights& w);
-  int64_t current_version() const { return current_version_.load(); }
+  int64_t current_version() const { return hub_.current_version(); }
   // The trainer is done with the fragments of `actor_id` up to `sequence` (batched without
   // completing a batch, dropped, or trained on and the new weights published): lets that actor
   // sample its next fragment (flow control, HelloReply.max_unacked_fragments).
@@ -84,8 +60,8 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
   // might still come back (its session broke, or it has not opened one yet): the learner then
   // keeps answering for its grace period, so that a late actor is told to stop.
   bool AllActorsStopped() const;
-  size_t QueueSize() const { return queue_.size(); }
-  const ServiceCounters& counters() const { return counters_; }
+  size_t QueueSize() const { return hub_.QueueSize(); }
+  const ServiceCounters& counters() const { return hub_.counters(); }
   size_t max_message_bytes() const { return max_message_bytes_; }
 
   // --- gRPC side ---
@@ -96,18 +72,6 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
       grpc::CallbackServerContext* ctx) override;
 
  private:
-  friend class SessionReactor;
-  struct ActorInfo {
-    std::string name;
-    ExpectedShapes shapes;
-    uint64_t seed = 0;
-    bool stopped = false;  // Stop was delivered on one of its sessions, which then ended
-  };
-
-  // Called by the queue after a pop: lets parked sessions retry their push.
-  void OnQueueSpace();
-  void Unregister(SessionReactor* r, bool lost);
-  void CountRefusal(const Status& s);
   // OK when the call carries the right token (or no token is configured); else UNAUTHENTICATED,
   // counted and logged (rate-limited) with the peer address.
   grpc::Status CheckToken(grpc::CallbackServerContext* ctx, const char* rpc);
@@ -115,21 +79,8 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
   const ServiceOptions options_;
   const std::string config_yaml_;
   const size_t max_message_bytes_;
-  RolloutQueue queue_;
-  ServiceCounters counters_;
-  std::atomic<int64_t> current_version_{-1};  // -1 until the first PublishWeights
-
-  // One lock for all session state: the set of live reactors, their flags and the messages they
-  // send. Recursive because gRPC may run a reaction inline inside a Start* call made under it.
-  // Reactors are only touched under mu_ while they are in sessions_; OnDone removes them.
-  mutable std::recursive_mutex mu_;
-  std::map<std::string, ActorInfo> actors_;                         // guarded by mu_
-  std::set<SessionReactor*> sessions_;                              // guarded by mu_
-  std::vector<SessionReactor*> parked_;                             // guarded by mu_
-  std::shared_ptr<const cotrain::v1::LearnerMessage> weights_msg_;  // guarded by mu_
-  std::shared_ptr<const cotrain::v1::LearnerMessage> stop_msg_;     // guarded by mu_
-  int next_actor_ = 0;                                              // guarded by mu_
-  LogLimiter auth_log_limiter_{10, std::chrono::seconds(60)};       // refused-token log lines
+  SessionHub hub_;  // everything the Session reactors share with this class
+  LogLimiter auth_log_limiter_{10, std::chrono::seconds(60)};  // refused-token log lines
 };
 
 // Starts a server on `listen` (HOST:PORT; port 0 picks a free one) with the limits of the config:
