@@ -1,67 +1,17 @@
 #include "learner/co_trainer.h"
 
-#include <unistd.h>
-
 #include <chrono>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <iterator>
-#include <sstream>
 #include <thread>
 
-#include "common/nn/checkpoint_files.h"
+#include "common/nn/checkpoint_layout.h"
 #include "common/nn/export.h"
 #include "common/nn/frozen_policy.h"
 #include "common/nn/weights.h"
-#include "common/util/rng_hex.h"
 
 namespace cotrain {
 
 namespace fs = std::filesystem;
-
-namespace {
-
-// state.json holds a few counters and two RNG states (~1 KiB); anything far larger is not ours.
-constexpr std::uintmax_t kMaxStateBytes = 1 << 20;
-
-Status SaveAdam(const FlatAdamState& a, const std::string& path) {
-  torch::serialize::OutputArchive ar;
-  ar.write("exp_avg", a.exp_avg);
-  ar.write("exp_avg_sq", a.exp_avg_sq);
-  ar.write("step", torch::tensor(a.step, torch::kInt64));
-  return SaveArchive(ar, path);
-}
-
-void LoadAdam(FlatAdamState* a, const std::string& path) {
-  torch::serialize::InputArchive ar;
-  ar.load_from(path);
-  torch::Tensor m, v, step;
-  ar.read("exp_avg", m);
-  ar.read("exp_avg_sq", v);
-  ar.read("step", step);
-  if (m.sizes() != a->exp_avg.sizes() || v.sizes() != a->exp_avg_sq.sizes()) {
-    throw std::runtime_error("optimizer state has " + std::to_string(m.numel()) +
-                             " values, the model " + std::to_string(a->exp_avg.numel()));
-  }
-  if (m.scalar_type() != torch::kFloat32 || v.scalar_type() != torch::kFloat32) {
-    throw std::runtime_error("optimizer moments in '" + path + "' are not float32");
-  }
-  if (step.numel() != 1 || !c10::isIntegralType(step.scalar_type(), /*includeBool=*/false)) {
-    throw std::runtime_error("optimizer step in '" + path + "' is not one integer");
-  }
-  a->exp_avg = m.clone();
-  a->exp_avg_sq = v.clone();
-  a->step = step.item<int64_t>();
-}
-
-std::string ModelSection(const Config& c) {
-  Config only;
-  only.model = c.model;
-  return DumpConfig(only);
-}
-
-}  // namespace
 
 CoTrainer::CoTrainer(const Config& config)
     : config_(config), pool_(config.pool, StreamSeed(config.seed, kStreamOpponentPool)) {
@@ -158,34 +108,17 @@ PolicyWeights CoTrainer::Weights() const {
 }
 
 Status CoTrainer::SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra) const {
-  Result<CheckpointWriter> w = CheckpointWriter::Begin(run_dir, counters_.iterations);
-  if (!w.ok()) return w.status();
-  const fs::path tmp(w->dir());
+  CheckpointSource source;
+  source.config = &config_;
   for (int a = 0; a < kNumAgents; ++a) {
-    const AgentId id = static_cast<AgentId>(a);
-    COTRAIN_RETURN_IF_ERROR(
-        SaveModule(*learners_[a]->model(), (tmp / CheckpointModelFile(id)).string()));
-    COTRAIN_RETURN_IF_ERROR(
-        SaveAdam(learners_[a]->adam(), (tmp / CheckpointOptimFile(id)).string()));
+    source.learners[a] = learners_[a].get();
+    source.rngs[a] = &rngs_[a];
   }
-  CheckpointState s;
-  s.version = version_;
-  s.env_steps = counters_.env_steps;
-  s.iterations = counters_.iterations;
-  s.episodes = counters_.episodes;
-  s.fragments = counters_.fragments;
-  s.stale_fragments = counters_.stale_fragments;
-  int64_t num_parameters[kNumAgents];
-  for (int a = 0; a < kNumAgents; ++a) {
-    s.kl_coeff[a] = learners_[a]->kl_coeff();
-    s.rng_hex[a] = RngToHex(rngs_[a]);
-    num_parameters[a] = learners_[a]->flat_params().numel();
-  }
-  s.extra = extra;
-  COTRAIN_RETURN_IF_ERROR(w->WriteText(kCheckpointState, FormatCheckpointState(s, num_parameters)));
-  COTRAIN_RETURN_IF_ERROR(w->WriteText(kCheckpointConfig, DumpConfig(config_)));
-  if (config_.pool.enabled) COTRAIN_RETURN_IF_ERROR(pool_.Save(w->dir()));
-  return w->Commit();
+  source.pool = &pool_;
+  source.counters = counters_;
+  source.version = version_;
+  source.extra = extra;
+  return SaveTrainingCheckpoint(run_dir, source);
 }
 
 Result<std::string> CoTrainer::LatestCheckpoint(const std::string& run_dir) {
@@ -193,65 +126,16 @@ Result<std::string> CoTrainer::LatestCheckpoint(const std::string& run_dir) {
 }
 
 Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* extra) {
-  COTRAIN_RETURN_IF_ERROR(CheckCheckpointComplete(ckpt_dir));
-  const fs::path dir(ckpt_dir);
-  Result<Config> saved = LoadCheckpointConfig(ckpt_dir);
-  if (!saved.ok()) return DataLoss("checkpoint '" + ckpt_dir + "': " + saved.status().message());
-  if (ModelSection(*saved) != ModelSection(config_)) {
-    return FailedPrecondition("checkpoint '" + ckpt_dir +
-                              "' was written with a different model config:\n" +
-                              ModelSection(*saved) + "this run has:\n" + ModelSection(config_));
-  }
-  std::error_code size_ec;
-  const std::uintmax_t state_size = fs::file_size(dir / kCheckpointState, size_ec);
-  if (size_ec || state_size > kMaxStateBytes) {
-    return DataLoss("checkpoint '" + ckpt_dir + "': " + kCheckpointState +
-                    " is unreadable or larger than " + std::to_string(kMaxStateBytes) + " bytes");
-  }
-  std::ifstream in(dir / kCheckpointState, std::ios::binary);
-  const std::string text((std::istreambuf_iterator<char>(in)), {});
-  Result<CheckpointState> state = ParseCheckpointState(text);
-  if (!state.ok()) return DataLoss("checkpoint '" + ckpt_dir + "': " + state.status().message());
-  // Load into fresh learners first, so that a failure leaves this trainer unchanged.
-  std::unique_ptr<AgentLearner> fresh[kNumAgents];
-  Rng rngs[kNumAgents];
-  try {
-    for (int a = 0; a < kNumAgents; ++a) {
-      const AgentId id = static_cast<AgentId>(a);
-      const char* n = AgentName(id);
-      fresh[a] = std::make_unique<AgentLearner>(id, config_);
-      LoadModuleChecked(*fresh[a]->model(), (dir / CheckpointModelFile(id)).string());
-      fresh[a]->Flatten();
-      LoadAdam(&fresh[a]->adam(), (dir / CheckpointOptimFile(id)).string());
-      if (fresh[a]->adam().step < 0) {
-        return DataLoss("checkpoint '" + ckpt_dir + "': negative Adam step of the " + n);
-      }
-      fresh[a]->set_kl_coeff(state->kl_coeff[a]);
-      if (!RngFromHex(state->rng_hex[a], &rngs[a])) {
-        return DataLoss("checkpoint '" + ckpt_dir + "': bad RNG state of the " + n);
-      }
-    }
-  } catch (const std::exception& e) {
-    return DataLoss("checkpoint '" + ckpt_dir + "' does not match this model or is corrupt: " +
-                    std::string(e.what()).substr(0, 400));
-  }
-  OpponentPool pool(config_.pool, StreamSeed(config_.seed, kStreamOpponentPool));
-  if (config_.pool.enabled) {
-    const Status st = pool.Load(ckpt_dir);
-    if (!st.ok() && st.code() != StatusCode::kNotFound) return st;
-  }
+  Result<LoadedCheckpoint> loaded = LoadTrainingCheckpoint(ckpt_dir, config_);
+  if (!loaded.ok()) return loaded.status();  // this trainer is unchanged
   for (int a = 0; a < kNumAgents; ++a) {
-    learners_[a] = std::move(fresh[a]);
-    rngs_[a] = rngs[a];
+    learners_[a] = std::move(loaded->learners[a]);
+    rngs_[a] = loaded->rngs[a];
   }
-  if (config_.pool.enabled) pool_ = std::move(pool);
-  counters_.env_steps = state->env_steps;
-  counters_.iterations = state->iterations;
-  counters_.episodes = state->episodes;
-  counters_.fragments = state->fragments;
-  counters_.stale_fragments = state->stale_fragments;
-  version_ = state->version;
-  if (extra) *extra = state->extra;
+  if (loaded->pool) pool_ = std::move(*loaded->pool);
+  counters_ = loaded->counters;
+  version_ = loaded->version;
+  if (extra) *extra = std::move(loaded->extra);
   return OkStatus();
 }
 

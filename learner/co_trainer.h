@@ -5,7 +5,6 @@
 
 #include <array>
 #include <cstdint>
-#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -15,6 +14,7 @@
 #include "common/rollout/weights.h"
 #include "common/util/rng.h"
 #include "common/util/status.h"
+#include "learner/checkpoint.h"
 #include "learner/opponent_pool.h"
 #include "learner/ppo.h"
 
@@ -40,15 +40,6 @@ struct TrainReport {
   bool pool_snapshot = false;  // a snapshot of both agents was taken after this update
 };
 
-// Persisted with every checkpoint; resuming continues them.
-struct Counters {
-  int64_t env_steps = 0;        // env steps trained on
-  int64_t iterations = 0;       // train batches
-  int64_t episodes = 0;         // finished episodes seen in trained fragments
-  int64_t fragments = 0;        // fragments trained on
-  int64_t stale_fragments = 0;  // fragments acted by an older version than the current one
-};
-
 class CoTrainer {
  public:
   explicit CoTrainer(const Config& config);
@@ -72,12 +63,10 @@ class CoTrainer {
   const Config& config() const { return config_; }
   double CurrentLr() const;
 
-  // Counters of the caller (e.g. the learner service's dropped steps) stored in state.json under
-  // "extra", so that they are saved and restored atomically with the trainer's own.
-  using ExtraCounters = std::map<std::string, int64_t>;
+  using ExtraCounters = ::cotrain::ExtraCounters;  // learner/checkpoint.h
 
-  // RUN_DIR/checkpoints/ckpt-<iteration>/ written atomically (temporary directory, fsync, marker
-  // with the file sizes last, rename).
+  // RUN_DIR/checkpoints/ckpt-<iteration>/ (learner/checkpoint.h) written atomically (temporary
+  // directory, fsync, marker with the file sizes last, rename).
   Status SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra = {}) const;
   // The latest complete checkpoint directory under RUN_DIR (partial ones are skipped).
   static Result<std::string> LatestCheckpoint(const std::string& run_dir);

@@ -1,6 +1,6 @@
-// The on-disk layout of a training checkpoint (written by learner/CoTrainer), shared with the
-// policy loaders so that `ckpt:DIR` works without the learner library. LibTorch-free (the marker,
-// the scan, state.json and config.yaml), so that it builds with clang for libFuzzer
+// The on-disk layout of a training checkpoint (saved and loaded by learner/checkpoint.h), shared
+// with the policy loaders so that `ckpt:DIR` works without the learner library. LibTorch-free (the
+// marker, the scan, state.json and config.yaml), so that it builds with clang for libFuzzer
 // (tests/fuzz/fuzz_checkpoint.cc); the tensor files are read in checkpoint_files.h.
 //   RUN_DIR/checkpoints/ckpt-<iteration, 8 digits>/
 //     observer_model.pt observer_optim.pt target_model.pt target_optim.pt   (torch::save)
@@ -59,7 +59,7 @@ Result<std::string> ResolveCheckpointDir(const std::string& dir);
 // parameters per network (a damaged file; the config's own bounds limit only each layer's width).
 Result<Config> LoadCheckpointConfig(const std::string& dir);
 
-// The parsed state.json of a checkpoint (what CoTrainer saves besides the tensors).
+// The parsed state.json of a checkpoint (what learner/checkpoint.cc saves besides the tensors).
 struct CheckpointState {
   int64_t version = 0;
   int64_t env_steps = 0, iterations = 0, episodes = 0, fragments = 0, stale_fragments = 0;

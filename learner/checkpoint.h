@@ -1,0 +1,66 @@
+// A training checkpoint of both agents, saved and loaded in one place: which tensors and counters
+// go in, how they are written (atomically, through CheckpointWriter) and how they are read back
+// and checked. The directory layout, the marker and the state.json schema are in
+// common/nn/checkpoint_layout.h, shared with the policy loaders that read `ckpt:DIR` without this
+// library; the LibTorch file helpers are in common/nn/checkpoint_files.h.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "common/config/config.h"
+#include "common/core/agents.h"
+#include "common/util/rng.h"
+#include "common/util/status.h"
+#include "learner/opponent_pool.h"
+#include "learner/ppo.h"
+
+namespace cotrain {
+
+// Persisted with every checkpoint; resuming continues them.
+struct Counters {
+  int64_t env_steps = 0;        // env steps trained on
+  int64_t iterations = 0;       // train batches
+  int64_t episodes = 0;         // finished episodes seen in trained fragments
+  int64_t fragments = 0;        // fragments trained on
+  int64_t stale_fragments = 0;  // fragments acted by an older version than the current one
+};
+
+// Counters of the trainer's caller (e.g. the learner service's dropped steps) stored in
+// state.json under "extra", so that they are saved and restored atomically with the trainer's.
+using ExtraCounters = std::map<std::string, int64_t>;
+
+// What a checkpoint holds, as views into the trainer that saves it.
+struct CheckpointSource {
+  const Config* config = nullptr;                                 // written as config.yaml
+  const AgentLearner* learners[kNumAgents] = {nullptr, nullptr};  // model, Adam, KL coefficient
+  const Rng* rngs[kNumAgents] = {nullptr, nullptr};               // the minibatch streams
+  const OpponentPool* pool = nullptr;                             // saved when config->pool.enabled
+  Counters counters;
+  int64_t version = 0;
+  ExtraCounters extra;
+};
+
+// RUN_DIR/checkpoints/ckpt-<counters.iterations>/, complete or not there at all: a failed save
+// (a full disk) returns its error and leaves the previous checkpoints as they were.
+Status SaveTrainingCheckpoint(const std::string& run_dir, const CheckpointSource& source);
+
+// A checkpoint read back into fresh objects, for a trainer to take over.
+struct LoadedCheckpoint {
+  std::unique_ptr<AgentLearner> learners[kNumAgents];
+  Rng rngs[kNumAgents];
+  std::optional<OpponentPool> pool;  // empty when the config has no pool
+  Counters counters;
+  int64_t version = 0;
+  ExtraCounters extra;  // empty for a checkpoint without any
+};
+
+// Reads the complete checkpoint in `ckpt_dir` for a run with `config`. DataLoss for a partial,
+// truncated or corrupt checkpoint; FailedPrecondition when its model config differs from
+// config.model. A checkpoint without an opponent pool (a run without one) gives an empty pool.
+Result<LoadedCheckpoint> LoadTrainingCheckpoint(const std::string& ckpt_dir, const Config& config);
+
+}  // namespace cotrain
