@@ -58,18 +58,25 @@ double UpdateFlops(const Config& cfg, int obs_dim, int batch) {
   return MlpUpdateFlops(pi, batch) + MlpUpdateFlops(vf, batch);
 }
 
+// The fastest of `repeats` timings of `calls` calls of body(i), in seconds per call.
+template <typename Body>
+double BestSecondsPerCall(int repeats, int calls, Body&& body) {
+  double best = 1e30;
+  for (int r = 0; r < repeats; ++r) {
+    const auto t0 = Clock::now();
+    for (int i = 0; i < calls; ++i) body(i);
+    best = std::min(best, Seconds(t0, Clock::now()) / calls);
+  }
+  return best;
+}
+
 // Best GFLOP/s of at::mm [m, k] x [k, n] on this thread.
 double GemmGflops(int64_t m, int64_t k, int64_t n, int repeats) {
   torch::NoGradGuard ng;
   const torch::Tensor a = torch::randn({m, k}), b = torch::randn({k, n});
   torch::Tensor c = torch::empty({m, n});
   const int inner = std::max<int>(10, static_cast<int>(2e8 / (2.0 * m * k * n)));
-  double best = 1e30;
-  for (int r = 0; r < repeats; ++r) {
-    const auto t0 = Clock::now();
-    for (int i = 0; i < inner; ++i) at::mm_out(c, a, b);
-    best = std::min(best, Seconds(t0, Clock::now()) / inner);
-  }
+  const double best = BestSecondsPerCall(repeats, inner, [&](int) { at::mm_out(c, a, b); });
   return 2.0 * m * k * n / best * 1e-9;
 }
 
@@ -78,16 +85,10 @@ double ProjectUpdate(const Config& cfg, const torch::Tensor& packed, int mb, int
                      int repeats) {
   AgentLearner learner(AgentId::kObserver, cfg);
   const int64_t n = packed.size(0);
-  double best = 1e30;
-  for (int r = 0; r < repeats; ++r) {
-    const auto t0 = Clock::now();
-    for (int u = 0; u < updates; ++u) {
-      const int64_t start = (static_cast<int64_t>(u) * mb) % (n - mb + 1);
-      learner.UpdateMinibatch(packed.narrow(0, start, mb).contiguous(), 1e-5, nullptr);
-    }
-    best = std::min(best, Seconds(t0, Clock::now()) / updates);
-  }
-  return best;
+  return BestSecondsPerCall(repeats, updates, [&](int u) {
+    const int64_t start = (static_cast<int64_t>(u) * mb) % (n - mb + 1);
+    learner.UpdateMinibatch(packed.narrow(0, start, mb).contiguous(), 1e-5, nullptr);
+  });
 }
 
 torch::nn::Sequential BareMlp(int in, const std::vector<int>& hidden, int out) {
@@ -113,45 +114,39 @@ double BareUpdate(const Config& cfg, const torch::Tensor& packed, int mb, int up
   for (auto& p : vf->parameters()) params.push_back(p);
   torch::optim::Adam opt(params, torch::optim::AdamOptions(1e-5).eps(ppo.adam_eps));
   const int64_t n = packed.size(0);
-  double best = 1e30;
-  for (int r = 0; r < repeats; ++r) {
-    const auto t0 = Clock::now();
-    for (int u = 0; u < updates; ++u) {
-      const int64_t start = (static_cast<int64_t>(u) * mb) % (n - mb + 1);
-      const torch::Tensor rows = packed.narrow(0, start, mb);
-      const torch::Tensor obs = rows.narrow(1, 0, d);
-      const torch::Tensor out = pi->forward(obs);
-      const torch::Tensor mean = out.narrow(1, 0, 1), log_std = out.narrow(1, 1, 1);
-      const torch::Tensor value = vf->forward(obs);
-      const torch::Tensor act = rows.narrow(1, d, 1), old_logp = rows.narrow(1, d + 1, 1),
-                          old_mean = rows.narrow(1, d + 2, 1), old_ls = rows.narrow(1, d + 3, 1),
-                          adv = rows.narrow(1, d + 4, 1), vt = rows.narrow(1, d + 5, 1);
-      const torch::Tensor z = (act - mean) * torch::exp(-log_std);
-      const torch::Tensor logp = -0.5 * z * z - log_std - kHalfLog2Pi;
-      const torch::Tensor ratio = torch::exp(logp - old_logp);
-      const torch::Tensor surr = torch::min(
-          adv * ratio, adv * torch::clamp(ratio, 1.0 - ppo.clip_param, 1.0 + ppo.clip_param));
-      const torch::Tensor dm = old_mean - mean;
-      const torch::Tensor kl =
-          (log_std - old_ls +
-           (torch::exp(2.0 * old_ls) + dm * dm) * (0.5 * torch::exp(-2.0 * log_std)) - 0.5)
-              .mean();
-      const torch::Tensor err = value - vt;
-      const torch::Tensor vf_loss = torch::clamp_max(err * err, ppo.vf_clip_param).mean();
-      const torch::Tensor ent = (log_std + (0.5 + kHalfLog2Pi)).mean();
-      const torch::Tensor total =
-          ppo.vf_loss_coeff * vf_loss - surr.mean() + ppo.kl_coeff * kl - ppo.entropy_coeff * ent;
-      opt.zero_grad();
-      total.backward();
-      // The statistics the project reports, read the same way.
-      volatile double sink = surr.mean().item<double>() + kl.item<double>() +
-                             vf_loss.item<double>() + ent.item<double>();
-      (void)sink;
-      opt.step();
-    }
-    best = std::min(best, Seconds(t0, Clock::now()) / updates);
-  }
-  return best;
+  return BestSecondsPerCall(repeats, updates, [&](int u) {
+    const int64_t start = (static_cast<int64_t>(u) * mb) % (n - mb + 1);
+    const torch::Tensor rows = packed.narrow(0, start, mb);
+    const torch::Tensor obs = rows.narrow(1, 0, d);
+    const torch::Tensor out = pi->forward(obs);
+    const torch::Tensor mean = out.narrow(1, 0, 1), log_std = out.narrow(1, 1, 1);
+    const torch::Tensor value = vf->forward(obs);
+    const torch::Tensor act = rows.narrow(1, d, 1), old_logp = rows.narrow(1, d + 1, 1),
+                        old_mean = rows.narrow(1, d + 2, 1), old_ls = rows.narrow(1, d + 3, 1),
+                        adv = rows.narrow(1, d + 4, 1), vt = rows.narrow(1, d + 5, 1);
+    const torch::Tensor z = (act - mean) * torch::exp(-log_std);
+    const torch::Tensor logp = -0.5 * z * z - log_std - kHalfLog2Pi;
+    const torch::Tensor ratio = torch::exp(logp - old_logp);
+    const torch::Tensor surr = torch::min(
+        adv * ratio, adv * torch::clamp(ratio, 1.0 - ppo.clip_param, 1.0 + ppo.clip_param));
+    const torch::Tensor dm = old_mean - mean;
+    const torch::Tensor kl =
+        (log_std - old_ls +
+         (torch::exp(2.0 * old_ls) + dm * dm) * (0.5 * torch::exp(-2.0 * log_std)) - 0.5)
+            .mean();
+    const torch::Tensor err = value - vt;
+    const torch::Tensor vf_loss = torch::clamp_max(err * err, ppo.vf_clip_param).mean();
+    const torch::Tensor ent = (log_std + (0.5 + kHalfLog2Pi)).mean();
+    const torch::Tensor total =
+        ppo.vf_loss_coeff * vf_loss - surr.mean() + ppo.kl_coeff * kl - ppo.entropy_coeff * ent;
+    opt.zero_grad();
+    total.backward();
+    // The statistics the project reports, read the same way.
+    volatile double sink = surr.mean().item<double>() + kl.item<double>() + vf_loss.item<double>() +
+                           ent.item<double>();
+    (void)sink;
+    opt.step();
+  });
 }
 
 // Seconds per update of scripts/bench_learner.py for width h, or a negative number.

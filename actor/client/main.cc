@@ -6,11 +6,8 @@
 // up (--give-up-after), 4 token refused, 5 the learner's TLS certificate did not verify
 // (docs/service.md).
 #include <spdlog/spdlog.h>
-#include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
-#include <atomic>
-#include <csignal>
 #include <cstdlib>
 #include <iostream>
 
@@ -19,10 +16,7 @@
 #include "common/util/main_guard.h"
 #include "proto/wire/security.h"
 
-namespace {
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop.store(true); }
-}  // namespace
+namespace {}  // namespace
 
 namespace {
 
@@ -108,18 +102,13 @@ int Main(int argc, char** argv) {
     spdlog::warn("the token goes to {} in plaintext (no --tls-ca)", o.learner);
   }
   cotrain::ConfigureComputeThreads(threads);
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
-  o.stop = &g_stop;
+  o.stop = cotrain::InstallStopSignals();
   cotrain::actor::ActorStats stats;
   const int rc = cotrain::actor::RunActor(o, &stats);
   spdlog::info("actor exits {}: {} fragments, {} env steps sent, {} weight updates, {} sessions",
                rc, stats.fragments_sent, stats.steps_sent, stats.weight_updates, stats.sessions);
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  spdlog::info("actor CPU time: {:.1f} s user + {:.1f} s system",
-               u.ru_utime.tv_sec + u.ru_utime.tv_usec * 1e-6,
-               u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
+  const cotrain::CpuTimes cpu = cotrain::ProcessCpuTimes();
+  spdlog::info("actor CPU time: {:.1f} s user + {:.1f} s system", cpu.user, cpu.system);
   return rc;
 }
 

@@ -5,10 +5,8 @@
 // exporting RUN_DIR/export/{observer,target}.pt) or on SIGINT/SIGTERM (after a checkpoint); 2 on
 // bad flags, config or security files (docs/service.md, "Security").
 #include <spdlog/spdlog.h>
-#include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
-#include <atomic>
 #include <csignal>
 #include <cstdlib>
 #include <iostream>
@@ -19,10 +17,7 @@
 #include "common/util/main_guard.h"
 #include "learner/server/learner_run.h"
 
-namespace {
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop.store(true); }
-}  // namespace
+namespace {}  // namespace
 
 namespace {
 
@@ -122,16 +117,11 @@ int Main(int argc, char** argv) {
   if (steps > 0) o.config.train.total_steps = steps;
   if (seed_opt->count() > 0) o.config.seed = seed;
   cotrain::ConfigureComputeThreads(cotrain::LearnerIntraOpThreads(o.config.train.num_threads));
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
   std::signal(SIGPIPE, SIG_IGN);
-  o.stop = &g_stop;
+  o.stop = cotrain::InstallStopSignals();
   const int rc = cotrain::server::RunLearner(o);
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  spdlog::info("learner CPU time: {:.1f} s user + {:.1f} s system",
-               u.ru_utime.tv_sec + u.ru_utime.tv_usec * 1e-6,
-               u.ru_stime.tv_sec + u.ru_stime.tv_usec * 1e-6);
+  const cotrain::CpuTimes cpu = cotrain::ProcessCpuTimes();
+  spdlog::info("learner CPU time: {:.1f} s user + {:.1f} s system", cpu.user, cpu.system);
   return rc;
 }
 
