@@ -21,6 +21,7 @@
 #include "tests/service/test_certs.h"
 #include "tests/testing/configs.h"
 #include "tests/testing/fragments.h"
+#include "tests/testing/process.h"
 
 namespace cotrain::server {
 namespace {
@@ -439,9 +440,7 @@ TEST_F(SecureServiceTest, AfterStopLateHellosAndSessionsAreToldTheRunFinished) {
     EXPECT_TRUE(stream->Finish().ok());
   }
   // Once the reactor is done, every registered actor has been stopped.
-  const auto end = Clock::now() + std::chrono::seconds(10);
-  while (!service_->AllActorsStopped() && Clock::now() < end)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  testproc::WaitUntil([&] { return service_->AllActorsStopped(); }, 10);
   EXPECT_TRUE(service_->AllActorsStopped());
   EXPECT_EQ(service_->counters().fragments_received.load(), 0);
 }
@@ -461,9 +460,7 @@ TEST_F(SecureServiceTest, AnActorWhoseSessionBrokeKeepsTheGraceOpen) {
     ctx.TryCancel();                 // the actor goes away before the stop
     stream->Finish();
   }
-  const auto end = Clock::now() + std::chrono::seconds(10);
-  while (service_->NumSessions() > 0 && Clock::now() < end)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  testproc::WaitUntil([&] { return service_->NumSessions() == 0; }, 10);
   ASSERT_EQ(service_->NumSessions(), 0u);
   service_->BeginStop("step budget reached");
   // It may come back through Hello: the learner must wait out its grace period.

@@ -67,23 +67,20 @@ TEST(BoundedTest, SlowLearnerWithEightActorsKeepsMemoryFlat) {
   }
 
   // The queue is full once all actors are registered and an iteration reports a full queue.
-  const auto deadline = Clock::now() + std::chrono::seconds(45);
-  bool filled = false;
-  while (Clock::now() < deadline && Poll(learner) == -1) {
-    if (Slurp(dir / "learner.log").find("registered as actor-" + std::to_string(kActors)) !=
+  const auto queue_filled = [&] {
+    if (Slurp(dir / "learner.log").find("registered as actor-" + std::to_string(kActors)) ==
         std::string::npos) {
-      const auto rows = ReadCsv(dir / "run" / "metrics.csv");
-      const int q = rows.empty() ? -1 : Column(rows[0], "queue");
-      const int s = rows.empty() ? -1 : Column(rows[0], "sessions");
-      if (q >= 0 && s >= 0 && rows.size() >= 2 && rows.back().size() > static_cast<size_t>(q) &&
-          std::stod(rows.back()[s]) >= kActors &&
-          std::stod(rows.back()[q]) >= BoundedConfig().service.rollout_queue_fragments) {
-        filled = true;
-        break;
-      }
+      return false;
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
+    const auto rows = ReadCsv(dir / "run" / "metrics.csv");
+    const int q = rows.empty() ? -1 : Column(rows[0], "queue");
+    const int s = rows.empty() ? -1 : Column(rows[0], "sessions");
+    return q >= 0 && s >= 0 && rows.size() >= 2 && rows.back().size() > static_cast<size_t>(q) &&
+           std::stod(rows.back()[s]) >= kActors &&
+           std::stod(rows.back()[q]) >= BoundedConfig().service.rollout_queue_fragments;
+  };
+  bool filled = false;
+  WaitUntil([&] { return (filled = queue_filled()) || Poll(learner) != -1; }, 45);
   ASSERT_TRUE(filled) << Slurp(dir / "learner.log");
   const long long rss_at_fill = ProcStatusKb(learner, "VmRSS");
   ASSERT_GT(rss_at_fill, 0);

@@ -128,9 +128,7 @@ TEST(ResumeTest, KillNineMidRunThenResumeWithTheSameActors) {
 
   // Kill at about half the budget: once the checkpoint of iteration 10 (of 24) is complete.
   const fs::path half = Ckpt(r, 10) / "COMPLETE";
-  const auto deadline = Clock::now() + std::chrono::seconds(40);
-  while (Clock::now() < deadline && !fs::exists(half) && Poll(learner) == -1)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  WaitUntil([&] { return fs::exists(half) || Poll(learner) != -1; }, 40);
   ASSERT_TRUE(fs::exists(half)) << Slurp(r.dir / "learner1.log");
   // Some work after the checkpoint: the rows of iteration 11 and later are lost with the kill.
   EXPECT_TRUE(WaitUntil([&] { return ReadCsv(r.run / "metrics.csv").size() >= 12; }, 30));

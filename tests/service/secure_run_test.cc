@@ -25,6 +25,7 @@
 #include "proto/wire/security.h"
 #include "tests/service/test_certs.h"
 #include "tests/testing/configs.h"
+#include "tests/testing/process.h"
 
 extern char** environ;
 
@@ -191,9 +192,7 @@ TEST(GraceTest, AnActorArrivingWhileTheLearnerStopsIsToldToStopAndExitsZero) {
   ASSERT_FALSE(early.actor_id().empty());
   learner_stop = true;
   // Wait until the learner is stopping: it sends Stop before it writes its final checkpoint.
-  const auto end = Clock::now() + std::chrono::seconds(60);
-  while (Clock::now() < end && !fs::exists(dir / "checkpoints"))
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  testproc::WaitUntil([&] { return fs::exists(dir / "checkpoints"); }, 60);
   ASSERT_TRUE(fs::exists(dir / "checkpoints"));
   v1::HelloReply r;
   ASSERT_TRUE(hello(&r).ok());
@@ -278,9 +277,7 @@ TEST(SecureBinaryTest, NonLoopbackPlaintextNeedsInsecure) {
              (dir / "run").string()},
             dir / "insecure.log");
   ASSERT_GT(p, 0);
-  const auto end = Clock::now() + std::chrono::seconds(60);
-  while (Clock::now() < end && !Contains(Slurp(dir / "insecure.log"), "listening on"))
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  testproc::WaitUntil([&] { return Contains(Slurp(dir / "insecure.log"), "listening on"); }, 60);
   const std::string log = Slurp(dir / "insecure.log");
   EXPECT_TRUE(Contains(log, "listening on 0.0.0.0:0")) << log;
   EXPECT_TRUE(Contains(log, "--insecure")) << log;
@@ -291,9 +288,7 @@ TEST(SecureBinaryTest, NonLoopbackPlaintextNeedsInsecure) {
              "--tls-cert", Certs().cert().string(), "--tls-key", Certs().key().string(),
              "--token-file", Certs().token_file().string()},
             dir / "secure.log");
-  const auto end2 = Clock::now() + std::chrono::seconds(60);
-  while (Clock::now() < end2 && !Contains(Slurp(dir / "secure.log"), "listening on"))
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  testproc::WaitUntil([&] { return Contains(Slurp(dir / "secure.log"), "listening on"); }, 60);
   EXPECT_TRUE(Contains(Slurp(dir / "secure.log"), "TLS, token required"))
       << Slurp(dir / "secure.log");
   kill(p, SIGTERM);
