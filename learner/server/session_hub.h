@@ -111,9 +111,9 @@ class SessionHub {
   // The registered shapes of `actor_id`; false when that actor is unknown (not from this run).
   bool ActorShapesLocked(const std::string& actor_id, ExpectedShapes* shapes) const;
   bool StoppingLocked() const { return stop_msg_ != nullptr; }
-  // Queues `fragment`, or parks `peer` until the queue has room (RetryPushLocked), or, after
-  // BeginStop, counts it as arriving after the stop. The first two leave `*fragment` moved from
-  // only when queued.
+  // kQueued: `*fragment` was moved into the queue. kParked: the queue is full; `peer` is called
+  // back through RetryPushLocked when it has room (a backpressure wait is counted unless
+  // `already_parked`). kStopping: after BeginStop; `*fragment` is left as it was.
   enum class PushOutcome { kQueued, kParked, kStopping };
   PushOutcome PushLocked(SessionPeer* peer, QueuedFragment* fragment, bool already_parked);
   // The next message for a session that has sent weights up to `sent_version`: Stop if the run
