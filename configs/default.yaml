@@ -60,6 +60,14 @@ ppo:
   value_normalization: true  # PopArt value targets (docs/training.md, "Value normalisation")
   value_norm_decay: 0.1
   fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
+  observer:                # this agent's own step sizes, 0 = the shared value above
+    lr: 0.0
+    num_sgd_iter: 0
+    sgd_minibatch_size: 0
+  target:                  # (docs/training.md, "Per-agent step sizes")
+    lr: 0.0
+    num_sgd_iter: 0
+    sgd_minibatch_size: 0
 train:
   total_steps: 800000
   num_envs: 64

@@ -71,6 +71,10 @@ PpoLossTerms PpoLoss(const torch::Tensor& actions, const torch::Tensor& old_logp
 
 AgentLearner::AgentLearner(AgentId agent, const Config& config)
     : agent_(agent), config_(config), obs_dim_(ObsDim(agent)), kl_coeff_(config.ppo.kl_coeff) {
+  // From here on config_.ppo holds this agent's own step sizes (ppo.observer / ppo.target).
+  config_.ppo = WithAgentUpdate(
+      config.ppo, agent == AgentId::kObserver ? config.ppo.observer : config.ppo.target);
+  lr_scale_ = config_.ppo.lr / config.ppo.lr;
   cols_.obs_dim = obs_dim_;
   cols_.critic_dim = config.model.central_critic ? kObserverObsDim + kTargetObsDim : 0;
   model_ = ActorCritic(obs_dim_, CriticInputDim(agent, config.model), config.model);
@@ -346,6 +350,7 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
 AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fragments, double lr,
                                     Rng& rng, const std::vector<const AgentFragment*>& others) {
   AgentTrainStats s;
+  lr *= lr_scale_;
   const torch::Tensor packed = PackBatch(fragments, &s, others);
   MeasureHealth(packed, &s);
   const int64_t n = packed.size(0);

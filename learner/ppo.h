@@ -85,9 +85,10 @@ class AgentLearner {
  public:
   AgentLearner(AgentId agent, const Config& config);
 
-  // Trains on every sample of the fragments (one train batch); lr for this batch. With
-  // model.central_critic, others[i] is the other agent's side of fragments[i] (the same steps),
-  // from which the critic's input is made; otherwise it is ignored.
+  // Trains on every sample of the fragments (one train batch); lr for this batch is the run's
+  // schedule at ppo.lr, which this agent scales to its own rate (ppo.observer.lr / ppo.target.lr).
+  // With model.central_critic, others[i] is the other agent's side of fragments[i] (the same
+  // steps), from which the critic's input is made; otherwise it is ignored.
   AgentTrainStats Train(const std::vector<const AgentFragment*>& fragments, double lr, Rng& rng,
                         const std::vector<const AgentFragment*>& others = {});
 
@@ -133,6 +134,7 @@ class AgentLearner {
   torch::Tensor flat_, flat_grad_;
   FlatAdamState adam_;
   double kl_coeff_;
+  double lr_scale_ = 1.0;  // this agent's rate over ppo.lr
   std::vector<int64_t> perm_;
   torch::Tensor rows_;                       // one minibatch, gathered from the packed batch
   std::unique_ptr<FusedPpoGradient> fused_;  // made on first use (ppo.fused_update)

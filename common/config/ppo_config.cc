@@ -1,5 +1,8 @@
 #include "common/config/ppo_config.h"
 
+#include <string>
+#include <utility>
+
 #include "common/config/config.h"
 #include "common/config/visitors.h"
 
@@ -10,6 +13,16 @@ Status ValidatePpoConfig(const Config& c) {
     return InvalidArgument("ppo.sgd_minibatch_size (" + std::to_string(c.ppo.sgd_minibatch_size) +
                            ") must not exceed ppo.train_batch_size (" +
                            std::to_string(c.ppo.train_batch_size) + ")");
+  }
+  const std::pair<const char*, const AgentUpdateConfig*> agents[] = {{"observer", &c.ppo.observer},
+                                                                     {"target", &c.ppo.target}};
+  for (const auto& [name, u] : agents) {
+    if (u->sgd_minibatch_size > c.ppo.train_batch_size) {
+      return InvalidArgument("ppo." + std::string(name) + ".sgd_minibatch_size (" +
+                             std::to_string(u->sgd_minibatch_size) +
+                             ") must not exceed ppo.train_batch_size (" +
+                             std::to_string(c.ppo.train_batch_size) + ")");
+    }
   }
   if (c.model.hidden.empty()) return InvalidArgument("model.hidden must list at least one layer");
   if (!c.model.learn_log_std && !c.model.free_log_std) {

@@ -46,6 +46,25 @@ void VisitFields(ModelConfig& c, V& v) {
     "false: the free log-std stays at init_log_std (fixed exploration noise)");
 }
 
+// One agent's own step sizes, over the shared ppo values: both agents learn from the same train
+// batch, but one may take larger or more steps per batch (measured: a target trained with a 3x
+// rate and half the minibatch takes 38% more return from a P-controller observer,
+// docs/training.md). 0 = the ppo value.
+struct AgentUpdateConfig {
+  double lr = 0.0;             // Adam rate (annealed as ppo.lr when ppo.lr_anneal); 0: ppo.lr
+  int num_sgd_iter = 0;        // epochs per train batch; 0: ppo.num_sgd_iter
+  int sgd_minibatch_size = 0;  // samples per minibatch; 0: ppo.sgd_minibatch_size
+};
+
+template <class V>
+void VisitFields(AgentUpdateConfig& c, V& v) {
+  v("lr", c.lr, Bounds::NonNegative(), "this agent's Adam learning rate, 0 = ppo.lr");
+  v("num_sgd_iter", c.num_sgd_iter, Bounds::Closed(0, 1000000),
+    "this agent's epochs per train batch, 0 = ppo.num_sgd_iter");
+  v("sgd_minibatch_size", c.sgd_minibatch_size, Bounds::Closed(0, 100000000),
+    "this agent's minibatch size, 0 = ppo.sgd_minibatch_size");
+}
+
 struct PpoConfig {
   double gamma = 0.99;
   double lambda = 0.95;
@@ -72,7 +91,18 @@ struct PpoConfig {
   // The minibatch gradient derived by hand (learner/fused_ppo.h) instead of by autograd: the same
   // numbers to float rounding, several times faster. false keeps autograd, for checking.
   bool fused_update = true;
+  // Per-agent step sizes (ppo.observer.*, ppo.target.*); see AgentUpdateConfig.
+  AgentUpdateConfig observer;
+  AgentUpdateConfig target;
 };
+
+// `ppo` with one agent's non-zero AgentUpdateConfig values in place of the shared ones.
+inline PpoConfig WithAgentUpdate(PpoConfig ppo, const AgentUpdateConfig& u) {
+  if (u.lr > 0.0) ppo.lr = u.lr;
+  if (u.num_sgd_iter > 0) ppo.num_sgd_iter = u.num_sgd_iter;
+  if (u.sgd_minibatch_size > 0) ppo.sgd_minibatch_size = u.sgd_minibatch_size;
+  return ppo;
+}
 
 template <class V>
 void VisitFields(PpoConfig& c, V& v) {
@@ -99,6 +129,8 @@ void VisitFields(PpoConfig& c, V& v) {
     "weight of each train batch in the running value-target statistics");
   v("fused_update", c.fused_update, Bounds::Any(),
     "hand-derived minibatch gradient (false: autograd, for checking)");
+  v.Section("observer", c.observer);
+  v.Section("target", c.target);
 }
 
 // The training run as a whole (shared by train-local and the learner process).

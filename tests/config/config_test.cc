@@ -95,15 +95,39 @@ TEST(Config, ImpossibleValuesNameKeyAndValue) {
   EXPECT_THAT(ErrorOf("ppo:\n  value_norm_decay: 0\n"), HasSubstr("ppo.value_norm_decay"));
 }
 
+// ppo.observer.* / ppo.target.*: 0 keeps the shared value; the override replaces it.
+TEST(Config, PerAgentStepSizes) {
+  Result<Config> r = LoadConfigFromString(
+      "ppo:\n  lr: 0.001\n  num_sgd_iter: 6\n  target:\n    lr: 0.003\n"
+      "    sgd_minibatch_size: 256\n");
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(r->ppo.observer.lr, 0.0);
+  EXPECT_EQ(r->ppo.target.lr, 0.003);
+  const PpoConfig obs = WithAgentUpdate(r->ppo, r->ppo.observer);
+  const PpoConfig tgt = WithAgentUpdate(r->ppo, r->ppo.target);
+  EXPECT_EQ(obs.lr, 0.001);
+  EXPECT_EQ(obs.sgd_minibatch_size, r->ppo.sgd_minibatch_size);
+  EXPECT_EQ(tgt.lr, 0.003);
+  EXPECT_EQ(tgt.num_sgd_iter, 6);
+  EXPECT_EQ(tgt.sgd_minibatch_size, 256);
+  EXPECT_THAT(ErrorOf("ppo:\n  target:\n    lr: -1\n"), HasSubstr("ppo.target.lr"));
+  EXPECT_THAT(ErrorOf("ppo:\n  observer:\n    epochs: 3\n"),
+              HasSubstr("unknown key 'ppo.observer.epochs'"));
+  EXPECT_THAT(ErrorOf("ppo:\n  target:\n    sgd_minibatch_size: 9000\n"),
+              HasSubstr("ppo.target.sgd_minibatch_size (9000) must not exceed"));
+}
+
 TEST(Config, DumpRoundTrips) {
   Config c;
   c.env.fov = 1.2345678901234567;
   c.env.target.speed = 33.0;
+  c.ppo.target.num_sgd_iter = 12;
   const std::string dumped = DumpConfig(c);
   Result<Config> back = LoadConfigFromString(dumped);
   ASSERT_TRUE(back.ok()) << back.status().ToString() << "\n" << dumped;
   EXPECT_EQ(back->env.fov, c.env.fov);
   EXPECT_EQ(back->env.target.speed, 33.0);
+  EXPECT_EQ(back->ppo.target.num_sgd_iter, 12);
   EXPECT_EQ(DumpConfig(*back), dumped);
 }
 

@@ -160,6 +160,44 @@ TEST(AgentLearner, TrainReportsStatsAndAppliesKlRule) {
   }
 }
 
+// ppo.target.* (and ppo.observer.*) give one agent its own epochs, minibatch and rate, and leave
+// the other agent on the shared values.
+TEST(AgentLearner, PerAgentStepSizesOverrideTheSharedOnes) {
+  Config cfg;
+  cfg.train.fragment_length = 32;  // 16 copies: 512 samples per agent
+  cfg.ppo.num_sgd_iter = 2;
+  cfg.ppo.sgd_minibatch_size = 256;
+  cfg.ppo.lr = 1e-3;
+  cfg.ppo.target.num_sgd_iter = 3;
+  cfg.ppo.target.sgd_minibatch_size = 128;
+  cfg.ppo.target.lr = 4e-3;
+  Sampler sampler(cfg, 16, 1);
+  Fragment frag;
+  sampler.Sample(&frag);
+  AgentLearner observer(AgentId::kObserver, cfg);
+  AgentLearner target(AgentId::kTarget, cfg);
+  Rng r0(5), r1(6);
+  observer.Train({&frag.agents[0]}, cfg.ppo.lr, r0);
+  target.Train({&frag.agents[1]}, cfg.ppo.lr, r1);
+  EXPECT_EQ(observer.adam().step, 2 * (512 / 256));  // shared: 2 epochs of 2 minibatches
+  EXPECT_EQ(target.adam().step, 3 * (512 / 128));    // its own: 3 epochs of 4 minibatches
+
+  // The rate: the schedule's value at ppo.lr is scaled to the agent's own lr. A target learner
+  // whose shared lr is its own (4e-3) takes the same steps to the bit.
+  Config same = cfg;
+  same.ppo.lr = 4e-3;
+  same.ppo.target.lr = 0.0;
+  const ScopedTorchSeed seed_a(cfg.seed);
+  AgentLearner scaled(AgentId::kTarget, cfg);
+  const ScopedTorchSeed seed_b(cfg.seed);
+  AgentLearner direct(AgentId::kTarget, same);
+  ASSERT_TRUE(torch::equal(scaled.flat_params(), direct.flat_params()));
+  Rng ra(9), rb(9);
+  scaled.Train({&frag.agents[1]}, 0.5 * cfg.ppo.lr, ra);  // half-way through an anneal
+  direct.Train({&frag.agents[1]}, 0.5 * same.ppo.lr, rb);
+  EXPECT_TRUE(torch::allclose(scaled.flat_params(), direct.flat_params(), 0.0, 1e-7));
+}
+
 // The flat Adam is torch::optim::Adam.
 TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
   Config cfg;
