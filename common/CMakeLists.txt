@@ -21,7 +21,8 @@ target_link_libraries(cotrain_checkpoint_layout PUBLIC cotrain_env
 
 # nn/: actor-critic modules, weights, TorchScript export, trained policies (LibTorch).
 add_library(cotrain_nn STATIC nn/models.cc nn/weights.cc nn/export.cc nn/checkpoint_files.cc
-            nn/torch_policy.cc nn/frozen_policy.cc nn/compute_threads.cc nn/fast_math.cc)
+            nn/torch_policy.cc nn/frozen_policy.cc nn/compute_threads.cc nn/fast_math.cc
+            nn/blas.cc)
 target_link_libraries(cotrain_nn PUBLIC cotrain_policy cotrain_checkpoint_layout ${TORCH_LIBRARIES}
                       ${CMAKE_DL_LIBS}
                       PRIVATE nlohmann_json::nlohmann_json cotrain_warnings)

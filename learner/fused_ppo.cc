@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "common/nn/blas.h"
 #include "common/nn/fast_math.h"
 #include "common/util/check.h"
 
@@ -49,30 +50,55 @@ void FusedPpoGradient::Bind(Mlp& mlp, Net* net, int64_t batch) {
   net->out = torch::empty({batch, mlp->layers.back()->weight.size(0)}, torch::kFloat32);
 }
 
+namespace {
+
+// A [rows, cols] float matrix with unit column stride: its data and row stride.
+struct RowMajor {
+  float* data;
+  int rows, cols, ld;
+};
+
+RowMajor View(const torch::Tensor& t) {
+  COTRAIN_CHECK_EQ(t.dim(), 2);
+  COTRAIN_CHECK_EQ(t.stride(1), 1);
+  return {t.data_ptr<float>(), static_cast<int>(t.size(0)), static_cast<int>(t.size(1)),
+          static_cast<int>(t.stride(0))};
+}
+
+}  // namespace
+
 void FusedPpoGradient::Forward(Net& net, const torch::Tensor& x) {
   const size_t n = net.w.size();
-  const torch::Tensor* in = &x;
-  for (size_t i = 0; i + 1 < n; ++i) {
-    at::addmm_out(net.h[i], net.b[i], *in, net.w[i].t());
-    TanhInPlace(net.h[i].data_ptr<float>(), net.h[i].numel());
-    in = &net.h[i];
+  RowMajor in = View(x);
+  for (size_t i = 0; i < n; ++i) {
+    const RowMajor w = View(net.w[i]);  // [out, in]
+    const RowMajor h = View(i + 1 < n ? net.h[i] : net.out);
+    const float* bias = net.b[i].data_ptr<float>();
+    for (int r = 0; r < h.rows; ++r) std::copy(bias, bias + h.cols, h.data + r * h.ld);
+    Sgemm(false, true, h.rows, h.cols, in.cols, in.data, in.ld, w.data, w.ld, 1.0f, h.data, h.ld);
+    if (i + 1 < n) TanhInPlace(h.data, static_cast<int64_t>(h.rows) * h.cols);
+    in = h;
   }
-  at::addmm_out(net.out, net.b[n - 1], *in, net.w[n - 1].t());
 }
 
 void FusedPpoGradient::Backward(Net& net, const torch::Tensor& x, const torch::Tensor& dout) {
   const size_t n = net.w.size();
-  const torch::Tensor* g = &dout;
+  RowMajor g = View(dout);
   for (size_t i = n; i-- > 0;) {
-    const torch::Tensor& input = i == 0 ? x : net.h[i - 1];
-    at::mm_out(net.gw[i], g->t(), input);
-    ColumnSums(g->data_ptr<float>(), g->size(0), g->size(1), net.gb[i].data_ptr<float>());
+    const RowMajor input = View(i == 0 ? x : net.h[i - 1]);
+    const RowMajor gw = View(net.gw[i]);
+    // gW = g^T input: [out, B] x [B, in].
+    Sgemm(true, false, gw.rows, gw.cols, g.rows, g.data, g.ld, input.data, input.ld, 0.0f, gw.data,
+          gw.ld);
+    ColumnSums(g.data, g.rows, g.cols, net.gb[i].data_ptr<float>());
     if (i == 0) break;
-    torch::Tensor& dh = net.dh[i - 1];
-    at::mm_out(dh, *g, net.w[i]);
-    float* d = dh.data_ptr<float>();
-    TanhBackward(net.h[i - 1].data_ptr<float>(), d, d, dh.numel());
-    g = &dh;
+    const RowMajor w = View(net.w[i]);
+    const RowMajor dh = View(net.dh[i - 1]);
+    // dh = g W: [B, out] x [out, in], then through the tanh of layer i - 1.
+    Sgemm(false, false, dh.rows, dh.cols, g.cols, g.data, g.ld, w.data, w.ld, 0.0f, dh.data, dh.ld);
+    TanhBackward(net.h[i - 1].data_ptr<float>(), dh.data, dh.data,
+                 static_cast<int64_t>(dh.rows) * dh.cols);
+    g = dh;
   }
 }
 

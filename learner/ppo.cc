@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "common/nn/fast_math.h"
 #include "common/util/check.h"
 
 namespace cotrain {
@@ -114,6 +115,21 @@ void JointRows(const float* obs_o, const float* obs_t, int64_t rows, float* out)
     std::memcpy(out + kObserverObsDim, obs_t + i * kTargetObsDim, sizeof(float) * kTargetObsDim);
     out += kObserverObsDim + kTargetObsDim;
   }
+}
+
+// sum g[i]^2 in double. Eight independent partial sums: one running sum is a chain of dependent
+// adds (4 cycles each), which made this 40% of UpdateMinibatch at 256x256 (perf, paper.yaml).
+double SquaredNorm(const float* g, int64_t n) {
+  constexpr int kLanes = 8;
+  double acc[kLanes] = {};
+  int64_t i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int k = 0; k < kLanes; ++k) acc[k] += static_cast<double>(g[i + k]) * g[i + k];
+  }
+  for (; i < n; ++i) acc[0] += static_cast<double>(g[i]) * g[i];
+  double sq = 0.0;
+  for (double a : acc) sq += a;
+  return sq;
 }
 
 }  // namespace
@@ -321,9 +337,7 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   torch::NoGradGuard ng;
   const int64_t n = flat_.numel();
   float* g = flat_grad_.data_ptr<float>();
-  double sq = 0.0;
-  for (int64_t i = 0; i < n; ++i) sq += static_cast<double>(g[i]) * g[i];
-  const double gnorm = std::sqrt(sq);
+  const double gnorm = std::sqrt(SquaredNorm(g, n));
   Eigen::Map<Eigen::ArrayXf> grad(g, n);
   if (config_.ppo.grad_clip > 0.0 && gnorm > config_.ppo.grad_clip) {
     grad *= static_cast<float>(config_.ppo.grad_clip / (gnorm + 1e-6));
@@ -334,15 +348,11 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   ++adam_.step;
   const double bc1 = 1.0 - std::pow(0.9, static_cast<double>(adam_.step));
   const double bc2 = 1.0 - std::pow(0.999, static_cast<double>(adam_.step));
-  Eigen::Map<Eigen::ArrayXf> m(adam_.exp_avg.data_ptr<float>(), n);
-  Eigen::Map<Eigen::ArrayXf> s2(adam_.exp_avg_sq.data_ptr<float>(), n);
-  Eigen::Map<Eigen::ArrayXf> p(flat_.data_ptr<float>(), n);
-  m = b1 * m + (1.0f - b1) * grad;
-  s2 = b2 * s2 + (1.0f - b2) * grad * grad;
   const float inv_sqrt_bc2 = static_cast<float>(1.0 / std::sqrt(bc2));
   const float step = static_cast<float>(lr / bc1);
   const float eps = static_cast<float>(config_.ppo.adam_eps);
-  p -= step * m / (s2.sqrt() * inv_sqrt_bc2 + eps);
+  AdamStep(flat_.data_ptr<float>(), adam_.exp_avg.data_ptr<float>(),
+           adam_.exp_avg_sq.data_ptr<float>(), g, n, b1, b2, step, inv_sqrt_bc2, eps);
   if (values) *values = v;
   return gnorm;
 }

@@ -2,6 +2,8 @@
 
 #include <immintrin.h>
 
+#include <cmath>
+
 namespace cotrain {
 
 namespace {
@@ -84,6 +86,43 @@ __attribute__((target("avx2,fma"))) void TanhBackwardAvx2(const float* h, const 
   for (; i < n; ++i) dz[i] = dh[i] * (1.0f - h[i] * h[i]);
 }
 
+inline void AdamScalar(float* p, float* m, float* v, float g, float b1, float b2, float step,
+                       float inv_sqrt_bc2, float eps) {
+  const float mi = b1 * *m + (1.0f - b1) * g;
+  const float vi = b2 * *v + (1.0f - b2) * g * g;
+  *m = mi;
+  *v = vi;
+  *p -= step * mi / (std::sqrt(vi) * inv_sqrt_bc2 + eps);
+}
+
+void AdamGeneric(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
+                 float step, float inv_sqrt_bc2, float eps) {
+  for (int64_t i = 0; i < n; ++i)
+    AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
+}
+
+__attribute__((target("avx2,fma"))) void AdamAvx2(float* p, float* m, float* v, const float* g,
+                                                  int64_t n, float b1, float b2, float step,
+                                                  float inv_sqrt_bc2, float eps) {
+  const __m256 vb1 = _mm256_set1_ps(b1), vc1 = _mm256_set1_ps(1.0f - b1);
+  const __m256 vb2 = _mm256_set1_ps(b2), vc2 = _mm256_set1_ps(1.0f - b2);
+  const __m256 vstep = _mm256_set1_ps(step), vbc = _mm256_set1_ps(inv_sqrt_bc2);
+  const __m256 veps = _mm256_set1_ps(eps);
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m256 gi = _mm256_loadu_ps(g + i);
+    const __m256 mi = _mm256_fmadd_ps(vb1, _mm256_loadu_ps(m + i), _mm256_mul_ps(vc1, gi));
+    const __m256 vi =
+        _mm256_fmadd_ps(vb2, _mm256_loadu_ps(v + i), _mm256_mul_ps(_mm256_mul_ps(vc2, gi), gi));
+    _mm256_storeu_ps(m + i, mi);
+    _mm256_storeu_ps(v + i, vi);
+    const __m256 den = _mm256_fmadd_ps(_mm256_sqrt_ps(vi), vbc, veps);
+    const __m256 upd = _mm256_div_ps(_mm256_mul_ps(vstep, mi), den);
+    _mm256_storeu_ps(p + i, _mm256_sub_ps(_mm256_loadu_ps(p + i), upd));
+  }
+  for (; i < n; ++i) AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
+}
+
 bool HasAvx2Fma() {
   static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
   return has;
@@ -104,6 +143,15 @@ void TanhBackward(const float* h, const float* dh, float* dz, int64_t n) {
     TanhBackwardAvx2(h, dh, dz, n);
   } else {
     TanhBackwardGeneric(h, dh, dz, n);
+  }
+}
+
+void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
+              float step, float inv_sqrt_bc2, float eps) {
+  if (HasAvx2Fma()) {
+    AdamAvx2(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+  } else {
+    AdamGeneric(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   }
 }
 

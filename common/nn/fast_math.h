@@ -16,6 +16,13 @@ void TanhInPlace(float* x, int64_t n);
 // dz[i] = dh[i] * (1 - h[i]^2): the gradient through tanh, given its output h. dz may alias dh.
 void TanhBackward(const float* h, const float* dh, float* dz, int64_t n);
 
+// One Adam step (torch::optim::Adam's update: betas b1, b2, bias-corrected, no weight decay) over
+// n parameters in place: m = b1 m + (1 - b1) g, v = b2 v + (1 - b2) g^2,
+// p -= step * m / (sqrt(v) * inv_sqrt_bc2 + eps), with step = lr / (1 - b1^t) and
+// inv_sqrt_bc2 = 1 / sqrt(1 - b2^t).
+void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
+              float step, float inv_sqrt_bc2, float eps);
+
 // True when the AVX2 + FMA kernels are in use.
 bool FastMathVectorised();
 

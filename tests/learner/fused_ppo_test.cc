@@ -3,8 +3,10 @@
 // the value clip, the log-std cap, a free log-std and normalised value targets.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
+#include <vector>
 
 #include "common/nn/fast_math.h"
 #include "common/util/rng.h"
@@ -207,6 +209,38 @@ TEST(FastMath, TanhWithinAFewUlpOfStdTanhAndItsBackward) {
   TanhBackward(y.data(), dh.data(), dz.data(), static_cast<int64_t>(x.size()));
   for (size_t i = 0; i < x.size(); ++i) EXPECT_NEAR(dz[i], 2.0f * (1.0f - y[i] * y[i]), 1e-6f);
   std::printf("fast tanh: %s\n", FastMathVectorised() ? "AVX2 + FMA" : "generic");
+}
+
+// The Adam kernel is torch::optim::Adam's formula, evaluated in double here, over a length that
+// leaves a scalar tail after the 8-wide loop.
+TEST(FastMath, AdamStepIsTheAdamFormula) {
+  constexpr int kN = 37;
+  Rng rng(11);
+  std::vector<float> p(kN), m(kN), v(kN), g(kN);
+  for (int i = 0; i < kN; ++i) {
+    p[i] = static_cast<float>(rng.Uniform() - 0.5);
+    m[i] = static_cast<float>(0.1 * (rng.Uniform() - 0.5));
+    v[i] = static_cast<float>(0.01 * rng.Uniform());
+    g[i] = static_cast<float>(rng.Uniform() - 0.5);
+  }
+  v[0] = 0.0f;  // a fresh moment: the update is step * m / (|g| * ... + eps)
+  const std::vector<float> p0 = p, m0 = m, v0 = v;
+  // The betas as the learner passes them, in float (1 - 0.999f differs from 1e-3 by 1.3e-5).
+  const double b1 = 0.9f, b2 = 0.999f, t = 7, lr = 3e-3, eps = 1e-5;
+  const double step = lr / (1.0 - std::pow(b1, t)),
+               inv_sqrt_bc2 = 1.0 / std::sqrt(1.0 - std::pow(b2, t));
+  AdamStep(p.data(), m.data(), v.data(), g.data(), kN, static_cast<float>(b1),
+           static_cast<float>(b2), static_cast<float>(step), static_cast<float>(inv_sqrt_bc2),
+           static_cast<float>(eps));
+  for (int i = 0; i < kN; ++i) {
+    const double mi = b1 * m0[i] + (1.0 - b1) * g[i];
+    const double vi = b2 * v0[i] + (1.0 - b2) * static_cast<double>(g[i]) * g[i];
+    const double pi = p0[i] - step * mi / (std::sqrt(vi) * inv_sqrt_bc2 + eps);
+    EXPECT_NEAR(m[i], mi, 1e-7) << i;
+    EXPECT_NEAR(v[i], vi, 1e-9) << i;
+    EXPECT_NEAR(p[i], pi, 1e-6 * std::max(1.0, std::abs(pi))) << i;
+    EXPECT_NE(p[i], p0[i]) << i;
+  }
 }
 
 }  // namespace

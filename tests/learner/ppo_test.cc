@@ -223,7 +223,7 @@ TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
   const torch::Tensor packed = learner.PackBatch({&frag.agents[1]}, nullptr);
   for (int step = 0; step < 3; ++step) {
     const torch::Tensor rows = packed.narrow(0, step * 16, 16);
-    learner.UpdateMinibatch(rows, cfg.ppo.lr, nullptr);
+    const double gnorm = learner.UpdateMinibatch(rows, cfg.ppo.lr, nullptr);
     const int d = kTargetObsDim;
     auto [mean, ls] = ref->pi->forward(rows.narrow(1, 0, d));
     PpoLossTerms t =
@@ -232,6 +232,10 @@ TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
                 ls, ref->vf->net->forward(rows.narrow(1, 0, d)), cfg.ppo, 0.0);
     opt.zero_grad();
     t.total.backward();
+    // The reported norm is the global norm of the gradient (before any clipping).
+    double sq = 0.0;
+    for (const auto& p : ref->parameters()) sq += p.grad().pow(2).sum().item<double>();
+    EXPECT_NEAR(gnorm, std::sqrt(sq), 1e-5 * std::sqrt(sq)) << step;
     opt.step();
   }
   auto a = learner.model()->parameters();

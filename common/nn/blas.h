@@ -1,0 +1,19 @@
+// Single-precision matrix products on row-major float buffers, straight into the BLAS that
+// LibTorch itself calls (Debian: OpenBLAS, through libblas.so.3), found at run time. It skips
+// LibTorch's per-call dispatch and checks, about 3 us per product: 16 products make a 64x64
+// minibatch update, 10% of its time (docs/performance.md). The hand-derived update
+// (learner/fused_ppo.h) is its user; everything else keeps LibTorch's ops.
+#pragma once
+
+namespace cotrain {
+
+// C = op(A) op(B) + beta C, all row-major: op(A) is [m, k] (A is [m, k] when !trans_a, else a
+// [k, m] buffer used transposed), op(B) is [k, n], C is [m, n]; lda, ldb, ldc are row strides in
+// elements. beta 0 overwrites C (NaNs in it included).
+void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int lda, const float* b,
+           int ldb, float beta, float* c, int ldc);
+
+// True when Sgemm calls the BLAS directly (false: it falls back to LibTorch's addmm).
+bool SgemmIsDirect();
+
+}  // namespace cotrain
