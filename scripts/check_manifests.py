@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Static checks of cotrain's deployment files (no Docker engine, no cluster needed).
 
-    scripts/check_manifests.py [--root DIR] [--no-self-test] [-v]
+    scripts/check_manifests.py [--root DIR] [--no-self-test] [-v] [--sweep-job FILE]
 
 Checks, from the repository root (or --root):
   docker/Dockerfile   multi-stage, every stage FROM Debian 12; the build stage runs scripts/deps.sh
@@ -20,6 +20,9 @@ Checks, from the repository root (or --root):
                       and token from Secrets by path flags; actors: a Deployment with replicas,
                       --learner naming the learner Service and its port, per-pod seeds; every pod
                       non-root with requests and limits; no secret material in git.
+  --sweep-job FILE    instead of the above: FILE, a Job written by scripts/sweep.sh --k8s-job
+                      (Indexed, configs x seeds completions, its pod script run per index with
+                      a stub cotrain; five mutated copies must fail)
   docker/*.sh         shell syntax; the learner entrypoint adds --resume exactly when a complete
                       checkpoint exists; the actor entrypoint gives replicas different seeds.
 Then (unless --no-self-test) it runs the same checks on mutated copies in a temp dir and requires
@@ -706,6 +709,111 @@ class Checks:
                     f"{sorted(depends[dev])}): update DEV_TO_RUNTIME and the Dockerfile's runtime stage")
         return "checked"
 
+    # ------------------------------------------------------------------ sweep job
+    def check_sweep_job(self, rel, simulate=True):
+        """The Indexed Job of `scripts/sweep.sh --k8s-job`: its objects, its pod, and (simulate)
+        its script run for every index with a stub cotrain: index -> (config, seed, run dir) must
+        cover configs x seeds once each, in sweep.sh's layout, and a finished run is not redone."""
+        docs = self.load_yaml(rel)
+        kinds = sorted(str(d.get("kind")) for d in docs if isinstance(d, dict))
+        if not self.ok(kinds == ["ConfigMap", "Job"], rel, f"needs one ConfigMap and one Job, has {kinds}"):
+            return
+        cm = next(d for d in docs if d["kind"] == "ConfigMap")
+        job = next(d for d in docs if d["kind"] == "Job")
+        ann = (job.get("metadata") or {}).get("annotations") or {}
+        names = [n for n in str(ann.get("cotrain/sweep-configs", "")).split(",") if n]
+        seeds = int(ann.get("cotrain/sweep-seeds", 0))
+        first = int(ann.get("cotrain/sweep-first-seed", 0))
+        self.ok(names and seeds >= 1 and first >= 1, rel,
+                "Job annotations cotrain/sweep-configs, -seeds, -first-seed missing or invalid")
+        data = cm.get("data") or {}
+        for n in names:
+            if self.ok(f"{n}.yaml" in data, rel, f"ConfigMap has no key {n}.yaml for config {n}"):
+                self.check_config_keys(f"{rel} ConfigMap key {n}.yaml", data[f"{n}.yaml"])
+        spec = job.get("spec") or {}
+        self.ok(spec.get("completionMode") == "Indexed", rel, "the Job needs completionMode: Indexed")
+        total = len(names) * seeds
+        self.ok(spec.get("completions") == total, rel,
+                f"completions {spec.get('completions')} != configs x seeds = {total}")
+        par = spec.get("parallelism")
+        self.ok(isinstance(par, int) and 1 <= par <= max(total, 1), rel,
+                f"parallelism {par} must be in 1..completions")
+        self.ok(isinstance(spec.get("backoffLimit"), int), rel, "the Job needs a backoffLimit")
+        pod = (spec.get("template") or {}).get("spec") or {}
+        self.ok(pod.get("restartPolicy") in ("Never", "OnFailure"), rel,
+                "restartPolicy must be Never or OnFailure")
+        ctrs = pod.get("containers") or []
+        if not self.ok(len(ctrs) == 1, rel, "the pod needs exactly one container"):
+            return
+        ctr = ctrs[0]
+        where = f"{rel} Job/{job['metadata'].get('name')} container {ctr.get('name')}"
+        psc, csc = pod.get("securityContext") or {}, ctr.get("securityContext") or {}
+        self.ok(csc.get("runAsNonRoot", psc.get("runAsNonRoot")) is True and
+                csc.get("runAsUser", psc.get("runAsUser", 1)) != 0, where, "not non-root")
+        self.ok(csc.get("allowPrivilegeEscalation") is False, where,
+                "securityContext.allowPrivilegeEscalation must be false")
+        r = ctr.get("resources") or {}
+        for kind in ("requests", "limits"):
+            self.ok(all(x in (r.get(kind) or {}) for x in ("cpu", "memory")), where,
+                    f"resources.{kind} needs cpu and memory")
+        env = {e.get("name"): str(e.get("value")) for e in ctr.get("env") or []}
+        vols = {v.get("name"): v for v in pod.get("volumes") or []}
+        mounts = {str(m.get("mountPath")).rstrip("/"): m.get("name") for m in ctr.get("volumeMounts") or []}
+        res_vol = vols.get(mounts.get(env.get("COTRAIN_RESULTS", "").rstrip("/")), {})
+        self.ok("persistentVolumeClaim" in res_vol, where,
+                f"COTRAIN_RESULTS {env.get('COTRAIN_RESULTS')} is not mounted from a PersistentVolumeClaim")
+        cfg_vol = vols.get(mounts.get(env.get("COTRAIN_CONFIGS", "").rstrip("/")), {})
+        self.ok((cfg_vol.get("configMap") or {}).get("name") == cm["metadata"].get("name"), where,
+                f"COTRAIN_CONFIGS {env.get('COTRAIN_CONFIGS')} is not the ConfigMap {cm['metadata'].get('name')}")
+        self.ok(env.get("COTRAIN_SWEEP_CONFIGS", "").split() == names and
+                env.get("COTRAIN_SWEEP_SEEDS") == str(seeds) and
+                env.get("COTRAIN_SWEEP_FIRST_SEED") == str(first), where,
+                "the container's COTRAIN_SWEEP_* env differs from the Job's annotations")
+        argv = [str(x) for x in ctr.get("command") or []]
+        if not self.ok(argv[:2] == ["/bin/bash", "-c"] and len(argv) == 3, where,
+                       "command must be /bin/bash -c SCRIPT"):
+            return
+        if simulate and self.ok(shutil.which("bash"), where, "bash not found to run the pod's script"):
+            self.simulate_sweep_pods(where, argv[2], env, names, seeds, first, total)
+
+    def simulate_sweep_pods(self, where, script, env, names, seeds, first, total):
+        with tempfile.TemporaryDirectory() as t:
+            bindir, results = os.path.join(t, "bin"), os.path.join(t, "results")
+            os.makedirs(bindir)
+            stub = os.path.join(bindir, "cotrain")
+            with open(stub, "w", encoding="utf-8") as f:  # records its arguments, "exports"
+                f.write('#!/bin/bash\nset -eu\necho "$*" >> "$STUB_LOG"\n'
+                        'while [[ $# -gt 0 ]]; do [[ $1 == --run-dir ]] && d=$2; shift; done\n'
+                        'mkdir -p "$d/export"; touch "$d/export/observer.pt" "$d/export/target.pt"\n')
+            os.chmod(stub, 0o755)
+            log = os.path.join(t, "calls.log")
+            base = dict(os.environ, **env)
+            base.update(COTRAIN_RESULTS=results, COTRAIN_CONFIGS="/cfg", STUB_LOG=log,
+                        PATH=bindir + os.pathsep + os.environ.get("PATH", ""))
+
+            def run(i):
+                return subprocess.run(["bash", "-c", script], env=dict(base, JOB_COMPLETION_INDEX=str(i)),
+                                      capture_output=True, text=True, timeout=60)
+            for i in range(total):
+                p = run(i)
+                self.ok(p.returncode == 0, where, f"the pod's script fails for index {i}: {p.stderr.strip()[-200:]}")
+            calls = open(log, encoding="utf-8").read().splitlines() if os.path.exists(log) else []
+            got = set()
+            for c in calls:
+                fl = self.flags(c.split()[1:])
+                got.add((fl.get("--config"), fl.get("--seed"), fl.get("--run-dir")))
+            want = {(f"/cfg/{n}.yaml", str(first - 1 + k), os.path.join(results, n, "runs", f"run-{k}"))
+                    for n in names for k in range(1, seeds + 1)}
+            self.ok(len(calls) == total and got == want, where,
+                    f"index -> (config, seed, run dir) does not cover configs x seeds once each in "
+                    f"sweep.sh's runs/run-K layout: missing {sorted(want - got)[:3]}, extra {sorted(got - want)[:3]}")
+            p = run(0)
+            after = open(log, encoding="utf-8").read().splitlines() if os.path.exists(log) else []
+            self.ok(p.returncode == 0 and len(after) == len(calls), where,
+                    "a restarted pod trains an already exported run again")
+            p = run(total)
+            self.ok(p.returncode != 0, where, f"index {total} (beyond the sweep) does not fail")
+
     def guarded(self, fn, *args):
         """Runs one group of checks; a file so malformed that a check trips over it is a failure
         with a message, not a traceback."""
@@ -863,13 +971,66 @@ def self_test(root, verbose):
     return problems
 
 
+# Mutations of an emitted sweep Job (text -> text) and the failure each must cause.
+SWEEP_MUTATIONS = [
+    ("not indexed", lambda t: t.replace("completionMode: Indexed", "completionMode: NonIndexed"), "Indexed"),
+    ("one completion short", lambda t: re.sub(r"completions: (\d+)", lambda m: f"completions: {int(m.group(1)) - 1}", t, count=1),
+     "completions"),
+    ("seeds shifted", lambda t: t.replace("seed=$(( COTRAIN_SWEEP_FIRST_SEED - 1 + k ))",
+                                          "seed=$(( COTRAIN_SWEEP_FIRST_SEED + k ))"), "does not cover"),
+    ("retrains finished runs", lambda t: t.replace("already trained\"; exit 0", "already trained\""),
+     "already exported"),
+    ("results not on a claim", lambda t: re.sub(r"persistentVolumeClaim:\n\s+claimName: \S+", "emptyDir: {}", t, count=1),
+     "PersistentVolumeClaim"),
+]
+
+
+def sweep_self_test(root, path, verbose):
+    problems = []
+    text = open(path, encoding="utf-8").read()
+    for name, mutate, expect in SWEEP_MUTATIONS:
+        mutated = mutate(text)
+        if mutated == text:
+            problems.append(f"sweep self-test '{name}': mutation does not apply")
+            continue
+        with tempfile.TemporaryDirectory() as t:
+            p = os.path.join(t, "job.yaml")
+            with open(p, "w", encoding="utf-8") as f:
+                f.write(mutated)
+            c = Checks(root)
+            c.guarded(c.check_sweep_job, p)
+            hits = [f for f in c.failures if expect in f]
+            if not hits:
+                problems.append(f"sweep self-test '{name}': the checks did not fail with '{expect}' "
+                                f"(failures: {c.failures or 'none'})")
+            elif verbose:
+                print(f"  sweep self-test {name}: fails as it must: {hits[0]}")
+    return problems
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     ap.add_argument("--no-self-test", action="store_true")
+    ap.add_argument("--sweep-job", metavar="FILE",
+                    help="check only FILE, a Job written by scripts/sweep.sh --k8s-job")
     ap.add_argument("-v", "--verbose", action="store_true")
     a = ap.parse_args()
     c = Checks(os.path.abspath(a.root), a.verbose)
+    if a.sweep_job:
+        c.guarded(c.check_sweep_job, os.path.abspath(a.sweep_job))
+        for f in c.failures:
+            print(f"FAIL {f}")
+        print(f"check_manifests: sweep job {a.sweep_job}: {c.passed} checks passed, {len(c.failures)} failed")
+        bad = bool(c.failures)
+        if not a.no_self_test:
+            problems = sweep_self_test(c.root, os.path.abspath(a.sweep_job), a.verbose)
+            for p in problems:
+                print(f"FAIL {p}")
+            print(f"check_manifests: {len(SWEEP_MUTATIONS) - len(problems)}/{len(SWEEP_MUTATIONS)} "
+                  "sweep self-tests (mutated copies) failed as they must")
+            bad = bad or bool(problems)
+        return 1 if bad else 0
     apt = c.run_all()
     for f in c.failures:
         print(f"FAIL {f}")

@@ -27,6 +27,14 @@ Usage: scripts/sweep.sh --configs A.yaml[,B.yaml...] --seeds R --steps S --out D
   --episodes N        episodes per cell of each run's 3 x 3 matrix (default 100)
   --cross-episodes N  episodes per cell of the cross-run table (default 50)
   --eval-seed K       base seed of the evaluation episodes (default 1000003)
+  --k8s-job FILE      train nothing here: write FILE, a Kubernetes Indexed Job with one training
+                      run per index (and a ConfigMap of the configs), results to a volume in this
+                      layout; then rerun the same command without --k8s-job, --out on that volume,
+                      to evaluate and write the tables (docs/cluster.md, "Sweeps on a cluster")
+  --k8s-name NAME     the Job's name (default cotrain-sweep)
+  --k8s-claim PVC     the PersistentVolumeClaim mounted at /results (default cotrain-sweep-results)
+  --k8s-namespace NS  (default cotrain)
+  --k8s-parallelism P pods at a time (default 16, at most the number of runs)
 Binaries are taken from \$COTRAIN_BIN (default: build/bin).
 EOF
 }
@@ -34,6 +42,7 @@ die() { echo "sweep: $*" >&2; exit 2; }
 
 CONFIGS="" SEEDS="" STEPS="" OUT="" FIRST_SEED=1 TRAINER=local JOBS="" EPISODES=100
 CROSS_EPISODES=50 EVAL_SEED=1000003
+K8S_JOB="" K8S_NAME=cotrain-sweep K8S_CLAIM=cotrain-sweep-results K8S_NS=cotrain K8S_PAR=16
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --configs) CONFIGS="${2:-}"; shift 2 ;;
@@ -46,6 +55,11 @@ while [[ $# -gt 0 ]]; do
     --episodes) EPISODES="${2:-}"; shift 2 ;;
     --cross-episodes) CROSS_EPISODES="${2:-}"; shift 2 ;;
     --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
+    --k8s-job) K8S_JOB="${2:-}"; shift 2 ;;
+    --k8s-name) K8S_NAME="${2:-}"; shift 2 ;;
+    --k8s-claim) K8S_CLAIM="${2:-}"; shift 2 ;;
+    --k8s-namespace) K8S_NS="${2:-}"; shift 2 ;;
+    --k8s-parallelism) K8S_PAR="${2:-}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument '$1'" ;;
   esac
@@ -60,6 +74,15 @@ isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive i
 isint "$CROSS_EPISODES" || die "--cross-episodes must be a non-negative integer, got '$CROSS_EPISODES'"
 isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVAL_SEED'"
 case "$TRAINER" in local|service) ;; *) die "--trainer must be local or service, got '$TRAINER'" ;; esac
+if [[ -n "$K8S_JOB" ]]; then
+  [[ "$TRAINER" == local ]] || die "--k8s-job runs cotrain train-local in each pod: drop --trainer $TRAINER"
+  isint "$K8S_PAR" && (( K8S_PAR >= 1 )) || die "--k8s-parallelism must be a positive integer, got '$K8S_PAR'"
+  dns='^[a-z0-9]([-a-z0-9]*[a-z0-9])?$'
+  [[ "$K8S_NAME" =~ $dns && ${#K8S_NAME} -le 52 ]] ||
+    die "--k8s-name must be a DNS label of at most 52 characters (lower case, digits, '-'), got '$K8S_NAME'"
+  [[ "$K8S_NS" =~ $dns ]] || die "--k8s-namespace must be a DNS label, got '$K8S_NS'"
+  [[ "$K8S_CLAIM" =~ ^[a-z0-9]([-.a-z0-9]*[a-z0-9])?$ ]] || die "--k8s-claim must be a DNS name, got '$K8S_CLAIM'"
+fi
 if [[ -z "$JOBS" ]]; then
   if [[ "$TRAINER" == local ]]; then JOBS=$(nproc); else JOBS=1; fi
 fi
@@ -107,6 +130,20 @@ with open(dst, "w") as f:
 EOF
   echo "$dst"
 }
+
+if [[ -n "$K8S_JOB" ]]; then
+  specs=()
+  for name in "${NAMES[@]}"; do
+    [[ "$name" =~ ^[A-Za-z0-9_.-]+$ ]] || die "config name '$name' is not a valid ConfigMap key"
+    specs+=("$name=$(prepare_config "$name" "${SEEN[$name]}")")
+  done
+  "$PY" "$ROOT/scripts/sweep_k8s.py" --out "$K8S_JOB" --seeds "$SEEDS" --steps "$STEPS" \
+    --first-seed "$FIRST_SEED" --name "$K8S_NAME" --claim "$K8S_CLAIM" --namespace "$K8S_NS" \
+    --parallelism "$K8S_PAR" "${specs[@]}" || die "could not write $K8S_JOB"
+  echo "sweep: after the Job completes, mount $K8S_CLAIM here as --out and rerun this command" \
+       "without --k8s-job: trained runs are skipped, the evaluations and tables are made"
+  exit 0
+fi
 
 T0=$(date +%s)
 echo "sweep: ${#NAMES[@]} configs x $SEEDS seeds x $STEPS steps, trainer $TRAINER, $JOBS runs at a time," \

@@ -135,6 +135,70 @@ class SweepPipelineTest(unittest.TestCase):
             with open(os.path.join(out, "small", "reproduce.log")) as f:
                 self.assertIn("run-2 already trained, skipped", f.read())
 
+    def test_k8s_indexed_job_then_collect(self):
+        """--k8s-job writes a Job that check_manifests.py accepts; running its pod script for
+        every index with the real cotrain (what each pod does) and then the same sweep.sh command
+        without --k8s-job trains nothing more and writes the tables."""
+        import yaml
+        with tempfile.TemporaryDirectory() as d:
+            a, b = os.path.join(d, "small.yaml"), os.path.join(d, "normalised.yaml")
+            with open(a, "w") as f:
+                f.write(TINY_CONFIG)
+            with open(b, "w") as f:
+                f.write(TINY_CONFIG.replace("ppo:\n", "ppo:\n  value_normalization: true\n"))
+            out, job = os.path.join(d, "sweep"), os.path.join(d, "job.yaml")
+            cmd = [os.path.join(ROOT, "scripts", "sweep.sh"), "--configs", a + "," + b, "--seeds", "2",
+                   "--steps", "1024", "--out", out, "--episodes", "2", "--cross-episodes", "2",
+                   "--first-seed", "5"]
+            env = dict(os.environ, COTRAIN_BIN=cotrain_bin())
+            p = subprocess.run(cmd + ["--k8s-job", job, "--k8s-parallelism", "3"], capture_output=True,
+                               text=True, env=env, timeout=60)
+            self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
+            self.assertFalse(os.path.exists(os.path.join(out, "small", "runs")))  # nothing trained
+            c = subprocess.run(["/usr/bin/python3", os.path.join(ROOT, "scripts", "check_manifests.py"),
+                                "--sweep-job", job], capture_output=True, text=True, timeout=120)
+            self.assertEqual(c.returncode, 0, c.stdout + c.stderr)
+            with open(job) as f:
+                docs = list(yaml.safe_load_all(f))
+            cm = next(x for x in docs if x["kind"] == "ConfigMap")
+            jb = next(x for x in docs if x["kind"] == "Job")
+            self.assertEqual(jb["spec"]["completions"], 4)
+            self.assertEqual(jb["spec"]["parallelism"], 3)
+            configs = os.path.join(d, "configs")
+            os.makedirs(configs)
+            for key, text in cm["data"].items():
+                with open(os.path.join(configs, key), "w") as f:
+                    f.write(text)
+            ctr = jb["spec"]["template"]["spec"]["containers"][0]
+            pod_env = dict(os.environ, **{e["name"]: e["value"] for e in ctr["env"]})
+            pod_env.update(COTRAIN_RESULTS=out, COTRAIN_CONFIGS=configs,
+                           PATH=cotrain_bin() + os.pathsep + os.environ["PATH"])
+            logs = []
+            for i in range(4):
+                r = subprocess.run(ctr["command"], env=dict(pod_env, JOB_COMPLETION_INDEX=str(i)),
+                                   capture_output=True, text=True, timeout=120)
+                self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
+                logs.append(r.stdout)
+            # Index 3 is normalised run-2, trained with seed 5 - 1 + 2.
+            self.assertIn("normalised run-2, seed 6", logs[3])
+            self.assertTrue(os.path.isfile(os.path.join(out, "normalised", "runs", "run-2", "export",
+                                                        "target.pt")))
+            p2 = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+            self.assertEqual(p2.returncode, 0, p2.stdout + p2.stderr)
+            for name in ("small", "normalised"):
+                with open(os.path.join(out, name, "reproduce.log")) as f:
+                    log = f.read()
+                self.assertIn("run-1 already trained, skipped", log)
+                self.assertIn("run-2 already trained, skipped", log)
+            with open(os.path.join(out, "summary.md")) as f:
+                md = f.read()
+            self.assertIn("| small | 2 |", md)
+            self.assertIn("| normalised | 2 |", md)
+            bad = subprocess.run(cmd + ["--k8s-job", job, "--trainer", "service"], capture_output=True,
+                                 text=True, env=env, timeout=60)
+            self.assertEqual(bad.returncode, 2)
+            self.assertIn("--k8s-job", bad.stderr)
+
     def test_bad_arguments(self):
         sh = os.path.join(ROOT, "scripts", "sweep.sh")
         with tempfile.TemporaryDirectory() as d:
