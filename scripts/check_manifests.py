@@ -295,6 +295,20 @@ class Checks:
             self.ok(kp in known, where,
                     f"unknown key {'.'.join(map(str, kp))} (not in configs/default.yaml)")
 
+    def check_container_hardening(self, where, pod_spec, ctr):
+        """Non-root (pod or container securityContext), no privilege escalation, CPU and memory
+        requests and limits."""
+        psc, csc = pod_spec.get("securityContext") or {}, ctr.get("securityContext") or {}
+        nonroot = (csc.get("runAsNonRoot", psc.get("runAsNonRoot")) is True and
+                   csc.get("runAsUser", psc.get("runAsUser", 1)) != 0)
+        self.ok(nonroot, where, "not non-root (securityContext runAsNonRoot: true, runAsUser != 0)")
+        self.ok(csc.get("allowPrivilegeEscalation") is False, where,
+                "securityContext.allowPrivilegeEscalation must be false")
+        r = ctr.get("resources") or {}
+        for kind in ("requests", "limits"):
+            self.ok(all(x in (r.get(kind) or {}) for x in ("cpu", "memory")), where,
+                    f"resources.{kind} needs cpu and memory")
+
     # ------------------------------------------------------------------ compose
     def check_compose(self):
         rel = "docker/compose.yaml"
@@ -452,23 +466,13 @@ class Checks:
         for rel, d in workloads:
             name = d["metadata"].get("name")
             spec = pod_spec(d)
-            psc = spec.get("securityContext") or {}
             for ctr in spec.get("containers") or []:
                 where = f"{rel} {d['kind']}/{name} container {ctr.get('name')}"
                 img = str(ctr.get("image", ""))
                 self.ok(img.split("@")[0].rsplit(":", 1)[0] in image_names or
                         img.split("@")[0].rsplit(":", 1)[0].endswith("/cotrain"), where,
                         f"image '{img}' is not the cotrain image")
-                csc = ctr.get("securityContext") or {}
-                nonroot = (csc.get("runAsNonRoot", psc.get("runAsNonRoot")) is True and
-                           csc.get("runAsUser", psc.get("runAsUser", 1)) != 0)
-                self.ok(nonroot, where, "not non-root (securityContext runAsNonRoot: true, runAsUser != 0)")
-                self.ok(csc.get("allowPrivilegeEscalation") is False, where,
-                        "securityContext.allowPrivilegeEscalation must be false")
-                r = ctr.get("resources") or {}
-                for kind in ("requests", "limits"):
-                    self.ok(all(x in (r.get(kind) or {}) for x in ("cpu", "memory")), where,
-                            f"resources.{kind} needs cpu and memory")
+                self.check_container_hardening(where, spec, ctr)
                 argv = [str(x) for x in (ctr.get("command") or []) + (ctr.get("args") or [])]
                 joined = " ".join(argv)
                 for script in ("learner-entrypoint.sh", "actor-entrypoint.sh"):
@@ -747,15 +751,7 @@ class Checks:
             return
         ctr = ctrs[0]
         where = f"{rel} Job/{job['metadata'].get('name')} container {ctr.get('name')}"
-        psc, csc = pod.get("securityContext") or {}, ctr.get("securityContext") or {}
-        self.ok(csc.get("runAsNonRoot", psc.get("runAsNonRoot")) is True and
-                csc.get("runAsUser", psc.get("runAsUser", 1)) != 0, where, "not non-root")
-        self.ok(csc.get("allowPrivilegeEscalation") is False, where,
-                "securityContext.allowPrivilegeEscalation must be false")
-        r = ctr.get("resources") or {}
-        for kind in ("requests", "limits"):
-            self.ok(all(x in (r.get(kind) or {}) for x in ("cpu", "memory")), where,
-                    f"resources.{kind} needs cpu and memory")
+        self.check_container_hardening(where, pod, ctr)
         env = {e.get("name"): str(e.get("value")) for e in ctr.get("env") or []}
         vols = {v.get("name"): v for v in pod.get("volumes") or []}
         mounts = {str(m.get("mountPath")).rstrip("/"): m.get("name") for m in ctr.get("volumeMounts") or []}
@@ -944,6 +940,15 @@ MUTATIONS = [
 COPY_PATHS = ["docker", "scripts/deps.sh", "scripts/build.sh", "configs", ".dockerignore"]
 
 
+def expect_failure(problems, label, failures, expect, verbose):
+    """A mutated copy must fail with a message containing `expect`; else a problem is recorded."""
+    hits = [f for f in failures if expect in f]
+    if not hits:
+        problems.append(f"{label}: the checks did not fail with '{expect}' (failures: {failures or 'none'})")
+    elif verbose:
+        print(f"  {label}: fails as it must: {hits[0]}")
+
+
 def self_test(root, verbose):
     problems = []
     for name, mutate, expect in MUTATIONS:
@@ -962,12 +967,7 @@ def self_test(root, verbose):
                 continue
             c = Checks(t)
             c.run_all(apt=False, entrypoints=getattr(mutate, "rel", "").endswith(".sh"))
-            hits = [f for f in c.failures if expect in f]
-            if not hits:
-                problems.append(f"self-test '{name}': the checks did not fail with '{expect}' "
-                                f"(failures: {c.failures or 'none'})")
-            elif verbose:
-                print(f"  self-test {name}: fails as it must: {hits[0]}")
+            expect_failure(problems, f"self-test '{name}'", c.failures, expect, verbose)
     return problems
 
 
@@ -999,12 +999,7 @@ def sweep_self_test(root, path, verbose):
                 f.write(mutated)
             c = Checks(root)
             c.guarded(c.check_sweep_job, p)
-            hits = [f for f in c.failures if expect in f]
-            if not hits:
-                problems.append(f"sweep self-test '{name}': the checks did not fail with '{expect}' "
-                                f"(failures: {c.failures or 'none'})")
-            elif verbose:
-                print(f"  sweep self-test {name}: fails as it must: {hits[0]}")
+            expect_failure(problems, f"sweep self-test '{name}'", c.failures, expect, verbose)
     return problems
 
 
@@ -1019,28 +1014,24 @@ def main():
     c = Checks(os.path.abspath(a.root), a.verbose)
     if a.sweep_job:
         c.guarded(c.check_sweep_job, os.path.abspath(a.sweep_job))
-        for f in c.failures:
-            print(f"FAIL {f}")
-        print(f"check_manifests: sweep job {a.sweep_job}: {c.passed} checks passed, {len(c.failures)} failed")
-        bad = bool(c.failures)
-        if not a.no_self_test:
-            problems = sweep_self_test(c.root, os.path.abspath(a.sweep_job), a.verbose)
-            for p in problems:
-                print(f"FAIL {p}")
-            print(f"check_manifests: {len(SWEEP_MUTATIONS) - len(problems)}/{len(SWEEP_MUTATIONS)} "
-                  "sweep self-tests (mutated copies) failed as they must")
-            bad = bad or bool(problems)
-        return 1 if bad else 0
-    apt = c.run_all()
+        summary = f"sweep job {a.sweep_job}: {c.passed} checks passed, {len(c.failures)} failed"
+        mutations, run_self_test = SWEEP_MUTATIONS, lambda: sweep_self_test(
+            c.root, os.path.abspath(a.sweep_job), a.verbose)
+        label = "sweep self-tests"
+    else:
+        apt = c.run_all()
+        summary = f"{c.passed} checks passed, {len(c.failures)} failed; apt metadata {apt}"
+        mutations, run_self_test = MUTATIONS, lambda: self_test(c.root, a.verbose)
+        label = "self-tests"
     for f in c.failures:
         print(f"FAIL {f}")
-    print(f"check_manifests: {c.passed} checks passed, {len(c.failures)} failed; apt metadata {apt}")
+    print(f"check_manifests: {summary}")
     bad = bool(c.failures)
     if not a.no_self_test:
-        problems = self_test(c.root, a.verbose)
+        problems = run_self_test()
         for p in problems:
             print(f"FAIL {p}")
-        print(f"check_manifests: {len(MUTATIONS) - len(problems)}/{len(MUTATIONS)} self-tests "
+        print(f"check_manifests: {len(mutations) - len(problems)}/{len(mutations)} {label} "
               "(mutated copies) failed as they must")
         bad = bad or bool(problems)
     return 1 if bad else 0

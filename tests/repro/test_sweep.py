@@ -100,14 +100,20 @@ class SweepTableTest(unittest.TestCase):
             self.assertIn("results.json", p.stderr)
 
 
+def write_two_configs(d):
+    """small.yaml (the tiny config) and normalised.yaml (the same with value normalisation)."""
+    a, b = os.path.join(d, "small.yaml"), os.path.join(d, "normalised.yaml")
+    with open(a, "w") as f:
+        f.write(TINY_CONFIG)
+    with open(b, "w") as f:
+        f.write(TINY_CONFIG.replace("ppo:\n", "ppo:\n  value_normalization: true\n"))
+    return a, b
+
+
 class SweepPipelineTest(unittest.TestCase):
     def test_two_configs_two_seeds_then_resume(self):
         with tempfile.TemporaryDirectory() as d:
-            a, b = os.path.join(d, "small.yaml"), os.path.join(d, "normalised.yaml")
-            with open(a, "w") as f:
-                f.write(TINY_CONFIG)
-            with open(b, "w") as f:
-                f.write(TINY_CONFIG.replace("ppo:\n", "ppo:\n  value_normalization: true\n"))
+            a, b = write_two_configs(d)
             out = os.path.join(d, "sweep")
             cmd = [os.path.join(ROOT, "scripts", "sweep.sh"), "--configs", a + "," + b, "--seeds", "2",
                    "--steps", "1024", "--out", out, "--episodes", "2", "--cross-episodes", "2"]
@@ -141,11 +147,7 @@ class SweepPipelineTest(unittest.TestCase):
         without --k8s-job trains nothing more and writes the tables."""
         import yaml
         with tempfile.TemporaryDirectory() as d:
-            a, b = os.path.join(d, "small.yaml"), os.path.join(d, "normalised.yaml")
-            with open(a, "w") as f:
-                f.write(TINY_CONFIG)
-            with open(b, "w") as f:
-                f.write(TINY_CONFIG.replace("ppo:\n", "ppo:\n  value_normalization: true\n"))
+            a, b = write_two_configs(d)
             out, job = os.path.join(d, "sweep"), os.path.join(d, "job.yaml")
             cmd = [os.path.join(ROOT, "scripts", "sweep.sh"), "--configs", a + "," + b, "--seeds", "2",
                    "--steps", "1024", "--out", out, "--episodes", "2", "--cross-episodes", "2",
