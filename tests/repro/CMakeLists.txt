@@ -1,5 +1,6 @@
 # tests/repro: evaluation during training (PeriodicEvaluator) and the reproduction pipeline
-# (scripts/reproduce.sh, scripts/repro_*.py, scripts/plot_*.py).
+# (scripts/reproduce.sh, scripts/repro_*.py, scripts/plot_*.py), the sweep tool and its Kubernetes Job,
+# and the scripted targets (scripts/scripted_targets.py).
 cotrain_test(periodic_eval_test COMPUTE SOURCES periodic_evaluator_test.cc LIBS cotrain_periodic_eval)
 target_precompile_headers(periodic_eval_test REUSE_FROM cotrain_nn)
 
