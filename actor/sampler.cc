@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "common/nn/blas.h"
 #include "common/nn/fast_math.h"
 #include "common/nn/weights.h"
 #include "common/util/check.h"
@@ -56,6 +57,7 @@ void Sampler::PrepareInference(int a) {
   act_[a].clear();
   const int n = env_.size();
   for (auto& layer : pi_[a]->net->layers) {
+    COTRAIN_CHECK(layer->weight.is_contiguous());  // Forward reads it as [out, in] row-major
     wt_[a].push_back(layer->weight.t());
     bias_[a].push_back(layer->bias);
     act_[a].push_back(torch::empty({n, layer->weight.size(0)}, torch::kFloat32));
@@ -239,13 +241,26 @@ void Sampler::ForwardSnapshots(int a) {
   }
 }
 
+// act = x W^T + b per layer, straight into BLAS (Sgemm): LibTorch's addmm_out dispatch was most of
+// the 17% of a `cotrain bench rollout --envs 64` profile spent in libtorch_cpu.
 void Sampler::Forward(int a) {
   const size_t n = wt_[a].size();
-  const torch::Tensor* x = &obs_[a];
+  const float* x = obs_[a].data_ptr<float>();
+  int64_t in = obs_[a].size(1), ldx = obs_[a].stride(0);
   for (size_t i = 0; i < n; ++i) {
-    torch::addmm_out(act_[a][i], bias_[a][i], *x, wt_[a][i]);
-    if (i + 1 < n) TanhInPlace(act_[a][i].data_ptr<float>(), act_[a][i].numel());
-    x = &act_[a][i];
+    torch::Tensor& act = act_[a][i];
+    const int64_t rows = act.size(0), out = act.size(1);
+    float* y = act.data_ptr<float>();
+    const float* b = bias_[a][i].data_ptr<float>();
+    for (int64_t r = 0; r < rows; ++r) std::copy(b, b + out, y + r * out);
+    // wt_ is weight.t(): its storage is the [out, in] row-major weight.
+    Sgemm(false, true, static_cast<int>(rows), static_cast<int>(out), static_cast<int>(in), x,
+          static_cast<int>(ldx), wt_[a][i].data_ptr<float>(), static_cast<int>(in), 1.0f, y,
+          static_cast<int>(out));
+    if (i + 1 < n) TanhInPlace(y, rows * out);
+    x = y;
+    in = out;
+    ldx = out;
   }
 }
 
