@@ -47,9 +47,9 @@ void VisitFields(ModelConfig& c, V& v) {
 }
 
 // One agent's own step sizes, over the shared ppo values: both agents learn from the same train
-// batch, but one may take larger or more steps per batch (measured: a target trained with a 3x
-// rate and half the minibatch takes 38% more return from a P-controller observer,
-// docs/training.md). 0 = the ppo value.
+// batch, but one may take larger or more steps per batch (measured: a target best response to the
+// P-controller observer, trained with a 3x rate and half the minibatch, leaves that observer 37%
+// less return than one trained with the shared values; docs/training.md). 0 = the ppo value.
 struct AgentUpdateConfig {
   double lr = 0.0;             // Adam rate (annealed as ppo.lr when ppo.lr_anneal); 0: ppo.lr
   int num_sgd_iter = 0;        // epochs per train batch; 0: ppo.num_sgd_iter
