@@ -251,12 +251,10 @@ void Sampler::Forward(int a) {
     torch::Tensor& act = act_[a][i];
     const int64_t rows = act.size(0), out = act.size(1);
     float* y = act.data_ptr<float>();
-    const float* b = bias_[a][i].data_ptr<float>();
-    for (int64_t r = 0; r < rows; ++r) std::copy(b, b + out, y + r * out);
     // wt_ is weight.t(): its storage is the [out, in] row-major weight.
-    Sgemm(false, true, static_cast<int>(rows), static_cast<int>(out), static_cast<int>(in), x,
-          static_cast<int>(ldx), wt_[a][i].data_ptr<float>(), static_cast<int>(in), 1.0f, y,
-          static_cast<int>(out));
+    LinearForward(x, static_cast<int>(ldx), static_cast<int>(rows), static_cast<int>(in),
+                  wt_[a][i].data_ptr<float>(), bias_[a][i].data_ptr<float>(), static_cast<int>(out),
+                  y);
     if (i + 1 < n) TanhInPlace(y, rows * out);
     x = y;
     in = out;

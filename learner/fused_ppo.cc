@@ -11,11 +11,11 @@ namespace cotrain {
 
 namespace {
 
-// out[c] = sum over rows r of a[r * cols + c].
-void ColumnSums(const float* a, int64_t rows, int64_t cols, float* out) {
+// out[c] = sum over rows r of a[r * ld + c].
+void ColumnSums(const float* a, int64_t rows, int64_t cols, int64_t ld, float* out) {
   std::fill(out, out + cols, 0.0f);
   for (int64_t r = 0; r < rows; ++r) {
-    const float* row = a + r * cols;
+    const float* row = a + r * ld;
     for (int64_t c = 0; c < cols; ++c) out[c] += row[c];
   }
 }
@@ -71,11 +71,11 @@ void FusedPpoGradient::Forward(Net& net, const torch::Tensor& x) {
   const size_t n = net.w.size();
   RowMajor in = View(x);
   for (size_t i = 0; i < n; ++i) {
-    const RowMajor w = View(net.w[i]);  // [out, in]
-    const RowMajor h = View(i + 1 < n ? net.h[i] : net.out);
-    const float* bias = net.b[i].data_ptr<float>();
-    for (int r = 0; r < h.rows; ++r) std::copy(bias, bias + h.cols, h.data + r * h.ld);
-    Sgemm(false, true, h.rows, h.cols, in.cols, in.data, in.ld, w.data, w.ld, 1.0f, h.data, h.ld);
+    const RowMajor w = View(net.w[i]);                        // [out, in]
+    const RowMajor h = View(i + 1 < n ? net.h[i] : net.out);  // contiguous: ld == cols
+    COTRAIN_CHECK_EQ(w.ld, in.cols);
+    LinearForward(in.data, in.ld, h.rows, in.cols, w.data, net.b[i].data_ptr<float>(), h.cols,
+                  h.data);
     if (i + 1 < n) TanhInPlace(h.data, static_cast<int64_t>(h.rows) * h.cols);
     in = h;
   }
@@ -90,7 +90,7 @@ void FusedPpoGradient::Backward(Net& net, const torch::Tensor& x, const torch::T
     // gW = g^T input: [out, B] x [B, in].
     Sgemm(true, false, gw.rows, gw.cols, g.rows, g.data, g.ld, input.data, input.ld, 0.0f, gw.data,
           gw.ld);
-    ColumnSums(g.data, g.rows, g.cols, net.gb[i].data_ptr<float>());
+    ColumnSums(g.data, g.rows, g.cols, g.ld, net.gb[i].data_ptr<float>());
     if (i == 0) break;
     const RowMajor w = View(net.w[i]);
     const RowMajor dh = View(net.dh[i - 1]);

@@ -9,17 +9,13 @@
 namespace cotrain {
 
 Status ValidatePpoConfig(const Config& c) {
-  if (c.ppo.sgd_minibatch_size > c.ppo.train_batch_size) {
-    return InvalidArgument("ppo.sgd_minibatch_size (" + std::to_string(c.ppo.sgd_minibatch_size) +
-                           ") must not exceed ppo.train_batch_size (" +
-                           std::to_string(c.ppo.train_batch_size) + ")");
-  }
-  const std::pair<const char*, const AgentUpdateConfig*> agents[] = {{"observer", &c.ppo.observer},
-                                                                     {"target", &c.ppo.target}};
-  for (const auto& [name, u] : agents) {
-    if (u->sgd_minibatch_size > c.ppo.train_batch_size) {
-      return InvalidArgument("ppo." + std::string(name) + ".sgd_minibatch_size (" +
-                             std::to_string(u->sgd_minibatch_size) +
+  const std::pair<const char*, int> minibatches[] = {
+      {"ppo.sgd_minibatch_size", c.ppo.sgd_minibatch_size},
+      {"ppo.observer.sgd_minibatch_size", c.ppo.observer.sgd_minibatch_size},
+      {"ppo.target.sgd_minibatch_size", c.ppo.target.sgd_minibatch_size}};
+  for (const auto& [key, size] : minibatches) {
+    if (size > c.ppo.train_batch_size) {
+      return InvalidArgument(std::string(key) + " (" + std::to_string(size) +
                              ") must not exceed ppo.train_batch_size (" +
                              std::to_string(c.ppo.train_batch_size) + ")");
     }

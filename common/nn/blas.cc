@@ -3,6 +3,9 @@
 #include <dlfcn.h>
 #include <torch/torch.h>
 
+#include <algorithm>
+#include <cstdint>
+
 namespace cotrain {
 
 namespace {
@@ -40,6 +43,12 @@ void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int 
   torch::Tensor tc = view(c, m, n, ldc);
   if (beta == 0.0f) tc.zero_();
   tc.addmm_(ta, tb, beta == 0.0f ? 1.0f : beta, 1.0f);
+}
+
+void LinearForward(const float* x, int ldx, int rows, int in, const float* w, const float* b,
+                   int out, float* y) {
+  for (int r = 0; r < rows; ++r) std::copy(b, b + out, y + static_cast<int64_t>(r) * out);
+  Sgemm(false, true, rows, out, in, x, ldx, w, in, 1.0f, y, out);
 }
 
 bool SgemmIsDirect() { return FindSgemm() != nullptr; }

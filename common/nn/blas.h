@@ -2,7 +2,8 @@
 // LibTorch itself calls (Debian: OpenBLAS, through libblas.so.3), found at run time. It skips
 // LibTorch's per-call dispatch and checks, about 3 us per product: 16 products make a 64x64
 // minibatch update, 10% of its time (docs/performance.md). The hand-derived update
-// (learner/fused_ppo.h) is its user; everything else keeps LibTorch's ops.
+// (learner/fused_ppo.h) and the actor's inference (actor/sampler.h) use it; everything else keeps
+// LibTorch's ops.
 #pragma once
 
 namespace cotrain {
@@ -12,6 +13,11 @@ namespace cotrain {
 // elements. beta 0 overwrites C (NaNs in it included).
 void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int lda, const float* b,
            int ldb, float beta, float* c, int ldc);
+
+// One linear layer on `rows` inputs: y = x W^T + b, with x [rows, in] (row stride ldx), W the
+// [out, in] row-major weight, b [out], y [rows, out] contiguous.
+void LinearForward(const float* x, int ldx, int rows, int in, const float* w, const float* b,
+                   int out, float* y);
 
 // True when Sgemm calls the BLAS directly (false: it falls back to LibTorch's addmm).
 bool SgemmIsDirect();

@@ -183,7 +183,7 @@ TEST(AgentLearner, PerAgentStepSizesOverrideTheSharedOnes) {
   EXPECT_EQ(target.adam().step, 3 * (512 / 128));    // its own: 3 epochs of 4 minibatches
 
   // The rate: the schedule's value at ppo.lr is scaled to the agent's own lr. A target learner
-  // whose shared lr is its own (4e-3) takes the same steps to the bit.
+  // whose shared lr is its own (4e-3) takes the same steps, to float rounding of the scaled lr.
   Config same = cfg;
   same.ppo.lr = 4e-3;
   same.ppo.target.lr = 0.0;

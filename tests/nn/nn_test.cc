@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "common/nn/blas.h"
 #include "common/nn/export.h"
 #include "common/nn/models.h"
 #include "common/nn/torch_policy.h"
@@ -24,6 +25,39 @@ fs::path TempDir(const std::string& name) {
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
+}
+
+// Sgemm against LibTorch's mm: all four transpositions, row strides wider than the rows, beta 0
+// overwriting NaNs and beta 1 accumulating; LinearForward is x W^T + b.
+TEST(Blas, SgemmMatchesMmForEveryTranspositionAndLinearForwardIsAddmm) {
+  torch::manual_seed(3);
+  const int m = 5, n = 7, k = 3, pad = 2;
+  for (bool ta : {false, true}) {
+    for (bool tb : {false, true}) {
+      // Buffers one row stride `pad` wider than their logical width.
+      const torch::Tensor a = torch::randn({ta ? k : m, (ta ? m : k) + pad});
+      const torch::Tensor b = torch::randn({tb ? n : k, (tb ? k : n) + pad});
+      const torch::Tensor av = a.narrow(1, 0, ta ? m : k), bv = b.narrow(1, 0, tb ? k : n);
+      const torch::Tensor want = torch::mm(ta ? av.t() : av, tb ? bv.t() : bv);
+      torch::Tensor c = torch::full({m, n + pad}, std::nanf(""));
+      Sgemm(ta, tb, m, n, k, a.data_ptr<float>(), static_cast<int>(a.stride(0)),
+            b.data_ptr<float>(), static_cast<int>(b.stride(0)), 0.0f, c.data_ptr<float>(),
+            static_cast<int>(c.stride(0)));
+      EXPECT_TRUE(torch::allclose(c.narrow(1, 0, n), want, 1e-5, 1e-5)) << ta << tb;
+      EXPECT_TRUE(torch::isnan(c.narrow(1, n, pad)).all().item<bool>());  // padding untouched
+      Sgemm(ta, tb, m, n, k, a.data_ptr<float>(), static_cast<int>(a.stride(0)),
+            b.data_ptr<float>(), static_cast<int>(b.stride(0)), 1.0f, c.data_ptr<float>(),
+            static_cast<int>(c.stride(0)));
+      EXPECT_TRUE(torch::allclose(c.narrow(1, 0, n), 2 * want, 1e-5, 1e-5)) << ta << tb;
+    }
+  }
+  const torch::Tensor x = torch::randn({m, k + pad}), w = torch::randn({n, k}),
+                      bias = torch::randn({n});
+  torch::Tensor y = torch::empty({m, n});
+  LinearForward(x.data_ptr<float>(), static_cast<int>(x.stride(0)), m, k, w.data_ptr<float>(),
+                bias.data_ptr<float>(), n, y.data_ptr<float>());
+  EXPECT_TRUE(torch::allclose(y, torch::addmm(bias, x.narrow(1, 0, k), w.t()), 1e-5, 1e-5));
+  std::printf("Sgemm: %s\n", SgemmIsDirect() ? "the BLAS directly" : "LibTorch's addmm");
 }
 
 TEST(Gaussian, LogProbMatchesClosedForm) {
