@@ -35,6 +35,7 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(GTest REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Torch REQUIRED)
+find_package(Gloo CONFIG REQUIRED)  # learner ranks (learner/gloo_group.h); libgloo-dev
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 

@@ -21,7 +21,8 @@ RUN COTRAIN_JOBS=${COTRAIN_JOBS} ./scripts/build.sh \
 
 # Stage 2: runtime libraries only (no compilers, no -dev packages, no Python). These are the
 # shared-library packages behind the -dev packages of the build set:
-#   libtorch-dev -> libtorch1.13 (+ libopenblas0-pthread as its BLAS), libgrpc++-dev -> libgrpc++1.51,
+#   libtorch-dev -> libtorch1.13 (+ libopenblas0-pthread as its BLAS), libgloo-dev -> libgloo0
+#   (the learner ranks' collectives; libtorch1.13 depends on it too), libgrpc++-dev -> libgrpc++1.51,
 #   libgrpc29, libabsl20220623, libre2-9, libc-ares2, libssl3, zlib1g; libprotobuf-dev -> libprotobuf32;
 #   libspdlog-dev -> libspdlog1.10, libfmt9; libyaml-cpp-dev -> libyaml-cpp0.7.
 # Eigen, CLI11, nlohmann-json are header-only; GoogleTest is for tests only.
@@ -29,7 +30,7 @@ FROM debian:12-slim AS runtime
 ENV DEBIAN_FRONTEND=noninteractive
 RUN apt-get update \
  && apt-get install -y --no-install-recommends \
-      libtorch1.13 libopenblas0-pthread \
+      libtorch1.13 libopenblas0-pthread libgloo0 \
       libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libre2-9 libc-ares2 libssl3 zlib1g \
       libspdlog1.10 libfmt9 libyaml-cpp0.7 \
  && rm -rf /var/lib/apt/lists/*

@@ -7,6 +7,11 @@ target_precompile_headers(cotrain_learner REUSE_FROM cotrain_nn)
 
 add_subdirectory(eval)
 
+# Collectives among data-parallel learner ranks: Gloo's ring all-reduce with the rendezvous on
+# LibTorch's c10d::TCPStore (learner/gloo_group.h).
+add_library(cotrain_learner_group STATIC gloo_group.cc)
+target_link_libraries(cotrain_learner_group PUBLIC cotrain_nn gloo PRIVATE cotrain_warnings)
+
 # The one training loop (fragments from any BatchSource -> update, metrics, checkpoints, export),
 # shared by `cotrain train-local` and the cotrain-learner process.
 add_library(cotrain_training_driver STATIC training_driver.cc)

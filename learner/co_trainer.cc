@@ -66,6 +66,20 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
       pool_.Record(pe.learner, pe.snapshot_id, pe.learner == AgentId::kObserver ? r_o : 1.0 - r_o);
     }
   }
+  r.local_steps = r.trained_steps;
+  int64_t fragments = static_cast<int64_t>(batch.size());
+  if (group_ != nullptr) {
+    double counts[4] = {static_cast<double>(r.trained_steps), static_cast<double>(batch.size()),
+                        0.0, 0.0};
+    r.status = ExchangeIteration(counts);
+    if (!r.status.ok()) return r;
+    if (counts[2] > 0) {
+      r.peer_stopped = true;
+      return r;
+    }
+    r.trained_steps = static_cast<int64_t>(counts[0]);
+    fragments = static_cast<int64_t>(counts[1]);
+  }
   const double lr = CurrentLr();
   // A frozen agent (config.frozen) acts with a fixed policy in the samplers and is never
   // updated: its learner, optimizer and RNG stream stay as they are and its stats stay zero.
@@ -84,13 +98,136 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
       }
     }
   }
+  for (int a = 0; a < kNumAgents; ++a) {
+    if (r.status.ok() && r.trained[a]) r.status = learners_[a]->group_error();
+  }
   counters_.env_steps += r.trained_steps;
-  counters_.fragments += static_cast<int64_t>(batch.size());
+  counters_.fragments += fragments;
   ++counters_.iterations;
   r.version = ++version_;
   r.pool_snapshot = pool_.MaybeSnapshot(counters_.iterations, LatestWeights());
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return r;
+}
+
+Status CoTrainer::ExchangeIteration(double* counts) {
+  return group_->control->SumDoubles(counts, 4);
+}
+
+Status CoTrainer::AnnounceStop() {
+  if (group_ == nullptr) return OkStatus();
+  double counts[4] = {0.0, 0.0, 1.0, 0.0};
+  return ExchangeIteration(counts);
+}
+
+void CoTrainer::SetGroup(LearnerGroup* group) {
+  group_ = group;
+  for (int a = 0; a < kNumAgents; ++a) {
+    learners_[a]->set_channel(group ? group->agents[a].get() : nullptr);
+  }
+}
+
+namespace {
+
+// FNV-1a, as two exact doubles of 32 bits each.
+void HashHalves(const std::string& text, double* out) {
+  uint64_t h = 1469598103934665603ull;
+  for (const unsigned char ch : text) h = (h ^ ch) * 1099511628211ull;
+  out[0] = static_cast<double>(h >> 32);
+  out[1] = static_cast<double>(h & 0xffffffffull);
+}
+
+// The ranks whose flag is set in the one-hot sum `flags`, as "1, 3".
+std::string RanksSet(const std::vector<double>& flags) {
+  std::string s;
+  for (size_t i = 0; i < flags.size(); ++i) {
+    if (flags[i] == 0.0) continue;
+    if (!s.empty()) s += ", ";
+    s += std::to_string(i);
+  }
+  return s;
+}
+
+}  // namespace
+
+Status CoTrainer::SyncFromRankZero() {
+  if (group_ == nullptr) return OkStatus();
+  CollectiveChannel& ch = *group_->control;
+  double mine[2], zero[2];
+  Config compared = config_;
+  compared.train.num_threads = 0;  // a rank's own business: its machine's cores
+  HashHalves(DumpConfig(compared), mine);
+  std::copy(mine, mine + 2, zero);
+  COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(zero, 2));
+  std::vector<double> differ(static_cast<size_t>(ch.world_size()), 0.0);
+  differ[static_cast<size_t>(ch.rank())] = (mine[0] != zero[0] || mine[1] != zero[1]) ? 1.0 : 0.0;
+  COTRAIN_RETURN_IF_ERROR(ch.SumDoubles(differ.data(), static_cast<int64_t>(differ.size())));
+  if (const std::string ranks = RanksSet(differ); !ranks.empty()) {
+    return FailedPrecondition("learner ranks " + ranks +
+                              " run another config than rank 0 (every rank must be given the "
+                              "same config file, --steps and --seed)");
+  }
+  for (int a = 0; a < kNumAgents; ++a) {
+    AgentLearner& l = *learners_[a];
+    COTRAIN_RETURN_IF_ERROR(
+        ch.BroadcastFloats(l.flat_params().data_ptr<float>(), l.flat_params().numel()));
+    FlatAdamState& adam = l.adam();
+    COTRAIN_RETURN_IF_ERROR(
+        ch.BroadcastFloats(adam.exp_avg.data_ptr<float>(), adam.exp_avg.numel()));
+    COTRAIN_RETURN_IF_ERROR(
+        ch.BroadcastFloats(adam.exp_avg_sq.data_ptr<float>(), adam.exp_avg_sq.numel()));
+    ValueNet& vf = l.model()->vf;
+    double scalars[5] = {static_cast<double>(adam.step), l.kl_coeff(), vf->ret_mean_value(),
+                         vf->ret_std_value(), vf->ret_updates.item<double>()};
+    COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(scalars, 5));
+    adam.step = static_cast<int64_t>(scalars[0]);
+    l.set_kl_coeff(scalars[1]);
+    torch::NoGradGuard ng;  // the statistics as they are: the weights above already match them
+    vf->ret_mean.fill_(scalars[2]);
+    vf->ret_std.fill_(scalars[3]);
+    vf->ret_updates.fill_(scalars[4]);
+  }
+  double c[6] = {
+      static_cast<double>(counters_.env_steps),       static_cast<double>(counters_.iterations),
+      static_cast<double>(counters_.episodes),        static_cast<double>(counters_.fragments),
+      static_cast<double>(counters_.stale_fragments), static_cast<double>(version_)};
+  COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(c, 6));
+  counters_.env_steps = static_cast<int64_t>(c[0]);
+  counters_.iterations = static_cast<int64_t>(c[1]);
+  counters_.episodes = static_cast<int64_t>(c[2]);
+  counters_.fragments = static_cast<int64_t>(c[3]);
+  counters_.stale_fragments = static_cast<int64_t>(c[4]);
+  version_ = static_cast<int64_t>(c[5]);
+  return OkStatus();
+}
+
+Status CoTrainer::VerifyIdenticalWeights() {
+  if (group_ == nullptr) return OkStatus();
+  CollectiveChannel& ch = *group_->control;
+  // Position-weighted sums in double: a swapped or a changed value moves them.
+  double mine[2 * kNumAgents] = {0, 0, 0, 0};
+  for (int a = 0; a < kNumAgents; ++a) {
+    const AgentLearner& l = *learners_[a];
+    const float* p = l.flat_params().data_ptr<float>();
+    const int64_t n = l.flat_params().numel();
+    for (int64_t i = 0; i < n; ++i) {
+      mine[2 * a] += p[i];
+      mine[2 * a + 1] += p[i] * static_cast<double>((i % 1021) + 1);
+    }
+  }
+  double zero[2 * kNumAgents];
+  std::copy(mine, mine + 2 * kNumAgents, zero);
+  COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(zero, 2 * kNumAgents));
+  std::vector<double> differ(static_cast<size_t>(ch.world_size()), 0.0);
+  differ[static_cast<size_t>(ch.rank())] =
+      std::equal(mine, mine + 2 * kNumAgents, zero) ? 0.0 : 1.0;
+  COTRAIN_RETURN_IF_ERROR(ch.SumDoubles(differ.data(), static_cast<int64_t>(differ.size())));
+  if (const std::string ranks = RanksSet(differ); !ranks.empty()) {
+    return FailedPrecondition("the weights of learner ranks " + ranks +
+                              " differ from rank 0's at version " + std::to_string(version_) +
+                              " (a rank updated on its own); stopping: resume with --resume");
+  }
+  return OkStatus();
 }
 
 PolicyWeights CoTrainer::LatestWeights() const {
@@ -135,6 +272,7 @@ Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* ext
   if (loaded->pool) pool_ = std::move(*loaded->pool);
   counters_ = loaded->counters;
   version_ = loaded->version;
+  SetGroup(group_);  // the loaded learners join the group too
   if (extra) *extra = std::move(loaded->extra);
   return OkStatus();
 }

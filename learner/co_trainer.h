@@ -15,6 +15,7 @@
 #include "common/util/rng.h"
 #include "common/util/status.h"
 #include "learner/checkpoint.h"
+#include "learner/collective.h"
 #include "learner/opponent_pool.h"
 #include "learner/ppo.h"
 
@@ -38,6 +39,12 @@ struct TrainReport {
   // One entry per fixed member of the config (observers' first), with this batch's episodes.
   std::vector<FixedMemberEpisodes> fixed_members;
   bool pool_snapshot = false;  // a snapshot of both agents was taken after this update
+  // With learner ranks: a collective failed (the run cannot go on; no update happened unless
+  // it failed mid-update, and then this rank's weights are no longer the group's) ...
+  Status status;
+  // ... or another rank announced that it stops (CoTrainer::AnnounceStop): nothing was trained.
+  bool peer_stopped = false;
+  int64_t local_steps = 0;  // env steps of this rank's batch (trained_steps: of all ranks')
 };
 
 class CoTrainer {
@@ -52,6 +59,24 @@ class CoTrainer {
   // agent played as a snapshot are left out of its loss (AgentFragment::trainable), and every
   // pool.snapshot_every iterations the updated policies join the pool.
   TrainReport Train(const std::vector<Fragment>& batch);
+
+  // Data-parallel learner ranks (cotrain-learner --world-size N): every Train exchanges the
+  // ranks' step counts first, each agent's update takes its statistics and averaged gradients
+  // over the group (AgentLearner::set_channel), and the counters advance by all ranks' steps, so
+  // every rank holds the same weights, counters and learning rate. nullptr: this trainer alone.
+  // Not owned; must outlive the trainer.
+  void SetGroup(LearnerGroup* group);
+  LearnerGroup* group() const { return group_; }
+  // Makes every rank's trainer rank 0's: checks that the configs agree (FailedPrecondition
+  // naming the ranks that differ), then copies rank 0's weights, Adam state, KL coefficients,
+  // value statistics, counters and version to the others. Every rank calls it once, after rank 0
+  // has resumed (or not). The opponent pool stays each rank's own.
+  Status SyncFromRankZero();
+  // Compares a checksum of both agents' weights and optimizer state over the ranks;
+  // FailedPrecondition naming the ranks whose state differs from rank 0's.
+  Status VerifyIdenticalWeights();
+  // This rank stops: the others' next Train returns with peer_stopped set, and nothing trained.
+  Status AnnounceStop();
 
   // Inference weights of both policies, at version(), with the pool's entries
   // (PolicyWeights::pool).
@@ -92,6 +117,9 @@ class CoTrainer {
   int64_t version_ = 0;
   Counters counters_;
   OpponentPool pool_;
+  LearnerGroup* group_ = nullptr;
+  // The per-iteration exchange of every rank's step counts and stop flag.
+  Status ExchangeIteration(double* counts);
 };
 
 }  // namespace cotrain

@@ -209,28 +209,32 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
   AgentTrainStats* st = stats ? stats : &scratch;
   st->value_mean = model_->vf->ret_mean_value();
   st->value_std = model_->vf->ret_std_value();
-  if (n == 0) {
-    st->explained_var = 0.0;
-    return packed;
-  }
   // Explained variance of the targets by the pre-update values; advantage standardisation.
-  double sum_t = 0, sum_t2 = 0, sum_e = 0, sum_e2 = 0, sum_a = 0, sum_a2 = 0;
+  // With ranks, over every rank's samples.
+  enum { kN, kT, kT2, kE, kE2, kA, kA2, kSums };
+  double sum[kSums] = {static_cast<double>(n), 0, 0, 0, 0, 0, 0};
   for (int64_t i = 0; i < n; ++i) {
     const float* r = out + i * cols;
     const double vt = r[c.value_target()], e = vt - values_[i], a = r[c.advantage()];
-    sum_t += vt;
-    sum_t2 += vt * vt;
-    sum_e += e;
-    sum_e2 += e * e;
-    sum_a += a;
-    sum_a2 += a * a;
+    sum[kT] += vt;
+    sum[kT2] += vt * vt;
+    sum[kE] += e;
+    sum[kE2] += e * e;
+    sum[kA] += a;
+    sum[kA2] += a * a;
   }
   values_.clear();
-  const double var_t = sum_t2 / n - (sum_t / n) * (sum_t / n);
-  const double var_e = sum_e2 / n - (sum_e / n) * (sum_e / n);
+  if (!GroupSum(sum, kSums)) return packed;
+  const double total = sum[kN];
+  if (total == 0) {
+    st->explained_var = 0.0;
+    return packed;
+  }
+  const double var_t = sum[kT2] / total - (sum[kT] / total) * (sum[kT] / total);
+  const double var_e = sum[kE2] / total - (sum[kE] / total) * (sum[kE] / total);
   st->explained_var = var_t > 1e-12 ? 1.0 - var_e / var_t : 0.0;
   if (config_.ppo.value_normalization) {
-    UpdateValueStats(sum_t / n, sum_t2 / n);
+    UpdateValueStats(sum[kT] / total, sum[kT2] / total);
     const double mu = model_->vf->ret_mean_value(), inv = 1.0 / model_->vf->ret_std_value();
     for (int64_t i = 0; i < n; ++i) {
       float& vt = out[i * cols + c.value_target()];
@@ -240,8 +244,8 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     st->value_std = 1.0 / inv;
   }
   if (config_.ppo.standardize_advantages) {
-    const double mean_a = sum_a / n;
-    const double std_a = std::sqrt(std::max(0.0, sum_a2 / n - mean_a * mean_a));
+    const double mean_a = sum[kA] / total;
+    const double std_a = std::sqrt(std::max(0.0, sum[kA2] / total - mean_a * mean_a));
     const double inv = 1.0 / std::max(std_a, 1e-4);
     for (int64_t i = 0; i < n; ++i) {
       float& a = out[i * cols + c.advantage()];
@@ -249,6 +253,12 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     }
   }
   return packed;
+}
+
+bool AgentLearner::GroupSum(double* data, int64_t n) {
+  if (channel_ == nullptr) return true;
+  if (group_error_.ok()) group_error_ = channel_->SumDoubles(data, n);
+  return group_error_.ok();
 }
 
 void AgentLearner::UpdateValueStats(double batch_mean, double batch_mean_square) {
@@ -337,6 +347,11 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   torch::NoGradGuard ng;
   const int64_t n = flat_.numel();
   float* g = flat_grad_.data_ptr<float>();
+  if (channel_ != nullptr) {  // the mean of the ranks' gradients
+    if (group_error_.ok()) group_error_ = channel_->SumFloats(g, n);
+    if (!group_error_.ok()) return 0.0;  // no step: this rank's weights stay as they were
+    Eigen::Map<Eigen::ArrayXf>(g, n) *= 1.0f / static_cast<float>(channel_->world_size());
+  }
   const double gnorm = std::sqrt(SquaredNorm(g, n));
   Eigen::Map<Eigen::ArrayXf> grad(g, n);
   if (config_.ppo.grad_clip > 0.0 && gnorm > config_.ppo.grad_clip) {
@@ -364,12 +379,18 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
   const torch::Tensor packed = PackBatch(fragments, &s, others);
   MeasureHealth(packed, &s);
   const int64_t n = packed.size(0);
-  if (n == 0) {  // every step was played as a pool snapshot: nothing of this agent to learn
-    s.kl_coeff = kl_coeff_;
-    return s;
+  s.kl_coeff = kl_coeff_;
+  const int64_t mb = std::min<int64_t>(config_.ppo.sgd_minibatch_size, std::max<int64_t>(n, 1));
+  int64_t num_mb = n == 0 ? 0 : std::max<int64_t>(1, n / mb);
+  if (channel_ != nullptr) {  // every rank runs as many minibatches as the one with the fewest
+    std::vector<double> counts(static_cast<size_t>(channel_->world_size()), 0.0);
+    counts[static_cast<size_t>(channel_->rank())] = static_cast<double>(num_mb);
+    if (!GroupSum(counts.data(), static_cast<int64_t>(counts.size()))) return s;
+    num_mb = static_cast<int64_t>(*std::min_element(counts.begin(), counts.end()));
   }
-  const int64_t mb = std::min<int64_t>(config_.ppo.sgd_minibatch_size, n);
-  const int64_t num_mb = std::max<int64_t>(1, n / mb);
+  // No samples (every step was played as a pool snapshot, here or on another rank): nothing of
+  // this agent to learn.
+  if (num_mb == 0) return s;
   perm_.resize(static_cast<size_t>(n));
   int64_t* pp = perm_.data();
   for (int64_t i = 0; i < n; ++i) pp[i] = i;
@@ -390,6 +411,7 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
       }
       PpoLossValues t;
       sum_gn += UpdateMinibatch(rows_, lr, &t);
+      if (!group_error_.ok()) return s;
       sum_surr += t.surrogate;
       sum_kl += t.kl;
       sum_vf += t.vf_loss;
@@ -397,10 +419,13 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
       ++count;
     }
   }
-  s.policy_loss = -sum_surr / count;
-  s.kl = sum_kl / count;
-  s.vf_loss = sum_vf / count;
-  s.entropy = sum_ent / count;
+  double losses[4] = {sum_surr, sum_kl, sum_vf, sum_ent};
+  if (!GroupSum(losses, 4)) return s;
+  const double per = static_cast<double>(count) * (channel_ ? channel_->world_size() : 1);
+  s.policy_loss = -losses[0] / per;
+  s.kl = losses[1] / per;  // over all ranks: the KL coefficient stays the same on every rank
+  s.vf_loss = losses[2] / per;
+  s.entropy = losses[3] / per;
   s.grad_norm = sum_gn / count;
   kl_coeff_ = UpdateKlCoeff(kl_coeff_, s.kl, config_.ppo.kl_target);
   s.kl_coeff = kl_coeff_;

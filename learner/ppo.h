@@ -20,6 +20,7 @@
 #include "common/rollout/fragment.h"
 #include "common/util/rng.h"
 #include "common/util/status.h"
+#include "learner/collective.h"
 #include "learner/fused_ppo.h"
 
 namespace cotrain {
@@ -124,6 +125,14 @@ class AgentLearner {
   const torch::Tensor& flat_params() const { return flat_; }
   const torch::Tensor& flat_grad() const { return flat_grad_; }
 
+  // Data-parallel ranks (learner/collective.h): with a channel, PackBatch's statistics (value
+  // normalisation, advantage standardisation, explained variance), the number of minibatches,
+  // every minibatch's gradient (averaged) and the KL of the batch are taken over all ranks, so
+  // every rank makes the same update. nullptr (the default): this learner alone. Not owned.
+  void set_channel(CollectiveChannel* channel) { channel_ = channel; }
+  // The first failed collective (the run cannot go on); OK without a channel.
+  const Status& group_error() const { return group_error_; }
+
  private:
   AgentId agent_;
   Config config_;
@@ -138,6 +147,10 @@ class AgentLearner {
   std::vector<int64_t> perm_;
   torch::Tensor rows_;                       // one minibatch, gathered from the packed batch
   std::unique_ptr<FusedPpoGradient> fused_;  // made on first use (ppo.fused_update)
+  CollectiveChannel* channel_ = nullptr;
+  Status group_error_;
+  // Sums over the ranks in place (no-op without a channel); false once a collective failed.
+  bool GroupSum(double* data, int64_t n);
   // PopArt: moves the critic's statistics towards a batch's value-target mean and mean square.
   void UpdateValueStats(double batch_mean, double batch_mean_square);
 

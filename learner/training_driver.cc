@@ -112,7 +112,28 @@ int64_t TrainingDriver::RunElapsedMs() const {
          std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - start_).count();
 }
 
+double TrainingDriver::allreduce_seconds() const {
+  return o_.group == nullptr ? 0.0 : o_.group->seconds();
+}
+
+Status TrainingDriver::StopHere() {
+  if (o_.group == nullptr) return OkStatus();
+  return trainer_.AnnounceStop();
+}
+
 Status TrainingDriver::Start(BatchSource* source) {
+  if (o_.group != nullptr) {
+    trainer_.SetGroup(o_.group);
+    if (!lead()) {  // the run's state is rank 0's: its checkpoint, its metrics.csv
+      COTRAIN_RETURN_IF_ERROR(trainer_.SyncFromRankZero());
+      start_steps_ = trainer_.counters().env_steps;
+      Say(o_.info, "learner rank " + std::to_string(o_.group->rank()) + " of " +
+                       std::to_string(o_.group->world_size()) + ": starting from rank 0's state (" +
+                       std::to_string(start_steps_) + " env steps trained, version " +
+                       std::to_string(trainer_.version()) + ")");
+      return source->Begin(trainer_);
+    }
+  }
   const std::string metrics_path = (fs::path(o_.run_dir) / "metrics.csv").string();
   std::error_code ec;
   if (const int stale = RemoveStaleCheckpointTemporaries(o_.run_dir); stale > 0) {
@@ -142,6 +163,9 @@ Status TrainingDriver::Start(BatchSource* source) {
   } else {
     fs::remove(metrics_path, ec);
   }
+  // Even a fresh run: the other ranks take rank 0's initial weights rather than trust that
+  // their own initialisation came out bit for bit the same.
+  COTRAIN_RETURN_IF_ERROR(trainer_.SyncFromRankZero());
   start_steps_ = trainer_.counters().env_steps;
   COTRAIN_RETURN_IF_ERROR(metrics_.Open(o_.run_dir));
   return source->Begin(trainer_);
@@ -162,7 +186,10 @@ MetricsRow TrainingDriver::Row(const TrainReport& r, const TrainBatch& batch, Ba
   row.train_seconds = r.seconds;
   for (int a = 0; a < kNumAgents; ++a) row.agents[a] = r.agents[a];
   const SourceStats s = source->Stats();
+  const double allreduce = allreduce_seconds();
   row.extra = {{"lr", trainer_.CurrentLr()},
+               {"ranks", o_.group == nullptr ? 1.0 : static_cast<double>(o_.group->world_size())},
+               {"allreduce_seconds", allreduce - last_allreduce_seconds_},
                {"wait_seconds", batch.wait_seconds},
                {"sampled_sps", s.sampled_sps},
                {"lag_mean", s.lag_mean},
@@ -174,6 +201,7 @@ MetricsRow TrainingDriver::Row(const TrainReport& r, const TrainBatch& batch, Ba
                {"sessions_lost", s.sessions_lost},
                {"queue", s.queue},
                {"checkpoint_failures", static_cast<double>(checkpoint_failures_)}};
+  last_allreduce_seconds_ = allreduce;
   AddPoolColumns(trainer_, r, &row);
   return row;
 }
@@ -189,18 +217,24 @@ Status TrainingDriver::Run(BatchSource* source) {
   const int64_t budget = config_.train.total_steps;
   TrainBatch batch;
   while (true) {
-    if (o_.stop != nullptr && o_.stop->load()) return OkStatus();
-    if (trainer_.counters().env_steps >= budget) {
+    if (o_.stop != nullptr && o_.stop->load()) return StopHere();
+    if (trainer_.counters().env_steps >= budget) {  // the same counters on every rank
       budget_reached_ = true;
       return OkStatus();
     }
     batch = TrainBatch{};
-    if (!source->Next(trainer_.version(), &batch)) return OkStatus();
+    if (!source->Next(trainer_.version(), &batch)) return StopHere();
     window_.Add(batch.episodes);
     episodes_ += static_cast<int64_t>(batch.episodes.size());
     wait_seconds_ += batch.wait_seconds;
 
     const TrainReport r = trainer_.Train(batch.fragments);
+    COTRAIN_RETURN_IF_ERROR(r.status);
+    if (r.peer_stopped) {
+      stopped_by_peer_ = true;
+      Say(o_.info, "another learner rank stopped: stopping too");
+      return OkStatus();
+    }
     if (o_.delay_after_iteration_ms > 0) {
       std::this_thread::sleep_for(std::chrono::milliseconds(o_.delay_after_iteration_ms));
     }
@@ -208,6 +242,11 @@ Status TrainingDriver::Run(BatchSource* source) {
     steps_trained_ += batch.steps;
     train_seconds_ += r.seconds;
     COTRAIN_RETURN_IF_ERROR(source->Publish(trainer_.Weights()));
+    const int64_t iteration = trainer_.counters().iterations;
+    if (o_.group != nullptr && o_.verify_every > 0 && iteration % o_.verify_every == 0) {
+      COTRAIN_RETURN_IF_ERROR(trainer_.VerifyIdenticalWeights());
+    }
+    if (!lead()) continue;  // rank 0 keeps the run's metrics, evaluations and checkpoints
 
     MetricsRow row = Row(r, batch, source);
     for (const std::string& w : health_.Update(row.iteration, r.agents, r.trained)) {
@@ -246,6 +285,7 @@ Status TrainingDriver::CheckpointOrCount(BatchSource* source) {
 }
 
 Status TrainingDriver::Finish(BatchSource* source) {
+  if (!lead()) return OkStatus();
   if (const Status st = Checkpoint(source); !st.ok()) {
     Result<std::string> latest = CoTrainer::LatestCheckpoint(o_.run_dir);
     return Internal("final checkpoint failed: " + st.message() + "; --resume would continue from " +

@@ -72,6 +72,12 @@ struct DriverOptions {
   bool quiet = false;   // no progress line per iteration
   const std::atomic<bool>* stop = nullptr;  // checked between iterations and by the source
   int delay_after_iteration_ms = 0;         // testing only: a deliberately slow learner
+  // Data-parallel learner ranks (learner/collective.h; nullptr: one learner). Every rank runs a
+  // driver with its own source; the trainers stay identical (CoTrainer::SetGroup). Rank 0 alone
+  // resumes, writes metrics.csv, evaluates, checkpoints and exports; the others start from its
+  // state. A rank that stops (the stop flag, its source ends) tells the others, which stop too.
+  LearnerGroup* group = nullptr;
+  int verify_every = 10;  // iterations between checks that every rank holds the same weights
   // Where lines go: a progress line per iteration, information, warnings, errors. Unset: dropped.
   std::function<void(const std::string&)> progress, info, warn, error;
 };
@@ -103,6 +109,8 @@ class TrainingDriver {
   double train_seconds() const { return train_seconds_; }        // inside CoTrainer::Train
   double wait_seconds() const { return wait_seconds_; }          // assembling batches
   std::string export_dir() const;
+  bool stopped_by_peer() const { return stopped_by_peer_; }  // another rank stopped the group
+  double allreduce_seconds() const;  // inside the group's collectives so far (0 without), s
 
  private:
   void Say(const std::function<void(const std::string&)>& sink, const std::string& line) const;
@@ -131,6 +139,12 @@ class TrainingDriver {
   double wait_seconds_ = 0.0;
   int64_t checkpoint_failures_ = 0;  // in this process
   int consecutive_checkpoint_failures_ = 0;
+  bool stopped_by_peer_ = false;
+  double last_allreduce_seconds_ = 0.0;  // allreduce_seconds() at the previous metrics row
+  // Rank 0, or no group: the rank that keeps the run's files.
+  bool lead() const { return o_.group == nullptr || o_.group->rank() == 0; }
+  // The loop ends on this rank's own account: tells the other ranks (if any).
+  Status StopHere();
 };
 
 // Keeps the header and the rows of metrics.csv up to `iteration`: later rows describe iterations

@@ -51,6 +51,7 @@ BINARIES = ("cotrain-learner", "cotrain-actor", "cotrain")
 DEV_TO_RUNTIME = {
     "libtorch-dev": ["libtorch1.13"],
     "libopenblas0-pthread": ["libopenblas0-pthread"],
+    "libgloo-dev": ["libgloo0"],
     "libgrpc++-dev": ["libgrpc++1.51", "libgrpc29", "libabsl20220623", "libre2-9", "libc-ares2",
                       "libssl3", "zlib1g"],
     "libprotobuf-dev": ["libprotobuf32"],

@@ -4,7 +4,7 @@
 set -euo pipefail
 COTRAIN_PACKAGES=(
   cmake g++ make pkg-config clang clang-format libclang-rt-14-dev openssl iproute2
-  libtorch-dev libopenblas0-pthread
+  libtorch-dev libopenblas0-pthread libgloo-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libspdlog-dev libeigen3-dev libgtest-dev libgmock-dev
   libyaml-cpp-dev libcli11-dev nlohmann-json3-dev

@@ -1,0 +1,221 @@
+#include "learner/gloo_group.h"
+
+#include <gloo/allreduce_ring.h>
+#include <gloo/broadcast_one_to_all.h>
+#include <gloo/rendezvous/context.h>
+#include <gloo/rendezvous/prefix_store.h>
+#include <gloo/rendezvous/store.h>
+#include <gloo/transport/tcp/device.h>
+#include <unistd.h>
+
+#include <charconv>
+#include <chrono>
+#include <map>
+#include <torch/csrc/distributed/c10d/TCPStore.hpp>
+#include <vector>
+
+namespace cotrain {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Gloo's rendezvous over c10d's store.
+class StoreAdapter : public gloo::rendezvous::Store {
+ public:
+  explicit StoreAdapter(c10::intrusive_ptr<c10d::Store> store) : store_(std::move(store)) {}
+  void set(const std::string& key, const std::vector<char>& data) override {
+    store_->set(key, std::vector<uint8_t>(data.begin(), data.end()));
+  }
+  std::vector<char> get(const std::string& key) override {
+    const std::vector<uint8_t> v = store_->get(key);
+    return {v.begin(), v.end()};
+  }
+  void wait(const std::vector<std::string>& keys) override { store_->wait(keys); }
+  void wait(const std::vector<std::string>& keys,
+            const std::chrono::milliseconds& timeout) override {
+    store_->wait(keys, timeout);
+  }
+
+ private:
+  c10::intrusive_ptr<c10d::Store> store_;
+};
+
+bool IsLoopback(const std::string& host) {
+  return host == "localhost" || host.rfind("127.", 0) == 0 || host == "::1" || host == "[::1]";
+}
+
+class GlooChannel : public CollectiveChannel {
+ public:
+  GlooChannel(std::shared_ptr<gloo::rendezvous::Context> context, std::string name,
+              double timeout_s)
+      : context_(std::move(context)), name_(std::move(name)), timeout_s_(timeout_s) {}
+
+  int rank() const override { return context_->rank; }
+  int world_size() const override { return context_->size; }
+  double seconds() const override { return seconds_; }
+
+  Status SumFloats(float* data, int64_t n) override { return Sum(data, n, &float_sums_); }
+  Status SumDoubles(double* data, int64_t n) override { return Sum(data, n, &double_sums_); }
+  Status BroadcastFloats(float* data, int64_t n) override { return Broadcast(data, n); }
+  Status BroadcastDoubles(double* data, int64_t n) override { return Broadcast(data, n); }
+
+ private:
+  // One ring per size, over its own buffer: Gloo's algorithms bind their buffers and take a
+  // slot at construction, and the sizes come in the same order on every rank, so the slots match.
+  template <typename T>
+  struct Ring {
+    std::vector<T> buffer;
+    std::unique_ptr<gloo::AllreduceRing<T>> algorithm;
+  };
+
+  template <typename T>
+  Status Sum(T* data, int64_t n, std::map<int64_t, Ring<T>>* rings) {
+    if (n <= 0) return OkStatus();
+    if (!error_.ok()) return error_;
+    const auto start = Clock::now();
+    try {
+      Ring<T>& ring = (*rings)[n];
+      if (!ring.algorithm) {
+        ring.buffer.resize(static_cast<size_t>(n));
+        ring.algorithm = std::make_unique<gloo::AllreduceRing<T>>(
+            context_, std::vector<T*>{ring.buffer.data()}, static_cast<int>(n));
+      }
+      std::copy(data, data + n, ring.buffer.data());
+      ring.algorithm->run();
+      std::copy(ring.buffer.data(), ring.buffer.data() + n, data);
+    } catch (const std::exception& e) {
+      error_ = Failed("sum of " + std::to_string(n) + " values", e.what());
+    }
+    seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
+    return error_;
+  }
+
+  template <typename T>
+  Status Broadcast(T* data, int64_t n) {
+    if (n <= 0) return OkStatus();
+    if (!error_.ok()) return error_;
+    const auto start = Clock::now();
+    try {
+      gloo::BroadcastOneToAll<T> b(context_, std::vector<T*>{data}, static_cast<size_t>(n), 0);
+      b.run();
+    } catch (const std::exception& e) {
+      error_ = Failed("broadcast of " + std::to_string(n) + " values", e.what());
+    }
+    seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
+    return error_;
+  }
+
+  Status Failed(const std::string& what, const std::string& why) const {
+    const int me = rank(), size = world_size();
+    const std::string peer = size == 2 ? "rank " + std::to_string(1 - me)
+                                       : "a peer rank (of " + std::to_string(size) + ")";
+    return Unavailable("learner rank " + std::to_string(me) + ": the " + name_ + " channel's " +
+                       what + " failed (" + why + "): " + peer +
+                       " has exited, crashed or not answered within " +
+                       std::to_string(static_cast<int>(timeout_s_)) +
+                       " s; the group cannot go on (resume every rank with --resume)");
+  }
+
+  std::shared_ptr<gloo::rendezvous::Context> context_;
+  std::string name_;
+  double timeout_s_;
+  std::map<int64_t, Ring<float>> float_sums_;
+  std::map<int64_t, Ring<double>> double_sums_;
+  Status error_;
+  double seconds_ = 0.0;
+};
+
+}  // namespace
+
+Status ParseHostPort(const std::string& address, const std::string& what, std::string* host,
+                     int* port) {
+  const size_t colon = address.rfind(':');
+  if (colon == std::string::npos || colon == 0) {
+    return InvalidArgument(what + " '" + address + "' is not HOST:PORT");
+  }
+  int p = 0;
+  const char* begin = address.data() + colon + 1;
+  const char* end = address.data() + address.size();
+  const auto [ptr, err] = std::from_chars(begin, end, p);
+  if (err != std::errc() || ptr != end || p < 1 || p > 65535) {
+    return InvalidArgument(what + " '" + address + "': the port must be 1-65535");
+  }
+  *host = address.substr(0, colon);
+  if (host->size() >= 2 && host->front() == '[' && host->back() == ']') {
+    *host = host->substr(1, host->size() - 2);
+  }
+  *port = p;
+  return OkStatus();
+}
+
+Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o) {
+  if (o.world_size < 2) {
+    return InvalidArgument("--world-size " + std::to_string(o.world_size) +
+                           ": a learner group has at least 2 ranks");
+  }
+  if (o.rank < 0 || o.rank >= o.world_size) {
+    return InvalidArgument("--rank " + std::to_string(o.rank) + " is outside 0.." +
+                           std::to_string(o.world_size - 1) + " (--world-size " +
+                           std::to_string(o.world_size) + ")");
+  }
+  if (!(o.timeout_s >= 1.0 && o.timeout_s <= 86400.0)) {
+    return InvalidArgument("--group-timeout " + std::to_string(o.timeout_s) +
+                           ": must be 1-86400 s");
+  }
+  std::string host;
+  int port = 0;
+  COTRAIN_RETURN_IF_ERROR(ParseHostPort(o.rendezvous, "--rendezvous", &host, &port));
+  std::string own = o.host;
+  if (own.empty()) {
+    if (IsLoopback(host)) {
+      own = "127.0.0.1";
+    } else {
+      char name[256] = {0};
+      if (gethostname(name, sizeof(name) - 1) != 0) {
+        return Internal("gethostname failed; give --group-host");
+      }
+      own = name;
+    }
+  }
+  const auto timeout = std::chrono::milliseconds(static_cast<int64_t>(o.timeout_s * 1000.0));
+  auto group = std::make_unique<LearnerGroup>();
+  try {
+    c10d::TCPStoreOptions so;
+    so.port = static_cast<uint16_t>(port);
+    so.isServer = o.rank == 0;
+    so.numWorkers = static_cast<size_t>(o.world_size);
+    so.waitWorkers = false;
+    so.timeout = timeout;
+    auto store = c10::make_intrusive<c10d::TCPStore>(host, so);
+    StoreAdapter adapter(store);
+    gloo::transport::tcp::attr attr;
+    attr.hostname = own;
+    std::shared_ptr<gloo::transport::Device> device = gloo::transport::tcp::CreateDevice(attr);
+    const auto connect = [&](const std::string& name) {
+      gloo::rendezvous::PrefixStore prefixed(name, adapter);
+      auto context = std::make_shared<gloo::rendezvous::Context>(o.rank, o.world_size);
+      context->setTimeout(timeout);
+      context->connectFullMesh(prefixed, device);
+      // The calling thread reads its own socket (no busy polling): a few syscalls per message
+      // instead of hand-offs between Gloo's event loop and the caller.
+      for (int i = 0; i < o.world_size; ++i) {
+        if (i != o.rank) context->getPair(i)->setSync(true, false);
+      }
+      return std::make_unique<GlooChannel>(context, name, o.timeout_s);
+    };
+    for (int a = 0; a < kNumAgents; ++a) {
+      group->agents[a] = connect(AgentName(static_cast<AgentId>(a)));
+    }
+    group->control = connect("control");
+  } catch (const std::exception& e) {
+    return Unavailable("learner rank " + std::to_string(o.rank) + " of " +
+                       std::to_string(o.world_size) + ": rendezvous at " + o.rendezvous +
+                       " failed (" + e.what() + "); every rank must start within " +
+                       std::to_string(static_cast<int>(o.timeout_s)) +
+                       " s of each other, with the same --rendezvous and --world-size");
+  }
+  return group;
+}
+
+}  // namespace cotrain

@@ -1,0 +1,36 @@
+// The learner ranks' group over Gloo (the collective library LibTorch's c10d uses), with the
+// rendezvous on LibTorch's c10d::TCPStore served by rank 0. Gloo's ring all-reduce is called
+// directly, with its TCP pairs in synchronous mode (the calling thread reads its socket; no
+// polling thread): on this machine that is 0.05 ms for a 64x64 agent's 9.5k gradients, where
+// c10d::ProcessGroupGloo's queue takes 1.2-1.9 ms (docs/cluster.md, "Learner ranks").
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "common/util/status.h"
+#include "learner/collective.h"
+
+namespace cotrain {
+
+struct GroupOptions {
+  int world_size = 1;      // learner ranks in the group
+  int rank = 0;            // this rank, 0 .. world_size - 1; rank 0 serves the rendezvous
+  std::string rendezvous;  // HOST:PORT of rank 0's rendezvous store
+  // Address other ranks reach this one's Gloo connections at; "" = 127.0.0.1 when the rendezvous
+  // host is a loopback address, else this machine's host name.
+  std::string host;
+  // A collective that gets no answer from a peer within this long fails, and so does a
+  // rendezvous in which not every rank showed up, s.
+  double timeout_s = 120.0;
+};
+
+// Checks the options (InvalidArgument naming the flag), meets every other rank at the
+// rendezvous (Unavailable when they do not come within timeout_s) and connects the channels.
+Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& options);
+
+// HOST:PORT split with the port checked (1-65535); InvalidArgument naming `what` otherwise.
+Status ParseHostPort(const std::string& address, const std::string& what, std::string* host,
+                     int* port);
+
+}  // namespace cotrain

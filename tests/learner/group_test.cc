@@ -1,0 +1,341 @@
+// Data-parallel learner ranks (learner/collective.h, learner/gloo_group.h), in one process: the
+// collectives themselves, one minibatch step against the step on the ranks' rows together, whole
+// CoTrainer updates that keep the ranks identical, and the errors: another config, weights that
+// differ, a peer that stops, dies or hangs.
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <thread>
+#include <vector>
+
+#include "actor/sampler.h"
+#include "learner/co_trainer.h"
+#include "learner/gloo_group.h"
+#include "learner/ppo.h"
+
+namespace cotrain {
+namespace {
+
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
+  socklen_t len = sizeof(a);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  close(fd);
+  return ntohs(a.sin_port);
+}
+
+// `world` ranks of one group, connected from one thread each (the rendezvous blocks until all
+// have come).
+std::vector<std::unique_ptr<LearnerGroup>> LocalGroup(int world, double timeout_s = 60.0) {
+  const std::string rendezvous = "127.0.0.1:" + std::to_string(FreePort());
+  std::vector<std::unique_ptr<LearnerGroup>> groups(static_cast<size_t>(world));
+  std::vector<Status> errors(static_cast<size_t>(world));
+  std::vector<std::thread> threads;
+  for (int r = 0; r < world; ++r) {
+    threads.emplace_back([&, r] {
+      GroupOptions o;
+      o.world_size = world;
+      o.rank = r;
+      o.rendezvous = rendezvous;
+      o.timeout_s = timeout_s;
+      Result<std::unique_ptr<LearnerGroup>> g = ConnectLearnerGroup(o);
+      if (g.ok()) {
+        groups[static_cast<size_t>(r)] = std::move(*g);
+      } else {
+        errors[static_cast<size_t>(r)] = g.status();
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  for (int r = 0; r < world; ++r) {
+    EXPECT_TRUE(errors[static_cast<size_t>(r)].ok()) << errors[static_cast<size_t>(r)].message();
+  }
+  return groups;
+}
+
+// Runs fn(rank) on one thread per rank and waits for all.
+void OnEveryRank(int world, const std::function<void(int)>& fn) {
+  std::vector<std::thread> threads;
+  for (int r = 0; r < world; ++r) threads.emplace_back(fn, r);
+  for (auto& t : threads) t.join();
+}
+
+TEST(LearnerGroup, BadOptionsNameTheFlag) {
+  GroupOptions o;
+  o.world_size = 1;
+  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("--world-size 1"), std::string::npos);
+  o.world_size = 2;
+  o.rank = 2;
+  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("--rank 2"), std::string::npos);
+  o.rank = 0;
+  o.rendezvous = "localhost";
+  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("not HOST:PORT"), std::string::npos);
+  o.rendezvous = "localhost:70000";
+  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("1-65535"), std::string::npos);
+}
+
+TEST(LearnerGroup, SumsAndBroadcastsReachEveryRank) {
+  constexpr int kWorld = 3;
+  auto groups = LocalGroup(kWorld);
+  ASSERT_EQ(groups.size(), 3u);
+  std::vector<std::vector<float>> big(kWorld), small(kWorld), bcast(kWorld);
+  std::vector<std::vector<double>> dbl(kWorld);
+  std::vector<Status> st(kWorld);
+  OnEveryRank(kWorld, [&](int r) {
+    CollectiveChannel& ch = *groups[r]->agents[0];
+    big[r].assign(10007, 0.0f);
+    for (size_t i = 0; i < big[r].size(); ++i) big[r][i] = static_cast<float>(r + 1) * i;
+    small[r] = {static_cast<float>(r), 1.0f};
+    dbl[r] = {0.0, 0.0, 0.0};
+    dbl[r][static_cast<size_t>(r)] = 1.5 + r;  // one-hot: every rank learns every rank's value
+    bcast[r] = {static_cast<float>(10 * r + 1), static_cast<float>(10 * r + 2)};
+    Status s = ch.SumFloats(big[r].data(), static_cast<int64_t>(big[r].size()));
+    if (s.ok()) s = ch.SumFloats(small[r].data(), 2);
+    if (s.ok()) s = ch.SumFloats(big[r].data(), static_cast<int64_t>(big[r].size()));  // again
+    if (s.ok()) s = groups[r]->control->SumDoubles(dbl[r].data(), 3);
+    if (s.ok()) s = ch.BroadcastFloats(bcast[r].data(), 2);
+    st[r] = s;
+  });
+  for (int r = 0; r < kWorld; ++r) {
+    ASSERT_TRUE(st[r].ok()) << st[r].message();
+    EXPECT_EQ(groups[r]->rank(), r);
+    EXPECT_EQ(groups[r]->world_size(), kWorld);
+    // Summed twice: the first sum (1 + 2 + 3) * i, then three ranks of that.
+    EXPECT_FLOAT_EQ(big[r][10000], 18.0f * 10000);
+    EXPECT_FLOAT_EQ(small[r][0], 0.0f + 1.0f + 2.0f);
+    EXPECT_FLOAT_EQ(small[r][1], 3.0f);
+    EXPECT_EQ(dbl[r], (std::vector<double>{1.5, 2.5, 3.5}));
+    EXPECT_EQ(bcast[r], (std::vector<float>{1.0f, 2.0f}));
+    EXPECT_GT(groups[r]->seconds(), 0.0);
+  }
+}
+
+// Rows as PackBatch lays them out, random but well-formed (log-std and log-prob consistent).
+torch::Tensor RandomRows(const PackedColumns& c, int64_t batch, uint64_t seed) {
+  Rng rng(seed);
+  torch::Tensor rows = torch::empty({batch, c.count()});
+  float* r = rows.data_ptr<float>();
+  for (int64_t i = 0; i < batch; ++i) {
+    float* row = r + i * c.count();
+    for (int k = 0; k < c.action(); ++k) row[k] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
+    const double m = 0.3 * rng.Normal(), ls = -0.5 + 0.2 * rng.Normal();
+    const double z = rng.Normal();
+    row[c.action()] = static_cast<float>(m + std::exp(ls) * z);
+    row[c.logp()] = static_cast<float>(-0.5 * z * z - ls - 0.5 * std::log(2.0 * M_PI));
+    row[c.mean()] = static_cast<float>(m);
+    row[c.log_std()] = static_cast<float>(ls);
+    row[c.advantage()] = static_cast<float>(rng.Normal());
+    row[c.value_target()] = static_cast<float>(rng.Normal());
+  }
+  return rows;
+}
+
+Config SmallConfig() {
+  Config cfg;
+  cfg.train.num_envs = 8;
+  cfg.train.fragment_length = 32;
+  cfg.ppo.train_batch_size = 256;
+  cfg.ppo.sgd_minibatch_size = 64;
+  cfg.ppo.num_sgd_iter = 2;
+  cfg.train.total_steps = 100000;
+  cfg.train.num_threads = 1;
+  return cfg;
+}
+
+// One minibatch on two ranks = one minibatch of both ranks' rows on one learner: the losses are
+// means over rows, so the mean of the ranks' gradients is the gradient on their union.
+TEST(LearnerGroup, MinibatchStepEqualsTheStepOnTheRanksRowsTogether) {
+  const Config cfg = SmallConfig();
+  for (AgentId agent : {AgentId::kObserver, AgentId::kTarget}) {
+    auto groups = LocalGroup(2);
+    std::unique_ptr<AgentLearner> ranks[2], alone;
+    for (auto* l : {&ranks[0], &ranks[1], &alone}) {
+      const ScopedTorchSeed seed(5);
+      *l = std::make_unique<AgentLearner>(agent, cfg);
+    }
+    const PackedColumns& c = alone->columns();
+    const torch::Tensor rows[2] = {RandomRows(c, 64, 11), RandomRows(c, 64, 12)};
+    for (int step = 0; step < 3; ++step) {
+      OnEveryRank(2, [&](int r) {
+        ranks[r]->set_channel(groups[r]->agents[static_cast<int>(agent)].get());
+        ranks[r]->UpdateMinibatch(rows[r], 1e-3, nullptr);
+      });
+      alone->UpdateMinibatch(torch::cat({rows[0], rows[1]}), 1e-3, nullptr);
+    }
+    ASSERT_TRUE(ranks[0]->group_error().ok()) << ranks[0]->group_error().message();
+    ASSERT_TRUE(ranks[1]->group_error().ok());
+    EXPECT_TRUE(torch::equal(ranks[0]->flat_params(), ranks[1]->flat_params()))
+        << "the ranks' weights differ";
+    const double diff = (ranks[0]->flat_params() - alone->flat_params()).abs().max().item<double>();
+    EXPECT_LT(diff, 2e-6) << AgentName(agent);
+    // And the step did something: the weights are not their initial values.
+    const ScopedTorchSeed seed(5);
+    AgentLearner fresh(agent, cfg);
+    EXPECT_GT((fresh.flat_params() - alone->flat_params()).abs().max().item<double>(), 1e-4);
+  }
+}
+
+std::vector<Fragment> Sample(const Config& cfg, uint64_t seed, int fragments,
+                             const PolicyWeights* weights) {
+  Sampler sampler(cfg, cfg.train.num_envs, seed);
+  if (weights) EXPECT_TRUE(sampler.SetWeights(*weights).ok());
+  std::vector<Fragment> out(static_cast<size_t>(fragments));
+  for (Fragment& f : out) sampler.Sample(&f);
+  return out;
+}
+
+TEST(CoTrainerGroup, TwoRanksStayIdenticalAndCountBothBatches) {
+  const Config cfg = SmallConfig();
+  auto groups = LocalGroup(2);
+  std::unique_ptr<CoTrainer> t[2];
+  for (int r = 0; r < 2; ++r) {
+    t[r] = std::make_unique<CoTrainer>(cfg);
+    t[r]->SetGroup(groups[r].get());
+  }
+  // Rank 1 starts elsewhere: the sync has to replace its weights with rank 0's.
+  {
+    torch::NoGradGuard ng;
+    t[1]->learner(AgentId::kTarget).flat_params().add_(0.5f);
+  }
+  Status sync[2];
+  OnEveryRank(2, [&](int r) { sync[r] = t[r]->SyncFromRankZero(); });
+  ASSERT_TRUE(sync[0].ok()) << sync[0].message();
+  ASSERT_TRUE(sync[1].ok()) << sync[1].message();
+  TrainReport rep[2][3];
+  OnEveryRank(2, [&](int r) {
+    for (int it = 0; it < 3; ++it) {
+      const PolicyWeights w = t[r]->Weights();
+      // Each rank its own samples: another seed, another number of fragments per batch.
+      const std::vector<Fragment> batch = Sample(cfg, 100 + 10 * r + it, r == 0 ? 1 : 2, &w);
+      rep[r][it] = t[r]->Train(batch);
+    }
+  });
+  const int64_t steps = static_cast<int64_t>(cfg.train.num_envs) * cfg.train.fragment_length;
+  for (int r = 0; r < 2; ++r) {
+    for (int it = 0; it < 3; ++it) {
+      ASSERT_TRUE(rep[r][it].status.ok()) << rep[r][it].status.message();
+      EXPECT_FALSE(rep[r][it].peer_stopped);
+      EXPECT_EQ(rep[r][it].trained_steps, 3 * steps);  // 1 + 2 fragments
+      EXPECT_EQ(rep[r][it].local_steps, (r == 0 ? 1 : 2) * steps);
+    }
+    EXPECT_EQ(t[r]->counters().env_steps, 9 * steps);
+    EXPECT_EQ(t[r]->version(), 3);
+  }
+  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+    EXPECT_TRUE(torch::equal(t[0]->learner(a).flat_params(), t[1]->learner(a).flat_params()))
+        << AgentName(a);
+    EXPECT_TRUE(
+        torch::equal(t[0]->learner(a).adam().exp_avg_sq, t[1]->learner(a).adam().exp_avg_sq));
+    EXPECT_EQ(t[0]->learner(a).kl_coeff(), t[1]->learner(a).kl_coeff());
+    EXPECT_EQ(t[0]->learner(a).model()->vf->ret_mean_value(),
+              t[1]->learner(a).model()->vf->ret_mean_value());
+    // The KL and the value statistics are the group's: equal on both ranks.
+    EXPECT_EQ(rep[0][2].agents[static_cast<int>(a)].kl, rep[1][2].agents[static_cast<int>(a)].kl);
+  }
+  EXPECT_EQ(t[0]->CurrentLr(), t[1]->CurrentLr());
+  Status verify[2];
+  OnEveryRank(2, [&](int r) { verify[r] = t[r]->VerifyIdenticalWeights(); });
+  EXPECT_TRUE(verify[0].ok()) << verify[0].message();
+  EXPECT_TRUE(verify[1].ok()) << verify[1].message();
+
+  // A rank whose weights moved on their own is found, on both ranks.
+  {
+    torch::NoGradGuard ng;
+    t[1]->learner(AgentId::kObserver).flat_params()[7].add_(1e-3f);
+  }
+  OnEveryRank(2, [&](int r) { verify[r] = t[r]->VerifyIdenticalWeights(); });
+  for (int r = 0; r < 2; ++r) {
+    EXPECT_EQ(verify[r].code(), StatusCode::kFailedPrecondition);
+    EXPECT_NE(verify[r].message().find("learner ranks 1 differ"), std::string::npos)
+        << verify[r].message();
+  }
+}
+
+TEST(CoTrainerGroup, AnotherConfigIsRefusedByName) {
+  Config a = SmallConfig(), b = SmallConfig();
+  b.ppo.lr = a.ppo.lr * 0.5;
+  auto groups = LocalGroup(2);
+  CoTrainer t0(a), t1(b);
+  t0.SetGroup(groups[0].get());
+  t1.SetGroup(groups[1].get());
+  Status s[2];
+  OnEveryRank(2, [&](int r) { s[r] = (r == 0 ? t0 : t1).SyncFromRankZero(); });
+  for (int r = 0; r < 2; ++r) {
+    EXPECT_EQ(s[r].code(), StatusCode::kFailedPrecondition);
+    EXPECT_NE(s[r].message().find("learner ranks 1 run another config"), std::string::npos)
+        << s[r].message();
+  }
+}
+
+TEST(CoTrainerGroup, ARankThatStopsStopsTheOthersWithoutAnUpdate) {
+  const Config cfg = SmallConfig();
+  auto groups = LocalGroup(2);
+  CoTrainer t0(cfg), t1(cfg);
+  t0.SetGroup(groups[0].get());
+  t1.SetGroup(groups[1].get());
+  const std::vector<Fragment> batch = Sample(cfg, 7, 1, nullptr);
+  TrainReport r0;
+  Status stop;
+  const torch::Tensor before = t0.learner(AgentId::kObserver).flat_params().clone();
+  OnEveryRank(2, [&](int r) {
+    if (r == 0) {
+      r0 = t0.Train(batch);
+    } else {
+      stop = t1.AnnounceStop();
+    }
+  });
+  ASSERT_TRUE(stop.ok()) << stop.message();
+  ASSERT_TRUE(r0.status.ok()) << r0.status.message();
+  EXPECT_TRUE(r0.peer_stopped);
+  EXPECT_EQ(t0.version(), 0);
+  EXPECT_EQ(t0.counters().env_steps, 0);
+  EXPECT_TRUE(torch::equal(before, t0.learner(AgentId::kObserver).flat_params()));
+}
+
+TEST(LearnerGroup, ADeadOrSilentPeerIsAnErrorNamingItWithinTheTimeout) {
+  // A silent peer: rank 1 never joins the sum; rank 0 gives up after the 2 s timeout.
+  {
+    auto groups = LocalGroup(2, 2.0);
+    std::vector<float> v(100, 1.0f);
+    const auto start = std::chrono::steady_clock::now();
+    const Status s = groups[0]->agents[0]->SumFloats(v.data(), 100);
+    const double waited =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_EQ(s.code(), StatusCode::kUnavailable);
+    EXPECT_NE(s.message().find("rank 1"), std::string::npos) << s.message();
+    EXPECT_NE(s.message().find("within 2 s"), std::string::npos) << s.message();
+    EXPECT_LT(waited, 30.0);
+    // The channel stays failed: no second wait.
+    EXPECT_EQ(groups[0]->agents[0]->SumFloats(v.data(), 100).code(), StatusCode::kUnavailable);
+  }
+  // A dead peer: rank 1's group is gone (its sockets closed) while rank 0 waits.
+  {
+    auto groups = LocalGroup(2, 60.0);
+    std::vector<float> v(100, 1.0f);
+    Status s;
+    std::thread waiter([&] { s = groups[0]->agents[1]->SumFloats(v.data(), 100); });
+    groups[1].reset();
+    const auto start = std::chrono::steady_clock::now();
+    waiter.join();
+    const double waited =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_EQ(s.code(), StatusCode::kUnavailable);
+    EXPECT_NE(s.message().find("target channel"), std::string::npos) << s.message();
+    EXPECT_NE(s.message().find("rank 1"), std::string::npos) << s.message();
+    EXPECT_LT(waited, 30.0);  // well before the 60 s timeout: the closed socket is seen at once
+  }
+}
+
+}  // namespace
+}  // namespace cotrain
