@@ -1,29 +1,34 @@
 #!/usr/bin/env bash
-# Distributed co-training on this machine (SPEC section 11): one cotrain-learner and N
-# cotrain-actor processes on 127.0.0.1. Builds first when the binaries are missing or older than
-# the sources, shows the learner's progress, stops every process it started on exit or Ctrl-C and
-# returns the learner's exit status.
-# Usage: ./scripts/train.sh [--actors N] [--envs-per-actor E] [--steps S] [--config FILE]
-#                           [--run-dir DIR] [--seed K] [--resume RUN_DIR]
+# Distributed co-training on this machine (SPEC section 11): one cotrain-learner (or N learner
+# ranks) and M cotrain-actor processes on 127.0.0.1. Builds first when the binaries are missing or
+# older than the sources, shows the learner's progress, stops every process it started on exit or
+# Ctrl-C and returns the learner's exit status.
+# Usage: ./scripts/train.sh [--actors M] [--learners N] [--envs-per-actor E] [--steps S]
+#                           [--config FILE] [--run-dir DIR] [--seed K] [--resume RUN_DIR]
+#   --learners N      N data-parallel learner ranks (docs/cluster.md, "Learner ranks"), one
+#                     update thread each; actor i feeds rank i mod N, so M >= N. Rank 0 keeps the
+#                     run (metrics.csv, checkpoints, export/); rank r logs to learner-rank-r.log.
 #   --resume RUN_DIR  continue the run in RUN_DIR from its newest loadable checkpoint (the learner
 #                     exits 1 with a message when there is none); give the same --steps/--config.
-# Defaults (measured on 2 cores, docs/performance.md): 1 actor with the config's train.num_envs
-# env copies (64 in configs/default.yaml; 64 when the file does not set it).
+# Defaults (measured on 2 cores, docs/performance.md): 1 learner, 1 actor with the config's
+# train.num_envs env copies (64 in configs/default.yaml; 64 when the file does not set it).
 # Environment: COTRAIN_BUILD_DIR (default build), COTRAIN_SKIP_BUILD=1 to never build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 ACTORS=1
+LEARNERS=1
 ENVS=""
 STEPS=""
 CONFIG=configs/default.yaml
 RUN_DIR=""
 SEED=""
 RESUME=0
-usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) ACTORS=$2; shift 2 ;;
+    --learners) LEARNERS=$2; shift 2 ;;
     --envs-per-actor) ENVS=$2; shift 2 ;;
     --steps) STEPS=$2; shift 2 ;;
     --config) CONFIG=$2; shift 2 ;;
@@ -37,6 +42,12 @@ while [ $# -gt 0 ]; do
 done
 case "$ACTORS" in ''|*[!0-9]*) echo "train.sh: --actors must be a positive integer" >&2; exit 2 ;; esac
 [ "$ACTORS" -ge 1 ] || { echo "train.sh: --actors must be at least 1" >&2; exit 2; }
+case "$LEARNERS" in ''|*[!0-9]*) echo "train.sh: --learners must be a positive integer" >&2; exit 2 ;; esac
+[ "$LEARNERS" -ge 1 ] || { echo "train.sh: --learners must be at least 1" >&2; exit 2; }
+if [ "$ACTORS" -lt "$LEARNERS" ]; then
+  echo "train.sh: --actors $ACTORS < --learners $LEARNERS: every learner rank needs an actor" >&2
+  exit 2
+fi
 if [ ! -f "$CONFIG" ]; then
   if [ "$CONFIG" = configs/default.yaml ]; then
     echo "train.sh: $CONFIG not found; using the built-in defaults" >&2
@@ -83,12 +94,19 @@ if needs_build; then
   ./scripts/build.sh
 fi
 
-PORT=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+# Free ports: one per learner rank, and the ranks' rendezvous.
+read -r -a PORTS <<< "$(/usr/bin/python3 -c '
+import socket, sys
+socks = [socket.socket() for _ in range(int(sys.argv[1]) + 1)]
+for s in socks: s.bind(("127.0.0.1", 0))
+print(" ".join(str(s.getsockname()[1]) for s in socks))' "$LEARNERS")"
 mkdir -p "$RUN_DIR"
-ADDR=127.0.0.1:$PORT
+ADDR=127.0.0.1:${PORTS[0]}
+RENDEZVOUS=127.0.0.1:${PORTS[$LEARNERS]}
 
 PIDS=()
 LEARNER_PID=""
+RANK_PIDS=()  # learner ranks 1 .. N-1
 alive() { [ -e "/proc/$1/stat" ] && ! grep -q '^[0-9]* (.*) Z' "/proc/$1/stat" 2>/dev/null; }
 cleanup() {
   trap - EXIT INT TERM
@@ -104,8 +122,8 @@ on_signal() {
   trap '' INT TERM  # a second signal (e.g. to the whole process group) must not cut this short
   echo "train.sh: stopping (the learner checkpoints first)" >&2
   if [ -n "$LEARNER_PID" ]; then
-    kill -TERM "$LEARNER_PID" 2>/dev/null || true
-    wait "$LEARNER_PID" 2>/dev/null || true
+    for p in "$LEARNER_PID" "${RANK_PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+    for p in "$LEARNER_PID" "${RANK_PIDS[@]}"; do wait "$p" 2>/dev/null || true; done
   fi
   cleanup
   exit 130
@@ -122,6 +140,11 @@ if [ "$RESUME" = 1 ]; then
   LEARNER_ARGS+=(--resume)
   TEE_ARGS=(-a)  # keep the interrupted run's log
 fi
+RANK_ARGS=()
+if [ "$LEARNERS" -gt 1 ]; then
+  RANK_ARGS=(--world-size "$LEARNERS" --rendezvous "$RENDEZVOUS" --threads 1)
+  echo "train.sh: $LEARNERS learner ranks on ports ${PORTS[*]:0:$LEARNERS}, rendezvous $RENDEZVOUS"
+fi
 echo "train.sh: learner on $ADDR, $ACTORS actor(s) x $ENVS envs, run dir $RUN_DIR${CONFIG:+, config $CONFIG}"
 START=$(date +%s.%N)
 # The learner's output goes through a FIFO to a tee of our own (not a process substitution, which
@@ -131,13 +154,25 @@ mkfifo "$LOG_FIFO_DIR/learner"
 # The tee ignores Ctrl-C (sent to the whole group), so that the learner's last lines still arrive.
 (trap '' INT TERM; exec tee "${TEE_ARGS[@]}" "$RUN_DIR/learner.log" < "$LOG_FIFO_DIR/learner") &
 TEE_PID=$!
-"$BIN/cotrain-learner" "${LEARNER_ARGS[@]}" > "$LOG_FIFO_DIR/learner" 2>&1 &
+"$BIN/cotrain-learner" "${LEARNER_ARGS[@]}" "${RANK_ARGS[@]}" ${RANK_ARGS[0]:+--rank 0} \
+  > "$LOG_FIFO_DIR/learner" 2>&1 &
 LEARNER_PID=$!
 PIDS+=("$LEARNER_PID")
+[ "$RESUME" = 1 ] || rm -f "$RUN_DIR"/actor-*.log "$RUN_DIR"/learner-rank-*.log
+for r in $(seq 1 $((LEARNERS - 1))); do
+  # Ranks 1.. keep no files of the run (rank 0 does); their run dir only holds what they log.
+  ARGS=("${LEARNER_ARGS[@]}")
+  ARGS[1]=127.0.0.1:${PORTS[$r]}  # --listen
+  ARGS[3]=$RUN_DIR/rank-$r        # --run-dir
+  "$BIN/cotrain-learner" "${ARGS[@]}" "${RANK_ARGS[@]}" --rank "$r" \
+    >> "$RUN_DIR/learner-rank-$r.log" 2>&1 &
+  RANK_PIDS+=("$!")
+  PIDS+=("$!")
+done
 BASE_SEED=${SEED:-0}
-[ "$RESUME" = 1 ] || rm -f "$RUN_DIR"/actor-*.log
 for i in $(seq 1 "$ACTORS"); do
-  "$BIN/cotrain-actor" --learner "$ADDR" --envs "$ENVS" --seed $((BASE_SEED * 1000 + i * 100003)) \
+  TO=127.0.0.1:${PORTS[$(((i - 1) % LEARNERS))]}
+  "$BIN/cotrain-actor" --learner "$TO" --envs "$ENVS" --seed $((BASE_SEED * 1000 + i * 100003)) \
     --give-up-after 60 >> "$RUN_DIR/actor-$i.log" 2>&1 &
   PIDS+=("$!")
 done
@@ -145,6 +180,14 @@ done
 set +e
 wait "$LEARNER_PID"
 RC=$?
+for r in "${!RANK_PIDS[@]}"; do
+  wait "${RANK_PIDS[$r]}"
+  rc=$?
+  if [ "$rc" != 0 ]; then
+    echo "train.sh: learner rank $((r + 1)) exited $rc (see $RUN_DIR/learner-rank-$((r + 1)).log)" >&2
+    [ "$RC" = 0 ] && RC=$rc
+  fi
+done
 set -e
 END=$(date +%s.%N)
 # Actors exit by themselves on the learner's Stop; give them a moment, then cleanup() ends them.

@@ -6,7 +6,7 @@ target_link_libraries(cotrain_learner_service PUBLIC cotrain_wire cotrain_config
 
 add_library(cotrain_learner_server STATIC learner_run.cc)
 target_link_libraries(cotrain_learner_server PUBLIC cotrain_learner_service cotrain_training_driver
-                      PRIVATE cotrain_warnings)
+                      cotrain_learner_group PRIVATE cotrain_warnings)
 
 add_executable(cotrain-learner main.cc)
 target_link_libraries(cotrain-learner PRIVATE cotrain_learner_server CLI11::CLI11 cotrain_warnings)

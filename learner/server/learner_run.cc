@@ -151,8 +151,10 @@ class ServiceBatchSource : public BatchSource {
   int64_t last_received_ = 0;
 };
 
-DriverOptions MakeDriverOptions(const LearnerOptions& o) {
+DriverOptions MakeDriverOptions(const LearnerOptions& o, LearnerGroup* group) {
   DriverOptions d;
+  d.group = group;
+  d.verify_every = o.verify_every;
   d.run_dir = o.run_dir;
   d.resume = o.resume;
   d.quiet = o.quiet;
@@ -234,7 +236,19 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   so.token = o.security.token;
   LearnerService service(so);
   ServiceBatchSource source(&service, cfg, o.stop, &summary);
-  TrainingDriver driver(cfg, MakeDriverOptions(o));
+  std::unique_ptr<LearnerGroup> group;
+  if (o.group.world_size > 1) {
+    spdlog::info("learner rank {} of {}: meeting the other ranks at {}", o.group.rank,
+                 o.group.world_size, o.group.rendezvous);
+    Result<std::unique_ptr<LearnerGroup>> g = ConnectLearnerGroup(o.group);
+    if (!g.ok()) {
+      spdlog::error("{}", g.status().message());
+      return g.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
+    }
+    group = std::move(*g);
+    spdlog::info("learner rank {} of {}: group connected", o.group.rank, o.group.world_size);
+  }
+  TrainingDriver driver(cfg, MakeDriverOptions(o, group.get()));
   if (const Status st = driver.Start(&source); !st.ok()) {
     spdlog::error("cannot {}: {}", o.resume ? "resume" : "start", st.message());
     return 1;
@@ -297,9 +311,10 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     ok = false;
   }
   summary.budget_reached = driver.budget_reached();
-  const std::string reason = !ok                       ? "error"
-                             : driver.budget_reached() ? "step budget reached"
-                                                       : "learner interrupted";
+  const std::string reason = !ok                        ? "error"
+                             : driver.budget_reached()  ? "step budget reached"
+                             : driver.stopped_by_peer() ? "another learner rank stopped"
+                                                        : "learner interrupted";
   service.BeginStop(reason);
   if (const Status st = driver.Finish(&source); !st.ok()) {
     spdlog::error("{}", st.message());
@@ -323,6 +338,11 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   summary.calls_unauthenticated = c.calls_unauthenticated.load();
   summary.hellos_after_stop = c.hellos_after_stop.load();
   LogSummary(summary, c, reason, std::chrono::duration<double>(Clock::now() - start).count());
+  if (group) {
+    spdlog::info("learner rank {} of {}: {:.2f} s in the group's collectives, {:.2f} s training",
+                 o.group.rank, o.group.world_size, driver.allreduce_seconds(),
+                 driver.train_seconds());
+  }
   if (summary_out) *summary_out = summary;
   return ok ? 0 : 1;
 }

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "common/config/config.h"
+#include "learner/gloo_group.h"
 #include "proto/wire/security.h"
 
 namespace cotrain::server {
@@ -41,6 +42,10 @@ struct LearnerOptions {
   // Testing only (--debug-train-delay-ms): sleep this long after every training iteration, to
   // make a slow learner for the backpressure and memory tests, ms.
   int debug_train_delay_ms = 0;
+  // Data-parallel learner ranks (docs/cluster.md, "Learner ranks"): world_size >= 2 meets the
+  // other ranks at group.rendezvous before training. 1 (the default): one learner.
+  GroupOptions group;
+  int verify_every = 10;  // iterations between checks that the ranks' weights are identical
 };
 
 // Totals of one run; every env step received is exactly one of trained, dropped_lag, unused.

@@ -1,6 +1,8 @@
 // cotrain-learner --config FILE --listen HOST:PORT --run-dir DIR [--resume] [--steps S]
-//                 [--debug-train-delay-ms MS (testing only)]
+//                 [--threads T] [--debug-train-delay-ms MS (testing only)]
 //                 [--tls-cert F --tls-key F] [--token-file F] [--insecure] [--health-addr H:P]
+//                 [--world-size N --rank R --rendezvous HOST:PORT [--group-host H]
+//                  [--group-timeout S] [--verify-every K]]
 // Serves cotrain.v1 to the actors and trains both agents; exits 0 at the step budget (after
 // exporting RUN_DIR/export/{observer,target}.pt) or on SIGINT/SIGTERM (after a checkpoint); 2 on
 // bad flags, config or security files (docs/service.md, "Security").
@@ -39,6 +41,10 @@ int Main(int argc, char** argv) {
                "continue from the newest loadable checkpoint in --run-dir (error if none)");
   app.add_option("--steps", steps, "environment step budget (overrides train.total_steps)")
       ->check(CLI::PositiveNumber);
+  int threads = 0;
+  app.add_option("--threads", threads,
+                 "update threads (overrides train.num_threads; 1: the agents one after the other)")
+      ->check(CLI::Range(1, 256));
   unsigned long long seed = 0;
   CLI::Option* seed_opt = app.add_option("--seed", seed, "base seed of the run (overrides seed)");
   // Hidden, for tests only (tests/service/bounded_test.cc): a deliberately slow learner.
@@ -51,6 +57,30 @@ int Main(int argc, char** argv) {
   app.add_option("--wait-for-actors", o.wait_for_actors,
                  "start training only once this many actors have registered (default 0: at once)")
       ->check(CLI::Range(0, 100000));
+  app.add_option("--world-size", o.group.world_size,
+                 "learner ranks training together, data-parallel (default 1: this one alone)")
+      ->check(CLI::Range(1, 1024))
+      ->group("Learner ranks");
+  app.add_option("--rank", o.group.rank, "this rank, 0 .. world-size - 1 (rank 0 keeps the run)")
+      ->check(CLI::Range(0, 1023))
+      ->group("Learner ranks");
+  app.add_option("--rendezvous", o.group.rendezvous,
+                 "HOST:PORT where rank 0 serves the ranks' rendezvous (every rank the same)")
+      ->group("Learner ranks");
+  app.add_option("--group-host", o.group.host,
+                 "address the other ranks reach this one at (default: 127.0.0.1 for a loopback "
+                 "rendezvous, else the host name)")
+      ->group("Learner ranks");
+  app.add_option("--group-timeout", o.group.timeout_s,
+                 "s: a rank that does not answer within this long stops the group with an error")
+      ->check(CLI::Range(1.0, 86400.0))
+      ->capture_default_str()
+      ->group("Learner ranks");
+  app.add_option("--verify-every", o.verify_every,
+                 "iterations between checks that every rank holds the same weights (0: never)")
+      ->check(CLI::Range(0, 1000000))
+      ->capture_default_str()
+      ->group("Learner ranks");
   bool debug_throw = false;  // hidden, for tests: an exception that nothing below catches
   app.add_flag("--debug-throw", debug_throw, "testing: throw from main after parsing")->group("");
   cotrain::wire::SecurityFlags sec;
@@ -80,6 +110,25 @@ int Main(int argc, char** argv) {
     std::cerr << "cotrain-learner: error: " << e.what() << " (see cotrain-learner --help)"
               << std::endl;
     return 2;
+  }
+  if (o.group.world_size == 1 && (o.group.rank != 0 || !o.group.rendezvous.empty())) {
+    std::cerr << "cotrain-learner: error: --rank and --rendezvous need --world-size >= 2"
+              << std::endl;
+    return 2;
+  }
+  if (o.group.world_size > 1) {
+    if (o.group.rank >= o.group.world_size) {
+      std::cerr << "cotrain-learner: error: --rank " << o.group.rank << " is outside 0.."
+                << o.group.world_size - 1 << " (--world-size " << o.group.world_size << ")"
+                << std::endl;
+      return 2;
+    }
+    if (o.group.rendezvous.empty()) {
+      std::cerr << "cotrain-learner: error: --world-size " << o.group.world_size
+                << " needs --rendezvous HOST:PORT (rank 0's address, the same on every rank)"
+                << std::endl;
+      return 2;
+    }
   }
   if (debug_throw) throw std::runtime_error("--debug-throw: an exception no code catches");
   if (!token_on_cli.empty() || app.count("--token") > 0) {
@@ -116,6 +165,7 @@ int Main(int argc, char** argv) {
   o.config = *cfg;
   if (steps > 0) o.config.train.total_steps = steps;
   if (seed_opt->count() > 0) o.config.seed = seed;
+  if (threads > 0) o.config.train.num_threads = threads;
   cotrain::ConfigureComputeThreads(cotrain::LearnerIntraOpThreads(o.config.train.num_threads));
   std::signal(SIGPIPE, SIG_IGN);
   o.stop = cotrain::InstallStopSignals();
