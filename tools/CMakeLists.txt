@@ -9,6 +9,9 @@ target_sources(cotrain_tools PRIVATE train_local_command.cc export_command.cc
 # The shared in-process training loop and `cotrain exploit`.
 target_sources(cotrain_tools PRIVATE train_loop.cc exploit_command.cc)
 target_link_libraries(cotrain_tools PUBLIC cotrain_training_driver cotrain_sampler)
+# Learner ranks: bench allreduce.
+target_sources(cotrain_tools PRIVATE bench_allreduce_command.cc)
+target_link_libraries(cotrain_tools PUBLIC cotrain_learner_group)
 target_precompile_headers(cotrain_tools REUSE_FROM cotrain_nn)
 
 add_executable(cotrain cotrain_main.cc)

@@ -13,6 +13,8 @@ void AddBenchLearnerCommand(CLI::App& bench, int* exit_code);
 void AddExploitCommand(CLI::App& app, int* exit_code);
 // Service (tools/bench_rollout_command.cc).
 void AddBenchRolloutCommand(CLI::App& bench, int* exit_code);
+// Learner ranks (tools/bench_allreduce_command.cc).
+void AddBenchAllreduceCommand(CLI::App& bench, int* exit_code);
 
 void RegisterAll(CLI::App& app, int* exit_code) {
   RegisterTorchPolicies();
@@ -25,6 +27,7 @@ void RegisterAll(CLI::App& app, int* exit_code) {
   AddBenchEnvCommand(*bench, exit_code);
   AddBenchLearnerCommand(*bench, exit_code);
   AddBenchRolloutCommand(*bench, exit_code);
+  AddBenchAllreduceCommand(*bench, exit_code);
 }
 
 }  // namespace cotrain
