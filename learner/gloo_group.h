@@ -1,8 +1,8 @@
 // The learner ranks' group over Gloo (the collective library LibTorch's c10d uses), with the
 // rendezvous on LibTorch's c10d::TCPStore served by rank 0. Gloo's ring all-reduce is called
 // directly, with its TCP pairs in synchronous mode (the calling thread reads its socket; no
-// polling thread): on this machine that is 0.05 ms for a 64x64 agent's 9.5k gradients, where
-// c10d::ProcessGroupGloo's queue takes 1.2-1.9 ms (docs/cluster.md, "Learner ranks").
+// polling thread): on this machine ~60 us for a 64x64 agent's 9.5k gradients, where
+// c10d::ProcessGroupGloo's queue takes ~2.3 ms (`cotrain bench allreduce`; docs/cluster.md).
 #pragma once
 
 #include <memory>
@@ -28,6 +28,11 @@ struct GroupOptions {
 // Checks the options (InvalidArgument naming the flag), meets every other rank at the
 // rendezvous (Unavailable when they do not come within timeout_s) and connects the channels.
 Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& options);
+
+// A loopback TCP port that was free a moment ago, -1 if none could be bound: for groups of
+// threads or local processes (tests, `cotrain bench allreduce`). The rendezvous store cannot
+// report a port it picked itself, so this is the one place that asks the kernel and lets go.
+int FreeLoopbackPort();
 
 // HOST:PORT split with the port checked (1-65535); InvalidArgument naming `what` otherwise.
 Status ParseHostPort(const std::string& address, const std::string& what, std::string* host,

@@ -2,10 +2,6 @@
 // ranks"), per call, for several message sizes: the learner group's own channel (Gloo's ring
 // all-reduce on synchronous TCP pairs, learner/gloo_group.h) and, for comparison, LibTorch's
 // c10d::ProcessGroupGloo. The ranks are threads of this process on loopback, one per rank.
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
-
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -30,22 +26,6 @@ struct BenchAllreduceOptions {
   int calls = 2000;
   std::string backend = "both";
 };
-
-// A loopback port that was free a moment ago (the rendezvous store cannot report its own).
-int FreeLoopbackPort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof a;
-  int port = -1;
-  if (bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
-      getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0) {
-    port = ntohs(a.sin_port);
-  }
-  close(fd);
-  return port;
-}
 
 // Runs `body(rank)` on one thread per rank and returns rank 0's result.
 template <typename F>

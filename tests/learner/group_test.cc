@@ -2,11 +2,7 @@
 // collectives themselves, one minibatch step against the step on the ranks' rows together, whole
 // CoTrainer updates that keep the ranks identical, and the errors: another config, weights that
 // differ, a peer that stops, dies or hangs.
-#include <arpa/inet.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
@@ -22,23 +18,10 @@
 namespace cotrain {
 namespace {
 
-int FreePort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
-  socklen_t len = sizeof(a);
-  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  close(fd);
-  return ntohs(a.sin_port);
-}
-
 // `world` ranks of one group, connected from one thread each (the rendezvous blocks until all
 // have come).
 std::vector<std::unique_ptr<LearnerGroup>> LocalGroup(int world, double timeout_s = 60.0) {
-  const std::string rendezvous = "127.0.0.1:" + std::to_string(FreePort());
+  const std::string rendezvous = "127.0.0.1:" + std::to_string(FreeLoopbackPort());
   std::vector<std::unique_ptr<LearnerGroup>> groups(static_cast<size_t>(world));
   std::vector<Status> errors(static_cast<size_t>(world));
   std::vector<std::thread> threads;
@@ -189,7 +172,9 @@ TEST(LearnerGroup, MinibatchStepEqualsTheStepOnTheRanksRowsTogether) {
 std::vector<Fragment> Sample(const Config& cfg, uint64_t seed, int fragments,
                              const PolicyWeights* weights) {
   Sampler sampler(cfg, cfg.train.num_envs, seed);
-  if (weights) EXPECT_TRUE(sampler.SetWeights(*weights).ok());
+  if (weights) {
+    EXPECT_TRUE(sampler.SetWeights(*weights).ok());
+  }
   std::vector<Fragment> out(static_cast<size_t>(fragments));
   for (Fragment& f : out) sampler.Sample(&f);
   return out;

@@ -3,10 +3,9 @@
 // with SIGKILL mid-run stops the other with an error naming it, and --resume on both ranks then
 // finishes the run from rank 0's checkpoint.
 #include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 
 #include "common/config/config.h"
+#include "learner/gloo_group.h"
 #include "tests/testing/configs.h"
 #include "tests/testing/process.h"
 
@@ -16,24 +15,6 @@ namespace {
 using namespace testproc;  // NOLINT: test helpers
 
 constexpr long long kBudget = 16384;  // 32 iterations of 512 env steps over both ranks
-
-// A port for the ranks' rendezvous. Rank 0's TCPStore cannot report a port it picked itself, so
-// this is the one place a test asks the kernel for a free port and closes it again.
-int FreePort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  socklen_t len = sizeof a;
-  int port = -1;
-  if (bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
-      getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0) {
-    port = ntohs(a.sin_port);
-  }
-  close(fd);
-  return port;
-}
 
 struct Ranks {
   fs::path dir;
@@ -54,7 +35,7 @@ Ranks Prepare(const std::string& name, int checkpoint_every) {
   Config c = testing::TinyServiceConfig(kBudget);
   c.train.checkpoint_every = checkpoint_every;
   std::ofstream(k.config) << DumpConfig(c);
-  k.rendezvous = FreePort();
+  k.rendezvous = FreeLoopbackPort();
   return k;
 }
 
@@ -152,7 +133,7 @@ TEST(LearnerRanksTest, AKilledRankStopsTheOtherByNameAndResumeFinishesTheRun) {
   ASSERT_GT(before, 0);
   ASSERT_LT(before, kBudget);
 
-  k.rendezvous = FreePort();  // the dead group's port may linger in TIME_WAIT
+  k.rendezvous = FreeLoopbackPort();  // the dead group's port may linger in TIME_WAIT
   ASSERT_NO_FATAL_FAILURE(Start(&k, true, 0));
   for (int r = 0; r < 2; ++r) {
     EXPECT_EQ(WaitFor(k.learner[r], 180), 0) << Slurp(k.Log(r));
