@@ -1,5 +1,6 @@
 #include "learner/co_trainer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <thread>
@@ -69,16 +70,17 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
   r.local_steps = r.trained_steps;
   int64_t fragments = static_cast<int64_t>(batch.size());
   if (group_ != nullptr) {
-    double counts[4] = {static_cast<double>(r.trained_steps), static_cast<double>(batch.size()),
-                        0.0, 0.0};
+    double counts[kExchangeSlots] = {};
+    counts[kExchangeSteps] = static_cast<double>(r.trained_steps);
+    counts[kExchangeFragments] = static_cast<double>(batch.size());
     r.status = ExchangeIteration(counts);
     if (!r.status.ok()) return r;
-    if (counts[2] > 0) {
+    if (counts[kExchangeStops] > 0) {
       r.peer_stopped = true;
       return r;
     }
-    r.trained_steps = static_cast<int64_t>(counts[0]);
-    fragments = static_cast<int64_t>(counts[1]);
+    r.trained_steps = static_cast<int64_t>(counts[kExchangeSteps]);
+    fragments = static_cast<int64_t>(counts[kExchangeFragments]);
   }
   const double lr = CurrentLr();
   // A frozen agent (config.frozen) acts with a fixed policy in the samplers and is never
@@ -111,12 +113,13 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
 }
 
 Status CoTrainer::ExchangeIteration(double* counts) {
-  return group_->control->SumDoubles(counts, 4);
+  return group_->control->SumDoubles(counts, kExchangeSlots);
 }
 
 Status CoTrainer::AnnounceStop() {
   if (group_ == nullptr) return OkStatus();
-  double counts[4] = {0.0, 0.0, 1.0, 0.0};
+  double counts[kExchangeSlots] = {};
+  counts[kExchangeStops] = 1.0;
   return ExchangeIteration(counts);
 }
 
@@ -137,15 +140,22 @@ void HashHalves(const std::string& text, double* out) {
   out[1] = static_cast<double>(h & 0xffffffffull);
 }
 
-// The ranks whose flag is set in the one-hot sum `flags`, as "1, 3".
-std::string RanksSet(const std::vector<double>& flags) {
-  std::string s;
-  for (size_t i = 0; i < flags.size(); ++i) {
-    if (flags[i] == 0.0) continue;
-    if (!s.empty()) s += ", ";
-    s += std::to_string(i);
+// Compares this rank's `n` values with rank 0's (collective: every rank calls it with the same
+// n). On success `ranks` names the ranks whose values differ, as "1, 3" ("" when none).
+Status RanksDifferingFromZero(CollectiveChannel& ch, const double* mine, int n,
+                              std::string* ranks) {
+  std::vector<double> zero(mine, mine + n);
+  COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(zero.data(), n));
+  std::vector<double> differ(static_cast<size_t>(ch.world_size()), 0.0);
+  differ[static_cast<size_t>(ch.rank())] = std::equal(mine, mine + n, zero.begin()) ? 0.0 : 1.0;
+  COTRAIN_RETURN_IF_ERROR(ch.SumDoubles(differ.data(), static_cast<int64_t>(differ.size())));
+  ranks->clear();
+  for (size_t i = 0; i < differ.size(); ++i) {
+    if (differ[i] == 0.0) continue;
+    if (!ranks->empty()) *ranks += ", ";
+    *ranks += std::to_string(i);
   }
-  return s;
+  return OkStatus();
 }
 
 }  // namespace
@@ -153,16 +163,13 @@ std::string RanksSet(const std::vector<double>& flags) {
 Status CoTrainer::SyncFromRankZero() {
   if (group_ == nullptr) return OkStatus();
   CollectiveChannel& ch = *group_->control;
-  double mine[2], zero[2];
+  double hash[2];
   Config compared = config_;
   compared.train.num_threads = 0;  // a rank's own business: its machine's cores
-  HashHalves(DumpConfig(compared), mine);
-  std::copy(mine, mine + 2, zero);
-  COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(zero, 2));
-  std::vector<double> differ(static_cast<size_t>(ch.world_size()), 0.0);
-  differ[static_cast<size_t>(ch.rank())] = (mine[0] != zero[0] || mine[1] != zero[1]) ? 1.0 : 0.0;
-  COTRAIN_RETURN_IF_ERROR(ch.SumDoubles(differ.data(), static_cast<int64_t>(differ.size())));
-  if (const std::string ranks = RanksSet(differ); !ranks.empty()) {
+  HashHalves(DumpConfig(compared), hash);
+  std::string ranks;
+  COTRAIN_RETURN_IF_ERROR(RanksDifferingFromZero(ch, hash, 2, &ranks));
+  if (!ranks.empty()) {
     return FailedPrecondition("learner ranks " + ranks +
                               " run another config than rank 0 (every rank must be given the "
                               "same config file, --steps and --seed)");
@@ -215,14 +222,9 @@ Status CoTrainer::VerifyIdenticalWeights() {
       mine[2 * a + 1] += p[i] * static_cast<double>((i % 1021) + 1);
     }
   }
-  double zero[2 * kNumAgents];
-  std::copy(mine, mine + 2 * kNumAgents, zero);
-  COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(zero, 2 * kNumAgents));
-  std::vector<double> differ(static_cast<size_t>(ch.world_size()), 0.0);
-  differ[static_cast<size_t>(ch.rank())] =
-      std::equal(mine, mine + 2 * kNumAgents, zero) ? 0.0 : 1.0;
-  COTRAIN_RETURN_IF_ERROR(ch.SumDoubles(differ.data(), static_cast<int64_t>(differ.size())));
-  if (const std::string ranks = RanksSet(differ); !ranks.empty()) {
+  std::string ranks;
+  COTRAIN_RETURN_IF_ERROR(RanksDifferingFromZero(ch, mine, 2 * kNumAgents, &ranks));
+  if (!ranks.empty()) {
     return FailedPrecondition("the weights of learner ranks " + ranks +
                               " differ from rank 0's at version " + std::to_string(version_) +
                               " (a rank updated on its own); stopping: resume with --resume");

@@ -72,8 +72,8 @@ class CoTrainer {
   // value statistics, counters and version to the others. Every rank calls it once, after rank 0
   // has resumed (or not). The opponent pool stays each rank's own.
   Status SyncFromRankZero();
-  // Compares a checksum of both agents' weights and optimizer state over the ranks;
-  // FailedPrecondition naming the ranks whose state differs from rank 0's.
+  // Compares checksums of both agents' weights with rank 0's; FailedPrecondition naming the
+  // ranks whose weights differ.
   Status VerifyIdenticalWeights();
   // This rank stops: the others' next Train returns with peer_stopped set, and nothing trained.
   Status AnnounceStop();
@@ -118,7 +118,9 @@ class CoTrainer {
   Counters counters_;
   OpponentPool pool_;
   LearnerGroup* group_ = nullptr;
-  // The per-iteration exchange of every rank's step counts and stop flag.
+  // The per-iteration exchange, summed over the ranks: env steps and fragments of each rank's
+  // batch, and how many ranks stop (AnnounceStop).
+  enum ExchangeSlot { kExchangeSteps, kExchangeFragments, kExchangeStops, kExchangeSlots };
   Status ExchangeIteration(double* counts);
 };
 

@@ -131,7 +131,8 @@ on_signal() {
 trap cleanup EXIT
 trap on_signal INT TERM
 
-LEARNER_ARGS=(--listen "$ADDR" --run-dir "$RUN_DIR")
+# Every rank's arguments; each rank adds its own --listen, --run-dir and (with ranks) --rank.
+LEARNER_ARGS=()
 [ -n "$CONFIG" ] && LEARNER_ARGS+=(--config "$CONFIG")
 [ -n "$STEPS" ] && LEARNER_ARGS+=(--steps "$STEPS")
 [ -n "$SEED" ] && LEARNER_ARGS+=(--seed "$SEED")
@@ -140,9 +141,10 @@ if [ "$RESUME" = 1 ]; then
   LEARNER_ARGS+=(--resume)
   TEE_ARGS=(-a)  # keep the interrupted run's log
 fi
-RANK_ARGS=()
+RANK_ARGS=()  # rank 0's
 if [ "$LEARNERS" -gt 1 ]; then
-  RANK_ARGS=(--world-size "$LEARNERS" --rendezvous "$RENDEZVOUS" --threads 1)
+  LEARNER_ARGS+=(--world-size "$LEARNERS" --rendezvous "$RENDEZVOUS" --threads 1)
+  RANK_ARGS=(--rank 0)
   echo "train.sh: $LEARNERS learner ranks on ports ${PORTS[*]:0:$LEARNERS}, rendezvous $RENDEZVOUS"
 fi
 echo "train.sh: learner on $ADDR, $ACTORS actor(s) x $ENVS envs, run dir $RUN_DIR${CONFIG:+, config $CONFIG}"
@@ -154,18 +156,15 @@ mkfifo "$LOG_FIFO_DIR/learner"
 # The tee ignores Ctrl-C (sent to the whole group), so that the learner's last lines still arrive.
 (trap '' INT TERM; exec tee "${TEE_ARGS[@]}" "$RUN_DIR/learner.log" < "$LOG_FIFO_DIR/learner") &
 TEE_PID=$!
-"$BIN/cotrain-learner" "${LEARNER_ARGS[@]}" "${RANK_ARGS[@]}" ${RANK_ARGS[0]:+--rank 0} \
+"$BIN/cotrain-learner" --listen "$ADDR" --run-dir "$RUN_DIR" "${LEARNER_ARGS[@]}" "${RANK_ARGS[@]}" \
   > "$LOG_FIFO_DIR/learner" 2>&1 &
 LEARNER_PID=$!
 PIDS+=("$LEARNER_PID")
 [ "$RESUME" = 1 ] || rm -f "$RUN_DIR"/actor-*.log "$RUN_DIR"/learner-rank-*.log
 for r in $(seq 1 $((LEARNERS - 1))); do
-  # Ranks 1.. keep no files of the run (rank 0 does); their run dir only holds what they log.
-  ARGS=("${LEARNER_ARGS[@]}")
-  ARGS[1]=127.0.0.1:${PORTS[$r]}  # --listen
-  ARGS[3]=$RUN_DIR/rank-$r        # --run-dir
-  "$BIN/cotrain-learner" "${ARGS[@]}" "${RANK_ARGS[@]}" --rank "$r" \
-    >> "$RUN_DIR/learner-rank-$r.log" 2>&1 &
+  # Ranks 1.. keep no files of the run (rank 0 does): their run dirs stay empty.
+  "$BIN/cotrain-learner" --listen "127.0.0.1:${PORTS[$r]}" --run-dir "$RUN_DIR/rank-$r" \
+    "${LEARNER_ARGS[@]}" --rank "$r" >> "$RUN_DIR/learner-rank-$r.log" 2>&1 &
   RANK_PIDS+=("$!")
   PIDS+=("$!")
 done
