@@ -169,10 +169,13 @@ for r in $(seq 1 $((LEARNERS - 1))); do
   PIDS+=("$!")
 done
 BASE_SEED=${SEED:-0}
+# Every actor knows every rank's address; actor i's home is rank (i-1) mod N, and it moves on to the
+# next rank when its own stays unreachable.
+ALL=""
+for r in $(seq 0 $((LEARNERS - 1))); do ALL+="${ALL:+,}127.0.0.1:${PORTS[$r]}"; done
 for i in $(seq 1 "$ACTORS"); do
-  TO=127.0.0.1:${PORTS[$(((i - 1) % LEARNERS))]}
-  "$BIN/cotrain-actor" --learner "$TO" --envs "$ENVS" --seed $((BASE_SEED * 1000 + i * 100003)) \
-    --give-up-after 60 >> "$RUN_DIR/actor-$i.log" 2>&1 &
+  "$BIN/cotrain-actor" --learner "$ALL" --learner-start $(((i - 1) % LEARNERS)) --envs "$ENVS" \
+    --seed $((BASE_SEED * 1000 + i * 100003)) --give-up-after 60 >> "$RUN_DIR/actor-$i.log" 2>&1 &
   PIDS+=("$!")
 done
 

@@ -39,13 +39,7 @@ void Nap(const ActorOptions& o, double seconds) {
   }
 }
 
-std::string DefaultName() {
-  char host[256] = {0};
-  gethostname(host, sizeof(host) - 1);
-  return std::string(host) + ":" + std::to_string(getpid());
-}
-
-std::shared_ptr<grpc::Channel> MakeChannel(const ActorOptions& o) {
+std::shared_ptr<grpc::Channel> MakeChannel(const ActorOptions& o, const std::string& target) {
   grpc::ChannelArguments args;
   const int bytes = o.max_message_mb * (1 << 20);
   args.SetMaxReceiveMessageSize(bytes);
@@ -58,12 +52,12 @@ std::shared_ptr<grpc::Channel> MakeChannel(const ActorOptions& o) {
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, static_cast<int>(o.max_backoff_s * 1000));
   if (o.tls_ca_pem.empty()) {
-    return grpc::CreateCustomChannel(o.learner, grpc::InsecureChannelCredentials(), args);
+    return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
   }
   grpc::SslCredentialsOptions ssl;
   ssl.pem_root_certs = o.tls_ca_pem;
   if (!o.tls_server_name.empty()) args.SetSslTargetNameOverride(o.tls_server_name);
-  return grpc::CreateCustomChannel(o.learner, grpc::SslCredentials(ssl), args);
+  return grpc::CreateCustomChannel(target, grpc::SslCredentials(ssl), args);
 }
 
 // "host:port" -> "host", "[v6]:port" -> "v6" (the name TLS checks by default).
@@ -123,12 +117,14 @@ int ExitCodeOf(SessionEnd end) {
 class Actor {
  public:
   Actor(const ActorOptions& o, ActorStats* stats) : o_(o), stats_(stats) {
-    if (o_.name.empty()) o_.name = DefaultName();
+    if (o_.name.empty()) o_.name = DefaultActorName();
+    addresses_.push_back(o_.learner);
+    addresses_.insert(addresses_.end(), o_.other_learners.begin(), o_.other_learners.end());
   }
 
   // Hello, then one session, again after every broken session; returns the process exit code.
   int Run() {
-    stub_ = v1::Learner::NewStub(MakeChannel(o_));
+    UseAddress(0);
     while (true) {
       v1::HelloReply reply;
       if (const std::optional<int> code = Connect(&reply)) return *code;
@@ -143,11 +139,31 @@ class Actor {
       }
       const SessionEnd end = Session(reply);
       if (end != SessionEnd::kBroken) return ExitCodeOf(end);
+      if (current_ != 0) UseAddress(0);  // home first again: a restarted group wants its actors
       Nap(o_, kInitialBackoffS);
     }
   }
 
  private:
+  const std::string& Address() const { return addresses_[current_]; }
+
+  void UseAddress(size_t index) {
+    current_ = index;
+    stub_ = v1::Learner::NewStub(MakeChannel(o_, Address()));
+  }
+
+  // After failover_s without an answer from the current address, the next one (round robin).
+  void MaybeFailOver(Clock::time_point* unreachable_since) {
+    if (addresses_.size() < 2) return;
+    const double s = std::chrono::duration<double>(Clock::now() - *unreachable_since).count();
+    if (s < o_.failover_s) return;
+    const std::string from = Address();
+    UseAddress((current_ + 1) % addresses_.size());
+    spdlog::warn("actor {}: learner {} unreachable for {:.1f} s; moving to {}", o_.name, from, s,
+                 Address());
+    *unreachable_since = Clock::now();
+  }
+
   // --- Hello ---
 
   // Calls Hello until the learner answers, waiting 0.1 s, 0.2 s, ... up to max_backoff_s between
@@ -155,6 +171,7 @@ class Actor {
   // give_up_s, or a failure that retrying cannot fix.
   std::optional<int> Connect(v1::HelloReply* reply) {
     const auto since = Clock::now();
+    auto this_address_since = since;
     double backoff = kInitialBackoffS;
     for (int failures = 0; !Stopped(o_); ++failures) {
       reply->Clear();
@@ -162,10 +179,11 @@ class Actor {
       if (st.ok()) return std::nullopt;
       if (const std::optional<int> code = FinalHelloFailure(st)) return code;
       if (failures % kUnreachableLogEvery == 0) {
-        spdlog::info("actor {}: learner {} not reachable ({}); retrying", o_.name, o_.learner,
+        spdlog::info("actor {}: learner {} not reachable ({}); retrying", o_.name, Address(),
                      st.error_message());
       }
       if (GaveUp(since)) return kExitGaveUp;
+      MaybeFailOver(&this_address_since);
       Nap(o_, backoff);
       backoff = std::min(2 * backoff, o_.max_backoff_s);
     }
@@ -212,7 +230,7 @@ class Actor {
       spdlog::error(
           "actor {}: the learner {} is not trusted: its TLS certificate does not verify "
           "against --tls-ca or does not name '{}' (--tls-server-name): {} (exit {})",
-          o_.name, o_.learner, o_.tls_server_name.empty() ? HostOf(o_.learner) : o_.tls_server_name,
+          o_.name, Address(), o_.tls_server_name.empty() ? HostOf(Address()) : o_.tls_server_name,
           st.error_message(), kExitTlsFailed);
       return kExitTlsFailed;
     }
@@ -228,7 +246,10 @@ class Actor {
     const double s = std::chrono::duration<double>(Clock::now() - unconnected_since).count();
     if (s <= o_.give_up_s) return false;
     spdlog::error("actor {}: no learner at {} for {:.1f} s (--give-up-after); exit {}", o_.name,
-                  o_.learner, s, kExitGaveUp);
+                  addresses_.size() == 1
+                      ? Address()
+                      : "any of the " + std::to_string(addresses_.size()) + " addresses",
+                  s, kExitGaveUp);
     return true;
   }
 
@@ -246,8 +267,8 @@ class Actor {
       return FailedPrecondition("the learner's shapes do not match this actor's build");
     }
     if (const Status st = EnsureSampler(*cfg, reply.config_yaml()); !st.ok()) return st;
-    spdlog::info("actor {}: registered as {} in run {} ({} envs x {} steps per fragment{})",
-                 o_.name, reply.actor_id(), reply.run_id(), o_.envs,
+    spdlog::info("actor {}: registered as {} at {} in run {} ({} envs x {} steps per fragment{})",
+                 o_.name, reply.actor_id(), Address(), reply.run_id(), o_.envs,
                  reply.shapes().fragment_length(), reply.sync() ? ", sync" : "");
     return OkStatus();
   }
@@ -371,6 +392,8 @@ class Actor {
 
   ActorOptions o_;
   ActorStats* stats_;
+  std::vector<std::string> addresses_;  // home first, then o_.other_learners
+  size_t current_ = 0;                  // index into addresses_ of the stub's learner
   std::unique_ptr<v1::Learner::Stub> stub_;
   std::unique_ptr<Sampler> sampler_;
   std::string config_yaml_;  // the config sampler_ was made with
@@ -385,6 +408,30 @@ class Actor {
 };
 
 }  // namespace
+
+std::string DefaultActorName() {
+  char host[256] = {0};
+  gethostname(host, sizeof(host) - 1);
+  return std::string(host) + ":" + std::to_string(getpid());
+}
+
+std::vector<std::string> LearnerOrder(const std::vector<std::string>& addresses, int start,
+                                      const std::string& name) {
+  if (addresses.empty()) return {};
+  size_t first = 0;
+  if (start >= 0) {
+    first = static_cast<size_t>(start) % addresses.size();
+  } else {
+    uint64_t h = 14695981039346656037ull;  // FNV-1a, 64 bit: stable across builds and hosts
+    for (const unsigned char c : name) h = (h ^ c) * 1099511628211ull;
+    first = h % addresses.size();
+  }
+  std::vector<std::string> order;
+  for (size_t i = 0; i < addresses.size(); ++i) {
+    order.push_back(addresses[(first + i) % addresses.size()]);
+  }
+  return order;
+}
 
 int RunActor(const ActorOptions& options, ActorStats* stats) {
   Actor actor(options, stats);

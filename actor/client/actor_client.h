@@ -4,17 +4,24 @@
 // goes away; returns when the learner says Stop (or, at Hello, that the run already finished) or
 // when *stop becomes true. With a CA the channel is TLS and the learner's certificate is verified;
 // with a token every call carries "authorization: Bearer TOKEN" (docs/service.md, "Security").
+// With learner ranks (docs/cluster.md) the actor knows every rank's address: it feeds its home
+// rank and moves to the next address in the list when that one stays unreachable.
 #pragma once
 
 #include <atomic>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace cotrain::actor {
 
 struct ActorOptions {
-  std::string learner = "127.0.0.1:50051";  // HOST:PORT
-  int envs = 64;                            // E
+  std::string learner = "127.0.0.1:50051";  // HOST:PORT of the home learner (rank)
+  // Further learner ranks' addresses, tried in this order (after the home one, round robin) when
+  // the current one has been unreachable for failover_s. Empty: the home learner only.
+  std::vector<std::string> other_learners;
+  double failover_s = 10.0;  // unreachable this long -> the next address, s
+  int envs = 64;             // E
   uint64_t seed = 0;
   std::string name;               // for the learner's logs; default "host:pid"
   int max_message_mb = 64;        // receive/send limit until the learner's value is known, MiB
@@ -41,6 +48,16 @@ struct ActorStats {
   int64_t weight_updates = 0;
   int64_t sessions = 0;
 };
+
+// The learner addresses in the order an actor tries them, home first: `addresses` rotated so that
+// addresses[start] leads. start < 0 picks it from a hash (FNV-1a) of `name`, so that replicas
+// that share one list spread over the ranks; a start >= the size is taken modulo it. Empty
+// `addresses` give an empty result.
+std::vector<std::string> LearnerOrder(const std::vector<std::string>& addresses, int start,
+                                      const std::string& name);
+
+// The actor's default name, "host:pid".
+std::string DefaultActorName();
 
 // Runs until Stop. Thread-safe only in the sense that several instances may run in one process.
 int RunActor(const ActorOptions& options, ActorStats* stats = nullptr);

@@ -1,5 +1,5 @@
-// cotrain-actor --learner HOST:PORT --envs E --seed K [--tls-ca F [--tls-server-name N]]
-//               [--token-file F]
+// cotrain-actor --learner HOST:PORT[,HOST:PORT...] --envs E --seed K [--learner-start I]
+//               [--tls-ca F [--tls-server-name N]] [--token-file F]
 // Steps E environment copies with both agents' current policies and streams fragments to the
 // learner until it says stop (exit 0) or SIGINT/SIGTERM arrives (exit 0). Other exit codes:
 // 1 a runtime error, 2 bad flags, security files or --token, or refused by the learner, 3 gave
@@ -8,8 +8,11 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdlib>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include "actor/client/actor_client.h"
 #include "common/nn/compute_threads.h"
@@ -30,7 +33,21 @@ int Main(int argc, char** argv) {
       "the learner refused the "
       "token (UNAUTHENTICATED); 5 the learner's TLS certificate did not verify.\n"
       "See docs/service.md, section Security.");
-  app.add_option("--learner", o.learner, "learner address HOST:PORT")->required();
+  std::string learners;
+  app.add_option("--learner", learners,
+                 "learner address HOST:PORT, or every learner rank's, comma-separated: the actor "
+                 "feeds one (--learner-start) and moves to the next when it stays unreachable")
+      ->required();
+  int learner_start = -1;
+  app.add_option("--learner-start", learner_start,
+                 "index in the --learner list of this actor's home rank (default: a hash of "
+                 "--name, so replicas sharing one list spread over the ranks)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--failover-after", o.failover_s,
+                 "with several --learner addresses: move to the next after this many seconds "
+                 "without an answer")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_option("--envs", o.envs, "environment copies E")
       ->capture_default_str()
       ->check(CLI::Range(1, 65536));
@@ -71,6 +88,28 @@ int Main(int argc, char** argv) {
     std::cerr << "cotrain-actor: error: " << e.what() << " (see cotrain-actor --help)" << std::endl;
     return 2;
   }
+  std::vector<std::string> addresses;
+  for (size_t begin = 0; begin <= learners.size();) {
+    const size_t comma = std::min(learners.find(',', begin), learners.size());
+    addresses.push_back(learners.substr(begin, comma - begin));
+    begin = comma + 1;
+  }
+  for (const std::string& a : addresses) {
+    if (a.empty() || a.find(':') == std::string::npos) {
+      std::cerr << "cotrain-actor: error: --learner '" << learners << "': '" << a
+                << "' is not HOST:PORT (see cotrain-actor --help)" << std::endl;
+      return 2;
+    }
+  }
+  if (learner_start >= static_cast<int>(addresses.size())) {
+    std::cerr << "cotrain-actor: error: --learner-start " << learner_start << " but --learner has "
+              << addresses.size() << " address(es)" << std::endl;
+    return 2;
+  }
+  if (o.name.empty()) o.name = cotrain::actor::DefaultActorName();
+  addresses = cotrain::actor::LearnerOrder(addresses, learner_start, o.name);
+  o.learner = addresses[0];
+  o.other_learners.assign(addresses.begin() + 1, addresses.end());
   if (!token_on_cli.empty() || app.count("--token") > 0) {
     spdlog::error(
         "--token is not accepted: a token on the command line is visible to every user "
@@ -97,9 +136,11 @@ int Main(int argc, char** argv) {
     return 2;
   }
   o.token = std::move(*token);
-  if (!o.token.empty() && o.tls_ca_pem.empty() && o.learner.rfind("127.", 0) != 0 &&
-      o.learner.rfind("localhost:", 0) != 0 && o.learner.rfind("[::1]:", 0) != 0) {
-    spdlog::warn("the token goes to {} in plaintext (no --tls-ca)", o.learner);
+  for (const std::string& a : addresses) {
+    if (!o.token.empty() && o.tls_ca_pem.empty() && a.rfind("127.", 0) != 0 &&
+        a.rfind("localhost:", 0) != 0 && a.rfind("[::1]:", 0) != 0) {
+      spdlog::warn("the token goes to {} in plaintext (no --tls-ca)", a);
+    }
   }
   cotrain::ConfigureComputeThreads(threads);
   o.stop = cotrain::InstallStopSignals();

@@ -16,8 +16,11 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <set>
 #include <sstream>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "actor/client/actor_client.h"
 #include "common/config/config.h"
@@ -169,6 +172,65 @@ TEST(LearnerInProcessTest, OpponentPoolSnapshotsReachTheActorAndEpisodesComeBack
   ASSERT_TRUE(ckpt.ok());
   EXPECT_TRUE(fs::exists(fs::path(*ckpt) / "opponent_pool.json"));
   fs::remove_all(dir);
+}
+
+// A loopback port nobody listens on (bound, then closed): connections to it are refused.
+int DeadPort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  EXPECT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  socklen_t len = sizeof(addr);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
+  close(fd);
+  return ntohs(addr.sin_port);
+}
+
+TEST(LearnerOrderTest, HomeLeadsThenTheRestInTurn) {
+  const std::vector<std::string> a = {"a:1", "b:2", "c:3"};
+  EXPECT_EQ(actor::LearnerOrder(a, 0, "x"), a);
+  EXPECT_EQ(actor::LearnerOrder(a, 2, "x"), (std::vector<std::string>{"c:3", "a:1", "b:2"}));
+  EXPECT_EQ(actor::LearnerOrder(a, 4, "x"), (std::vector<std::string>{"b:2", "c:3", "a:1"}));
+  EXPECT_TRUE(actor::LearnerOrder({}, -1, "x").empty());
+  // By name: the same name always picks the same home, and 64 names reach every rank.
+  EXPECT_EQ(actor::LearnerOrder(a, -1, "pod-7:1"), actor::LearnerOrder(a, -1, "pod-7:1"));
+  std::set<std::string> homes;
+  for (int i = 0; i < 64; ++i) {
+    const std::vector<std::string> o = actor::LearnerOrder(a, -1, "actor-" + std::to_string(i));
+    ASSERT_EQ(o.size(), 3u);
+    EXPECT_EQ(std::set<std::string>(o.begin(), o.end()).size(), 3u);  // a rotation of all three
+    homes.insert(o[0]);
+  }
+  EXPECT_EQ(homes.size(), 3u);
+}
+
+TEST(LearnerInProcessTest, AnActorWhoseHomeRankIsDownMovesToTheNextAddress) {
+  const fs::path dir = TempDir("failover");
+  server::LearnerOptions o;
+  o.config = TinyConfig(2048);
+  o.run_dir = dir.string();
+  o.quiet = true;
+  LearnerThread learner(o);
+  actor::ActorOptions a;
+  a.learner = "127.0.0.1:" + std::to_string(DeadPort());
+  a.other_learners = {"127.0.0.1:" + std::to_string(learner.port)};
+  a.failover_s = 0.5;
+  a.hello_deadline_s = 1;
+  a.envs = 16;
+  a.seed = 3;
+  a.give_up_s = 60;  // the deadline: without the move the actor would give up (exit 3)
+  actor::ActorStats stats;
+  const auto t0 = Clock::now();
+  const int rc = actor::RunActor(a, &stats);
+  learner.Join();
+  EXPECT_EQ(rc, 0) << "the actor did not reach the second address";
+  EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 60);
+  EXPECT_EQ(learner.rc, 0);
+  EXPECT_TRUE(learner.sum.budget_reached);
+  EXPECT_GE(stats.sessions, 1);
+  EXPECT_GT(stats.steps_sent, 0);
 }
 
 TEST(LearnerInProcessTest, SyncModeTrainsOnlyOnCurrentVersionFragments) {
