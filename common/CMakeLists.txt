@@ -1,7 +1,7 @@
 # common/: the environment, configuration, policies. Each sub-folder is one library.
-add_library(cotrain_util STATIC util/status.cc)
+add_library(cotrain_util STATIC util/status.cc util/metrics_exporter.cc)
 target_include_directories(cotrain_util PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(cotrain_util PRIVATE cotrain_warnings)
+target_link_libraries(cotrain_util PUBLIC Threads::Threads PRIVATE cotrain_warnings)
 
 add_library(cotrain_config STATIC config/config.cc config/components.cc config/ppo_config.cc
             config/service_config.cc config/frozen_config.cc)

@@ -30,7 +30,7 @@ add_test(NAME disk_full COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/too
 set_tests_properties(disk_full PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
                      SKIP_RETURN_CODE 77 TIMEOUT 600)
 
-foreach(dir nn learner actor service explain deploy repro frozen pool)
+foreach(dir nn learner actor service explain deploy repro frozen pool metrics)
   add_subdirectory(${dir})
 endforeach()
 
