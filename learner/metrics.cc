@@ -193,3 +193,61 @@ std::string MetricsWriter::FormatProgress(const MetricsRow& r) {
 }
 
 }  // namespace cotrain
+
+namespace cotrain {
+namespace {
+
+// A column name as a Prometheus metric-name suffix: anything outside [a-zA-Z0-9_] becomes '_'.
+std::string MetricSuffix(const std::string& column) {
+  std::string s = column;
+  for (char& c : s) {
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_') c = '_';
+  }
+  return s;
+}
+
+}  // namespace
+
+void PublishRow(const MetricsRow& row, MetricsRegistry* registry) {
+  MetricsRegistry& m = *registry;
+  m.SetCounter("cotrain_learner_iterations_total", "training iterations (PPO updates) so far",
+               static_cast<double>(row.iteration));
+  m.SetCounter("cotrain_learner_env_steps_trained_total", "env steps trained on so far",
+               static_cast<double>(row.env_steps));
+  m.SetCounter("cotrain_learner_episodes_total", "latest-vs-latest episodes finished so far",
+               static_cast<double>(row.episodes));
+  m.SetGauge("cotrain_learner_env_steps_budget", "the run's step budget (train.total_steps)",
+             static_cast<double>(row.total_steps));
+  m.SetGauge("cotrain_learner_trained_steps_per_second",
+             "env steps trained per second since this process started", row.steps_per_s);
+  m.SetGauge("cotrain_learner_update_seconds", "wall time of the last update of both agents, s",
+             row.train_seconds);
+  m.SetGauge("cotrain_learner_policy_version", "version of the weights sent to the actors",
+             static_cast<double>(row.version));
+  m.SetGauge("cotrain_learner_episode_length", "mean length of the recent episodes, steps",
+             row.episode_length);
+  m.SetGauge("cotrain_learner_ospa_meters", "mean OSPA of the recent episodes, m", row.ospa);
+  for (int a = 0; a < kNumAgents; ++a) {
+    const AgentTrainStats& s = row.agents[a];
+    const MetricsRegistry::Labels agent = {{"agent", AgentName(static_cast<AgentId>(a))}};
+    m.SetGauge("cotrain_learner_episode_return", "mean return of the recent episodes",
+               a == 0 ? row.observer_return : row.target_return, agent);
+    m.SetGauge("cotrain_learner_explained_variance",
+               "explained variance of the value targets by the critic before the update",
+               s.explained_var, agent);
+    m.SetGauge("cotrain_learner_kl", "mean KL(behaviour || updated policy) of the last update",
+               s.kl, agent);
+    m.SetGauge("cotrain_learner_entropy", "mean policy entropy, nats", s.entropy, agent);
+    m.SetGauge("cotrain_learner_policy_loss", "policy loss of the last update", s.policy_loss,
+               agent);
+    m.SetGauge("cotrain_learner_vf_loss", "value loss of the last update", s.vf_loss, agent);
+    m.SetGauge("cotrain_learner_policy_std", "mean action standard deviation", s.policy_std, agent);
+  }
+  for (const auto& [column, value] : row.extra) {
+    if (std::isnan(value)) continue;
+    m.SetGauge("cotrain_learner_" + MetricSuffix(column),
+               "metrics.csv column " + column + " (docs/training.md)", value);
+  }
+}
+
+}  // namespace cotrain

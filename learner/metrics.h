@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "common/env/tracking_env.h"
+#include "common/util/metrics_exporter.h"
 #include "common/util/status.h"
 #include "learner/co_trainer.h"
 
@@ -88,5 +89,12 @@ class MetricsWriter {
   bool layers_known_ = false;  // layers_ holds the header's saturation column counts
   std::array<std::pair<size_t, size_t>, kNumAgents> layers_{};
 };
+
+// Sets `registry`'s learner metrics from one row (docs/cluster.md, "Metrics"): counters
+// cotrain_learner_{iterations,env_steps_trained,episodes}_total; gauges of throughput, update
+// seconds, policy version, the recent return/length/OSPA, per agent (label agent="observer" |
+// "target") explained variance, KL, entropy, losses and action std; and every extra column as
+// cotrain_learner_<column> (queue, dropped_fragments, allreduce_seconds, ...; NaN ones skipped).
+void PublishRow(const MetricsRow& row, MetricsRegistry* registry);
 
 }  // namespace cotrain

@@ -246,7 +246,10 @@ Status TrainingDriver::Run(BatchSource* source) {
     if (o_.group != nullptr && o_.verify_every > 0 && iteration % o_.verify_every == 0) {
       COTRAIN_RETURN_IF_ERROR(trainer_.VerifyIdenticalWeights());
     }
-    if (!lead()) continue;  // rank 0 keeps the run's metrics, evaluations and checkpoints
+    if (!lead()) {  // rank 0 keeps the run's metrics, evaluations and checkpoints
+      if (o_.on_row) o_.on_row(Row(r, batch, source));
+      continue;
+    }
 
     MetricsRow row = Row(r, batch, source);
     for (const std::string& w : health_.Update(row.iteration, r.agents, r.trained)) {
@@ -258,6 +261,7 @@ Status TrainingDriver::Run(BatchSource* source) {
     if (!o_.quiet)
       Say(o_.progress, MetricsWriter::FormatProgress(row) + evaluator_.ProgressSuffix());
     if (const Status st = metrics_.Append(row); !st.ok()) Say(o_.warn, "metrics: " + st.message());
+    if (o_.on_row) o_.on_row(row);
     if (row.iteration % config_.train.checkpoint_every == 0) {
       COTRAIN_RETURN_IF_ERROR(CheckpointOrCount(source));
     }

@@ -80,6 +80,9 @@ struct DriverOptions {
   int verify_every = 10;  // iterations between checks that every rank holds the same weights
   // Where lines go: a progress line per iteration, information, warnings, errors. Unset: dropped.
   std::function<void(const std::string&)> progress, info, warn, error;
+  // Called with every iteration's metrics row, on every rank (rank 0's is the metrics.csv row;
+  // the other ranks' carry their own source's figures and episodes). Unset: not called.
+  std::function<void(const MetricsRow&)> on_row;
 };
 
 class TrainingDriver {

@@ -13,6 +13,7 @@
 #include "actor/client/session_stream.h"
 #include "actor/sampler.h"
 #include "common/config/config.h"
+#include "common/util/metrics_exporter.h"
 #include "cotrain/v1/learner.grpc.pb.h"
 #include "proto/wire/convert.h"
 #include "proto/wire/protocol.h"
@@ -148,8 +149,36 @@ class Actor {
   const std::string& Address() const { return addresses_[current_]; }
 
   void UseAddress(size_t index) {
+    if (o_.metrics != nullptr) {
+      for (size_t i = 0; i < addresses_.size(); ++i) {
+        o_.metrics->SetGauge("cotrain_actor_learner_in_use",
+                             "1 for the learner address this actor feeds now, 0 for the others",
+                             i == index ? 1.0 : 0.0, {{"address", addresses_[i]}});
+      }
+    }
     current_ = index;
     stub_ = v1::Learner::NewStub(MakeChannel(o_, Address()));
+  }
+
+  // Publishes the running totals (o_.metrics); `connected` whether a session is open.
+  void PublishMetrics(bool connected) {
+    if (o_.metrics == nullptr) return;
+    MetricsRegistry& m = *o_.metrics;
+    m.SetGauge("cotrain_actor_connected", "1 while a session with a learner is open",
+               connected ? 1.0 : 0.0);
+    m.SetGauge("cotrain_actor_envs", "environment copies E", o_.envs);
+    m.SetCounter("cotrain_actor_fragments_sent_total",
+                 "fragments sent to the learner (handed to the stream)",
+                 static_cast<double>(totals_.fragments_sent));
+    m.SetCounter("cotrain_actor_env_steps_sent_total",
+                 "env steps sent to the learner (handed to the stream)",
+                 static_cast<double>(totals_.steps_sent));
+    m.SetCounter("cotrain_actor_weight_updates_total", "weight versions applied",
+                 static_cast<double>(totals_.weight_updates));
+    m.SetCounter("cotrain_actor_sessions_total", "sessions opened with a learner",
+                 static_cast<double>(totals_.sessions));
+    m.SetGauge("cotrain_actor_sample_steps_per_second",
+               "env steps per second of sampling the last fragment", sample_sps_);
   }
 
   // After failover_s without an answer from the current address, the next one (round robin).
@@ -298,6 +327,8 @@ class Actor {
   // One Session stream: samples and sends fragments until it ends, then closes it.
   SessionEnd Session(const v1::HelloReply& reply) {
     if (stats_) stats_->sessions++;
+    totals_.sessions++;
+    PublishMetrics(/*connected=*/true);
     have_weights_ = false;
     version_of_count_ = -1;
     sent_this_version_ = 0;
@@ -307,6 +338,7 @@ class Actor {
     const SessionEnd end = Stream(reply, &stream);
     const grpc::Status status = stream.Close(/*cancel=*/end == SessionEnd::kLocalStop);
     CountWritten(stream.written());
+    PublishMetrics(/*connected=*/false);
     return end == SessionEnd::kBroken ? Diagnose(status) : end;
   }
 
@@ -349,6 +381,8 @@ class Actor {
     }
     have_weights_ = true;
     if (stats_) stats_->weight_updates++;
+    totals_.weight_updates++;
+    PublishMetrics(/*connected=*/true);
     if (sampler_->policy_version() != version_of_count_) {
       version_of_count_ = sampler_->policy_version();
       sent_this_version_ = 0;
@@ -359,10 +393,16 @@ class Actor {
   void SendFragment(const std::string& actor_id, SessionStream* stream) {
     const auto t0 = Clock::now();
     sampler_->Sample(&fragment_);
+    const double sample_s = std::chrono::duration<double>(Clock::now() - t0).count();
     wire::ToProto(fragment_, actor_id, stream->next_sequence(), &message_);
-    message_.set_sample_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
+    message_.set_sample_seconds(sample_s);
     stream->Write(&message_, fragment_.env_steps());
     sent_this_version_++;
+    // Written, not yet acknowledged: the totals count what left this actor.
+    totals_.fragments_sent++;
+    totals_.steps_sent += fragment_.env_steps();
+    sample_sps_ = static_cast<double>(fragment_.env_steps()) / std::max(sample_s, 1e-9);
+    PublishMetrics(/*connected=*/true);
   }
 
   void CountWritten(const SessionStream::Written& written) {
@@ -395,6 +435,8 @@ class Actor {
   std::vector<std::string> addresses_;  // home first, then o_.other_learners
   size_t current_ = 0;                  // index into addresses_ of the stub's learner
   std::unique_ptr<v1::Learner::Stub> stub_;
+  ActorStats totals_;        // for o_.metrics: fragments and steps as written, not as delivered
+  double sample_sps_ = 0.0;  // of the last fragment
   std::unique_ptr<Sampler> sampler_;
   std::string config_yaml_;  // the config sampler_ was made with
   // Buffers reused from fragment to fragment.

@@ -13,6 +13,10 @@
 #include <string>
 #include <vector>
 
+namespace cotrain {
+class MetricsRegistry;
+}  // namespace cotrain
+
 namespace cotrain::actor {
 
 struct ActorOptions {
@@ -33,6 +37,9 @@ struct ActorOptions {
                                   // `learner`
   std::string token;              // shared token sent with every call; "" = none
   const std::atomic<bool>* stop = nullptr;  // set by a signal handler or a test
+  // Where the actor's Prometheus metrics go (cotrain_actor_*: fragments, env steps and weight
+  // updates so far, sessions, connected, sampling steps/s, the learner in use); nullptr = none.
+  MetricsRegistry* metrics = nullptr;
 };
 
 // Process exit codes.

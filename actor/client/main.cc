@@ -11,12 +11,14 @@
 #include <algorithm>
 #include <cstdlib>
 #include <iostream>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "actor/client/actor_client.h"
 #include "common/nn/compute_threads.h"
 #include "common/util/main_guard.h"
+#include "common/util/metrics_exporter.h"
 #include "proto/wire/security.h"
 
 namespace {}  // namespace
@@ -60,6 +62,10 @@ int Main(int argc, char** argv) {
   app.add_option("--give-up-after", o.give_up_s,
                  "exit 3 after this many seconds without a learner (0 = retry forever)")
       ->capture_default_str();
+  std::string metrics_addr;
+  app.add_option("--metrics-addr", metrics_addr,
+                 "serve Prometheus metrics (plaintext HTTP, GET /metrics, read-only) on this "
+                 "HOST:PORT, e.g. 0.0.0.0:9100 (default: off)");
   int threads = 1;
   app.add_option("--threads", threads,
                  "compute threads of the policies' inference (LibTorch intra-op; OpenBLAS runs on "
@@ -143,6 +149,20 @@ int Main(int argc, char** argv) {
     }
   }
   cotrain::ConfigureComputeThreads(threads);
+  cotrain::MetricsRegistry metrics;
+  std::unique_ptr<cotrain::MetricsHttpServer> metrics_server;
+  if (!metrics_addr.empty()) {
+    cotrain::Result<std::unique_ptr<cotrain::MetricsHttpServer>> m =
+        cotrain::MetricsHttpServer::Start(metrics_addr, &metrics);
+    if (!m.ok()) {
+      spdlog::error("--metrics-addr: {}", m.status().message());
+      return m.status().code() == cotrain::StatusCode::kInvalidArgument ? 2 : 1;
+    }
+    metrics_server = std::move(*m);
+    o.metrics = &metrics;
+    spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
+                 metrics_addr, metrics_server->port());
+  }
   o.stop = cotrain::InstallStopSignals();
   cotrain::actor::ActorStats stats;
   const int rc = cotrain::actor::RunActor(o, &stats);

@@ -11,6 +11,8 @@
 #include <thread>
 
 #include "common/nn/frozen_policy.h"
+#include "common/util/metrics_exporter.h"
+#include "learner/metrics.h"
 #include "learner/server/service.h"
 #include "learner/training_driver.h"
 
@@ -229,6 +231,25 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     return 2;
   }
 
+  // Before the group meets, so that a rank waiting at the rendezvous can be scraped already.
+  MetricsRegistry metrics;
+  std::unique_ptr<MetricsHttpServer> metrics_server;
+  if (!o.metrics_addr.empty()) {
+    Result<std::unique_ptr<MetricsHttpServer>> m =
+        MetricsHttpServer::Start(o.metrics_addr, &metrics);
+    if (!m.ok()) {
+      spdlog::error("--metrics-addr: {}", m.status().message());
+      return m.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
+    }
+    metrics_server = std::move(*m);
+    metrics.SetGauge("cotrain_learner_rank", "this learner's rank (0 keeps the run)", o.group.rank);
+    metrics.SetGauge("cotrain_learner_world_size", "learner ranks training together",
+                     o.group.world_size);
+    spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
+                 o.metrics_addr, metrics_server->port());
+    if (o.on_metrics_listening) o.on_metrics_listening(metrics_server->port());
+  }
+
   ServiceOptions so;
   so.config = cfg;
   so.run_id = MakeRunId();
@@ -248,7 +269,11 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     group = std::move(*g);
     spdlog::info("learner rank {} of {}: group connected", o.group.rank, o.group.world_size);
   }
-  TrainingDriver driver(cfg, MakeDriverOptions(o, group.get()));
+  DriverOptions driver_options = MakeDriverOptions(o, group.get());
+  if (metrics_server) {
+    driver_options.on_row = [&metrics](const MetricsRow& row) { PublishRow(row, &metrics); };
+  }
+  TrainingDriver driver(cfg, std::move(driver_options));
   if (const Status st = driver.Start(&source); !st.ok()) {
     spdlog::error("cannot {}: {}", o.resume ? "resume" : "start", st.message());
     return 1;

@@ -32,7 +32,11 @@ struct LearnerOptions {
       security;             // TLS certificate and token (LoadServerSecurity); empty = plaintext
   bool insecure = false;    // allow a non-loopback listen address without TLS and a token
   std::string health_addr;  // HOST:PORT of a plaintext health-only server; "" = none
-  bool quiet = false;       // no progress lines on stdout (tests)
+  // HOST:PORT of a plaintext HTTP server of Prometheus metrics on GET /metrics (read-only
+  // figures of the run; docs/cluster.md, "Metrics"); "" = none. Port 0 picks a free port.
+  std::string metrics_addr;
+  std::function<void(int port)> on_metrics_listening;  // called once the metrics server is up
+  bool quiet = false;                                  // no progress lines on stdout (tests)
   // Once listening, write the bound port (decimal, one line) to this file, atomically; "" = none.
   // With --listen HOST:0 this is how a launcher learns the port without racing for a free one.
   std::string port_file;

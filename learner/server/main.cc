@@ -1,6 +1,7 @@
 // cotrain-learner --config FILE --listen HOST:PORT --run-dir DIR [--resume] [--steps S]
 //                 [--threads T] [--debug-train-delay-ms MS (testing only)]
 //                 [--tls-cert F --tls-key F] [--token-file F] [--insecure] [--health-addr H:P]
+//                 [--metrics-addr H:P]
 //                 [--world-size N --rank R --rendezvous HOST:PORT [--group-host H]
 //                  [--group-timeout S] [--verify-every K]]
 // Serves cotrain.v1 to the actors and trains both agents; exits 0 at the step budget (after
@@ -96,6 +97,9 @@ int Main(int argc, char** argv) {
                "allow a non-loopback --listen address without TLS and a token (loopback "
                "127.0.0.0/8, ::1, localhost is always allowed)")
       ->group("Security");
+  app.add_option("--metrics-addr", o.metrics_addr,
+                 "serve Prometheus metrics (plaintext HTTP, GET /metrics, read-only) on this "
+                 "HOST:PORT, e.g. 0.0.0.0:9100 (default: off; docs/cluster.md, \"Metrics\")");
   app.add_option("--health-addr", o.health_addr,
                  "also serve only grpc.health.v1.Health on this HOST:PORT in plaintext, for probes "
                  "without TLS or token (default: off; on --listen health needs no token)")

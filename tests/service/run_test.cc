@@ -12,6 +12,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -25,6 +26,7 @@
 #include "actor/client/actor_client.h"
 #include "common/config/config.h"
 #include "common/nn/checkpoint_layout.h"
+#include "common/util/metrics_exporter.h"
 #include "learner/server/learner_run.h"
 #include "tests/testing/configs.h"
 #include "tests/testing/process.h"
@@ -231,6 +233,112 @@ TEST(LearnerInProcessTest, AnActorWhoseHomeRankIsDownMovesToTheNextAddress) {
   EXPECT_TRUE(learner.sum.budget_reached);
   EXPECT_GE(stats.sessions, 1);
   EXPECT_GT(stats.steps_sent, 0);
+}
+
+// GET http://127.0.0.1:port/metrics; the body, or "" when the request failed.
+std::string Scrape(int port) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  std::string response;
+  if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0) {
+    const std::string req = "GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n";
+    if (send(fd, req.data(), req.size(), MSG_NOSIGNAL) == static_cast<ssize_t>(req.size())) {
+      char buf[4096];
+      for (ssize_t n; (n = recv(fd, buf, sizeof(buf), 0)) > 0;) response.append(buf, n);
+    }
+  }
+  close(fd);
+  const size_t body = response.find("\r\n\r\n");
+  if (response.rfind("HTTP/1.1 200", 0) != 0 || body == std::string::npos) return "";
+  return response.substr(body + 4);
+}
+
+// The value of the series `name_and_labels` (e.g. `x_total` or `x{agent="observer"}`) in an
+// exposition; NaN when absent.
+double Value(const std::string& text, const std::string& name_and_labels) {
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind(name_and_labels + " ", 0) == 0) {
+      return std::stod(line.substr(name_and_labels.size() + 1));
+    }
+  }
+  return std::nan("");
+}
+
+TEST(LearnerInProcessTest, PrometheusMetricsOfTheLearnerAndTheActorFollowTheRun) {
+  const fs::path dir = TempDir("metrics");
+  std::atomic<bool> stop_learner{false};
+  server::LearnerOptions o;
+  o.config = TinyConfig(1 << 30);  // runs until stopped below
+  o.run_dir = dir.string();
+  o.quiet = true;
+  o.stop = &stop_learner;
+  o.metrics_addr = "127.0.0.1:0";
+  std::promise<int> metrics_port;
+  o.on_metrics_listening = [&](int p) { metrics_port.set_value(p); };
+  LearnerThread learner(o);
+  const int mport = metrics_port.get_future().get();
+  MetricsRegistry actor_metrics;
+  std::atomic<bool> stop_actor{false};
+  std::thread actor([&] {
+    actor::ActorOptions a;
+    a.learner = "127.0.0.1:" + std::to_string(learner.port);
+    a.envs = 16;
+    a.seed = 5;
+    a.give_up_s = 30;
+    a.stop = &stop_actor;
+    a.metrics = &actor_metrics;
+    actor::RunActor(a);
+  });
+  // Scraped while training: the counters move between two scrapes.
+  std::string first, later;
+  const bool moved = WaitUntil(
+      [&] {
+        const std::string t = Scrape(mport);
+        if (first.empty() && Value(t, "cotrain_learner_iterations_total") >= 1) first = t;
+        if (!first.empty() && Value(t, "cotrain_learner_iterations_total") >=
+                                  Value(first, "cotrain_learner_iterations_total") + 2) {
+          later = t;
+          return true;
+        }
+        return false;
+      },
+      120);
+  stop_learner = true;
+  learner.Join();
+  stop_actor = true;
+  actor.join();
+  ASSERT_TRUE(moved) << "last scrape:\n" << Scrape(mport) << "\nfirst:\n" << first;
+  EXPECT_EQ(learner.rc, 0);
+  EXPECT_GT(Value(later, "cotrain_learner_env_steps_trained_total"),
+            Value(first, "cotrain_learner_env_steps_trained_total"));
+  EXPECT_GT(Value(later, "cotrain_learner_trained_steps_per_second"), 0);
+  EXPECT_GT(Value(later, "cotrain_learner_update_seconds"), 0);
+  EXPECT_EQ(Value(later, "cotrain_learner_world_size"), 1);
+  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_queue")));
+  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_dropped_fragments")));
+  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_allreduce_seconds")));
+  for (const char* agent : {"observer", "target"}) {
+    const std::string l = std::string("{agent=\"") + agent + "\"}";
+    EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_explained_variance" + l))) << agent;
+    EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_kl" + l))) << agent;
+  }
+  EXPECT_EQ(Value(later, "cotrain_learner_episode_return{agent=\"observer\"}"),
+            -Value(later, "cotrain_learner_episode_return{agent=\"target\"}"));
+  // The actor's: what it sent covers what the learner trained on; it ended disconnected.
+  const std::string a = actor_metrics.Render();
+  EXPECT_GE(Value(a, "cotrain_actor_env_steps_sent_total"),
+            Value(later, "cotrain_learner_env_steps_trained_total"));
+  EXPECT_GE(Value(a, "cotrain_actor_weight_updates_total"), 2);
+  EXPECT_EQ(Value(a, "cotrain_actor_sessions_total"), 1);
+  EXPECT_EQ(Value(a, "cotrain_actor_connected"), 0);
+  EXPECT_GT(Value(a, "cotrain_actor_sample_steps_per_second"), 0);
+  EXPECT_EQ(Value(a, "cotrain_actor_learner_in_use{address=\"127.0.0.1:" +
+                         std::to_string(learner.port) + "\"}"),
+            1);
 }
 
 TEST(LearnerInProcessTest, SyncModeTrainsOnlyOnCurrentVersionFragments) {
