@@ -15,6 +15,13 @@
 # reached) this script writes RUN_DIR/DONE; a later start with DONE present exits 0 at once instead
 # of retraining (the orchestrator restarts exited containers). Set COTRAIN_FORCE_START=1, or remove
 # DONE, to start anyway (e.g. after raising the step budget).
+#
+# Learner ranks (docs/cluster.md, "Learner ranks"): with COTRAIN_WORLD_SIZE=N > 1 and no
+# --world-size flag, this replica is rank R = the number after the last '-' of its name (POD_NAME,
+# else the hostname: cotrain-learner-0, -1, ... of a StatefulSet), and
+#   --world-size N --rank R --rendezvous $COTRAIN_RENDEZVOUS [--group-host $POD_IP]
+# are added (COTRAIN_RENDEZVOUS default cotrain-learner-0.cotrain-learner-headless:29400, rank 0's
+# stable name). Only rank 0 keeps checkpoints; the other ranks take its state at every start.
 set -eu
 
 if [ "$#" -eq 0 ]; then
@@ -34,6 +41,31 @@ for a in "$@"; do
   esac
   prev=$a
 done
+world=${COTRAIN_WORLD_SIZE:-1}
+case "$world" in ''|*[!0-9]*) echo "learner-entrypoint: COTRAIN_WORLD_SIZE '$world' is not a positive integer" >&2; exit 2 ;; esac
+has_world=0
+for a in "$@"; do
+  case "$a" in --world-size|--world-size=*) has_world=1 ;; esac
+done
+if [ "$world" -gt 1 ] && [ "$has_world" = 0 ]; then
+  name=${POD_NAME:-$(uname -n)}
+  rank=${name##*-}
+  case "$rank" in
+    ''|*[!0-9]*)
+      echo "learner-entrypoint: COTRAIN_WORLD_SIZE=$world but the name '$name' does not end in -RANK" \
+           "(a StatefulSet pod name such as cotrain-learner-1)" >&2
+      exit 2 ;;
+  esac
+  if [ "$rank" -ge "$world" ]; then
+    echo "learner-entrypoint: rank $rank (from '$name') is outside 0..$((world - 1)):" \
+         "COTRAIN_WORLD_SIZE ($world) must equal the StatefulSet's replicas" >&2
+    exit 2
+  fi
+  set -- "$@" --world-size "$world" --rank "$rank" \
+    --rendezvous "${COTRAIN_RENDEZVOUS:-cotrain-learner-0.cotrain-learner-headless:29400}"
+  [ -z "${POD_IP:-}" ] || set -- "$@" --group-host "$POD_IP"
+fi
+
 if [ -z "$run_dir" ]; then
   echo "learner-entrypoint: no --run-dir given" >&2
   exit 2

@@ -353,7 +353,26 @@ class Checks:
         for f in ("--config", "--listen", "--run-dir"):
             self.ok(f in lf, rel, f"learner command lacks {f}")
         _, lport = self.hostport(lf.get("--listen", ""))
-        host, aport = self.hostport(af.get("--learner", ""))
+        aenv = ac.get("environment") or {}
+        if isinstance(aenv, list):
+            aenv = dict(str(x).split("=", 1) for x in aenv if "=" in str(x))
+        host, aport = self.hostport(af.get("--learner", str(aenv.get("COTRAIN_LEARNER", ""))))
+        lenv = lr.get("environment") or {}
+        self.ok(str(aenv.get("COTRAIN_LEARNER_RANKS", "1")) == str(lenv.get("COTRAIN_WORLD_SIZE", "1")),
+                rel, f"actor COTRAIN_LEARNER_RANKS ({aenv.get('COTRAIN_LEARNER_RANKS', '1')}) differs "
+                f"from the learner's COTRAIN_WORLD_SIZE ({lenv.get('COTRAIN_WORLD_SIZE', '1')})")
+        self.ok(str(lr.get("hostname", "")).endswith("-0"), rel,
+                "learner hostname must end in -0: learner-entrypoint.sh takes the rank from it")
+        for name, s in svcs.items():
+            if name in ("learner", "actor") or "learner-entrypoint.sh" not in " ".join(s.get("entrypoint") or []):
+                continue
+            m = re.match(r".*-(\d+)$", str(s.get("hostname", "")))
+            self.ok(m and m.group(1) != "0", rel, f"learner rank service {name}: hostname must end in "
+                    "-R (R >= 1), the rank")
+            sf = self.flags(list(s.get("command") or []))
+            self.ok(sf == lf, rel, f"learner rank service {name}: command differs from the learner's")
+            self.ok(not s.get("ports"), rel, f"learner rank service {name} publishes ports (only rank 0 "
+                    "is for actors on other hosts)")
         aliases = {"learner"} | set(((lr.get("networks") or {}).get("default") or {}).get("aliases")
                                     or [])
         self.ok(host in aliases, rel, f"actor --learner host '{host}' is not the learner service "
@@ -498,6 +517,23 @@ class Checks:
             self.ok(False, where, f"{what} {path} is on no volumeMount")
             return None, None
 
+        def scraped(d, ctr, flags, where):
+            """--metrics-addr: a containerPort, and the pod annotated for Prometheus at that port."""
+            if not self.ok("--metrics-addr" in flags, where, "no --metrics-addr (Prometheus metrics; "
+                           "docs/cluster.md, \"Metrics\")"):
+                return
+            _, mport = self.hostport(flags.get("--metrics-addr", ""))
+            cports = [p.get("containerPort") for p in ctr.get("ports") or []]
+            self.ok(mport is not None and mport in cports, where,
+                    f"--metrics-addr port {mport} is not a containerPort {cports}")
+            ann = ((((d.get("spec") or {}).get("template") or {}).get("metadata") or {})
+                   .get("annotations") or {})
+            self.ok(str(ann.get("prometheus.io/scrape")) == "true", where,
+                    "pod template lacks the annotation prometheus.io/scrape: \"true\"")
+            self.ok(str(ann.get("prometheus.io/port")) == str(mport), where,
+                    f"annotation prometheus.io/port ({ann.get('prometheus.io/port')}) != "
+                    f"--metrics-addr port {mport}")
+
         def secret_file(spec, ctr, flags, flag, where):
             path = flags.get(flag)
             if not self.ok(isinstance(path, str), where, f"no {flag} (mount the file from a Secret)"):
@@ -520,7 +556,40 @@ class Checks:
             rel, d, ctr, spec = learner
             where = f"{rel} {d['kind']}/{d['metadata']['name']}"
             self.ok(d["kind"] in ("StatefulSet", "Deployment"), where, "learner must be a StatefulSet or Deployment")
-            self.ok((d.get("spec") or {}).get("replicas") == 1, where, "learner needs replicas: 1")
+            reps = (d.get("spec") or {}).get("replicas")
+            lenv = {e.get("name"): e for e in ctr.get("env") or []}
+            world = str((lenv.get("COTRAIN_WORLD_SIZE") or {}).get("value", "1"))
+            self.ok(isinstance(reps, int) and reps >= 1 and world == str(reps), where,
+                    f"learner replicas ({reps}) must equal env COTRAIN_WORLD_SIZE ({world}): one "
+                    "replica per learner rank")
+            if d["kind"] == "Deployment":
+                self.ok(reps == 1, where, "a learner Deployment needs replicas: 1 (ranks need a "
+                        "StatefulSet: the rank is the pod ordinal)")
+            if d["kind"] == "StatefulSet":
+                self.ok(d["spec"].get("podManagementPolicy") == "Parallel", where,
+                        "learner StatefulSet needs podManagementPolicy: Parallel (with OrderedReady "
+                        "rank 1 would wait for rank 0 to be Ready, which waits for rank 1)")
+                self.ok(((lenv.get("POD_NAME") or {}).get("valueFrom") or {}).get("fieldRef", {})
+                        .get("fieldPath") == "metadata.name", where,
+                        "learner env POD_NAME must come from the downward API (metadata.name): the "
+                        "rank is its ordinal")
+                gov = d["spec"].get("serviceName")
+                heads = [s for _, s in services if s["metadata"]["name"] == gov]
+                if self.ok(heads, where, f"serviceName {gov} is not a Service here"):
+                    hs = heads[0].get("spec") or {}
+                    self.ok(hs.get("clusterIP") == "None", where, f"Service {gov} must be headless")
+                    self.ok(hs.get("publishNotReadyAddresses") is True, where,
+                            f"headless Service {gov} needs publishNotReadyAddresses: true (ranks "
+                            "meet before they are Ready)")
+                    rank0 = f"{d['metadata']['name']}-0.{gov}"
+                    rdv = (lenv.get("COTRAIN_RENDEZVOUS") or {}).get("value", f"{rank0}:29400")
+                    rhost, rport = self.hostport(rdv)
+                    self.ok(rhost == rank0 or str(rhost).startswith(rank0 + "."), where,
+                            f"rendezvous {rdv} is not rank 0's stable name {rank0}")
+                    self.ok(rport in [p.get("port") for p in hs.get("ports") or []], where,
+                            f"rendezvous port {rport} is not a port of Service {gov}")
+                    self.ok(rport in [p.get("containerPort") for p in ctr.get("ports") or []], where,
+                            f"rendezvous port {rport} is not a containerPort")
             if d["kind"] == "Deployment":
                 self.ok(((d["spec"].get("strategy") or {}).get("type")) == "Recreate", where,
                         "a learner Deployment needs strategy Recreate (never two learners on one run dir)")
@@ -580,6 +649,7 @@ class Checks:
                         data = cmd.get("data") or {}
                         if self.ok(key in data, crel, f"ConfigMap {cm} has no key {key} (--config {cfg})"):
                             self.check_config_keys(f"{crel} ConfigMap {cm} {key}", data[key])
+            scraped(d, ctr, fl, where)
             for f in ("--tls-cert", "--tls-key", "--token-file"):
                 secret_file(spec, ctr, fl, f, where)
             # Services in front of it
@@ -588,13 +658,18 @@ class Checks:
             for srel, s in services:
                 sel = (s.get("spec") or {}).get("selector") or {}
                 if sel and all(labels.get(a) == b for a, b in sel.items()):
+                    targets = []
                     for p in (s.get("spec") or {}).get("ports") or []:
                         tp = p.get("targetPort", p.get("port"))
                         tp = pname.get(tp, tp) if isinstance(tp, str) else tp
-                        self.ok(tp == port, srel, f"Service {s['metadata']['name']} targetPort {tp} != "
-                                f"learner --listen port {port}")
-                        fronts.append((s["metadata"]["name"], p.get("port"),
-                                       (s.get("spec") or {}).get("clusterIP")))
+                        targets.append(tp)
+                        self.ok(tp in cports, srel, f"Service {s['metadata']['name']} targetPort {tp} "
+                                f"is not a containerPort of the learner {cports}")
+                        if tp == port:
+                            fronts.append((s["metadata"]["name"], p.get("port"),
+                                           (s.get("spec") or {}).get("clusterIP")))
+                    self.ok(port in targets, srel, f"Service {s['metadata']['name']} has no port to the "
+                            f"learner --listen port {port} (targets {targets})")
             self.ok(fronts, where, "no Service selects the learner pod")
             # --- actors
             if self.ok(actor, kdir, "no actor workload (a container running actor-entrypoint.sh)"):
@@ -605,7 +680,15 @@ class Checks:
                 self.ok(isinstance(reps, int) and reps >= 1, awhere,
                         f"actor Deployment needs replicas (the number of actors), got {reps}")
                 af = self.flags(actr.get("args") or [])
-                host, aport = self.hostport(af.get("--learner", ""))
+                envs = {e.get("name"): e for e in actr.get("env") or []}
+                learner_addr = af.get("--learner", (envs.get("COTRAIN_LEARNER") or {}).get("value", ""))
+                self.ok("," not in str(learner_addr), awhere, "list the ranks with "
+                        "COTRAIN_LEARNER_RANKS, not by hand in --learner / COTRAIN_LEARNER")
+                ranks = str((envs.get("COTRAIN_LEARNER_RANKS") or {}).get("value", "1"))
+                lreps = (d.get("spec") or {}).get("replicas")
+                self.ok(ranks == str(lreps), awhere, f"actor env COTRAIN_LEARNER_RANKS ({ranks}) must "
+                        f"equal the learner's replicas ({lreps}): actors must know every rank")
+                host, aport = self.hostport(learner_addr)
                 short = (host or "").split(".")[0]
                 match = [f for f in fronts if f[0] == short and f[2] != "None"]
                 self.ok(match, awhere, f"actor --learner host '{host}' is not a (ClusterIP) Service "
@@ -615,10 +698,10 @@ class Checks:
                             f"{match[0][0]} port {match[0][1]}")
                 self.ok("--seed" not in af, awhere, "actor args fix --seed: every replica would "
                         "sample the same episodes (the entrypoint derives it from POD_NAME)")
-                envs = {e.get("name"): e for e in actr.get("env") or []}
                 self.ok(((envs.get("POD_NAME") or {}).get("valueFrom") or {}).get("fieldRef", {})
                         .get("fieldPath") == "metadata.name", awhere,
                         "actor env POD_NAME must come from the downward API (metadata.name): seeds")
+                scraped(ad, actr, af, awhere)
                 for f in ("--tls-ca", "--token-file"):
                     secret_file(aspec, actr, af, f, awhere)
 
@@ -671,7 +754,32 @@ class Checks:
             rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", rd, "--resume"])
             self.ok(argv is not None and argv.count("--resume") == 1, rel,
                     f"--resume given: expected it once, got argv={argv}")
+            # Learner ranks: the rank from the pod name, the rendezvous at rank 0's stable name.
+            rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", os.path.join(t, "r1")],
+                                {"COTRAIN_WORLD_SIZE": "2", "POD_NAME": "cotrain-learner-1", "POD_IP": "10.1.2.3"})
+            fl = self.flags(argv or [])
+            self.ok(rc == 0 and fl.get("--world-size") == "2" and fl.get("--rank") == "1" and
+                    fl.get("--rendezvous") == "cotrain-learner-0.cotrain-learner-headless:29400" and
+                    fl.get("--group-host") == "10.1.2.3", rel,
+                    f"COTRAIN_WORLD_SIZE=2 on pod cotrain-learner-1: expected --world-size 2 --rank 1, the "
+                    f"rendezvous at rank 0 and --group-host POD_IP, got rc={rc} argv={argv} {err.strip()}")
+            rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", os.path.join(t, "r1")],
+                                {"COTRAIN_WORLD_SIZE": "2", "POD_NAME": "cotrain-learner-2"})
+            self.ok(rc == 2 and argv is None and "replicas" in err, rel,
+                    f"rank 2 of world size 2 must be refused naming the replicas, got rc={rc} {err.strip()}")
+            rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", os.path.join(t, "r1")],
+                                {"COTRAIN_WORLD_SIZE": "1", "POD_NAME": "cotrain-learner-0"})
+            self.ok(rc == 0 and argv is not None and "--world-size" not in argv, rel,
+                    f"one rank: expected no --world-size, got argv={argv}")
             rel = "docker/actor-entrypoint.sh"
+            rc, argv, err = run("actor-entrypoint.sh", ["--tls-ca", "/ca.crt"],
+                                {"POD_NAME": "a", "COTRAIN_LEARNER_RANKS": "2"})
+            fl = self.flags(argv or [])
+            self.ok(fl.get("--learner") == "cotrain-learner-0.cotrain-learner-headless:50051,"
+                    "cotrain-learner-1.cotrain-learner-headless:50051" and
+                    fl.get("--tls-server-name") == "cotrain-learner", rel,
+                    f"COTRAIN_LEARNER_RANKS=2: expected both ranks' addresses and --tls-server-name "
+                    f"cotrain-learner, got rc={rc} argv={argv} {err.strip()}")
             seeds = []
             for pod in ("cotrain-actor-7d9f-abcde", "cotrain-actor-7d9f-fghij", "cotrain-actor-7d9f-abcde"):
                 rc, argv, err = run("actor-entrypoint.sh", ["--envs", "8"], {"POD_NAME": pod})
@@ -898,7 +1006,26 @@ MUTATIONS = [
     ("actor with a fixed seed", sub(K + "actor-deployment.yaml", '            - "8"\n',
                                     '            - "8"\n            - --seed\n            - "1"\n'), "--seed"),
     ("actor replicas missing", regex_sub(K + "actor-deployment.yaml", r"^  replicas: 4\n", ""), "replicas"),
-    ("two learners", sub(K + "learner-statefulset.yaml", "  replicas: 1", "  replicas: 2"), "replicas: 1"),
+    ("two learners, one rank", sub(K + "learner-statefulset.yaml", "  replicas: 1", "  replicas: 2"),
+     "COTRAIN_WORLD_SIZE"),
+    ("two ranks, actors know one", lambda r: [sub(K + "learner-statefulset.yaml", "  replicas: 1", "  replicas: 2")(r),
+                                              sub(K + "learner-statefulset.yaml",
+                                                  '# learner ranks: = replicas\n              value: "1"',
+                                                  '# learner ranks: = replicas\n              value: "2"')(r)],
+     "COTRAIN_LEARNER_RANKS"),
+    ("ranks start one by one", sub(K + "learner-statefulset.yaml", "podManagementPolicy: Parallel",
+                                   "podManagementPolicy: OrderedReady"), "Parallel"),
+    ("not-ready ranks unnamed", sub(K + "learner-service.yaml", "  publishNotReadyAddresses: true\n", ""),
+     "publishNotReadyAddresses"),
+    ("metrics not annotated", sub(K + "actor-deployment.yaml", 'prometheus.io/port: "9100"',
+                                  'prometheus.io/port: "9200"'), "prometheus.io/port"),
+    ("learner metrics port closed", regex_sub(K + "learner-statefulset.yaml",
+                                              r"^            - name: metrics\n              containerPort: 9100\n"
+                                              r"              protocol: TCP\n", ""), "--metrics-addr port"),
+    ("entrypoint rank unchecked", sub("docker/learner-entrypoint.sh", 'if [ "$rank" -ge "$world" ]; then',
+                                      'if false; then'), "replicas"),
+    ("compose ranks differ", sub("docker/compose.yaml", "COTRAIN_LEARNER_RANKS: ${COTRAIN_LEARNERS:-1}",
+                                 "COTRAIN_LEARNER_RANKS: 2"), "COTRAIN_LEARNER_RANKS"),
     ("run dir not on the PVC", sub(K + "learner-statefulset.yaml", "            - name: run\n"
                                    "              mountPath: /var/lib/cotrain/run",
                                    "            - name: run\n              mountPath: /var/lib/cotrain/other"),
@@ -925,7 +1052,8 @@ MUTATIONS = [
     ("wrong image", sub(K + "actor-deployment.yaml", "image: cotrain", "image: nginx"), "image"),
     ("compose actor seed fixed", sub("docker/compose.yaml", '      - "8"\n',
                                      '      - "8"\n      - --seed\n      - "1"\n'), "--seed"),
-    ("compose port mismatch", sub("docker/compose.yaml", "- cotrain-learner:50051", "- cotrain-learner:9"),
+    ("compose port mismatch", sub("docker/compose.yaml", "COTRAIN_LEARNER: cotrain-learner:50051",
+                                  "COTRAIN_LEARNER: cotrain-learner:9"),
      "port"),
     ("compose runs as root", sub("docker/compose.yaml", 'user: "10001:10001"', 'user: "0:0"'), "non-root"),
     ("compose secret undeclared", sub("docker/compose.yaml", "  cotrain-ca:\n    file:", "  other:\n    file:"),

@@ -11,10 +11,15 @@
 # and reconnect; for good, they exit 3 and not before --give-up-after.
 # Also checked: the learner refuses a plaintext non-loopback listen, and an actor with a wrong
 # token is refused with UNAUTHENTICATED and gives up with a nonzero exit.
+# Last, learner ranks (--world-size 2): rank 0 on the learner host, rank 1 on a fourth host
+# (.4), each actor given both addresses with its own home rank; every rank and actor serves
+# Prometheus metrics, scraped across the namespaces. Rank 1 is killed (SIGKILL) mid-run: rank 0
+# must stop at once with an error naming rank 1, and both ranks restarted with --resume must
+# finish the run from rank 0's checkpoint, with the actor whose rank died still retrying.
 # Everything it made (namespaces, links, processes) is removed on exit, also on failure.
 # Needs root (ip netns) and openssl. Exit 0 = passed, 77 = cannot run here (not root / no ip).
 # Usage: scripts/cluster_test.sh [--steps S] [--envs E] [--cut SECONDS] [--out DIR]
-#        [--config FILE]
+#        [--config FILE] [--ranks-only]     (--ranks-only: the learner-ranks part alone)
 # Environment: COTRAIN_BIN (default build/bin).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -26,6 +31,7 @@ ENVS=32
 CUT=20                   # > the learner's keepalive (10 s ping + 5 s timeout)
 OUT=""
 CONFIG="$ROOT/configs/default.yaml"
+RANKS_ONLY=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --steps) STEPS=$2; shift 2 ;;
@@ -33,7 +39,8 @@ while [[ $# -gt 0 ]]; do
     --cut) CUT=$2; shift 2 ;;
     --out) OUT=$2; shift 2 ;;
     --config) CONFIG=$2; shift 2 ;;
-    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --ranks-only) RANKS_ONLY=1; shift ;;
+    -h|--help) sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "cluster_test: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -67,7 +74,7 @@ teardown() {
   sleep 0.3
   for p in "${PIDS[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
   wait 2>/dev/null || true
-  for h in l a1 a2; do
+  for h in l a1 a2 l2; do
     ip link del "${P}$h" 2>/dev/null || true
     ip netns del "${P}-$h" 2>/dev/null || true
   done
@@ -89,7 +96,7 @@ trap 'exit 130' INT TERM
 ip link add "${P}br" type bridge
 ip link set "${P}br" up
 i=1
-for h in l a1 a2; do
+for h in l a1 a2 l2; do
   ns="${P}-$h"
   ip netns add "$ns"
   ip link add "${P}$h" type veth peer name "${P}${h}p"
@@ -103,10 +110,10 @@ for h in l a1 a2; do
   i=$((i + 1))
 done
 LADDR="$NET.1:$PORT"
-log "namespaces ${P}-{l,a1,a2} on $NET.0/24, learner at $LADDR"
+log "namespaces ${P}-{l,a1,a2,l2} on $NET.0/24, learner at $LADDR"
 
 # --- certificates and token ----------------------------------------------------------------------
-"$ROOT/scripts/make_certs.sh" "$OUT/certs" --ips "$NET.1" >"$OUT/make_certs.log" 2>&1 \
+"$ROOT/scripts/make_certs.sh" "$OUT/certs" --ips "$NET.1,$NET.4" >"$OUT/make_certs.log" 2>&1 \
   || fail "make_certs.sh failed (see $OUT/make_certs.log)"
 CERTS="$OUT/certs"
 for f in ca.pem server.pem server.key token; do
@@ -115,6 +122,12 @@ done
 
 in_ns() { local h=$1; shift; ip netns exec "${P}-$h" "$@"; }
 
+wait_for() {  # seconds, then a condition (a command) to wait for
+  local limit=$1 t0=$SECONDS; shift
+  until "$@"; do (( SECONDS - t0 < limit )) || return 1; sleep 0.5; done
+}
+
+if [[ $RANKS_ONLY -eq 0 ]]; then
 # --- a plaintext non-loopback listen is refused ----------------------------------------------------
 set +e
 in_ns l timeout 20 "$BIN/cotrain-learner" --config "$CONFIG" --listen "$NET.1:$((PORT + 1))" \
@@ -251,10 +264,6 @@ for h in a1 a2; do
 done
 B1=${PIDS[-2]} B2=${PIDS[-1]}
 registered() { grep -c "registered as" "$1" 2>/dev/null || true; }
-wait_for() {  # seconds, then a condition (a command) to wait for
-  local limit=$1 t0=$SECONDS; shift
-  until "$@"; do (( SECONDS - t0 < limit )) || return 1; sleep 0.5; done
-}
 both_registered() { (( $(registered "$OUT/actor2-a1.log") >= $1 && $(registered "$OUT/actor2-a2.log") >= $1 )); }
 wait_for 120 both_registered 1 || fail "the second run's actors did not register"
 log "cutting the learner's link for $CUT2 s (actors give up after $GIVE_UP s)"
@@ -278,4 +287,84 @@ kill -TERM "$L2"
 wait "$L2" && l2rc=0 || l2rc=$?
 PIDS=()
 [[ $l2rc -eq 0 ]] || fail "the second learner exited $l2rc on SIGTERM"
+fi  # RANKS_ONLY
+
+# --- learner ranks: two ranks, one killed, the group stops, --resume finishes -----------------------
+RUN3="$OUT/run3"
+rm -rf "$RUN3" "$OUT"/rank[01].log "$OUT"/ranks-actor-*.log
+R0="$NET.1:$((PORT + 10))" R1="$NET.4:$((PORT + 10))" RDV="$NET.1:$((PORT + 11))"
+M0="$NET.1:9100" M1="$NET.4:9100"
+RANK_STEPS=400000         # 8,192 env steps per iteration on 2 ranks: ~49 iterations
+start_rank() {  # rank, namespace, listen address, metrics address, log, extra flags...
+  local r=$1 ns=$2 addr=$3 maddr=$4 logf=$5; shift 5
+  local dir="$RUN3"; [[ $r -eq 0 ]] || dir="$RUN3/rank-$r"
+  ip netns exec "${P}-$ns" "$BIN/cotrain-learner" --config "$CONFIG" --listen "$addr" --run-dir "$dir" \
+    --steps "$RANK_STEPS" --tls-cert "$CERTS/server.pem" --tls-key "$CERTS/server.key" \
+    --token-file "$CERTS/token" --world-size 2 --rank "$r" --rendezvous "$RDV" \
+    --group-host "${addr%:*}" --group-timeout 20 --threads 1 --metrics-addr "$maddr" \
+    --debug-train-delay-ms 100 "$@" >>"$OUT/$logf" 2>&1 &
+  PIDS+=("$!")
+}
+start_ranks_actor() {  # host, home rank, last byte of the host's address, log
+  ip netns exec "${P}-$1" "$BIN/cotrain-actor" --learner "$R0,$R1" --learner-start "$2" \
+    --envs "$ENVS" --seed "$((4000 + $2))" --name "r-$1" --tls-ca "$CERTS/ca.pem" \
+    --token-file "$CERTS/token" --give-up-after 120 --failover-after 60 --metrics-addr "$NET.${3}:9101" \
+    >>"$OUT/$4" 2>&1 &
+  PIDS+=("$!")
+}
+# Scraped from actor host a1 (the root namespace has no address on the bridge).
+scrape() { in_ns a1 /usr/bin/python3 -c 'import sys, urllib.request
+print(urllib.request.urlopen("http://" + sys.argv[1] + "/metrics", timeout=5).read().decode())' "$1" 2>/dev/null; }
+metric() { scrape "$1" | awk -v n="$2" '$1 == n { print $2 }'; }
+alive() { [[ -e "/proc/$1/stat" ]] && ! grep -q '^[0-9]* (.*) Z' "/proc/$1/stat" 2>/dev/null; }
+rows3() { [[ -f "$RUN3/metrics.csv" ]] && echo $(( $(wc -l <"$RUN3/metrics.csv") - 1 )) || echo 0; }
+
+start_rank 0 l "$R0" "$M0" rank0.log
+K0=${PIDS[-1]}
+start_rank 1 l2 "$R1" "$M1" rank1.log
+K1=${PIDS[-1]}
+start_ranks_actor a1 0 2 ranks-actor-a1.log
+C1=${PIDS[-1]}
+start_ranks_actor a2 1 3 ranks-actor-a2.log
+C2=${PIDS[-1]}
+rows_at_least() { (( $(rows3) >= $1 )); }
+wait_for 120 rows_at_least 5 || fail "the two ranks did not train 5 iterations (see rank0.log, rank1.log)"
+[[ "$(metric "$M1" cotrain_learner_world_size)" == 2 ]] || fail "rank 1's metrics do not say world size 2"
+it1=$(metric "$M1" cotrain_learner_iterations_total)
+[[ -n "$it1" ]] && (( ${it1%.*} >= 1 )) || fail "rank 1's metrics show no iteration ($it1)"
+sent=$(metric "$NET.3:9101" cotrain_actor_env_steps_sent_total)
+[[ -n "$sent" ]] && (( ${sent%.*} > 0 )) || fail "actor a2's metrics show no env steps sent ($sent)"
+log "2 ranks training ($(rows3) iterations); metrics scraped from rank 1 ($it1 iterations) and actor a2"
+kill -KILL "$K1"
+wait "$K1" 2>/dev/null || true
+t0=$SECONDS
+wait "$K0" && k0rc=0 || k0rc=$?
+log "rank 1 killed: rank 0 exited $k0rc after $((SECONDS - t0)) s"
+[[ $k0rc -eq 1 ]] || fail "rank 0 exited $k0rc after rank 1 was killed (expected 1)"
+(( SECONDS - t0 <= 25 )) || fail "rank 0 took $((SECONDS - t0)) s to notice (group timeout 20 s)"
+grep -q "rank 1 has exited, crashed or not answered" "$OUT/rank0.log" || fail "rank 0's error does not name rank 1"
+grep -q -- "--resume" "$OUT/rank0.log" || fail "rank 0's error does not say to resume"
+before=$(rows3)
+alive "$C2" || fail "actor a2 (home: the killed rank) gave up instead of retrying"
+log "restarting both ranks with --resume at $before iterations"
+start_rank 0 l "$R0" "$M0" rank0.log --resume
+K0=${PIDS[-1]}
+start_rank 1 l2 "$R1" "$M1" rank1.log --resume
+K1=${PIDS[-1]}
+# a1 was told to stop by rank 0 as it stopped (a Deployment would restart it): start it again.
+alive "$C1" || { wait "$C1" || true; start_ranks_actor a1 0 2 ranks-actor-a1.log; C1=${PIDS[-1]}; }
+wait "$K0" && k0rc=0 || k0rc=$?
+wait "$K1" && k1rc=0 || k1rc=$?
+wait "$C1" && c1rc=0 || c1rc=$?
+wait "$C2" && c2rc=0 || c2rc=$?
+PIDS=()
+log "after --resume: ranks exited $k0rc and $k1rc, actors $c1rc and $c2rc"
+[[ $k0rc -eq 0 && $k1rc -eq 0 ]] || fail "the resumed ranks exited $k0rc and $k1rc"
+[[ $c1rc -eq 0 && $c2rc -eq 0 ]] || fail "the ranks' actors exited $c1rc and $c2rc"
+grep -q "resumed from" "$OUT/rank0.log" || fail "rank 0 did not resume from its checkpoint"
+[[ -s "$RUN3/export/observer.pt" && -s "$RUN3/export/target.pt" ]] || fail "no export in $RUN3/export"
+final3=$(tail -n 1 "$RUN3/metrics.csv" | awk -F, '{ print $2 }')
+(( final3 >= RANK_STEPS )) || fail "the ranks' run ended at $final3 env steps, below $RANK_STEPS"
+[[ ! -e "$RUN3/rank-1/metrics.csv" ]] || fail "rank 1 wrote a metrics.csv of its own"
+log "learner ranks: rank 1 killed, rank 0 stopped naming it, --resume finished at $final3 env steps"
 log "PASS ($OUT)"

@@ -24,7 +24,9 @@ struct ActorOptions {
   // Further learner ranks' addresses, tried in this order (after the home one, round robin) when
   // the current one has been unreachable for failover_s. Empty: the home learner only.
   std::vector<std::string> other_learners;
-  double failover_s = 10.0;  // unreachable this long -> the next address, s
+  // Unreachable this long -> the next address, s. Longer than a restart of the learner group
+  // takes, so that actors return to their home rank (a rank without actors stalls the group).
+  double failover_s = 60.0;
   int envs = 64;             // E
   uint64_t seed = 0;
   std::string name;               // for the learner's logs; default "host:pid"

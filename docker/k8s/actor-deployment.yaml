@@ -1,7 +1,10 @@
 # The actors: replicas = the number of actors (kubectl -n cotrain scale deployment/cotrain-actor
 # --replicas=N). actor-entrypoint.sh derives each replica's --seed from its pod name (POD_NAME,
 # downward API) and passes --name, so replicas sample different episodes and the learner's logs
-# name them. Actors reconnect by themselves when the learner restarts.
+# name them. Actors reconnect by themselves when the learner restarts. With N learner ranks set
+# COTRAIN_LEARNER_RANKS to N (the learner StatefulSet's replicas): every actor then knows every
+# rank's address, feeds one (by a hash of its name) and moves to the next when that one is gone.
+# Each actor serves Prometheus metrics on :9100 (annotated for scraping).
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -22,6 +25,10 @@ spec:
     metadata:
       labels:
         app.kubernetes.io/name: cotrain-actor
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9100"
+        prometheus.io/path: /metrics
     spec:
       terminationGracePeriodSeconds: 30
       automountServiceAccountToken: false
@@ -38,8 +45,6 @@ spec:
           imagePullPolicy: IfNotPresent
           command: ["/usr/local/bin/actor-entrypoint.sh"]
           args:
-            - --learner
-            - cotrain-learner:50051
             - --envs
             - "8"
             - --threads
@@ -49,7 +54,19 @@ spec:
             - /etc/cotrain/ca/ca.crt
             - --token-file
             - /etc/cotrain/token/token
+            - --metrics-addr
+            - 0.0.0.0:9100
+          ports:
+            - name: metrics
+              containerPort: 9100
+              protocol: TCP
           env:
+            # The learner (one rank): its Service. With COTRAIN_LEARNER_RANKS > 1 the entrypoint
+            # lists cotrain-learner-R.cotrain-learner-headless:50051 for every rank R instead.
+            - name: COTRAIN_LEARNER
+              value: cotrain-learner:50051
+            - name: COTRAIN_LEARNER_RANKS   # = the learner StatefulSet's replicas
+              value: "1"
             - name: POD_NAME
               valueFrom:
                 fieldRef:

@@ -1,7 +1,11 @@
-# The learner: exactly one replica (a StatefulSet never runs two pods of one identity at once, so
-# two learners never write the same run directory). Its run directory (checkpoints, metrics.csv,
-# export/) is the PersistentVolumeClaim run-cotrain-learner-0, kept when the pod or the StatefulSet
-# goes away; learner-entrypoint.sh adds --resume when it holds a complete checkpoint.
+# The learner: one replica per learner rank (a StatefulSet never runs two pods of one identity at
+# once, so two learners never write the same run directory). Rank 0's run directory (checkpoints,
+# metrics.csv, export/) is the PersistentVolumeClaim run-cotrain-learner-0, kept when the pod or the
+# StatefulSet goes away; learner-entrypoint.sh adds --resume when it holds a complete checkpoint.
+# N data-parallel ranks (docs/cluster.md, "Learner ranks"): set replicas and COTRAIN_WORLD_SIZE
+# to N together (and the actors' COTRAIN_LEARNER_RANKS); pod cotrain-learner-R is rank R, and the
+# ranks meet at rank 0's stable name on the headless Service. Pods start in parallel: rank 0 is
+# not Ready until every rank has joined. Every rank serves Prometheus metrics on :9100.
 apiVersion: apps/v1
 kind: StatefulSet
 metadata:
@@ -11,7 +15,7 @@ metadata:
 spec:
   replicas: 1
   serviceName: cotrain-learner-headless
-  podManagementPolicy: OrderedReady
+  podManagementPolicy: Parallel   # ranks wait for each other before they are Ready
   persistentVolumeClaimRetentionPolicy:
     whenDeleted: Retain
     whenScaled: Retain
@@ -22,6 +26,10 @@ spec:
     metadata:
       labels:
         app.kubernetes.io/name: cotrain-learner
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9100"
+        prometheus.io/path: /metrics
     spec:
       # SIGTERM makes the learner write a checkpoint before it exits: give it time.
       terminationGracePeriodSeconds: 120
@@ -56,12 +64,32 @@ spec:
             # grpc.health.v1 only, plaintext and without the token, for the kubelet's probes.
             - --health-addr
             - 0.0.0.0:8081
+            # Prometheus metrics (plaintext HTTP, read-only figures of the run).
+            - --metrics-addr
+            - 0.0.0.0:9100
+          env:
+            - name: COTRAIN_WORLD_SIZE   # learner ranks: = replicas
+              value: "1"
+            - name: POD_NAME             # cotrain-learner-R: rank R
+              valueFrom:
+                fieldRef:
+                  fieldPath: metadata.name
+            - name: POD_IP               # where the other ranks reach this one (--group-host)
+              valueFrom:
+                fieldRef:
+                  fieldPath: status.podIP
           ports:
             - name: grpc
               containerPort: 50051
               protocol: TCP
             - name: health
               containerPort: 8081
+              protocol: TCP
+            - name: rendezvous           # rank 0 serves the ranks' rendezvous here
+              containerPort: 29400
+              protocol: TCP
+            - name: metrics
+              containerPort: 9100
               protocol: TCP
           # The kubelet's gRPC probe speaks neither TLS nor tokens: it checks the plaintext
           # health-only port (--health-addr), which serves grpc.health.v1 and nothing else.
