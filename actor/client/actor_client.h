@@ -27,7 +27,7 @@ struct ActorOptions {
   // Unreachable this long -> the next address, s. Longer than a restart of the learner group
   // takes, so that actors return to their home rank (a rank without actors stalls the group).
   double failover_s = 60.0;
-  int envs = 64;             // E
+  int envs = 64;  // E
   uint64_t seed = 0;
   std::string name;               // for the learner's logs; default "host:pid"
   int max_message_mb = 64;        // receive/send limit until the learner's value is known, MiB
