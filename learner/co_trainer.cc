@@ -77,6 +77,7 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     if (!r.status.ok()) return r;
     if (counts[kExchangeStops] > 0) {
       r.peer_stopped = true;
+      r.peer_failed = counts[kExchangeFailures] > 0;
       return r;
     }
     r.trained_steps = static_cast<int64_t>(counts[kExchangeSteps]);
@@ -116,10 +117,11 @@ Status CoTrainer::ExchangeIteration(double* counts) {
   return group_->control->SumDoubles(counts, kExchangeSlots);
 }
 
-Status CoTrainer::AnnounceStop() {
+Status CoTrainer::AnnounceStop(bool failed) {
   if (group_ == nullptr) return OkStatus();
   double counts[kExchangeSlots] = {};
   counts[kExchangeStops] = 1.0;
+  counts[kExchangeFailures] = failed ? 1.0 : 0.0;
   return ExchangeIteration(counts);
 }
 

@@ -42,8 +42,10 @@ struct TrainReport {
   // With learner ranks: a collective failed (the run cannot go on; no update happened unless
   // it failed mid-update, and then this rank's weights are no longer the group's) ...
   Status status;
-  // ... or another rank announced that it stops (CoTrainer::AnnounceStop): nothing was trained.
+  // ... or another rank announced that it stops (CoTrainer::AnnounceStop): nothing was trained;
+  // peer_failed: it stops on an error of its own (logged there), not at a stop.
   bool peer_stopped = false;
+  bool peer_failed = false;
   int64_t local_steps = 0;  // env steps of this rank's batch (trained_steps: of all ranks')
 };
 
@@ -75,8 +77,9 @@ class CoTrainer {
   // Compares checksums of both agents' weights with rank 0's; FailedPrecondition naming the
   // ranks whose weights differ.
   Status VerifyIdenticalWeights();
-  // This rank stops: the others' next Train returns with peer_stopped set, and nothing trained.
-  Status AnnounceStop();
+  // This rank stops (`failed`: on an error of its own): the others' next Train returns with
+  // peer_stopped (and peer_failed) set, and nothing trained.
+  Status AnnounceStop(bool failed = false);
 
   // Inference weights of both policies, at version(), with the pool's entries
   // (PolicyWeights::pool).
@@ -120,7 +123,13 @@ class CoTrainer {
   LearnerGroup* group_ = nullptr;
   // The per-iteration exchange, summed over the ranks: env steps and fragments of each rank's
   // batch, and how many ranks stop (AnnounceStop).
-  enum ExchangeSlot { kExchangeSteps, kExchangeFragments, kExchangeStops, kExchangeSlots };
+  enum ExchangeSlot {
+    kExchangeSteps,
+    kExchangeFragments,
+    kExchangeStops,
+    kExchangeFailures,
+    kExchangeSlots
+  };
   Status ExchangeIteration(double* counts);
 };
 

@@ -116,9 +116,9 @@ double TrainingDriver::allreduce_seconds() const {
   return o_.group == nullptr ? 0.0 : o_.group->seconds();
 }
 
-Status TrainingDriver::StopHere() {
+Status TrainingDriver::StopHere(bool failed) {
   if (o_.group == nullptr) return OkStatus();
-  return trainer_.AnnounceStop();
+  return trainer_.AnnounceStop(failed);
 }
 
 Status TrainingDriver::Start(BatchSource* source) {
@@ -223,13 +223,22 @@ Status TrainingDriver::Run(BatchSource* source) {
       return OkStatus();
     }
     batch = TrainBatch{};
-    if (!source->Next(trainer_.version(), &batch)) return StopHere();
+    if (!source->Next(trainer_.version(), &batch)) {
+      const Status failure = source->Failure();
+      COTRAIN_RETURN_IF_ERROR(StopHere(/*failed=*/!failure.ok()));
+      return failure;
+    }
     window_.Add(batch.episodes);
     episodes_ += static_cast<int64_t>(batch.episodes.size());
     wait_seconds_ += batch.wait_seconds;
 
     const TrainReport r = trainer_.Train(batch.fragments);
     COTRAIN_RETURN_IF_ERROR(r.status);
+    if (r.peer_stopped && r.peer_failed) {
+      return Unavailable(
+          "another learner rank stopped on an error (see its log); the group cannot go on "
+          "(resume every rank with --resume)");
+    }
     if (r.peer_stopped) {
       stopped_by_peer_ = true;
       Say(o_.info, "another learner rank stopped: stopping too");

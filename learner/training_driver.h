@@ -61,6 +61,8 @@ class BatchSource {
   // After an update: hands the new weights to whoever samples.
   virtual Status Publish(const PolicyWeights& weights) = 0;
   virtual SourceStats Stats() = 0;
+  // Why Next() returned false when that was not a stop (the stop flag): OK when it was.
+  virtual Status Failure() const { return OkStatus(); }
   // Counters saved with every checkpoint (state.json "extra") and given back on resume.
   virtual CoTrainer::ExtraCounters SavedCounters() const { return {}; }
   virtual void RestoreCounters(const CoTrainer::ExtraCounters& /*saved*/) {}
@@ -146,8 +148,8 @@ class TrainingDriver {
   double last_allreduce_seconds_ = 0.0;  // allreduce_seconds() at the previous metrics row
   // Rank 0, or no group: the rank that keeps the run's files.
   bool lead() const { return o_.group == nullptr || o_.group->rank() == 0; }
-  // The loop ends on this rank's own account: tells the other ranks (if any).
-  Status StopHere();
+  // The loop ends on this rank's own account (`failed`: an error): tells the other ranks (if any).
+  Status StopHere(bool failed = false);
 };
 
 // Keeps the header and the rows of metrics.csv up to `iteration`: later rows describe iterations

@@ -37,15 +37,22 @@ std::string MakeRunId() {
 // are together, those acted by weights more than service.max_policy_lag versions old dropped (0
 // in sync mode). Each fragment is acknowledged once the trainer is done with it: at once when it
 // is dropped or waits for more, after the new weights are published when it completed a batch.
+// With idle_limit_s > 0 (learner ranks: the other ranks wait for this one's batch in every update)
+// a batch that gets no fragment at all for that long ends the run with failure() set.
 class ServiceBatchSource : public BatchSource {
  public:
   ServiceBatchSource(LearnerService* service, const Config& config, const std::atomic<bool>* stop,
-                     LearnerSummary* summary)
+                     LearnerSummary* summary, int rank, double idle_limit_s)
       : service_(service),
         batch_steps_(config.ppo.train_batch_size),
         max_lag_(config.service.sync ? 0 : config.service.max_policy_lag),
         stop_(stop),
-        summary_(summary) {}
+        summary_(summary),
+        rank_(rank),
+        idle_limit_s_(idle_limit_s) {}
+
+  // Why Next() returned false when that was not a stop: no fragment within idle_limit_s.
+  Status Failure() const override { return failure_; }
 
   Status Begin(const CoTrainer& trainer) override {
     service_->PublishWeights(trainer.Weights());
@@ -54,15 +61,30 @@ class ServiceBatchSource : public BatchSource {
 
   bool Next(int64_t version, TrainBatch* batch) override {
     const auto start = Clock::now();
+    auto last_fragment = start;
     lag_sum_ = lag_n_ = lag_max_ = 0;
     while (true) {
-      if (stop_ != nullptr && stop_->load()) {
+      const bool idle =
+          idle_limit_s_ > 0 &&
+          std::chrono::duration<double>(Clock::now() - last_fragment).count() > idle_limit_s_;
+      if (idle) {
+        failure_ = Unavailable(
+            "learner rank " + std::to_string(rank_) + ": no fragment from any actor for " +
+            std::to_string(static_cast<int>(idle_limit_s_)) +
+            " s (3/4 of --group-timeout) while the other learner ranks wait for this rank's batch "
+            "(" +
+            std::to_string(service_->NumRegisteredActors()) +
+            " actors registered): every rank needs actors of its own; start them, then resume "
+            "every rank with --resume");
+      }
+      if (idle || (stop_ != nullptr && stop_->load())) {
         summary_->fragments_unused += static_cast<int64_t>(batch->fragments.size());
         summary_->steps_unused += batch->steps;
         return false;
       }
       QueuedFragment q;
       if (!service_->PopFragment(&q, std::chrono::milliseconds(100))) continue;
+      last_fragment = Clock::now();
       const int64_t steps = q.fragment.env_steps();
       received_steps_ += steps;
       summary_->steps_received += steps;
@@ -144,6 +166,9 @@ class ServiceBatchSource : public BatchSource {
   int64_t max_lag_;
   const std::atomic<bool>* stop_;
   LearnerSummary* summary_;
+  int rank_;
+  double idle_limit_s_;
+  Status failure_;
   std::pair<std::string, uint64_t> pending_ack_;
   // Over the whole run (restored on resume).
   int64_t dropped_steps_ = 0, dropped_fragments_ = 0, received_steps_ = 0;
@@ -256,7 +281,10 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   so.queue_capacity = static_cast<size_t>(cfg.service.rollout_queue_fragments);
   so.token = o.security.token;
   LearnerService service(so);
-  ServiceBatchSource source(&service, cfg, o.stop, &summary);
+  ServiceBatchSource source(&service, cfg, o.stop, &summary, o.group.rank,
+                            // Shorter than the others' wait for this rank in the next
+                            // exchange, so that they hear this rank's stop, not a timeout.
+                            o.group.world_size > 1 ? 0.75 * o.group.timeout_s : 0.0);
   std::unique_ptr<LearnerGroup> group;
   if (o.group.world_size > 1) {
     spdlog::info("learner rank {} of {}: meeting the other ranks at {}", o.group.rank,

@@ -39,8 +39,10 @@ Ranks Prepare(const std::string& name, int checkpoint_every) {
   return k;
 }
 
-// Starts both ranks (and, the first time, one actor per rank on the port it reports).
-void Start(Ranks* k, bool resume, int delay_ms) {
+// Starts both ranks (and, the first time, one actor per rank on the port it reports; with
+// `actor_of_rank_1` false none for rank 1).
+void Start(Ranks* k, bool resume, int delay_ms, int group_timeout_s = 20,
+           bool actor_of_rank_1 = true) {
   for (int r = 0; r < 2; ++r) {
     const fs::path port_file = k->dir / ("rank" + std::to_string(r) + ".port");
     fs::remove(port_file);
@@ -60,7 +62,7 @@ void Start(Ranks* k, bool resume, int delay_ms) {
                                      "--rendezvous",
                                      "127.0.0.1:" + std::to_string(k->rendezvous),
                                      "--group-timeout",
-                                     "20",
+                                     std::to_string(group_timeout_s),
                                      "--threads",
                                      "1",
                                      "--debug-train-delay-ms",
@@ -77,6 +79,7 @@ void Start(Ranks* k, bool resume, int delay_ms) {
     // A running actor reconnects by itself; one whose rank stopped it (an error ends a learner's
     // sessions with Stop) is started again.
     if (k->actor[r] > 0 && Poll(k->actor[r]) == -1) continue;
+    if (r == 1 && !actor_of_rank_1) continue;
     k->actor[r] = Spawn({Bin("cotrain-actor"), "--learner", "127.0.0.1:" + std::to_string(port),
                          "--envs", "16", "--seed", std::to_string(r + 1), "--give-up-after", "30"},
                         k->dir / ("actor" + std::to_string(r) + ".log"));
@@ -142,6 +145,23 @@ TEST(LearnerRanksTest, AKilledRankStopsTheOtherByNameAndResumeFinishesTheRun) {
   const std::string resumed = Slurp(k.Log(0));
   EXPECT_NE(resumed.find("resumed from "), std::string::npos) << resumed;
   EXPECT_GE(LastEnvSteps(k.RunDir(0) / "metrics.csv", nullptr), kBudget);
+}
+
+// A rank without actors would hold the group up in every update: after 3/4 of --group-timeout
+// it stops, naming the cause, and the other rank stops too with an error (not exit 0, not a hang).
+TEST(LearnerRanksTest, ARankWithoutActorsStopsTheGroupWithAnErrorNamingTheCause) {
+  Ranks k = Prepare("no_actors", 100);
+  ASSERT_NO_FATAL_FAILURE(Start(&k, false, 0, /*group_timeout_s=*/4, /*actor_of_rank_1=*/false));
+  const int rc1 = WaitFor(k.learner[1], 60);
+  const int rc0 = WaitFor(k.learner[0], 30);
+  const std::string log0 = Slurp(k.Log(0)), log1 = Slurp(k.Log(1));
+  EXPECT_EQ(rc1, 1) << log1;
+  EXPECT_NE(log1.find("learner rank 1: no fragment from any actor for 3 s"), std::string::npos)
+      << log1;
+  EXPECT_NE(log1.find("every rank needs actors of its own"), std::string::npos) << log1;
+  EXPECT_EQ(rc0, 1) << log0;
+  EXPECT_NE(log0.find("another learner rank stopped on an error"), std::string::npos) << log0;
+  EXPECT_EQ(WaitFor(k.actor[0], 60), 0);  // told to stop by rank 0
 }
 
 }  // namespace
