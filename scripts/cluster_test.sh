@@ -145,7 +145,7 @@ log "plaintext listen on $NET.1 refused (exit $rc)"
 # and the reconnection whatever the machine's speed.
 ip netns exec "${P}-l" "$BIN/cotrain-learner" --config "$CONFIG" --listen "$LADDR" --run-dir "$RUN" \
   --steps "$STEPS" --tls-cert "$CERTS/server.pem" --tls-key "$CERTS/server.key" \
-  --token-file "$CERTS/token" --debug-train-delay-ms "$DELAY_MS" >"$OUT/learner.log" 2>&1 &
+  --token-file "$CERTS/token" --threads 1 --debug-train-delay-ms "$DELAY_MS" >"$OUT/learner.log" 2>&1 &
 LPID=$!
 PIDS+=("$LPID")
 ip netns exec "${P}-a1" "$BIN/cotrain-actor" --learner "$LADDR" --envs "$ENVS" --seed 1000 \
@@ -253,7 +253,7 @@ GIVE_UP=30
 CUT2=20                  # < GIVE_UP, > the actors' keepalive (5 s ping + 5 s timeout)
 ip netns exec "${P}-l" "$BIN/cotrain-learner" --config "$CONFIG" --listen "$LADDR" --run-dir "$RUN2" \
   --steps 100000000 --tls-cert "$CERTS/server.pem" --tls-key "$CERTS/server.key" \
-  --token-file "$CERTS/token" --debug-train-delay-ms "$DELAY_MS" >"$OUT/learner2.log" 2>&1 &
+  --token-file "$CERTS/token" --threads 1 --debug-train-delay-ms "$DELAY_MS" >"$OUT/learner2.log" 2>&1 &
 L2=$!
 PIDS+=("$L2")
 for h in a1 a2; do
@@ -352,7 +352,10 @@ K0=${PIDS[-1]}
 start_rank 1 l2 "$R1" "$M1" rank1.log --resume
 K1=${PIDS[-1]}
 # a1 was told to stop by rank 0 as it stopped (a Deployment would restart it): start it again.
-alive "$C1" || { wait "$C1" || true; start_ranks_actor a1 0 2 ranks-actor-a1.log; C1=${PIDS[-1]}; }
+kill -TERM "$C1" 2>/dev/null || true
+wait "$C1" || true
+start_ranks_actor a1 0 2 ranks-actor-a1.log
+C1=${PIDS[-1]}
 wait "$K0" && k0rc=0 || k0rc=$?
 wait "$K1" && k1rc=0 || k1rc=$?
 wait "$C1" && c1rc=0 || c1rc=$?
