@@ -1,4 +1,7 @@
 # One test target per folder of the code. Folders below add theirs with cotrain_test().
+# scripts/test.sh runs ctest -j2, and every test that computes holds RESOURCE_LOCK cpu: they run
+# one at a time, as on one core each, while tests that mostly wait (cluster_netns: link cuts and
+# timeouts) and quick static checks run beside them. A new computing test takes the lock too.
 # COMPUTE: the binary runs LibTorch; its main sets the compute threads as every main() does.
 add_library(cotrain_test_compute_main STATIC testing/compute_main.cc)
 target_link_libraries(cotrain_test_compute_main PUBLIC cotrain_nn GTest::gtest)
@@ -13,7 +16,8 @@ function(cotrain_test name)
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gmock ${main}
                         cotrain_warnings)
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60
-                       PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin")
+                       PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
+                                  RESOURCE_LOCK cpu)
 endfunction()
 
 cotrain_test(config_test SOURCES config/config_test.cc LIBS cotrain_config)
@@ -28,7 +32,7 @@ target_precompile_headers(tools_test REUSE_FROM cotrain_nn)  # exploit_test incl
 # where it cannot mount).
 add_test(NAME disk_full COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_disk_full.py)
 set_tests_properties(disk_full PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
-                     SKIP_RETURN_CODE 77 TIMEOUT 600)
+                     SKIP_RETURN_CODE 77 TIMEOUT 600 RESOURCE_LOCK cpu)
 
 foreach(dir nn learner actor service explain deploy repro frozen pool metrics)
   add_subdirectory(${dir})
@@ -45,6 +49,7 @@ add_test(NAME format COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh
 
 add_test(NAME trace_matches_independent_model COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/trace_check.sh
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(trace_matches_independent_model PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin")
+set_tests_properties(trace_matches_independent_model PROPERTIES
+                     ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin" RESOURCE_LOCK cpu)
 
 add_subdirectory(fuzz)

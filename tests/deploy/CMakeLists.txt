@@ -7,7 +7,8 @@ set_tests_properties(deploy_manifests PROPERTIES TIMEOUT 300 LABELS deploy)
 
 # Multi-host test on one machine (scripts/cluster_test.sh): learner and two actor hosts in network
 # namespaces of its own, TLS + token, one actor's link cut and restored mid-run. Needs root (CI runs
-# as root); elsewhere it exits 77 and CTest reports it as skipped, not passed.
+# as root); elsewhere it exits 77 and CTest reports it as skipped, not passed. It mostly waits, so it
+# does not take the cpu lock (tests/CMakeLists.txt) and runs beside the computing tests.
 add_test(NAME cluster_netns COMMAND ${PROJECT_SOURCE_DIR}/scripts/cluster_test.sh
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(cluster_netns PROPERTIES

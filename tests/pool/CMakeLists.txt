@@ -6,3 +6,4 @@ target_precompile_headers(pool_test REUSE_FROM cotrain_nn)
 add_test(NAME pool_robustness_table
          COMMAND /usr/bin/python3 -m unittest discover -s tests/pool -p "test_*.py" -v
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(pool_robustness_table PROPERTIES RESOURCE_LOCK cpu)

@@ -11,6 +11,6 @@ add_test(NAME repro_pipeline
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(repro_pipeline PROPERTIES
                      ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin;MPLBACKEND=Agg"
-                     TIMEOUT 480)
+                     TIMEOUT 480 RESOURCE_LOCK cpu)
 # The pipeline test runs the cotrain binary.
 add_dependencies(periodic_eval_test cotrain)
