@@ -249,11 +249,13 @@ grep -q "learner done" "$OUT/learner.log" || fail "the learner's log has no fina
 
 # --- the learner's link cut: the actors retry, and give up only after --give-up-after ----------------
 RUN2="$OUT/run2"
+# Only the connections matter here: a slow learner (1 s per iteration) keeps its CPU for the
+# tests that run beside this one.
 GIVE_UP=30
 CUT2=20                  # < GIVE_UP, > the actors' keepalive (5 s ping + 5 s timeout)
 ip netns exec "${P}-l" "$BIN/cotrain-learner" --config "$CONFIG" --listen "$LADDR" --run-dir "$RUN2" \
   --steps 100000000 --tls-cert "$CERTS/server.pem" --tls-key "$CERTS/server.key" \
-  --token-file "$CERTS/token" --threads 1 --debug-train-delay-ms "$DELAY_MS" >"$OUT/learner2.log" 2>&1 &
+  --token-file "$CERTS/token" --threads 1 --debug-train-delay-ms 1000 >"$OUT/learner2.log" 2>&1 &
 L2=$!
 PIDS+=("$L2")
 for h in a1 a2; do

@@ -2,18 +2,36 @@
 # Runs every libFuzzer target for SECONDS each (default 60) on a copy of the committed corpus.
 # Builds with clang into build-fuzz/. New crashes land in build-fuzz/artifacts/<target>/; add them
 # to tests/fuzz/regressions/<target>/ once fixed so that ./scripts/test.sh replays them.
-# Usage: scripts/fuzz.sh [SECONDS]
+# Usage: scripts/fuzz.sh [SECONDS]      build, then run each target for SECONDS
+#        scripts/fuzz.sh --build-only   only build (scripts/test.sh, before ctest)
+#        scripts/fuzz.sh --no-build S   only run, on what was built (CTest fuzz_brief); exit 77,
+#                                       reported as skipped, when the targets were not built
 set -euo pipefail
 cd "$(dirname "$0")/.."
+BUILD_STEP=1
+RUN_STEP=1
+case "${1:-}" in
+  --build-only) RUN_STEP=0; shift ;;
+  --no-build) BUILD_STEP=0; shift ;;
+esac
 SECONDS_EACH=${1:-60}
 BUILD=${COTRAIN_FUZZ_BUILD_DIR:-build-fuzz}
 if ! command -v clang++ >/dev/null; then
   echo "fuzz: clang++ is missing (Debian package clang)" >&2
   exit 2
 fi
-CC=clang CXX=clang++ cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOTRAIN_FUZZ=ON >/dev/null
 targets=(config fragment hello checkpoint)
-cmake --build "$BUILD" -j2 --target "${targets[@]/#/fuzz_}" fuzz_make_seeds >/dev/null
+if [[ $BUILD_STEP -eq 1 ]]; then
+  CC=clang CXX=clang++ cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOTRAIN_FUZZ=ON >/dev/null
+  cmake --build "$BUILD" -j2 --target "${targets[@]/#/fuzz_}" fuzz_make_seeds >/dev/null
+fi
+[[ $RUN_STEP -eq 1 ]] || exit 0
+for t in "${targets[@]}"; do
+  if [[ ! -x "$BUILD/bin/fuzz_$t" ]]; then
+    echo "fuzz: $BUILD/bin/fuzz_$t not built (scripts/fuzz.sh --build-only); not run" >&2
+    exit 77
+  fi
+done
 status=0
 for t in "${targets[@]}"; do
   work="$BUILD/corpus/$t"

@@ -28,11 +28,9 @@ if [ "${1:-}" = "--sanitize" ]; then
 fi
 ./scripts/check_format.sh
 ./scripts/build.sh
+# The libFuzzer targets (clang, build-fuzz/): CTest's fuzz_brief runs each for
+# COTRAIN_CI_FUZZ_SECONDS (default 10) beside the computing tests.
+./scripts/fuzz.sh --build-only
 # -j2: the computing tests run one at a time (RESOURCE_LOCK cpu, tests/CMakeLists.txt), beside
 # them the ones that mostly wait.
 (cd build && ctest -j2 --output-on-failure "$@")
-# Every libFuzzer target briefly (longer runs: ./scripts/fuzz.sh SECONDS); skipped when ctest was
-# given a filter, so that `./scripts/test.sh -R Ekf` stays quick.
-if [ $# -eq 0 ]; then
-  ./scripts/fuzz.sh "${COTRAIN_CI_FUZZ_SECONDS:-10}"
-fi

@@ -22,3 +22,13 @@ endforeach()
 
 add_executable(fuzz_make_seeds make_seeds.cc)
 target_link_libraries(fuzz_make_seeds PRIVATE cotrain_learner_service cotrain_wire)
+
+# Every libFuzzer target briefly (COTRAIN_CI_FUZZ_SECONDS each, default 10) on what
+# `scripts/fuzz.sh --build-only` built into build-fuzz/ (scripts/test.sh does, before ctest);
+# skipped (77) where it was not built. One core: it runs beside the computing tests (no cpu lock).
+if(NOT COTRAIN_FUZZ)
+  add_test(NAME fuzz_brief
+           COMMAND sh -c "exec scripts/fuzz.sh --no-build \"\${COTRAIN_CI_FUZZ_SECONDS:-10}\""
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(fuzz_brief PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+endif()
