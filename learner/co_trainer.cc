@@ -90,7 +90,13 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
                                   !IsFrozen(config_, AgentId::kTarget)};
   for (int a = 0; a < kNumAgents; ++a) r.trained[a] = train[a] && r.trained_steps > 0;
   if (r.trained_steps > 0) {
-    if (config_.train.num_threads >= 2 && train[0] && train[1]) {
+    // Two agent threads when the budget has two, and with learner ranks whatever the budget:
+    // each agent has its own channel, so while one agent's thread waits (blocked, not spinning)
+    // for its gradients' all-reduce the other agent's thread computes. (Measured with one thread
+    // per rank, configs/paper.yaml, 2 ranks on 2 vCPUs: 0.70 of the wall time of the agents in
+    // turn; against one rank 0.81, where a token letting only one of the two compute at a time
+    // gave 0.93; docs/cluster.md.)
+    if ((config_.train.num_threads >= 2 || group_ != nullptr) && train[0] && train[1]) {
       std::thread other(
           [&] { r.agents[1] = learners_[1]->Train(frags[1], lr, rngs_[1], frags[0]); });
       r.agents[0] = learners_[0]->Train(frags[0], lr, rngs_[0], frags[1]);
