@@ -27,6 +27,7 @@
 #include "common/config/config.h"
 #include "common/nn/checkpoint_layout.h"
 #include "common/util/metrics_exporter.h"
+#include "learner/gloo_group.h"
 #include "learner/server/learner_run.h"
 #include "tests/testing/configs.h"
 #include "tests/testing/process.h"
@@ -176,20 +177,6 @@ TEST(LearnerInProcessTest, OpponentPoolSnapshotsReachTheActorAndEpisodesComeBack
   fs::remove_all(dir);
 }
 
-// A loopback port nobody listens on (bound, then closed): connections to it are refused.
-int DeadPort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  addr.sin_port = 0;
-  EXPECT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
-  socklen_t len = sizeof(addr);
-  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
-  close(fd);
-  return ntohs(addr.sin_port);
-}
-
 TEST(LearnerOrderTest, HomeLeadsThenTheRestInTurn) {
   const std::vector<std::string> a = {"a:1", "b:2", "c:3"};
   EXPECT_EQ(actor::LearnerOrder(a, 0, "x"), a);
@@ -216,7 +203,7 @@ TEST(LearnerInProcessTest, AnActorWhoseHomeRankIsDownMovesToTheNextAddress) {
   o.quiet = true;
   LearnerThread learner(o);
   actor::ActorOptions a;
-  a.learner = "127.0.0.1:" + std::to_string(DeadPort());
+  a.learner = "127.0.0.1:" + std::to_string(FreeLoopbackPort());  // nobody listens there
   a.other_learners = {"127.0.0.1:" + std::to_string(learner.port)};
   a.failover_s = 0.5;
   a.hello_deadline_s = 1;
