@@ -14,6 +14,8 @@
 # Resumable: a run with an export and an eval JSON is skipped; a run with an export only is
 # evaluated; a partial run is resumed from its latest checkpoint (train-local --resume) or
 # restarted. Parameters are recorded in OUT/params.txt; a rerun with different ones is refused.
+# Environment: COTRAIN_BIN (default build/bin); COTRAIN_TRAIN_SH_ARGS, further arguments of
+# scripts/train.sh with --trainer service (e.g. "--learners 2 --actors 2": learner ranks).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -131,7 +133,10 @@ train_one() {  # runs in a subshell; output to the run's train.log
     if [[ -d "$dir/checkpoints" ]] && ! exported "$k"; then
       rm -rf "$dir/checkpoints" "$dir/metrics.csv"
     fi
-    COTRAIN_BUILD_DIR="$(dirname "$BIN")" exec "$ROOT/scripts/train.sh" --steps "$STEPS" --seed "$seed" --run-dir "$dir" --config "$CONFIG"
+    local extra=()
+    read -r -a extra <<< "${COTRAIN_TRAIN_SH_ARGS:-}"
+    COTRAIN_BUILD_DIR="$(dirname "$BIN")" exec "$ROOT/scripts/train.sh" --steps "$STEPS" --seed "$seed" --run-dir "$dir" --config "$CONFIG" \
+      "${extra[@]}"
   else
     local resume=()
     compgen -G "$dir/checkpoints/ckpt-*" > /dev/null && resume=(--resume)
