@@ -16,7 +16,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
-#include <functional>
 #include <limits>
 #include <map>
 #include <regex>
@@ -25,6 +24,8 @@
 #include <thread>
 #include <vector>
 
+#include "tests/testing/process.h"
+
 namespace cotrain {
 namespace {
 
@@ -32,16 +33,6 @@ using Clock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
 
 constexpr auto kDeadline = 5s;  // generous bound for anything the tests wait for
-
-// Polls `cond` every few milliseconds until it holds or `timeout` passes; returns its last value.
-bool WaitUntil(const std::function<bool()>& cond, Clock::duration timeout = kDeadline) {
-  const auto deadline = Clock::now() + timeout;
-  while (!cond()) {
-    if (Clock::now() >= deadline) return cond();
-    std::this_thread::sleep_for(5ms);
-  }
-  return true;
-}
 
 std::vector<std::string> Lines(const std::string& text) {
   std::vector<std::string> out;
@@ -484,7 +475,7 @@ TEST_F(MetricsHttpServerTest, SilentClientDoesNotStopTheNextOneFromBeingServed) 
 
   const int silent = Connect(server->port());
   ASSERT_GE(silent, 0);
-  ASSERT_TRUE(WaitUntil([&] { return server->connections_accepted() == 1; }));
+  ASSERT_TRUE(testproc::WaitUntil([&] { return server->connections_accepted() == 1; }, 5.0));
   const auto start = Clock::now();
   const HttpResponse r = Exchange(server->port(), Get("/metrics"), 3s);
   const auto elapsed = Clock::now() - start;
@@ -504,7 +495,7 @@ TEST_F(MetricsHttpServerTest, StopIsPromptWhileASilentClientIsConnected) {
   const int port = server->port();
   const int silent = Connect(port);
   ASSERT_GE(silent, 0);
-  ASSERT_TRUE(WaitUntil([&] { return server->connections_accepted() == 1; }));
+  ASSERT_TRUE(testproc::WaitUntil([&] { return server->connections_accepted() == 1; }, 5.0));
   const auto start = Clock::now();
   server->Stop();
   EXPECT_LT(Clock::now() - start, 500ms);
@@ -525,7 +516,7 @@ TEST_F(MetricsHttpServerTest, DestructorStopsAServerInUse) {
   ASSERT_NE(server, nullptr);
   const int silent = Connect(server->port());
   ASSERT_GE(silent, 0);
-  ASSERT_TRUE(WaitUntil([&] { return server->connections_accepted() == 1; }));
+  ASSERT_TRUE(testproc::WaitUntil([&] { return server->connections_accepted() == 1; }, 5.0));
   const auto start = Clock::now();
   server.reset();
   EXPECT_LT(Clock::now() - start, 500ms);
