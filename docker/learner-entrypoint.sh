@@ -11,10 +11,13 @@
 # and every file next to it (common/nn/checkpoint_files.h). The learner itself picks the latest
 # complete one and skips partial ones.
 #
-# When the learner exits 0 with RUN_DIR/export/{observer,target}.pt present (the step budget was
-# reached) this script writes RUN_DIR/DONE; a later start with DONE present exits 0 at once instead
-# of retraining (the orchestrator restarts exited containers). Set COTRAIN_FORCE_START=1, or remove
-# DONE, to start anyway (e.g. after raising the step budget).
+# When the learner exits 0 having written RUN_DIR/BUDGET_REACHED (the group stopped at the step
+# budget, and rank 0 has checkpointed and exported) this script writes RUN_DIR/DONE;
+# a later start with DONE present exits 0 at once instead of retraining (the orchestrator restarts
+# exited containers). Every rank does so in its own run dir (its own volume), so once the run is
+# complete no rank r > 0 waits at the rendezvous for a rank 0 that will not come. Set
+# COTRAIN_FORCE_START=1, or remove DONE from every rank's volume, to start anyway (e.g. after
+# raising the step budget).
 #
 # Learner ranks (docs/cluster.md, "Learner ranks"): with COTRAIN_WORLD_SIZE=N > 1 and no
 # --world-size flag, this replica is rank R = the number after the last '-' of its name (POD_NAME,
@@ -44,8 +47,12 @@ done
 world=${COTRAIN_WORLD_SIZE:-1}
 case "$world" in ''|*[!0-9]*) echo "learner-entrypoint: COTRAIN_WORLD_SIZE '$world' is not a positive integer" >&2; exit 2 ;; esac
 has_world=0
+rank=0
+prev=""
 for a in "$@"; do
-  case "$a" in --world-size|--world-size=*) has_world=1 ;; esac
+  case "$a" in --world-size|--world-size=*) has_world=1 ;; --rank=*) rank=${a#--rank=} ;; esac
+  case "$prev" in --rank) rank=$a ;; esac
+  prev=$a
 done
 if [ "$world" -gt 1 ] && [ "$has_world" = 0 ]; then
   name=${POD_NAME:-$(uname -n)}
@@ -95,6 +102,8 @@ if [ "$resume" = 0 ] && ckpt=$(complete_checkpoint "$run_dir"); then
   set -- "$@" --resume
 fi
 
+# Only this start's learner may mark the budget (it removes the marker itself too).
+rm -f "$run_dir/BUDGET_REACHED"
 echo "learner-entrypoint: cotrain-learner $*" >&2
 # Not exec: the exit status decides DONE. Forward SIGTERM/SIGINT so the learner checkpoints and
 # exits cleanly when the pod is stopped.
@@ -107,8 +116,12 @@ while kill -0 "$child" 2>/dev/null; do
   rc=0
   wait "$child" || rc=$?
 done
-if [ "$rc" = 0 ] && [ -s "$run_dir/export/observer.pt" ] && [ -s "$run_dir/export/target.pt" ]; then
+if [ "$rc" = 0 ] && [ -e "$run_dir/BUDGET_REACHED" ]; then
   date -u +%Y-%m-%dT%H:%M:%SZ > "$run_dir/DONE"
-  echo "learner-entrypoint: step budget reached, exports in $run_dir/export" >&2
+  if [ "$rank" = 0 ]; then
+    echo "learner-entrypoint: step budget reached, exports in $run_dir/export" >&2
+  else
+    echo "learner-entrypoint: step budget reached (rank $rank; rank 0 keeps the run's files)" >&2
+  fi
 fi
 exit "$rc"

@@ -721,7 +721,8 @@ class Checks:
             os.mkdir(bindir)
             for b in ("cotrain-learner", "cotrain-actor"):
                 with open(os.path.join(bindir, b), "w") as f:
-                    f.write('#!/bin/sh\necho "ARGV $*"\n')
+                    # FAKE_MARK=FILE: what the learner writes when the group stops at the budget.
+                    f.write('#!/bin/sh\necho "ARGV $*"\n[ -z "${FAKE_MARK:-}" ] || echo x > "$FAKE_MARK"\n')
                 os.chmod(os.path.join(bindir, b), 0o755)
             env = dict(os.environ, PATH=bindir + ":" + os.environ.get("PATH", "/usr/bin:/bin"))
 
@@ -771,6 +772,35 @@ class Checks:
                                 {"COTRAIN_WORLD_SIZE": "1", "POD_NAME": "cotrain-learner-0"})
             self.ok(rc == 0 and argv is not None and "--world-size" not in argv, rel,
                     f"one rank: expected no --world-size, got argv={argv}")
+            # DONE: on every rank once its learner marks the budget (rank r > 0 keeps no other
+            # file), then no restart trains or waits at the rendezvous again; never without it.
+            for pod, extra in (("cotrain-learner-1", {"COTRAIN_WORLD_SIZE": "2"}),
+                               ("cotrain-learner-0", {"COTRAIN_WORLD_SIZE": "2"}),
+                               ("cotrain-learner-0", {})):
+                d = os.path.join(t, "done-" + pod + "-" + str(len(extra)))
+                os.makedirs(d)
+                e = dict(extra, POD_NAME=pod)
+                rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", d], e)
+                self.ok(rc == 0 and argv is not None and not os.path.exists(os.path.join(d, "DONE")), rel,
+                        f"{pod} {extra}: exit 0 without BUDGET_REACHED (interrupted) must not write DONE, "
+                        f"got rc={rc} {err.strip()}")
+                with open(os.path.join(d, "BUDGET_REACHED"), "w") as fh:
+                    fh.write("stale\n")
+                rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", d], e)
+                self.ok(rc == 0 and not os.path.exists(os.path.join(d, "DONE")), rel,
+                        f"{pod} {extra}: a BUDGET_REACHED left by an earlier start must not make DONE")
+                rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", d],
+                                    dict(e, FAKE_MARK=os.path.join(d, "BUDGET_REACHED")))
+                self.ok(rc == 0 and os.path.exists(os.path.join(d, "DONE")), rel,
+                        f"{pod} {extra}: the learner marked the budget and exited 0: expected DONE, "
+                        f"got rc={rc} {err.strip()}")
+                rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", d], e)
+                self.ok(rc == 0 and argv is None and "DONE" in err, rel,
+                        f"{pod} {extra}: with DONE a restart must exit 0 without starting the learner, "
+                        f"got rc={rc} argv={argv} {err.strip()}")
+                rc, argv, err = run("learner-entrypoint.sh", ["--run-dir", d], dict(e, COTRAIN_FORCE_START="1"))
+                self.ok(rc == 0 and argv is not None, rel,
+                        f"{pod} {extra}: COTRAIN_FORCE_START=1 must start the learner despite DONE")
             rel = "docker/actor-entrypoint.sh"
             rc, argv, err = run("actor-entrypoint.sh", ["--tls-ca", "/ca.crt"],
                                 {"POD_NAME": "a", "COTRAIN_LEARNER_RANKS": "2"})
@@ -1062,6 +1092,11 @@ MUTATIONS = [
      "--resume"),
     ("entrypoint resumes from partial", sub("docker/learner-entrypoint.sh", "[ -s \"$d/$f\" ] || ok=0", "true"),
      "partial checkpoint"),
+    ("entrypoint DONE without the budget marker",
+     sub("docker/learner-entrypoint.sh", '[ "$rc" = 0 ] && [ -e "$run_dir/BUDGET_REACHED" ]', '[ "$rc" = 0 ]'),
+     "must not write DONE"),
+    ("entrypoint keeps a stale budget marker",
+     sub("docker/learner-entrypoint.sh", 'rm -f "$run_dir/BUDGET_REACHED"', "true"), "earlier start"),
     ("actor seeds all equal", sub("docker/actor-entrypoint.sh", '"$name" | cksum', '"x" | cksum'),
      "seeds must differ"),
 ]

@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -31,6 +32,33 @@ std::string MakeRunId() {
                                            .count()),
                 static_cast<int>(getpid()), rd() & 0xffff);
   return buf;
+}
+
+// RUN_DIR/BUDGET_REACHED: written by every rank (ranks r > 0 keep no other file) once the group
+// has stopped at the step budget and, on rank 0, checkpointed and exported; removed at start, so
+// it never outlives the run that wrote it. docker/learner-entrypoint.sh turns it into DONE.
+constexpr char kBudgetMarker[] = "BUDGET_REACHED";
+
+Status WriteBudgetMarker(const std::string& run_dir, int rank, int world_size,
+                         int64_t iterations, int64_t env_steps) {
+  const fs::path path = fs::path(run_dir) / kBudgetMarker;
+  const fs::path tmp = fs::path(run_dir) / (std::string(kBudgetMarker) + ".tmp");
+  const auto now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  char when[32] = {0};
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  std::strftime(when, sizeof(when), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  {
+    std::ofstream out(tmp, std::ios::trunc);
+    out << "rank " << rank << " of " << world_size << ", iteration " << iterations
+        << ", env_steps " << env_steps << ", " << when << "\n";
+    out.close();
+    if (!out) return Internal("cannot write " + tmp.string());
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) return Internal("cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
+  return OkStatus();
 }
 
 // Batches from the actors: fragments off the service's queue until train_batch_size env steps
@@ -251,6 +279,12 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     spdlog::error("cannot create run dir {}: {}", o.run_dir, ec.message());
     return 1;
   }
+  // A marker left by an earlier run in this directory (raised budget, --resume) is not this run's.
+  fs::remove(fs::path(o.run_dir) / kBudgetMarker, ec);
+  if (ec) {
+    spdlog::error("cannot remove {}/{}: {}", o.run_dir, kBudgetMarker, ec.message());
+    return 1;
+  }
   if (const Status st = CheckFrozenAgents(cfg); !st.ok()) {  // the actors load them too
     spdlog::error("bad config: {}", st.message());
     return 2;
@@ -377,6 +411,16 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     spdlog::info("exported {}/{}", driver.export_dir(), ExportedPolicyFiles(cfg));
   }
   summary.exported = driver.exported();
+  if (ok && driver.budget_reached()) {
+    const int rank = group ? o.group.rank : 0, world = group ? o.group.world_size : 1;
+    if (const Status st = WriteBudgetMarker(o.run_dir, rank, world, driver.trainer().counters().iterations,
+                                            driver.trainer().counters().env_steps);
+        !st.ok()) {
+      spdlog::error("step budget reached, but {} (docker/learner-entrypoint.sh would retrain)",
+                    st.message());
+      ok = false;
+    }
+  }
   StopServing(&service, server.get(), health_server.get(), o.stop_grace_s);
 
   const ServiceCounters& c = service.counters();

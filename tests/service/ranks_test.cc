@@ -107,6 +107,9 @@ TEST(LearnerRanksTest, TwoRanksTrainOneRunToTheBudgetAndRankZeroKeepsIt) {
   EXPECT_TRUE(fs::exists(k.RunDir(0) / "checkpoints"));
   EXPECT_FALSE(fs::exists(k.RunDir(1) / "metrics.csv"));  // one run, kept by rank 0 alone
   EXPECT_FALSE(fs::exists(k.RunDir(1) / "checkpoints"));
+  // Every rank marks the budget (docker/learner-entrypoint.sh makes DONE of it), naming itself.
+  EXPECT_NE(Slurp(k.RunDir(0) / "BUDGET_REACHED").find("rank 0 of 2"), std::string::npos);
+  EXPECT_NE(Slurp(k.RunDir(1) / "BUDGET_REACHED").find("rank 1 of 2"), std::string::npos);
   const std::string log0 = Slurp(k.Log(0)), log1 = Slurp(k.Log(1));
   EXPECT_NE(log0.find("learner rank 0 of 2: group connected"), std::string::npos) << log0;
   EXPECT_NE(log0.find("s in the group's collectives"), std::string::npos) << log0;
@@ -135,6 +138,7 @@ TEST(LearnerRanksTest, AKilledRankStopsTheOtherByNameAndResumeFinishesTheRun) {
   const long long before = LastEnvSteps(k.RunDir(0) / "metrics.csv", nullptr);
   ASSERT_GT(before, 0);
   ASSERT_LT(before, kBudget);
+  for (int r = 0; r < 2; ++r) EXPECT_FALSE(fs::exists(k.RunDir(r) / "BUDGET_REACHED")) << r;
 
   k.rendezvous = FreeLoopbackPort();  // the dead group's port may linger in TIME_WAIT
   ASSERT_NO_FATAL_FAILURE(Start(&k, true, 0));
@@ -145,6 +149,7 @@ TEST(LearnerRanksTest, AKilledRankStopsTheOtherByNameAndResumeFinishesTheRun) {
   const std::string resumed = Slurp(k.Log(0));
   EXPECT_NE(resumed.find("resumed from "), std::string::npos) << resumed;
   EXPECT_GE(LastEnvSteps(k.RunDir(0) / "metrics.csv", nullptr), kBudget);
+  for (int r = 0; r < 2; ++r) EXPECT_TRUE(fs::exists(k.RunDir(r) / "BUDGET_REACHED")) << r;
 }
 
 // A rank without actors would hold the group up in every update: after 3/4 of --group-timeout

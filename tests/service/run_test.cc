@@ -460,6 +460,8 @@ TEST(EndToEndTest, LearnerAndTwoActorBinariesThenResume) {
   const std::string log = Slurp(r.dir / "learner.log");
   EXPECT_NE(log.find("step budget reached"), std::string::npos) << log;
   EXPECT_NE(log.find("it 1 |"), std::string::npos) << log;
+  const std::string marker = Slurp(r.dir / "run" / "BUDGET_REACHED");
+  EXPECT_NE(marker.find("rank 0 of 1, iteration 16, env_steps "), std::string::npos) << marker;
 
   // Resume with a larger budget: continues the iterations, appends to metrics.csv.
   const pid_t l2 = StartLearner(&r, 10240, true, "learner2.log", /*wait_for_actors=*/1);
@@ -512,6 +514,7 @@ TEST(EndToEndTest, SigtermCheckpointsStopsActorsAndExitsZero) {
   EXPECT_EQ(WaitFor(a0, 10), 0) << Slurp(r.dir / "actor0.log");
   EXPECT_TRUE(fs::exists(r.dir / "run" / "checkpoints"));
   EXPECT_FALSE(fs::exists(r.dir / "run" / "export"));
+  EXPECT_FALSE(fs::exists(r.dir / "run" / "BUDGET_REACHED"));  // interrupted, not done
   fs::remove_all(r.dir);
 }
 
