@@ -81,7 +81,7 @@ eval:                    # evaluation during training (docs/results.md): determi
   every: 10              # the current, P-controller and random observers vs the current target
   episodes: 20           # per observer, episode i seeded seed + i
   seed: 1000003
-  num_envs: 16
+  num_envs: 64           # env copies stepped together: >= episodes plays each pairing in one round
 service:
   max_policy_lag: 1
   sync: false

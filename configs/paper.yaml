@@ -69,7 +69,7 @@ eval:
   every: 10
   episodes: 20
   seed: 1000003
-  num_envs: 16
+  num_envs: 64
 service:
   max_policy_lag: 1
   sync: false

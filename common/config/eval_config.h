@@ -11,7 +11,8 @@ struct EvalConfig {
   int every = 0;                      // iterations between evaluations; 0 = off
   int episodes = 20;                  // episodes per opponent pairing
   unsigned long long seed = 1000003;  // base seed of evaluation episodes (fixed across the run)
-  int num_envs = 16;  // environment copies stepped together (does not change the numbers)
+  int num_envs = 64;  // environment copies stepped together (does not change the numbers);
+                      // >= episodes plays all of a pairing's episodes in one round
 };
 
 template <class V>

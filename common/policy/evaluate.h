@@ -29,4 +29,13 @@ struct CellResult {
 CellResult Evaluate(Policy& observer, Policy& target, const EnvConfig& env, int episodes,
                     uint64_t seed, int num_envs = 16);
 
+// Each observer against the same target, every pairing exactly as Evaluate(observer, target,
+// env, episodes, seed, num_envs) would play it (its own copies, episode i seeded seed + i), but
+// stepped together so that `target` acts once per step on all pairings' rows: a periodic
+// evaluation of three observers costs one batched target inference per step instead of three.
+// Returns one result per observer, in order. Non-null observers only.
+std::vector<CellResult> EvaluateObservers(const std::vector<Policy*>& observers, Policy& target,
+                                          const EnvConfig& env, int episodes, uint64_t seed,
+                                          int num_envs = 16);
+
 }  // namespace cotrain

@@ -3,6 +3,8 @@
 #include <chrono>
 #include <cstdio>
 #include <limits>
+#include <utility>
+#include <vector>
 
 #include "common/nn/models.h"
 #include "common/nn/torch_policy.h"
@@ -40,9 +42,12 @@ Result<PeriodicEvalResult> PeriodicEvaluator::Run(const PolicyWeights& weights, 
   PeriodicEvalResult r;
   r.iteration = iteration;
   r.version = weights.version;
-  r.cotrained = Evaluate(observer, target, config_.env, e.episodes, e.seed, e.num_envs);
-  r.p = Evaluate(p, target, config_.env, e.episodes, e.seed, e.num_envs);
-  r.random = Evaluate(random, target, config_.env, e.episodes, e.seed, e.num_envs);
+  // One batched inference of the target per step for all three pairings.
+  std::vector<CellResult> cells = EvaluateObservers({&observer, &p, &random}, target, config_.env,
+                                                    e.episodes, e.seed, e.num_envs);
+  r.cotrained = std::move(cells[0]);
+  r.p = std::move(cells[1]);
+  r.random = std::move(cells[2]);
   // The per-episode lists are not needed after aggregation; keep the result small.
   r.cotrained.per_episode.clear();
   r.p.per_episode.clear();

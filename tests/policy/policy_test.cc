@@ -141,6 +141,38 @@ TEST(Evaluate, DeterministicAndIndependentOfCopyCount) {
   EXPECT_NE(other.observer_return.mean, a.observer_return.mean);
 }
 
+// Pairings stepped together play exactly what each plays alone: a stochastic target (its random
+// streams per row), pairings that finish at different times, the same observer twice.
+TEST(Evaluate, ObserversSteppedTogetherPlayWhatEachPlaysAlone) {
+  const Config cfg;
+  PControllerObserver po(1.0);
+  RandomPolicy ro(AgentId::kObserver);
+  RandomPolicy rt(AgentId::kTarget);
+  PControllerTarget pt(0.2);
+  for (Policy* target : {static_cast<Policy*>(&rt), static_cast<Policy*>(&pt)}) {
+    for (const int num_envs : {1, 3, 16}) {
+      const std::vector<CellResult> together =
+          EvaluateObservers({&po, &ro, &po}, *target, cfg.env, 7, 11, num_envs);
+      ASSERT_EQ(together.size(), 3u);
+      const CellResult alone[3] = {Evaluate(po, *target, cfg.env, 7, 11, num_envs),
+                                   Evaluate(ro, *target, cfg.env, 7, 11, num_envs),
+                                   Evaluate(po, *target, cfg.env, 7, 11, num_envs)};
+      for (int p = 0; p < 3; ++p) {
+        ASSERT_EQ(together[p].per_episode.size(), 7u);
+        for (int i = 0; i < 7; ++i) {
+          EXPECT_EQ(together[p].per_episode[i].observer_return,
+                    alone[p].per_episode[i].observer_return)
+              << target->name() << " num_envs " << num_envs << " pairing " << p << " episode " << i;
+          EXPECT_EQ(together[p].per_episode[i].ospa, alone[p].per_episode[i].ospa);
+          EXPECT_EQ(together[p].per_episode[i].length, alone[p].per_episode[i].length);
+        }
+        EXPECT_EQ(together[p].observer_return.mean, alone[p].observer_return.mean);
+      }
+      EXPECT_NE(together[0].observer_return.mean, together[1].observer_return.mean);
+    }
+  }
+}
+
 TEST(Evaluate, PControllerObserverBeatsRandom) {
   const Config cfg;
   PControllerObserver po(1.0);

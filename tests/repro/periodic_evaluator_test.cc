@@ -94,9 +94,9 @@ TEST(PeriodicEvaluator, DeterministicAndMatchesEvaluate) {
   ModulePolicy observer(trainer.learner(AgentId::kObserver).model()->pi, AgentId::kObserver, "o");
   PControllerObserver p(cfg.baselines.k_observer);
   RandomPolicy random(AgentId::kObserver);
-  const CellResult co = Evaluate(observer, target, cfg.env, 4, 77, 4);
-  const CellResult pc = Evaluate(p, target, cfg.env, 4, 77, 4);
-  const CellResult rc = Evaluate(random, target, cfg.env, 4, 77, 4);
+  const std::vector<CellResult> cells =
+      EvaluateObservers({&observer, &p, &random}, target, cfg.env, 4, 77, 4);
+  const CellResult &co = cells[0], &pc = cells[1], &rc = cells[2];
   const std::vector<double> v = Values(a);
   EXPECT_DOUBLE_EQ(v[0], co.observer_return.mean);
   EXPECT_DOUBLE_EQ(v[1], co.ospa.mean);
@@ -104,6 +104,14 @@ TEST(PeriodicEvaluator, DeterministicAndMatchesEvaluate) {
   EXPECT_DOUBLE_EQ(v[3], pc.ospa.mean);
   EXPECT_DOUBLE_EQ(v[4], rc.observer_return.mean);
   EXPECT_DOUBLE_EQ(v[5], rc.ospa.mean);
+  // Each pairing alone: the target's batch is a third as tall, only the rounding may differ.
+  const CellResult alone[3] = {Evaluate(observer, target, cfg.env, 4, 77, 4),
+                               Evaluate(p, target, cfg.env, 4, 77, 4),
+                               Evaluate(random, target, cfg.env, 4, 77, 4)};
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(v[2 * i], alone[i].observer_return.mean, 1e-3 * std::abs(v[2 * i]) + 1e-9) << i;
+    EXPECT_NEAR(v[2 * i + 1], alone[i].ospa.mean, 1e-3 * std::abs(v[2 * i + 1])) << i;
+  }
   // The number of parallel copies changes only the float rounding of the batched forward pass.
   Config c1 = cfg;
   c1.eval.num_envs = 1;
