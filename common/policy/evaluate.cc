@@ -58,14 +58,18 @@ std::vector<CellResult> EvaluateObservers(const std::vector<Policy*>& observers,
   while (pairings_left > 0) {
     for (int p = 0; p < n; ++p) {
       VectorEnv& v = *venvs[static_cast<size_t>(p)];
-      std::copy_n(v.obs(AgentId::kTarget), k * tdim, t_obs.begin() + static_cast<ptrdiff_t>(p) * k * tdim);
-      std::copy_n(v.true_bearing(AgentId::kTarget), k, t_bearing.begin() + static_cast<ptrdiff_t>(p) * k);
-      std::copy_n(v.policy_rngs(AgentId::kTarget), k, t_rngs.begin() + static_cast<ptrdiff_t>(p) * k);
+      std::copy_n(v.obs(AgentId::kTarget), k * tdim,
+                  t_obs.begin() + static_cast<ptrdiff_t>(p) * k * tdim);
+      std::copy_n(v.true_bearing(AgentId::kTarget), k,
+                  t_bearing.begin() + static_cast<ptrdiff_t>(p) * k);
+      std::copy_n(v.policy_rngs(AgentId::kTarget), k,
+                  t_rngs.begin() + static_cast<ptrdiff_t>(p) * k);
     }
     target.Act({n * k, t_obs.data(), t_bearing.data(), t_rngs.data()}, a_tgt.data());
     for (int p = 0; p < n; ++p) {
       VectorEnv& v = *venvs[static_cast<size_t>(p)];
-      std::copy_n(t_rngs.begin() + static_cast<ptrdiff_t>(p) * k, k, v.policy_rngs(AgentId::kTarget));
+      std::copy_n(t_rngs.begin() + static_cast<ptrdiff_t>(p) * k, k,
+                  v.policy_rngs(AgentId::kTarget));
       if (collected[static_cast<size_t>(p)] >= episodes) continue;  // done: its copies rest
       observers[static_cast<size_t>(p)]->Act(
           {k, v.obs(AgentId::kObserver), v.true_bearing(AgentId::kObserver),

@@ -39,8 +39,8 @@ std::string MakeRunId() {
 // it never outlives the run that wrote it. docker/learner-entrypoint.sh turns it into DONE.
 constexpr char kBudgetMarker[] = "BUDGET_REACHED";
 
-Status WriteBudgetMarker(const std::string& run_dir, int rank, int world_size,
-                         int64_t iterations, int64_t env_steps) {
+Status WriteBudgetMarker(const std::string& run_dir, int rank, int world_size, int64_t iterations,
+                         int64_t env_steps) {
   const fs::path path = fs::path(run_dir) / kBudgetMarker;
   const fs::path tmp = fs::path(run_dir) / (std::string(kBudgetMarker) + ".tmp");
   const auto now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
@@ -50,14 +50,15 @@ Status WriteBudgetMarker(const std::string& run_dir, int rank, int world_size,
   std::strftime(when, sizeof(when), "%Y-%m-%dT%H:%M:%SZ", &tm);
   {
     std::ofstream out(tmp, std::ios::trunc);
-    out << "rank " << rank << " of " << world_size << ", iteration " << iterations
-        << ", env_steps " << env_steps << ", " << when << "\n";
+    out << "rank " << rank << " of " << world_size << ", iteration " << iterations << ", env_steps "
+        << env_steps << ", " << when << "\n";
     out.close();
     if (!out) return Internal("cannot write " + tmp.string());
   }
   std::error_code ec;
   fs::rename(tmp, path, ec);
-  if (ec) return Internal("cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
+  if (ec)
+    return Internal("cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
   return OkStatus();
 }
 
@@ -413,8 +414,9 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   summary.exported = driver.exported();
   if (ok && driver.budget_reached()) {
     const int rank = group ? o.group.rank : 0, world = group ? o.group.world_size : 1;
-    if (const Status st = WriteBudgetMarker(o.run_dir, rank, world, driver.trainer().counters().iterations,
-                                            driver.trainer().counters().env_steps);
+    if (const Status st =
+            WriteBudgetMarker(o.run_dir, rank, world, driver.trainer().counters().iterations,
+                              driver.trainer().counters().env_steps);
         !st.ok()) {
       spdlog::error("step budget reached, but {} (docker/learner-entrypoint.sh would retrain)",
                     st.message());
