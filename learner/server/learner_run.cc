@@ -42,7 +42,10 @@ constexpr char kBudgetMarker[] = "BUDGET_REACHED";
 Status WriteBudgetMarker(const std::string& run_dir, int rank, int world_size, int64_t iterations,
                          int64_t env_steps) {
   const fs::path path = fs::path(run_dir) / kBudgetMarker;
-  const fs::path tmp = fs::path(run_dir) / (std::string(kBudgetMarker) + ".tmp");
+  // Ranks started by hand may share one run dir: each writes its own temporary file, and the
+  // last rename wins (any rank's line says the same: the budget was reached).
+  const fs::path tmp = fs::path(run_dir) / (std::string(kBudgetMarker) + ".tmp-" +
+                                            std::to_string(rank) + "-" + std::to_string(getpid()));
   const auto now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
   char when[32] = {0};
   std::tm tm{};
