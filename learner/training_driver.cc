@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "common/nn/checkpoint_layout.h"
+#include "common/util/atomic_file.h"
 
 namespace cotrain {
 
@@ -78,15 +79,7 @@ Result<int> TrimMetrics(const std::string& file, int64_t iteration) {
   }
   in.close();
   if (removed == 0) return 0;
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << kept;
-    out.close();
-    if (!out) return Internal("cannot write '" + tmp.string() + "'");
-  }
-  fs::rename(tmp, path, ec);
-  if (ec) return Internal("cannot rename '" + tmp.string() + "': " + ec.message());
+  COTRAIN_RETURN_IF_ERROR(WriteFileAtomically(path.string(), kept));
   return removed;
 }
 

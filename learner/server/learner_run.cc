@@ -7,11 +7,11 @@
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
-#include <fstream>
 #include <random>
 #include <thread>
 
 #include "common/nn/frozen_policy.h"
+#include "common/util/atomic_file.h"
 #include "common/util/metrics_exporter.h"
 #include "learner/metrics.h"
 #include "learner/server/service.h"
@@ -41,28 +41,16 @@ constexpr char kBudgetMarker[] = "BUDGET_REACHED";
 
 Status WriteBudgetMarker(const std::string& run_dir, int rank, int world_size, int64_t iterations,
                          int64_t env_steps) {
-  const fs::path path = fs::path(run_dir) / kBudgetMarker;
-  // Ranks started by hand may share one run dir: each writes its own temporary file, and the
-  // last rename wins (any rank's line says the same: the budget was reached).
-  const fs::path tmp = fs::path(run_dir) / (std::string(kBudgetMarker) + ".tmp-" +
-                                            std::to_string(rank) + "-" + std::to_string(getpid()));
   const auto now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
   char when[32] = {0};
   std::tm tm{};
   gmtime_r(&now, &tm);
   std::strftime(when, sizeof(when), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    out << "rank " << rank << " of " << world_size << ", iteration " << iterations << ", env_steps "
-        << env_steps << ", " << when << "\n";
-    out.close();
-    if (!out) return Internal("cannot write " + tmp.string());
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec)
-    return Internal("cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
-  return OkStatus();
+  // Ranks started by hand may share one run dir: the last rank's line wins (each says the same).
+  return WriteFileAtomically((fs::path(run_dir) / kBudgetMarker).string(),
+                             "rank " + std::to_string(rank) + " of " + std::to_string(world_size) +
+                                 ", iteration " + std::to_string(iterations) + ", env_steps " +
+                                 std::to_string(env_steps) + ", " + when + "\n");
 }
 
 // Batches from the actors: fragments off the service's queue until train_batch_size env steps
@@ -376,13 +364,8 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
                    : "async, max policy lag " + std::to_string(cfg.service.max_policy_lag));
   if (o.on_listening) o.on_listening(port);
   if (!o.port_file.empty()) {
-    const std::string tmp = o.port_file + ".tmp";
-    std::ofstream out(tmp, std::ios::trunc);
-    out << port << "\n";
-    out.close();
-    if (out) fs::rename(tmp, o.port_file, ec);
-    if (!out || ec) {
-      spdlog::error("cannot write --port-file {}", o.port_file);
+    if (const Status st = WriteFileAtomically(o.port_file, std::to_string(port) + "\n"); !st.ok()) {
+      spdlog::error("cannot write --port-file {}: {}", o.port_file, st.message());
       service.BeginStop("error");
       StopServing(&service, server.get(), health_server.get(), 0.0);
       return 1;

@@ -1,3 +1,3 @@
-# The Prometheus text exposition (common/util/metrics_exporter.h): rendering, concurrency, and the
-# HTTP server over real sockets on 127.0.0.1.
-cotrain_test(metrics_test SOURCES metrics_exporter_test.cc LIBS cotrain_util)
+# common/util: the Prometheus text exposition (metrics_exporter.h: rendering, concurrency, and the
+# HTTP server over real sockets on 127.0.0.1) and whole-file atomic writes (atomic_file.h).
+cotrain_test(metrics_test SOURCES metrics_exporter_test.cc atomic_file_test.cc LIBS cotrain_util)
