@@ -59,6 +59,13 @@ void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, Metrics
                           on ? static_cast<double>(pool.snapshots(AgentId::kObserver).size() +
                                                    pool.snapshots(AgentId::kTarget).size())
                              : nan);
+  // Each agent's rows in this batch: with fixed members or snapshots playing one agent, the
+  // other trains on fewer samples than the batch holds (docs/training.md, "Most of the target's
+  // episodes against the P-controller").
+  for (int a = 0; a < kNumAgents; ++a) {
+    row->extra.emplace_back(std::string(AgentName(static_cast<AgentId>(a))) + "_rows",
+                            on ? static_cast<double>(report.agents[a].rows) : nan);
+  }
   // Per fixed member: the observer's mean return in this batch's episodes against it.
   for (const FixedMemberEpisodes& m : report.fixed_members) {
     std::string spec = FixedMemberSpecs(trainer.config(), m.agent)[static_cast<size_t>(m.index)];

@@ -53,7 +53,9 @@ class EpisodeWindow {
 
 // Appends the opponent-pool columns: pool_episodes (opponent-pool episodes scored so far in this
 // run, across resumes) and pool_snapshots (snapshots now in the pool, both agents), NaN (so "nan"
-// in the CSV and left out of the progress line) when pool.enabled is false; then per fixed member
+// in the CSV and left out of the progress line) when pool.enabled is false, like
+// observer_rows and target_rows (the rows each agent trained on in this batch: its own steps, the
+// batch's env steps less those an opponent-pool member played it in); then per fixed member
 // vs_<agent>_<index>_<spec>_return, the observer's mean return against it in this batch (NaN
 // when it played no episode).
 void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, MetricsRow* row);

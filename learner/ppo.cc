@@ -226,6 +226,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
   values_.clear();
   if (!GroupSum(sum, kSums)) return packed;
   const double total = sum[kN];
+  st->rows = static_cast<int64_t>(total);
   if (total == 0) {
     st->explained_var = 0.0;
     return packed;

@@ -42,6 +42,9 @@ struct AgentTrainStats {
   // when off).
   double value_mean = 0.0;
   double value_std = 1.0;
+  // Rows trained on: this agent's trainable steps in the batch, all ranks' (fewer than the
+  // batch's env steps when opponent-pool members played this agent in some episodes).
+  int64_t rows = 0;
 };
 
 // GAE(gamma, lambda) of one fragment. `values` holds V(obs) for the L*E rows (time-major),

@@ -237,7 +237,22 @@ TEST(PoolTrainer, FixedMemberEpisodesAreCountedPerMemberNotScoredAsSnapshots) {
       ++fixed_played[pe.learner == AgentId::kTarget ? 0 : 1 + pe.fixed];
     }
   }
+  // Each agent trains on its own steps only: the rows it reports are its trainable steps.
+  int64_t own[kNumAgents] = {0, 0}, steps = 0;
+  for (const Fragment& f : batch) {
+    const size_t m = static_cast<size_t>(f.agents[0].length) * f.agents[0].num_envs;
+    steps += static_cast<int64_t>(m);
+    for (int a = 0; a < kNumAgents; ++a) {
+      for (size_t i = 0; i < m; ++i) own[a] += f.agents[a].Trainable(i) ? 1 : 0;
+    }
+  }
   const TrainReport r = trainer.Train(batch);
+  for (int a = 0; a < kNumAgents; ++a) {
+    EXPECT_EQ(r.agents[a].rows, own[a]) << AgentName(static_cast<AgentId>(a));
+    EXPECT_LT(r.agents[a].rows, steps)
+        << "fixed members played " << AgentName(static_cast<AgentId>(a));
+    EXPECT_GT(r.agents[a].rows, 0);
+  }
   ASSERT_EQ(r.fixed_members.size(), 3u);
   EXPECT_EQ(r.fixed_members[0].agent, AgentId::kObserver);
   EXPECT_EQ(r.fixed_members[1].agent, AgentId::kTarget);
@@ -256,6 +271,15 @@ TEST(PoolTrainer, FixedMemberEpisodesAreCountedPerMemberNotScoredAsSnapshots) {
   for (const auto& [k, v] : row.extra) names.push_back(k);
   EXPECT_NE(std::find(names.begin(), names.end(), "vs_target_1_p_return"), names.end());
   EXPECT_NE(std::find(names.begin(), names.end(), "vs_observer_0_p_return"), names.end());
+  const auto column = [&](const std::string& name) {
+    for (const auto& [k, v] : row.extra) {
+      if (k == name) return v;
+    }
+    ADD_FAILURE() << "no column " << name;
+    return -1.0;
+  };
+  EXPECT_EQ(column("observer_rows"), static_cast<double>(own[0]));
+  EXPECT_EQ(column("target_rows"), static_cast<double>(own[1]));
 }
 
 TEST(PoolConfig, FixedMembersNeedThePoolAProbabilityAndValidSpecs) {
