@@ -3,7 +3,9 @@
 #include <cctype>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <limits>
+#include <string>
 
 #include "common/nn/frozen_policy.h"
 
@@ -43,6 +45,8 @@ Status MetricsWriter::Open(const std::string& run_dir) {
   if (ec) return Internal("cannot create run dir '" + run_dir + "': " + ec.message());
   path_ = (std::filesystem::path(run_dir) / "metrics.csv").string();
   need_header_ = !std::filesystem::exists(path_, ec) || std::filesystem::file_size(path_, ec) == 0;
+  header_checked_ = need_header_;
+  failed_ = OkStatus();
   if (file_) std::fclose(file_);
   file_ = std::fopen(path_.c_str(), "a");
   if (!file_) return Internal("cannot open '" + path_ + "' for appending");
@@ -131,7 +135,61 @@ std::string MetricsWriter::Csv(const MetricsRow& row,
 }
 
 Status MetricsWriter::Append(const MetricsRow& row) {
+  if (!failed_.ok()) return failed_;
   if (!file_) return FailedPrecondition("MetricsWriter::Append before Open");
+  if (!need_header_ && !header_checked_) {
+    header_checked_ = true;
+    std::string have;
+    {
+      std::ifstream in(path_);
+      std::getline(in, have);
+    }
+    // An agent without measurements in this row (no samples) has no saturation columns of its
+    // own: it takes the file's count, as Csv() does for every later row.
+    MetricsRow probe = row;
+    for (int a = 0; a < kNumAgents; ++a) {
+      const std::string p = std::string(AgentName(static_cast<AgentId>(a))) + "_";
+      const auto count = [&](const std::string& col) {
+        size_t n = 0;
+        while (have.find("," + col + std::to_string(n) + ",") != std::string::npos ||
+               have.ends_with("," + col + std::to_string(n))) {
+          ++n;
+        }
+        return n;
+      };
+      AgentTrainStats& st = probe.agents[a];
+      if (st.pi_saturation.empty()) st.pi_saturation.assign(count(p + "pi_sat"), std::nan(""));
+      if (st.vf_saturation.empty()) st.vf_saturation.assign(count(p + "vf_sat"), std::nan(""));
+    }
+    if (have == Header(probe)) {
+      for (int a = 0; a < kNumAgents; ++a) {
+        layers_[a] = {probe.agents[a].pi_saturation.size(), probe.agents[a].vf_saturation.size()};
+      }
+      layers_known_ = true;
+    } else {
+      const std::filesystem::path dir = std::filesystem::path(path_).parent_path();
+      std::filesystem::path aside;
+      std::error_code ec;
+      for (int k = 1;; ++k) {
+        aside = dir / ("metrics.old-columns-" + std::to_string(k) + ".csv");
+        if (!std::filesystem::exists(aside, ec)) break;
+      }
+      std::filesystem::rename(path_, aside, ec);
+      if (ec) {  // rows under the wrong header would be worse than none
+        failed_ =
+            Internal("'" + path_ + "' has other columns than this build's and moving it to '" +
+                     aside.string() + "' failed: " + ec.message() + "; no rows are written");
+        return failed_;
+      }
+      std::fclose(file_);
+      file_ = std::fopen(path_.c_str(), "a");
+      if (!file_) return Internal("cannot open '" + path_ + "' for appending");
+      need_header_ = true;
+      notice_ = "'" + path_ +
+                "' had other columns (begun by another build?): its rows are now in '" +
+                aside.string() + "', and a new metrics.csv begins here";
+    }
+  }
   if (need_header_) {
     std::fprintf(file_, "%s\n", Header(row).c_str());
     need_header_ = false;

@@ -70,8 +70,13 @@ class MetricsWriter {
   // Opens RUN_DIR/metrics.csv for appending (creating RUN_DIR); the header is written with the
   // first row when the file is new or empty.
   Status Open(const std::string& run_dir);
-  // Appends one row and flushes.
+  // Appends one row and flushes. On the first row appended to an existing file (a resume), the
+  // file's header must be this row's: if it is not (a run begun by a build with other columns),
+  // the old file is renamed to metrics.old-columns-<k>.csv beside it (k the first free number),
+  // a new metrics.csv begun, and TakeNotice() says so. No row lands under another header.
   Status Append(const MetricsRow& row);
+  // What the last Append did that the user should hear of (empty: nothing); cleared by the call.
+  std::string TakeNotice() { return std::exchange(notice_, std::string()); }
   const std::string& path() const { return path_; }
 
   // The columns of `row` (the per-layer saturation columns follow its vectors' sizes).
@@ -88,6 +93,9 @@ class MetricsWriter {
   std::string path_;
   std::FILE* file_ = nullptr;
   bool need_header_ = true;
+  bool header_checked_ = false;  // an existing file's header was compared with the rows'
+  std::string notice_;
+  Status failed_;              // set when the file cannot be written without mixing columns
   bool layers_known_ = false;  // layers_ holds the header's saturation column counts
   std::array<std::pair<size_t, size_t>, kNumAgents> layers_{};
 };

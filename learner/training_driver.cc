@@ -263,6 +263,7 @@ Status TrainingDriver::Run(BatchSource* source) {
     if (!o_.quiet)
       Say(o_.progress, MetricsWriter::FormatProgress(row) + evaluator_.ProgressSuffix());
     if (const Status st = metrics_.Append(row); !st.ok()) Say(o_.warn, "metrics: " + st.message());
+    if (std::string n = metrics_.TakeNotice(); !n.empty()) Say(o_.warn, "metrics: " + n);
     if (o_.on_row) o_.on_row(row);
     if (row.iteration % config_.train.checkpoint_every == 0) {
       COTRAIN_RETURN_IF_ERROR(CheckpointOrCount(source));

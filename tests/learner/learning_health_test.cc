@@ -3,8 +3,12 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
 
 #include "learner/metrics.h"
 
@@ -95,6 +99,71 @@ TEST(Metrics, HealthColumnsPerAgentAndLayerAndAFixedColumnCount) {
   EXPECT_EQ(cells(line), cells(h));
   EXPECT_THAT(line, ::testing::HasSubstr("nan"));
   EXPECT_THAT(MetricsWriter::FormatProgress(row), ::testing::HasSubstr("std 0.25 sat 0.60/0.80"));
+}
+
+std::string ReadAll(const std::filesystem::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+MetricsRow RowWithLayers(int64_t iteration) {
+  MetricsRow row;
+  row.iteration = iteration;
+  for (auto& a : row.agents) {
+    a.pi_saturation = {0.1, 0.2};
+    a.vf_saturation = {0.3, 0.4};
+  }
+  return row;
+}
+
+// A resume appends under the file's header only when it is this build's; a file begun with other
+// columns is moved aside whole, never appended to.
+TEST(Metrics, AResumeKeepsAMatchingFileAndMovesAsideOneWithOtherColumns) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("cotrain_metrics_cols_" + std::to_string(getpid()));
+  std::filesystem::remove_all(dir);
+  {
+    MetricsWriter w;
+    ASSERT_TRUE(w.Open(dir.string()).ok());
+    ASSERT_TRUE(w.Append(RowWithLayers(1)).ok());
+    EXPECT_EQ(w.TakeNotice(), "");
+  }
+  const std::string header = MetricsWriter::Header(RowWithLayers(1));
+  {  // the same columns, and a first row without measurements: appended, no notice
+    MetricsWriter w;
+    ASSERT_TRUE(w.Open(dir.string()).ok());
+    MetricsRow empty;
+    empty.iteration = 2;
+    ASSERT_TRUE(w.Append(empty).ok());
+    EXPECT_EQ(w.TakeNotice(), "");
+  }
+  std::string text = ReadAll(dir / "metrics.csv");
+  EXPECT_EQ(text.rfind(header + "\n", 0), 0u);
+  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 3) << text;
+  EXPECT_FALSE(std::filesystem::exists(dir / "metrics.old-columns-1.csv"));
+
+  // An older build's file: one column fewer.
+  const std::string old = "iteration,env_steps\n1,4096\n2,8192\n";
+  for (int k = 1; k <= 2; ++k) {
+    {
+      std::ofstream out(dir / "metrics.csv", std::ios::trunc);
+      out << old;
+    }
+    MetricsWriter w;
+    ASSERT_TRUE(w.Open(dir.string()).ok());
+    ASSERT_TRUE(w.Append(RowWithLayers(3)).ok());
+    const std::string aside = "metrics.old-columns-" + std::to_string(k) + ".csv";
+    EXPECT_THAT(w.TakeNotice(), ::testing::HasSubstr(aside));
+    EXPECT_EQ(w.TakeNotice(), "");
+    EXPECT_EQ(ReadAll(dir / aside), old);
+    ASSERT_TRUE(w.Append(RowWithLayers(4)).ok());
+    text = ReadAll(dir / "metrics.csv");
+    EXPECT_EQ(text.rfind(header + "\n", 0), 0u) << text;
+    EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 3) << text;
+  }
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace
