@@ -147,9 +147,12 @@ void Sampler::DrawChoice(int e) {
   if (!config_.pool.enabled) return;
   if (config_.pool.fixed_probability > 0.0 &&
       pool_rng_.Uniform() < config_.pool.fixed_probability) {
-    // A learner whose opponent has fixed members, then one of them, both uniformly.
+    // A learner whose opponent has fixed members (the target with probability
+    // fixed_target_share when both have), then one of its members uniformly.
     const bool has[kNumAgents] = {!fixed_[0].empty(), !fixed_[1].empty()};
-    const int opponent = has[0] && has[1] ? (pool_rng_.Uniform() < 0.5 ? 0 : 1) : (has[0] ? 0 : 1);
+    const int opponent = has[0] && has[1]
+                             ? (pool_rng_.Uniform() < config_.pool.fixed_target_share ? 0 : 1)
+                             : (has[0] ? 0 : 1);
     const int n = static_cast<int>(fixed_[opponent].size());
     PoolChoice& c = choice_[e];
     c.both_latest = false;

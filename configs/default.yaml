@@ -1,6 +1,7 @@
 # cotrain default configuration: every key of every section. env/baselines are the SPEC values;
-# model/ppo/train were chosen by scripts/sweep.sh over 20 seeds per finalist (docs/training.md,
-# "Choosing the defaults"; the candidates are in configs/candidates/).
+# model/ppo/train/pool were chosen by scripts/sweep.sh over 20 seeds per finalist (docs/training.md,
+# "Choosing the defaults"; the candidates are in configs/candidates/; this default is
+# c05_e6_t_lr3mb256e15_fpo9_ftp05_omb256_lr3e10_e128).
 seed: 0
 env:
   fov: 1.4                 # rad
@@ -60,18 +61,18 @@ ppo:
   value_normalization: true  # PopArt value targets (docs/training.md, "Value normalisation")
   value_norm_decay: 0.1
   fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
-  observer:                # this agent's own step sizes, 0 = the shared value above
-    lr: 0.0
-    num_sgd_iter: 0
-    sgd_minibatch_size: 0
-  target:                  # (docs/training.md, "Per-agent step sizes")
-    lr: 0.0
-    num_sgd_iter: 0
-    sgd_minibatch_size: 0
+  observer:                # this agent's own step sizes, 0 = the shared value above: the observer
+    lr: 0.003              # trains on its own ~10% of the episodes (pool below), so larger steps
+    num_sgd_iter: 10
+    sgd_minibatch_size: 256
+  target:                  # the target's larger steps make it an adversary of the P observer
+    lr: 0.003              # (docs/training.md, "Per-agent step sizes" and "The league default")
+    num_sgd_iter: 15
+    sgd_minibatch_size: 256
 train:
   total_steps: 800000
-  num_envs: 64
-  fragment_length: 64
+  num_envs: 128            # 128 copies x 32 steps: twice the episodes per batch of 4096, so that the
+  fragment_length: 32      # observer's few long episodes still vary (its critic; docs/training.md)
   num_threads: 2
   checkpoint_every: 50
   checkpoint_max_failures: 3  # failed checkpoints in a row that stop the run (docs/reliability.md)
@@ -87,13 +88,16 @@ service:
   sync: false
   rollout_queue_fragments: 64
   max_message_mb: 64
-pool:                    # opponent pool, prioritised fictitious self-play (docs/robustness.md)
-  enabled: false         # off: every episode plays both latest policies
+pool:                    # opponent pool, prioritised fictitious self-play (docs/robustness.md), and
+  enabled: true          # fixed members (league): the default's opponents (docs/training.md)
   snapshot_every: 10     # iterations between snapshots of both agents
   capacity: 8            # snapshots kept per agent (oldest evicted)
-  probability: 0.5       # chance that an episode plays a pool snapshot
+  probability: 0.0       # chance that an episode plays a pool snapshot (none: fixed members only)
   priority_power: 2.0    # snapshot weight (1 - learner's score against it)^power
   score_decay: 0.9       # EMA factor of a snapshot's score per recorded episode
-  fixed_targets: []       # fixed targets the observer also meets (league): p, random, ts:, ckpt:
-  fixed_observers: []     # fixed observers the target also meets
-  fixed_probability: 0.0  # chance that an episode plays a fixed member
+  fixed_targets: [p]      # fixed targets the observer also meets (league): p, random, ts:, ckpt:
+  fixed_observers: [p]    # fixed observers the target also meets
+  fixed_probability: 0.95 # chance that an episode plays a fixed member (per episode, drawn when one ends)
+  fixed_target_share: 0.947 # both lists set: share of fixed-member episodes in which the target
+                          # learns: 0.9 of all episodes the target against the P observer, 0.05 the
+                          # observer against the P target, 0.05 both latest policies

@@ -54,6 +54,12 @@ Status ValidatePoolConfig(const Config& c) {
         "pool.fixed_targets / pool.fixed_observers are set but "
         "pool.fixed_probability = 0: they would never be played");
   }
+  const bool both = !p.fixed_targets.empty() && !p.fixed_observers.empty();
+  if (!both && p.fixed_target_share != 0.5) {
+    return InvalidArgument("pool.fixed_target_share = " + std::to_string(p.fixed_target_share) +
+                           " splits the fixed-member episodes between the agents, but only one "
+                           "(or none) of pool.fixed_targets and pool.fixed_observers is set");
+  }
   if (!members && p.fixed_probability > 0.0) {
     return InvalidArgument("pool.fixed_probability = " + std::to_string(p.fixed_probability) +
                            " but pool.fixed_targets and pool.fixed_observers are empty");

@@ -21,11 +21,15 @@ struct PoolConfig {
   // Fixed members (league style): policies that never change, met besides the snapshots, so that
   // an agent also learns against opponents its partner never plays. Policy SPECs as `cotrain
   // eval` takes them (p, random, ts:FILE, ckpt:RUN_DIR). An episode plays a fixed member with
-  // probability fixed_probability (the learning agent drawn uniformly among those whose opponent
-  // has members, the member uniformly); otherwise the snapshot pool above is drawn from.
+  // probability fixed_probability (the learning agent: the target with probability
+  // fixed_target_share when both lists are set, else the one whose opponent has members; the
+  // member uniformly); otherwise the snapshot pool above is drawn from. Drawn per episode: an
+  // agent's share of the steps also depends on how long its episodes last.
   std::vector<std::string> fixed_targets;    // targets the observer meets
   std::vector<std::string> fixed_observers;  // observers the target meets
   double fixed_probability = 0.0;
+  double fixed_target_share =
+      0.5;  // both lists set: share of fixed-member episodes the target learns
 };
 
 template <class V>
@@ -46,6 +50,9 @@ void VisitFields(PoolConfig& c, V& v) {
     "fixed observer policy SPECs the target also meets (league)");
   v("fixed_probability", c.fixed_probability, Bounds::Closed(0.0, 1.0),
     "chance that an episode plays a fixed member");
+  v("fixed_target_share", c.fixed_target_share, Bounds::Closed(0.0, 1.0),
+    "with fixed_observers and fixed_targets both set: share of the fixed-member episodes in "
+    "which the target learns (against a fixed observer); the observer learns in the rest");
 }
 
 struct Config;

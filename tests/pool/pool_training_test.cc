@@ -304,6 +304,47 @@ TEST(PoolConfig, FixedMembersNeedThePoolAProbabilityAndValidSpecs) {
   EXPECT_NE(error("  enabled: true\n  fixed_targets: p\n  fixed_probability: 0.2\n")
                 .find("a list of strings"),
             std::string::npos);
+  EXPECT_NE(error("  enabled: true\n  fixed_observers: [p]\n  fixed_probability: 0.9\n"
+                  "  fixed_target_share: 0.9\n")
+                .find("pool.fixed_target_share"),
+            std::string::npos);
+  EXPECT_TRUE(load("  enabled: true\n  fixed_observers: [p]\n  fixed_targets: [random]\n"
+                   "  fixed_probability: 0.9\n  fixed_target_share: 0.9\n")
+                  .ok());
+  EXPECT_NE(error("  enabled: true\n  fixed_observers: [p]\n  fixed_targets: [random]\n"
+                  "  fixed_probability: 0.9\n  fixed_target_share: 1.5\n")
+                .find("fixed_target_share"),
+            std::string::npos);
+}
+
+// fixed_target_share decides which agent learns in a fixed-member episode. Finished episodes
+// are counted, so each agent's count is also weighted by how long its episodes last; that weight
+// cancels in the ratio of the odds at two shares (expected (0.9/0.1) / (0.1/0.9) = 81). (Each
+// copy's first episode plays both latest policies: a choice is drawn when an episode ends.)
+TEST(PoolSampler, FixedTargetShareSplitsTheFixedEpisodesBetweenTheAgents) {
+  double odds[2] = {0.0, 0.0};
+  const double shares[2] = {0.1, 0.9};
+  for (int s = 0; s < 2; ++s) {
+    Config cfg = PoolConfigOn();
+    cfg.pool.fixed_targets = {"p"};
+    cfg.pool.fixed_observers = {"p"};
+    cfg.pool.fixed_probability = 1.0;
+    cfg.pool.fixed_target_share = shares[s];
+    Sampler sampler(cfg, 64, 11);
+    ASSERT_TRUE(sampler.init_status().ok()) << sampler.init_status().message();
+    CoTrainer trainer(cfg);
+    ASSERT_TRUE(sampler.SetWeights(trainer.Weights()).ok());
+    int64_t learner[kNumAgents] = {0, 0};
+    for (int k = 0; k < 12; ++k) {
+      Fragment f;
+      sampler.Sample(&f);
+      for (const PoolEpisode& pe : f.pool_episodes) ++learner[static_cast<int>(pe.learner)];
+    }
+    ASSERT_GT(learner[0], 0) << "share " << shares[s];
+    ASSERT_GT(learner[1], 0) << "share " << shares[s];
+    odds[s] = static_cast<double>(learner[1]) / static_cast<double>(learner[0]);
+  }
+  EXPECT_GT(odds[1] / odds[0], 20.0) << odds[0] << " " << odds[1];
 }
 
 TEST(PoolSampler, ChoicesFollowTheProbabilitiesSent) {
