@@ -6,6 +6,7 @@
 #include <fstream>
 #include <limits>
 #include <string>
+#include <string_view>
 
 #include "common/nn/frozen_policy.h"
 
@@ -134,68 +135,81 @@ std::string MetricsWriter::Csv(const MetricsRow& row,
   return s;
 }
 
+namespace {
+
+// The number of columns of `header` named `prefix` followed by a digit (prefix0, prefix1, ...).
+size_t CountNumbered(const std::string& header, const std::string& prefix) {
+  size_t n = 0, begin = 0;
+  while (begin <= header.size()) {
+    size_t end = header.find(',', begin);
+    if (end == std::string::npos) end = header.size();
+    const std::string_view col(header.data() + begin, end - begin);
+    n += col.size() > prefix.size() && col.starts_with(prefix) &&
+         std::isdigit(static_cast<unsigned char>(col[prefix.size()]));
+    begin = end + 1;
+  }
+  return n;
+}
+
+}  // namespace
+
+Status MetricsWriter::AdoptOrMoveAside(const MetricsRow& row) {
+  std::string have;
+  {
+    std::ifstream in(path_);
+    std::getline(in, have);
+  }
+  // An agent without measurements in this row (no samples) has no saturation columns of its
+  // own: it takes the file's count, as Csv() does for every later row.
+  MetricsRow probe = row;
+  for (int a = 0; a < kNumAgents; ++a) {
+    const std::string p = std::string(AgentName(static_cast<AgentId>(a))) + "_";
+    AgentTrainStats& st = probe.agents[a];
+    if (st.pi_saturation.empty()) st.pi_saturation.assign(CountNumbered(have, p + "pi_sat"), 0.0);
+    if (st.vf_saturation.empty()) st.vf_saturation.assign(CountNumbered(have, p + "vf_sat"), 0.0);
+  }
+  if (have == Header(probe)) {
+    for (int a = 0; a < kNumAgents; ++a) {
+      layers_[a] = {probe.agents[a].pi_saturation.size(), probe.agents[a].vf_saturation.size()};
+    }
+    layers_known_ = true;
+    return OkStatus();
+  }
+  const std::filesystem::path dir = std::filesystem::path(path_).parent_path();
+  std::filesystem::path aside;
+  std::error_code ec;
+  for (int k = 1;; ++k) {
+    aside = dir / ("metrics.old-columns-" + std::to_string(k) + ".csv");
+    if (!std::filesystem::exists(aside, ec)) break;
+  }
+  std::filesystem::rename(path_, aside, ec);
+  if (ec) {  // rows under the wrong header would be worse than none
+    failed_ = Internal("'" + path_ + "' has other columns than this build's and moving it to '" +
+                       aside.string() + "' failed: " + ec.message() + "; no rows are written");
+    return failed_;
+  }
+  std::fclose(file_);
+  file_ = std::fopen(path_.c_str(), "a");
+  if (!file_) return Internal("cannot open '" + path_ + "' for appending");
+  need_header_ = true;
+  notice_ = "'" + path_ + "' had other columns (begun by another build?): its rows are now in '" +
+            aside.string() + "', and a new metrics.csv begins here";
+  return OkStatus();
+}
+
 Status MetricsWriter::Append(const MetricsRow& row) {
   if (!failed_.ok()) return failed_;
   if (!file_) return FailedPrecondition("MetricsWriter::Append before Open");
   if (!need_header_ && !header_checked_) {
     header_checked_ = true;
-    std::string have;
-    {
-      std::ifstream in(path_);
-      std::getline(in, have);
-    }
-    // An agent without measurements in this row (no samples) has no saturation columns of its
-    // own: it takes the file's count, as Csv() does for every later row.
-    MetricsRow probe = row;
-    for (int a = 0; a < kNumAgents; ++a) {
-      const std::string p = std::string(AgentName(static_cast<AgentId>(a))) + "_";
-      const auto count = [&](const std::string& col) {
-        size_t n = 0;
-        while (have.find("," + col + std::to_string(n) + ",") != std::string::npos ||
-               have.ends_with("," + col + std::to_string(n))) {
-          ++n;
-        }
-        return n;
-      };
-      AgentTrainStats& st = probe.agents[a];
-      if (st.pi_saturation.empty()) st.pi_saturation.assign(count(p + "pi_sat"), std::nan(""));
-      if (st.vf_saturation.empty()) st.vf_saturation.assign(count(p + "vf_sat"), std::nan(""));
-    }
-    if (have == Header(probe)) {
-      for (int a = 0; a < kNumAgents; ++a) {
-        layers_[a] = {probe.agents[a].pi_saturation.size(), probe.agents[a].vf_saturation.size()};
-      }
-      layers_known_ = true;
-    } else {
-      const std::filesystem::path dir = std::filesystem::path(path_).parent_path();
-      std::filesystem::path aside;
-      std::error_code ec;
-      for (int k = 1;; ++k) {
-        aside = dir / ("metrics.old-columns-" + std::to_string(k) + ".csv");
-        if (!std::filesystem::exists(aside, ec)) break;
-      }
-      std::filesystem::rename(path_, aside, ec);
-      if (ec) {  // rows under the wrong header would be worse than none
-        failed_ =
-            Internal("'" + path_ + "' has other columns than this build's and moving it to '" +
-                     aside.string() + "' failed: " + ec.message() + "; no rows are written");
-        return failed_;
-      }
-      std::fclose(file_);
-      file_ = std::fopen(path_.c_str(), "a");
-      if (!file_) return Internal("cannot open '" + path_ + "' for appending");
-      need_header_ = true;
-      notice_ = "'" + path_ +
-                "' had other columns (begun by another build?): its rows are now in '" +
-                aside.string() + "', and a new metrics.csv begins here";
-    }
+    COTRAIN_RETURN_IF_ERROR(AdoptOrMoveAside(row));
   }
   if (need_header_) {
     std::fprintf(file_, "%s\n", Header(row).c_str());
     need_header_ = false;
   }
   if (!layers_known_) {
-    // Appending to an existing file (a resume) keeps its columns: the same config, the same layers.
+    // A new file: its columns are this first row's (a resumed file's were adopted above).
     for (int a = 0; a < kNumAgents; ++a) {
       layers_[a] = {row.agents[a].pi_saturation.size(), row.agents[a].vf_saturation.size()};
     }

@@ -90,6 +90,10 @@ class MetricsWriter {
   static std::string FormatProgress(const MetricsRow& row);
 
  private:
+  // A resume's first row: keep the existing file if its header is this row's (adopting its
+  // saturation column counts), else move it aside and begin a new one (Append's contract).
+  Status AdoptOrMoveAside(const MetricsRow& row);
+
   std::string path_;
   std::FILE* file_ = nullptr;
   bool need_header_ = true;

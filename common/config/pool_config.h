@@ -28,8 +28,8 @@ struct PoolConfig {
   std::vector<std::string> fixed_targets;    // targets the observer meets
   std::vector<std::string> fixed_observers;  // observers the target meets
   double fixed_probability = 0.0;
-  double fixed_target_share =
-      0.5;  // both lists set: share of fixed-member episodes the target learns
+  // Both lists set: the share of fixed-member episodes in which the target learns.
+  double fixed_target_share = 0.5;
 };
 
 template <class V>
