@@ -25,8 +25,21 @@ void ColumnSums(const float* a, int64_t rows, int64_t cols, int64_t ld, float* o
 FusedPpoGradient::FusedPpoGradient(ActorCritic model, PackedColumns columns, bool learn_log_std)
     : model_(std::move(model)), cols_(columns), learn_log_std_(learn_log_std) {}
 
-void FusedPpoGradient::Bind(Mlp& mlp, Net* net, int64_t batch) {
+torch::Tensor FusedPpoGradient::GradOf(const torch::Tensor& p, const FlatGradient* into) {
+  if (into == nullptr) return p.grad();
+  const int64_t off = p.data_ptr<float>() - into->params;
+  COTRAIN_CHECK_GE(off, 0);  // the parameter lies inside the flat buffer
+  COTRAIN_CHECK_LE(off + p.numel(), into->grad.numel());
+  return into->grad.narrow(0, off, p.numel()).view(p.sizes());
+}
+
+void FusedPpoGradient::Bind(Mlp& mlp, Net* net, int64_t batch, const FlatGradient* into) {
   const size_t n = mlp->layers.size();
+  // Views into a FlatGradient cost an allocation each: made again only when the buffer or the
+  // parameters' storage (AgentLearner::Flatten) changed.
+  const void* grads_for = into ? into->grad.data_ptr() : nullptr;
+  const bool keep_views = into != nullptr && net->grads_for == grads_for && net->w.size() == n &&
+                          net->w[0].data_ptr() == mlp->layers[0]->weight.data_ptr();
   net->w.resize(n);
   net->b.resize(n);
   net->gw.resize(n);
@@ -35,10 +48,12 @@ void FusedPpoGradient::Bind(Mlp& mlp, Net* net, int64_t batch) {
     torch::nn::Linear& l = mlp->layers[i];
     net->w[i] = l->weight;
     net->b[i] = l->bias;
-    net->gw[i] = l->weight.grad();
-    net->gb[i] = l->bias.grad();
+    if (keep_views) continue;
+    net->gw[i] = GradOf(l->weight, into);
+    net->gb[i] = GradOf(l->bias, into);
     COTRAIN_CHECK(net->gw[i].defined() && net->gb[i].defined());
   }
+  net->grads_for = grads_for;
   if (batch == batch_ && net->h.size() + 1 == n) return;
   net->h.clear();
   net->dh.clear();
@@ -103,7 +118,7 @@ void FusedPpoGradient::Backward(Net& net, const torch::Tensor& x, const torch::T
 }
 
 PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConfig& ppo,
-                                        double kl_coeff) {
+                                        double kl_coeff, const FlatGradient* into) {
   torch::NoGradGuard ng;
   const PackedColumns& c = cols_;
   const int cols = c.count();
@@ -111,8 +126,8 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
   COTRAIN_CHECK(rows.is_contiguous());
   const int64_t B = rows.size(0);
   GaussianPolicy& pi = model_->pi;
-  Bind(pi->net, &pi_, B);
-  Bind(model_->vf->net, &vf_, B);
+  Bind(pi->net, &pi_, B, into);
+  Bind(model_->vf->net, &vf_, B, into);
   if (B != batch_) {
     batch_ = B;
     dpi_ = torch::empty({B, pi_.out.size(1)}, torch::kFloat32);
@@ -178,7 +193,17 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
   }
   Backward(pi_, x, dpi_);
   Backward(vf_, xv, dvf_);
-  if (free_ls) pi->log_std.grad().fill_(learn_log_std_ ? sum_dls : 0.0);
+  if (free_ls) {
+    // A view into `into` is made again only when the buffer changed (it holds the old one alive,
+    // so a new buffer never has the old address).
+    if (into == nullptr) {
+      log_std_grad_ = pi->log_std.grad();
+    } else if (log_std_grad_for_ != into->grad.data_ptr() || !log_std_grad_.defined()) {
+      log_std_grad_ = GradOf(pi->log_std, into);
+    }
+    log_std_grad_for_ = into ? into->grad.data_ptr() : nullptr;
+    log_std_grad_.fill_(learn_log_std_ ? sum_dls : 0.0);
+  }
   PpoLossValues out;
   out.surrogate = sum_surr * inv_b;
   out.kl = sum_kl * inv_b;

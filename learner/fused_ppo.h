@@ -42,6 +42,15 @@ struct PpoLossValues {
   double entropy = 0.0;    // mean entropy
 };
 
+// Where Compute writes the gradients instead of the parameters' .grad(): `grad` is a flat buffer
+// laid out as the flat parameter buffer that starts at `params` (AgentLearner::Flatten), so that
+// parameter p's gradient is grad[p.data_ptr() - params, + p.numel()). Lets two instances compute
+// two halves of one minibatch at once.
+struct FlatGradient {
+  const float* params = nullptr;
+  torch::Tensor grad;  // [numel of the flat parameter buffer], float
+};
+
 class FusedPpoGradient {
  public:
   // `model` must outlive this object; its parameters may be re-pointed (AgentLearner::Flatten)
@@ -50,18 +59,22 @@ class FusedPpoGradient {
   FusedPpoGradient(ActorCritic model, PackedColumns columns, bool learn_log_std);
 
   // rows: [B, columns.count()] contiguous. Writes d(total loss)/d(parameter) into every
-  // parameter's grad.
-  PpoLossValues Compute(const torch::Tensor& rows, const PpoConfig& ppo, double kl_coeff);
+  // parameter's grad, or with `into` into that buffer (the parameters' grads untouched).
+  PpoLossValues Compute(const torch::Tensor& rows, const PpoConfig& ppo, double kl_coeff,
+                        const FlatGradient* into = nullptr);
 
  private:
   // One MLP's tensors for this call: weights, biases and their gradients, activations.
   struct Net {
     std::vector<torch::Tensor> w, b, gw, gb;
-    std::vector<torch::Tensor> h;   // [B, width] post-tanh activations of the hidden layers
-    torch::Tensor out;              // [B, out] linear output
-    std::vector<torch::Tensor> dh;  // [B, width] gradient scratch per hidden layer
+    std::vector<torch::Tensor> h;     // [B, width] post-tanh activations of the hidden layers
+    torch::Tensor out;                // [B, out] linear output
+    std::vector<torch::Tensor> dh;    // [B, width] gradient scratch per hidden layer
+    const void* grads_for = nullptr;  // the FlatGradient buffer gw, gb are views of, if any
   };
-  void Bind(Mlp& mlp, Net* net, int64_t batch);
+  void Bind(Mlp& mlp, Net* net, int64_t batch, const FlatGradient* into);
+  // p's gradient: p.grad(), or its view in `into`.
+  static torch::Tensor GradOf(const torch::Tensor& p, const FlatGradient* into);
   static void Forward(Net& net, const torch::Tensor& x);
   // dout: [B, out] gradient of the loss w.r.t. the output; fills gw, gb.
   static void Backward(Net& net, const torch::Tensor& x, const torch::Tensor& dout);
@@ -71,7 +84,9 @@ class FusedPpoGradient {
   bool learn_log_std_;
   int64_t batch_ = -1;
   Net pi_, vf_;
-  torch::Tensor dpi_, dvf_;  // [B, pi out], [B, 1]
+  torch::Tensor dpi_, dvf_;     // [B, pi out], [B, 1]
+  torch::Tensor log_std_grad_;  // the free log-std's gradient, as GradOf gives it
+  const void* log_std_grad_for_ = nullptr;
 };
 
 }  // namespace cotrain

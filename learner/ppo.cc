@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <functional>
 
 #include "common/nn/fast_math.h"
 #include "common/util/check.h"
@@ -103,6 +104,7 @@ void AgentLearner::Flatten() {
   }
   flat_ = flat;
   flat_grad_ = grad;
+  half_grad_ = torch::zeros({total}, torch::kFloat32);
 }
 
 namespace {
@@ -318,8 +320,33 @@ PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
   if (config_.ppo.fused_update) {
     if (!fused_) {
       fused_ = std::make_unique<FusedPpoGradient>(model_, cols_, config_.model.learn_log_std);
+      fused_half_ = std::make_unique<FusedPpoGradient>(model_, cols_, config_.model.learn_log_std);
     }
-    return fused_->Compute(rows, config_.ppo, kl_coeff_);
+    const int64_t rows_all = rows.size(0), rows_first = rows_all / 2;
+    if (rows_first == 0) return fused_->Compute(rows, config_.ppo, kl_coeff_);
+    const torch::Tensor first = rows.narrow(0, 0, rows_first);
+    const torch::Tensor second = rows.narrow(0, rows_first, rows_all - rows_first);
+    const FlatGradient into{flat_.data_ptr<float>(), half_grad_};
+    PpoLossValues v_second;
+    const std::function<void()> second_half = [&] {
+      v_second = fused_half_->Compute(second, config_.ppo, kl_coeff_, &into);
+    };
+    help_.Offer(&second_half);
+    const PpoLossValues v_first = fused_->Compute(first, config_.ppo, kl_coeff_);
+    help_.Finish();
+    // Both halves' losses are means over their rows: weight them by their rows.
+    const float w1 = static_cast<float>(rows_first) / static_cast<float>(rows_all);
+    const float w2 = 1.0f - w1;
+    Eigen::Map<Eigen::ArrayXf> g(flat_grad_.data_ptr<float>(), flat_grad_.numel());
+    g = w1 * g + w2 * Eigen::Map<const Eigen::ArrayXf>(half_grad_.data_ptr<float>(), g.size());
+    const double d1 = static_cast<double>(rows_first) / static_cast<double>(rows_all);
+    const double d2 = 1.0 - d1;
+    PpoLossValues v;
+    v.surrogate = d1 * v_first.surrogate + d2 * v_second.surrogate;
+    v.kl = d1 * v_first.kl + d2 * v_second.kl;
+    v.vf_loss = d1 * v_first.vf_loss + d2 * v_second.vf_loss;
+    v.entropy = d1 * v_first.entropy + d2 * v_second.entropy;
+    return v;
   }
   const PackedColumns& c = cols_;
   auto [mean, log_std] = model_->pi->forward(rows.narrow(1, 0, c.obs_dim));

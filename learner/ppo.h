@@ -22,6 +22,7 @@
 #include "common/util/status.h"
 #include "learner/collective.h"
 #include "learner/fused_ppo.h"
+#include "learner/help_slot.h"
 
 namespace cotrain {
 
@@ -98,6 +99,9 @@ class AgentLearner {
 
   // The gradient of the PPO loss on `rows` ([B, obs_dim + 6], PackBatch's columns) in the flat
   // gradient buffer (hand-derived with ppo.fused_update, else by autograd), and the loss terms.
+  // The hand-derived gradient of B >= 2 rows is always the row-weighted mean of the gradients of
+  // its first B/2 rows and of the rest, the second half offered to a helper thread through
+  // help_slot(): the same numbers whether a helper computes it or this thread does.
   PpoLossValues ComputeGradients(const torch::Tensor& rows);
   // ComputeGradients, then global-norm clipping and one Adam step; returns the gradient norm
   // (before clipping).
@@ -136,6 +140,11 @@ class AgentLearner {
   // The first failed collective (the run cannot go on); OK without a channel.
   const Status& group_error() const { return group_error_; }
 
+  // Where another thread may take the second half of each minibatch's gradient while this
+  // agent trains (HelpSlot: Open before Train, Serve on the helper, Close after Train).
+  HelpSlot& help_slot() { return help_; }
+  const HelpSlot& help_slot() const { return help_; }
+
  private:
   AgentId agent_;
   Config config_;
@@ -150,6 +159,10 @@ class AgentLearner {
   std::vector<int64_t> perm_;
   torch::Tensor rows_;                       // one minibatch, gathered from the packed batch
   std::unique_ptr<FusedPpoGradient> fused_;  // made on first use (ppo.fused_update)
+  // The second half of each minibatch (ComputeGradients): its own scratch and gradient buffer.
+  std::unique_ptr<FusedPpoGradient> fused_half_;
+  torch::Tensor half_grad_;
+  HelpSlot help_;
   CollectiveChannel* channel_ = nullptr;
   Status group_error_;
   // Sums over the ranks in place (no-op without a channel); false once a collective failed.

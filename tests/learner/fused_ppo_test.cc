@@ -162,6 +162,43 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
   }
 }
 
+// Minibatches of every size, odd ones too: the two halves that ComputeGradients adds up (one of
+// them on a helper thread when there is one) weighted by their rows make autograd's gradient of
+// the whole minibatch; one row is not split.
+TEST(FusedPpo, TheTwoHalvesOfAnyMinibatchMakeAutogradsGradient) {
+  const Variant v{"free log-std, KL and entropy", {64, 64}, 0.3, 0.01, 1e4, 1e9, true};
+  for (int64_t rows_count : {257, 100, 3, 2, 1}) {
+    SCOPED_TRACE("rows " + std::to_string(rows_count));
+    Config cfg;
+    cfg.model.free_log_std = true;
+    cfg.model.init_log_std = -0.2;
+    cfg.ppo.kl_coeff = v.kl_coeff;
+    cfg.ppo.entropy_coeff = v.entropy_coeff;
+    torch::manual_seed(3);
+    Config autograd_cfg = cfg;
+    autograd_cfg.ppo.fused_update = false;
+    cfg.ppo.fused_update = true;
+    AgentLearner fused(AgentId::kTarget, cfg), reference(AgentId::kTarget, autograd_cfg);
+    {
+      torch::NoGradGuard ng;
+      SpreadOutputs(reference);
+      const_cast<torch::Tensor&>(fused.flat_params()).copy_(reference.flat_params());
+    }
+    const torch::Tensor rows = MakeRows(reference, rows_count, v, 5);
+    const PpoLossValues a = reference.ComputeGradients(rows);
+    const PpoLossValues b = fused.ComputeGradients(rows);
+    EXPECT_LT(RelativeError(fused.flat_grad(), reference.flat_grad()), 1e-5);
+    EXPECT_NEAR(b.surrogate, a.surrogate, 1e-6 * (1 + std::abs(a.surrogate)));
+    EXPECT_NEAR(b.kl, a.kl, 1e-6 * (1 + std::abs(a.kl)));
+    EXPECT_NEAR(b.vf_loss, a.vf_loss, 1e-6 * (1 + std::abs(a.vf_loss)));
+    EXPECT_NEAR(b.entropy, a.entropy, 1e-6 * (1 + std::abs(a.entropy)));
+    // The second half's buffer is scratch: a second call on the same rows gives the same bits.
+    const torch::Tensor first = fused.flat_grad().clone();
+    fused.ComputeGradients(rows);
+    EXPECT_TRUE(torch::equal(first, fused.flat_grad()));
+  }
+}
+
 // The rows above must reach the branches the test is about.
 TEST(FusedPpo, TheTestRowsClipRatiosAndValuesAndHitTheCap) {
   Config cfg;

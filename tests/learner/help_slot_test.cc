@@ -1,0 +1,135 @@
+// The second half of a minibatch on another thread (learner/help_slot.h, AgentLearner,
+// CoTrainer): every offered task runs exactly once, on the helper or on the owner; nobody hangs
+// when the slot closes; and the weights a run trains are the same bits with one thread, with two
+// agent threads helping each other, and with a thread that only helps.
+#include "learner/help_slot.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <functional>
+#include <thread>
+#include <vector>
+
+#include "actor/sampler.h"
+#include "learner/co_trainer.h"
+#include "tests/testing/configs.h"
+
+namespace cotrain {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+TEST(HelpSlot, EveryOfferedTaskRunsOnceOnTheHelperOrTheOwner) {
+  HelpSlot slot;
+  slot.Open();
+  std::thread helper([&] { slot.Serve(); });
+  constexpr int kTasks = 5000;
+  std::vector<int> runs(kTasks, 0);
+  for (int i = 0; i < kTasks; ++i) {
+    const std::function<void()> task = [&runs, i] { ++runs[static_cast<size_t>(i)]; };
+    slot.Offer(&task);
+    if (i % 2 == 0) std::this_thread::yield();  // give the helper a chance now and then
+    slot.Finish();
+    ASSERT_EQ(runs[static_cast<size_t>(i)], 1) << "task " << i << " after Finish";
+  }
+  slot.Close();
+  helper.join();  // Serve returned: the slot is closed
+  EXPECT_EQ(slot.run_by_helper() + slot.run_by_owner(), kTasks);
+}
+
+TEST(HelpSlot, FinishWaitsForATaskTheHelperTook) {
+  HelpSlot slot;
+  slot.Open();
+  std::thread helper([&] { slot.Serve(); });
+  std::atomic<bool> started{false}, release{false}, done{false};
+  const std::function<void()> task = [&] {
+    started = true;
+    while (!release) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    done = true;
+  };
+  slot.Offer(&task);
+  const auto deadline = Clock::now() + std::chrono::seconds(30);
+  while (!started && Clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  ASSERT_TRUE(started) << "the helper never took the task";
+  std::thread releaser([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    release = true;
+  });
+  slot.Finish();  // must not return before the helper finished the task
+  EXPECT_TRUE(done);
+  releaser.join();
+  EXPECT_EQ(slot.run_by_helper(), 1);
+  EXPECT_EQ(slot.run_by_owner(), 0);
+  slot.Close();
+  helper.join();
+}
+
+TEST(HelpSlot, ServeReturnsOnAClosedSlotAndTheOwnerRunsItsTasksAlone) {
+  HelpSlot slot;
+  slot.Serve();  // never opened: returns at once
+  slot.Open();
+  slot.Close();
+  slot.Serve();  // closed: returns at once
+  int runs = 0;
+  const std::function<void()> task = [&] { ++runs; };
+  slot.Offer(&task);
+  slot.Finish();
+  EXPECT_EQ(runs, 1);
+  EXPECT_EQ(slot.run_by_owner(), 1);
+}
+
+std::vector<float> Flat(const CoTrainer& t, AgentId a) {
+  const torch::Tensor p = t.learner(a).flat_params().detach().contiguous();
+  return std::vector<float>(p.data_ptr<float>(), p.data_ptr<float>() + p.numel());
+}
+
+// Trains `iterations` batches of one 8-copy fragment each and returns both agents' weights.
+std::vector<float> TrainedWeights(Config cfg, int threads, int iterations, int64_t* helped) {
+  cfg.train.num_threads = threads;
+  CoTrainer trainer(cfg);
+  Sampler sampler(cfg, 8, 1);
+  EXPECT_TRUE(sampler.init_status().ok());
+  for (int it = 0; it < iterations; ++it) {
+    EXPECT_TRUE(sampler.SetWeights(trainer.Weights()).ok());
+    std::vector<Fragment> batch(1);
+    sampler.Sample(&batch[0]);
+    const TrainReport r = trainer.Train(batch);
+    EXPECT_TRUE(r.status.ok()) << r.status.message();
+  }
+  std::vector<float> w = Flat(trainer, AgentId::kObserver);
+  const std::vector<float> t = Flat(trainer, AgentId::kTarget);
+  w.insert(w.end(), t.begin(), t.end());
+  *helped = 0;
+  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+    *helped += trainer.learner(a).help_slot().run_by_helper();
+  }
+  return w;
+}
+
+TEST(HelpSlot, OneOrTwoThreadsTrainTheSameWeightsBitForBit) {
+  Config cfg = testing::SmallTrainingConfig(11, 32, 256);
+  cfg.model.hidden = {64, 64};
+  cfg.model.vf_hidden = {64, 64};
+  cfg.ppo.sgd_minibatch_size = 128;
+  cfg.ppo.target.num_sgd_iter = 6;  // the target trains longer: the observer's thread helps it
+  int64_t helped_one = 0, helped_two = 0;
+  const std::vector<float> one = TrainedWeights(cfg, 1, 3, &helped_one);
+  const std::vector<float> two = TrainedWeights(cfg, 2, 3, &helped_two);
+  EXPECT_EQ(helped_one, 0) << "one thread: nobody to help";
+  std::printf("two threads: the helper computed %lld halves\n", static_cast<long long>(helped_two));
+  EXPECT_EQ(one, two) << "two threads (" << helped_two << " halves computed by the helper)";
+  // A thread that only helps: the observer frozen, the target trained on two threads.
+  Config frozen = cfg;
+  frozen.frozen.observer = "p";
+  int64_t h1 = 0, h2 = 0;
+  EXPECT_EQ(TrainedWeights(frozen, 1, 3, &h1), TrainedWeights(frozen, 2, 3, &h2))
+      << h2 << " halves computed by the helper";
+}
+
+}  // namespace
+}  // namespace cotrain
