@@ -95,21 +95,24 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     // for its gradients' all-reduce the other agent's thread computes. (Measured with one thread
     // per rank, configs/paper.yaml, 2 ranks on 2 vCPUs: 0.70 of the wall time of the agents in
     // turn; against one rank 0.81, where a token letting only one of the two compute at a time
-    // gave 0.93; docs/cluster.md.) The thread whose agent is done first computes half of each of
-    // the other agent's minibatches from then on (AgentLearner::help_slot); with one agent to
-    // train and two threads, the second thread only helps. Never more threads than the budget.
+    // gave 0.93; docs/cluster.md.) With a budget of two threads, the thread whose agent is done
+    // first computes half of each of the other agent's minibatches from then on
+    // (AgentLearner::help_slot); with one agent to train, the second thread only helps. A rank
+    // given one thread does not help: its second agent thread is there to wait, not to compute.
+    const bool help = config_.train.num_threads >= 2;
     const auto train_then_help = [&](int a) {
       r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
       learners_[a]->help_slot().Close();
-      learners_[1 - a]->help_slot().Serve();
+      if (help) learners_[1 - a]->help_slot().Serve();
     };
-    const bool two_threads = config_.train.num_threads >= 2 || group_ != nullptr;
-    if (two_threads && train[0] && train[1]) {
-      for (auto& l : learners_) l->help_slot().Open();
+    if ((help || group_ != nullptr) && train[0] && train[1]) {
+      if (help) {
+        for (auto& l : learners_) l->help_slot().Open();
+      }
       std::thread other([&] { train_then_help(1); });
       train_then_help(0);
       other.join();
-    } else if (config_.train.num_threads >= 2 && (train[0] || train[1])) {
+    } else if (help && (train[0] || train[1])) {
       const int a = train[0] ? 0 : 1;
       learners_[a]->help_slot().Open();
       std::thread helper([&] { learners_[a]->help_slot().Serve(); });
