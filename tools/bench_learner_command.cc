@@ -1,4 +1,5 @@
-// `cotrain bench learner`: the roofline of one agent's PPO minibatch update on one thread. Per
+// `cotrain bench learner`: the roofline of one agent's PPO minibatch update on one thread (and the
+// same update with a second thread computing half of each minibatch, as in training). Per
 // model size it measures, side by side in one run: this machine's GEMM peak (at::mm of the
 // update's largest product, a micro-benchmark), the project's update (AgentLearner::
 // UpdateMinibatch: hand-derived gradient, flat Adam), the project's autograd path
@@ -12,6 +13,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include "actor/sampler.h"
 #include "common/nn/compute_threads.h"
@@ -80,15 +82,27 @@ double GemmGflops(int64_t m, int64_t k, int64_t n, int repeats) {
   return 2.0 * m * k * n / best * 1e-9;
 }
 
-// Seconds per minibatch update of the project's learner (fused or autograd).
+// Seconds per minibatch update of the project's learner (fused or autograd). With `helper` a
+// second thread serves the learner's help slot, as the other agent's thread does in training
+// once its own agent is done: it computes the second half of each minibatch.
 double ProjectUpdate(const Config& cfg, const torch::Tensor& packed, int mb, int updates,
-                     int repeats) {
+                     int repeats, bool helper = false) {
   AgentLearner learner(AgentId::kObserver, cfg);
   const int64_t n = packed.size(0);
-  return BestSecondsPerCall(repeats, updates, [&](int u) {
+  std::thread serve;
+  if (helper) {
+    learner.help_slot().Open();
+    serve = std::thread([&] { learner.help_slot().Serve(); });
+  }
+  const double t = BestSecondsPerCall(repeats, updates, [&](int u) {
     const int64_t start = (static_cast<int64_t>(u) * mb) % (n - mb + 1);
     learner.UpdateMinibatch(packed.narrow(0, start, mb).contiguous(), 1e-5, nullptr);
   });
+  if (helper) {
+    learner.help_slot().Close();
+    serve.join();
+  }
+  return t;
 }
 
 torch::nn::Sequential BareMlp(int in, const std::vector<int>& hidden, int out) {
@@ -186,8 +200,9 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
       kObserverObsDim, o.minibatch, o.repeats, o.updates);
   std::printf(
       "| model | MFLOP/update | GEMM peak GFLOP/s | project ms | GFLOP/s | %% of peak | "
-      "project autograd ms | bare autograd ms | vs bare | python ms | vs python |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+      "project autograd ms | bare autograd ms | vs bare | python ms | vs python | "
+      "project, 2 threads ms | 2 threads speed-up |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (int h : sizes) {
     Config cfg;
     cfg.model.hidden = {h, h};
@@ -203,7 +218,7 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
     const double flops = UpdateFlops(cfg, kObserverObsDim, o.minibatch);
     if (o.project_only) {
       const double t = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
-      std::printf("| %dx%d | %.1f | - | %.3f | %.1f | - | - | - | - | - | - |\n", h, h,
+      std::printf("| %dx%d | %.1f | - | %.3f | %.1f | - | - | - | - | - | - | - | - |\n", h, h,
                   flops * 1e-6, t * 1e3, flops / t * 1e-9);
       continue;
     }
@@ -215,20 +230,25 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
     const double autograd = ProjectUpdate(autograd_cfg, packed, o.minibatch, o.updates, o.repeats);
     const double bare = BareUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
     const double python = PythonUpdate(o.python, h, o.minibatch, o.updates, o.repeats);
+    const double helped = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats, true);
     const double gflops = flops / fused * 1e-9;
     char py[64] = "-", vs_py[64] = "-";
     if (python > 0) {
       std::snprintf(py, sizeof py, "%.3f", python * 1e3);
       std::snprintf(vs_py, sizeof vs_py, "%.2f", python / fused);
     }
-    std::printf("| %dx%d | %.1f | %.1f | %.3f | %.1f | %.0f%% | %.3f | %.3f | %.2f | %s | %s |\n",
-                h, h, flops * 1e-6, peak, fused * 1e3, gflops, 100.0 * gflops / peak,
-                autograd * 1e3, bare * 1e3, bare / fused, py, vs_py);
+    std::printf(
+        "| %dx%d | %.1f | %.1f | %.3f | %.1f | %.0f%% | %.3f | %.3f | %.2f | %s | %s | %.3f | "
+        "%.2f |\n",
+        h, h, flops * 1e-6, peak, fused * 1e3, gflops, 100.0 * gflops / peak, autograd * 1e3,
+        bare * 1e3, bare / fused, py, vs_py, helped * 1e3, fused / helped);
     std::fflush(stdout);
   }
   std::printf(
       "(GFLOP/s counts the matrix products of forward, weight gradients and input "
-      "gradients; vs bare and vs python are their time per update over the project's)\n");
+      "gradients; vs bare and vs python are their time per update over the project's; "
+      "2 threads: a second thread computes half of each minibatch, as in training once the "
+      "other agent is done)\n");
   return 0;
 }
 

@@ -423,6 +423,14 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   summary.calls_unauthenticated = c.calls_unauthenticated.load();
   summary.hellos_after_stop = c.hellos_after_stop.load();
   LogSummary(summary, c, reason, std::chrono::duration<double>(Clock::now() - start).count());
+  if (cfg.train.num_threads >= 2) {
+    const auto halves = [&](AgentId a) {
+      const HelpSlot& h = driver.trainer().learner(a).help_slot();
+      return fmt::format("{} of {}", h.run_by_helper(), h.run_by_helper() + h.run_by_owner());
+    };
+    spdlog::info("minibatch halves computed by the other agent's thread: observer {}, target {}",
+                 halves(AgentId::kObserver), halves(AgentId::kTarget));
+  }
   if (group) {
     spdlog::info("learner rank {} of {}: {:.2f} s in the group's collectives, {:.2f} s training",
                  o.group.rank, o.group.world_size, driver.allreduce_seconds(),

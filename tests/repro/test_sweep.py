@@ -14,6 +14,7 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 sys.path.insert(0, os.path.dirname(__file__))
 import repro_aggregate as agg  # noqa: E402
+import sweep_compare  # noqa: E402
 import sweep_table  # noqa: E402
 from test_repro import ROLES, TINY_CONFIG, cotrain_bin, write_eval  # noqa: E402
 
@@ -108,6 +109,46 @@ def write_two_configs(d):
     with open(b, "w") as f:
         f.write(TINY_CONFIG.replace("ppo:\n", "ppo:\n  value_normalization: true\n"))
     return a, b
+
+
+class SweepCompareTest(unittest.TestCase):
+    @staticmethod
+    def results(own):
+        """per_run with the co-trained observer's return `own[i]` against every target of run i."""
+        return {"per_run": {"run-%d" % (i + 1): {"%s|cotrained" % t: {"return_mean": r}
+                                                 for t in ("cotrained", "p", "random")}
+                            for i, r in enumerate(own)}}
+
+    def test_hand_computed_means_and_permutation_p(self):
+        a, b = self.results([1.0, 2.0, 3.0]), self.results([4.0, 5.0, 6.0])
+        self.assertEqual(sweep_compare.returns(a, "p"), [1.0, 2.0, 3.0])
+        m, sd = sweep_compare.mean_sd([1.0, 2.0, 3.0])
+        self.assertAlmostEqual(m, 2.0)
+        self.assertAlmostEqual(sd, 1.0)
+        # Of the 20 ways to split the six values 3 / 3, two (this one and its mirror) reach
+        # |difference| 3: p = 0.1.
+        p = sweep_compare.permutation_p([1.0, 2.0, 3.0], [4.0, 5.0, 6.0], 20000, 1)
+        self.assertAlmostEqual(p, 0.1, delta=0.01)
+        self.assertEqual(sweep_compare.permutation_p([1.0, 2.0], [2.0, 1.0], 100, 1), 1.0)
+        t = sweep_compare.table(a, b, ("one", "two"), 2000, 1)
+        self.assertIn("| own target | 2.0, 1.0, 3 | 5.0, 1.0, 3 | +3.0 |", t)
+        self.assertEqual(len(t.splitlines()), 5)
+
+    def test_a_run_without_the_cell_is_an_error(self):
+        bad = {"per_run": {"run-1": {}}}
+        with tempfile.TemporaryDirectory() as d:
+            pa, pb = os.path.join(d, "a.json"), os.path.join(d, "b.json")
+            with open(pa, "w") as f:
+                json.dump(bad, f)
+            with open(pb, "w") as f:
+                json.dump(self.results([1.0]), f)
+            r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "sweep_compare.py"),
+                                pa, pb], capture_output=True, text=True)
+            self.assertEqual(r.returncode, 1)
+            self.assertIn("run-1 has no cell cotrained|cotrained", r.stderr)
+            r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "sweep_compare.py"),
+                                pa, pb, "--labels", "x"], capture_output=True, text=True)
+            self.assertEqual(r.returncode, 2)
 
 
 class SweepPipelineTest(unittest.TestCase):
