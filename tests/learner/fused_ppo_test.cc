@@ -68,6 +68,24 @@ void SpreadOutputs(AgentLearner& learner) {
   out->bias.fill_(-0.3);
 }
 
+// A learner on the hand-derived gradient and one on autograd, from `cfg` and `seed`, both with
+// the reference's spread outputs.
+struct FusedAndReference {
+  std::unique_ptr<AgentLearner> fused, reference;
+};
+FusedAndReference MakeFusedAndReference(AgentId agent, Config cfg, uint64_t seed) {
+  torch::manual_seed(seed);
+  Config autograd_cfg = cfg;
+  autograd_cfg.ppo.fused_update = false;
+  cfg.ppo.fused_update = true;
+  FusedAndReference r{std::make_unique<AgentLearner>(agent, cfg),
+                      std::make_unique<AgentLearner>(agent, autograd_cfg)};
+  torch::NoGradGuard ng;
+  SpreadOutputs(*r.reference);
+  const_cast<torch::Tensor&>(r.fused->flat_params()).copy_(r.reference->flat_params());
+  return r;
+}
+
 double RelativeError(const torch::Tensor& a, const torch::Tensor& b) {
   return (a - b).norm().item<double>() / std::max(1e-30, b.norm().item<double>());
 }
@@ -100,16 +118,8 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
       cfg.model.orthogonal_init = true;
       cfg.model.central_critic = v.central_critic;
       cfg.model.learn_log_std = v.learn_log_std;
-      torch::manual_seed(7);
-      Config autograd_cfg = cfg;
-      autograd_cfg.ppo.fused_update = false;
-      cfg.ppo.fused_update = true;
-      AgentLearner fused(agent, cfg), reference(agent, autograd_cfg);
-      {
-        torch::NoGradGuard ng;
-        SpreadOutputs(reference);
-        const_cast<torch::Tensor&>(fused.flat_params()).copy_(reference.flat_params());
-      }
+      FusedAndReference pair = MakeFusedAndReference(agent, cfg, 7);
+      AgentLearner &fused = *pair.fused, &reference = *pair.reference;
       const torch::Tensor rows = MakeRows(reference, 512, v, 99);
       const PpoLossValues a = reference.ComputeGradients(rows);
       const torch::Tensor want = reference.flat_grad().clone();
@@ -174,16 +184,8 @@ TEST(FusedPpo, TheTwoHalvesOfAnyMinibatchMakeAutogradsGradient) {
     cfg.model.init_log_std = -0.2;
     cfg.ppo.kl_coeff = v.kl_coeff;
     cfg.ppo.entropy_coeff = v.entropy_coeff;
-    torch::manual_seed(3);
-    Config autograd_cfg = cfg;
-    autograd_cfg.ppo.fused_update = false;
-    cfg.ppo.fused_update = true;
-    AgentLearner fused(AgentId::kTarget, cfg), reference(AgentId::kTarget, autograd_cfg);
-    {
-      torch::NoGradGuard ng;
-      SpreadOutputs(reference);
-      const_cast<torch::Tensor&>(fused.flat_params()).copy_(reference.flat_params());
-    }
+    FusedAndReference pair = MakeFusedAndReference(AgentId::kTarget, cfg, 3);
+    AgentLearner &fused = *pair.fused, &reference = *pair.reference;
     const torch::Tensor rows = MakeRows(reference, rows_count, v, 5);
     const PpoLossValues a = reference.ComputeGradients(rows);
     const PpoLossValues b = fused.ComputeGradients(rows);
