@@ -180,8 +180,12 @@ std::vector<Fragment> Sample(const Config& cfg, uint64_t seed, int fragments,
   return out;
 }
 
-TEST(CoTrainerGroup, TwoRanksStayIdenticalAndCountBothBatches) {
-  const Config cfg = SmallConfig();
+// threads: train.num_threads of both ranks; with 2 an agent's thread, once done, computes half of
+// each of the other agent's minibatches while that agent's all-reduces run.
+// *trained: rank 0's trained weights, both agents'.
+void TwoRanksStayIdenticalAndCountBothBatches(int threads, std::vector<float>* trained) {
+  Config cfg = SmallConfig();
+  cfg.train.num_threads = threads;
   auto groups = LocalGroup(2);
   std::unique_ptr<CoTrainer> t[2];
   for (int r = 0; r < 2; ++r) {
@@ -233,6 +237,11 @@ TEST(CoTrainerGroup, TwoRanksStayIdenticalAndCountBothBatches) {
   OnEveryRank(2, [&](int r) { verify[r] = t[r]->VerifyIdenticalWeights(); });
   EXPECT_TRUE(verify[0].ok()) << verify[0].message();
   EXPECT_TRUE(verify[1].ok()) << verify[1].message();
+  trained->clear();
+  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+    const torch::Tensor p = t[0]->learner(a).flat_params().contiguous();
+    trained->insert(trained->end(), p.data_ptr<float>(), p.data_ptr<float>() + p.numel());
+  }
 
   // A rank whose weights moved on their own is found, on both ranks.
   {
@@ -245,6 +254,19 @@ TEST(CoTrainerGroup, TwoRanksStayIdenticalAndCountBothBatches) {
     EXPECT_NE(verify[r].message().find("learner ranks 1 differ"), std::string::npos)
         << verify[r].message();
   }
+}
+
+TEST(CoTrainerGroup, TwoRanksStayIdenticalAndCountBothBatches) {
+  std::vector<float> trained;
+  TwoRanksStayIdenticalAndCountBothBatches(1, &trained);
+}
+
+TEST(CoTrainerGroup, TwoRanksOfTwoThreadsEachThatHelpEachOtherStayIdentical) {
+  std::vector<float> one, two;
+  TwoRanksStayIdenticalAndCountBothBatches(1, &one);
+  TwoRanksStayIdenticalAndCountBothBatches(2, &two);
+  // The same bits as with one thread per rank: the halves are summed in a fixed order.
+  EXPECT_EQ(two, one);
 }
 
 TEST(CoTrainerGroup, AnotherConfigIsRefusedByName) {
