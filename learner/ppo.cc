@@ -323,7 +323,7 @@ PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
       fused_half_ = std::make_unique<FusedPpoGradient>(model_, cols_, config_.model.learn_log_std);
     }
     const int64_t rows_all = rows.size(0), rows_first = rows_all / 2;
-    if (rows_first == 0) return fused_->Compute(rows, config_.ppo, kl_coeff_);
+    if (rows_first < kMinHalfRows) return fused_->Compute(rows, config_.ppo, kl_coeff_);
     const torch::Tensor first = rows.narrow(0, 0, rows_first);
     const torch::Tensor second = rows.narrow(0, rows_first, rows_all - rows_first);
     const FlatGradient into{flat_.data_ptr<float>(), half_grad_};

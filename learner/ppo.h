@@ -99,9 +99,12 @@ class AgentLearner {
 
   // The gradient of the PPO loss on `rows` ([B, obs_dim + 6], PackBatch's columns) in the flat
   // gradient buffer (hand-derived with ppo.fused_update, else by autograd), and the loss terms.
-  // The hand-derived gradient of B >= 2 rows is always the row-weighted mean of the gradients of
-  // its first B/2 rows and of the rest, the second half offered to a helper thread through
-  // help_slot(): the same numbers whether a helper computes it or this thread does.
+  // The hand-derived gradient of B >= 2 * kMinHalfRows rows is always the row-weighted mean of
+  // the gradients of its first B/2 rows and of the rest, the second half offered to a helper
+  // thread through help_slot(): the same numbers whether a helper computes it or this thread
+  // does. Smaller minibatches are computed whole (halves of 64 rows cost one thread 4-12% more
+  // than the whole minibatch; halves of 128 or more, nothing measurable: docs/performance.md).
+  static constexpr int64_t kMinHalfRows = 128;
   PpoLossValues ComputeGradients(const torch::Tensor& rows);
   // ComputeGradients, then global-norm clipping and one Adam step; returns the gradient norm
   // (before clipping).

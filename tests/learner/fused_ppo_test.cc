@@ -172,12 +172,13 @@ TEST(FusedPpo, GradientEqualsAutogradsForBothAgentsSizesAndLossTerms) {
   }
 }
 
-// Minibatches of every size, odd ones too: the two halves that ComputeGradients adds up (one of
-// them on a helper thread when there is one) weighted by their rows make autograd's gradient of
-// the whole minibatch; one row is not split.
+// Minibatches of every size, odd ones too: the two halves that ComputeGradients adds up from
+// 2 * kMinHalfRows rows on (one of them on a helper thread when there is one), weighted by their
+// rows, make autograd's gradient of the whole minibatch, and so does a minibatch computed whole.
 TEST(FusedPpo, TheTwoHalvesOfAnyMinibatchMakeAutogradsGradient) {
   const Variant v{"free log-std, KL and entropy", {64, 64}, 0.3, 0.01, 1e4, 1e9, true};
-  for (int64_t rows_count : {257, 100, 3, 2, 1}) {
+  static_assert(AgentLearner::kMinHalfRows == 128, "the sizes below straddle 2 * 128");
+  for (int64_t rows_count : {513, 257, 256, 255, 3, 1}) {
     SCOPED_TRACE("rows " + std::to_string(rows_count));
     Config cfg;
     cfg.model.free_log_std = true;

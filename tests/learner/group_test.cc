@@ -183,9 +183,12 @@ std::vector<Fragment> Sample(const Config& cfg, uint64_t seed, int fragments,
 // threads: train.num_threads of both ranks; with 2 an agent's thread, once done, computes half of
 // each of the other agent's minibatches while that agent's all-reduces run.
 // *trained: rank 0's trained weights, both agents'.
-void TwoRanksStayIdenticalAndCountBothBatches(int threads, std::vector<float>* trained) {
+// minibatch: ppo.sgd_minibatch_size (from 2 * AgentLearner::kMinHalfRows on, halved).
+void TwoRanksStayIdenticalAndCountBothBatches(int threads, int minibatch,
+                                              std::vector<float>* trained) {
   Config cfg = SmallConfig();
   cfg.train.num_threads = threads;
+  cfg.ppo.sgd_minibatch_size = minibatch;
   auto groups = LocalGroup(2);
   std::unique_ptr<CoTrainer> t[2];
   for (int r = 0; r < 2; ++r) {
@@ -258,13 +261,14 @@ void TwoRanksStayIdenticalAndCountBothBatches(int threads, std::vector<float>* t
 
 TEST(CoTrainerGroup, TwoRanksStayIdenticalAndCountBothBatches) {
   std::vector<float> trained;
-  TwoRanksStayIdenticalAndCountBothBatches(1, &trained);
+  TwoRanksStayIdenticalAndCountBothBatches(1, SmallConfig().ppo.sgd_minibatch_size, &trained);
 }
 
 TEST(CoTrainerGroup, TwoRanksOfTwoThreadsEachThatHelpEachOtherStayIdentical) {
   std::vector<float> one, two;
-  TwoRanksStayIdenticalAndCountBothBatches(1, &one);
-  TwoRanksStayIdenticalAndCountBothBatches(2, &two);
+  const int halved = 2 * AgentLearner::kMinHalfRows;  // each rank has 256 or 512 rows
+  TwoRanksStayIdenticalAndCountBothBatches(1, halved, &one);
+  TwoRanksStayIdenticalAndCountBothBatches(2, halved, &two);
   // The same bits as with one thread per rank: the halves are summed in a fixed order.
   EXPECT_EQ(two, one);
 }

@@ -88,7 +88,8 @@ std::vector<float> Flat(const CoTrainer& t, AgentId a) {
   return std::vector<float>(p.data_ptr<float>(), p.data_ptr<float>() + p.numel());
 }
 
-// Trains `iterations` batches of one 8-copy fragment each and returns both agents' weights.
+// Trains `iterations` batches of one 8-copy fragment each and returns both agents' weights;
+// *helped: the halves the other thread computed.
 std::vector<float> TrainedWeights(Config cfg, int threads, int iterations, int64_t* helped) {
   cfg.train.num_threads = threads;
   CoTrainer trainer(cfg);
@@ -112,10 +113,10 @@ std::vector<float> TrainedWeights(Config cfg, int threads, int iterations, int64
 }
 
 TEST(HelpSlot, OneOrTwoThreadsTrainTheSameWeightsBitForBit) {
-  Config cfg = testing::SmallTrainingConfig(11, 32, 256);
+  Config cfg = testing::SmallTrainingConfig(11, 64, 512);  // 8 copies x 64 steps: one batch
   cfg.model.hidden = {64, 64};
   cfg.model.vf_hidden = {64, 64};
-  cfg.ppo.sgd_minibatch_size = 128;
+  cfg.ppo.sgd_minibatch_size = 2 * AgentLearner::kMinHalfRows;  // minibatches that are halved
   cfg.ppo.target.num_sgd_iter = 6;  // the target trains longer: the observer's thread helps it
   int64_t helped_one = 0, helped_two = 0;
   const std::vector<float> one = TrainedWeights(cfg, 1, 3, &helped_one);
