@@ -423,7 +423,12 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   summary.calls_unauthenticated = c.calls_unauthenticated.load();
   summary.hellos_after_stop = c.hellos_after_stop.load();
   LogSummary(summary, c, reason, std::chrono::duration<double>(Clock::now() - start).count());
-  if (cfg.train.num_threads >= 2) {
+  int64_t halves_total = 0;
+  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+    const HelpSlot& h = driver.trainer().learner(a).help_slot();
+    halves_total += h.run_by_helper() + h.run_by_owner();
+  }
+  if (cfg.train.num_threads >= 2 && halves_total > 0) {  // none: minibatches below 256 rows
     const auto halves = [&](AgentId a) {
       const HelpSlot& h = driver.trainer().learner(a).help_slot();
       return fmt::format("{} of {}", h.run_by_helper(), h.run_by_helper() + h.run_by_owner());
