@@ -41,7 +41,7 @@ ALLOWED = {
 TORCH_FREE = ["common/core", "common/util", "common/config", "common/env", "common/rollout", "common/policy",
               "proto", "learner/server/service", "learner/server/validate",
               "learner/server/log_limiter", "learner/server/rollout_queue",
-              "learner/server/session_hub"]
+              "learner/server/session_hub", "learner/help_slot", "learner/collective"]
 
 SOURCE_DIRS = ["common", "proto", "learner", "actor", "tools"]
 INCLUDE = re.compile(r'^\s*#\s*include\s+([<"])([^>"]+)[>"]')
