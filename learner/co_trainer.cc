@@ -100,25 +100,19 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     // (AgentLearner::help_slot); with one agent to train, the second thread only helps. A rank
     // given one thread does not help: its second agent thread is there to wait, not to compute.
     const bool help = config_.train.num_threads >= 2;
+    // A frozen agent's thread goes straight to helping (Serve of a closed slot returns at once).
     const auto train_then_help = [&](int a) {
-      r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
+      if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
       learners_[a]->help_slot().Close();
       if (help) learners_[1 - a]->help_slot().Serve();
     };
-    if ((help || group_ != nullptr) && train[0] && train[1]) {
+    if (help ? (train[0] || train[1]) : (group_ != nullptr && train[0] && train[1])) {
       if (help) {
         for (auto& l : learners_) l->help_slot().Open();
       }
       std::thread other([&] { train_then_help(1); });
       train_then_help(0);
       other.join();
-    } else if (help && (train[0] || train[1])) {
-      const int a = train[0] ? 0 : 1;
-      learners_[a]->help_slot().Open();
-      std::thread helper([&] { learners_[a]->help_slot().Serve(); });
-      r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
-      learners_[a]->help_slot().Close();
-      helper.join();
     } else {
       for (int a = 0; a < kNumAgents; ++a) {
         if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);

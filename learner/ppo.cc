@@ -335,12 +335,11 @@ PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
     const PpoLossValues v_first = fused_->Compute(first, config_.ppo, kl_coeff_);
     help_.Finish();
     // Both halves' losses are means over their rows: weight them by their rows.
-    const float w1 = static_cast<float>(rows_first) / static_cast<float>(rows_all);
-    const float w2 = 1.0f - w1;
-    Eigen::Map<Eigen::ArrayXf> g(flat_grad_.data_ptr<float>(), flat_grad_.numel());
-    g = w1 * g + w2 * Eigen::Map<const Eigen::ArrayXf>(half_grad_.data_ptr<float>(), g.size());
     const double d1 = static_cast<double>(rows_first) / static_cast<double>(rows_all);
     const double d2 = 1.0 - d1;
+    const float w1 = static_cast<float>(d1), w2 = 1.0f - w1;
+    Eigen::Map<Eigen::ArrayXf> g(flat_grad_.data_ptr<float>(), flat_grad_.numel());
+    g = w1 * g + w2 * Eigen::Map<const Eigen::ArrayXf>(half_grad_.data_ptr<float>(), g.size());
     PpoLossValues v;
     v.surrogate = d1 * v_first.surrogate + d2 * v_second.surrogate;
     v.kl = d1 * v_first.kl + d2 * v_second.kl;

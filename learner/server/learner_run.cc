@@ -423,18 +423,16 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   summary.calls_unauthenticated = c.calls_unauthenticated.load();
   summary.hellos_after_stop = c.hellos_after_stop.load();
   LogSummary(summary, c, reason, std::chrono::duration<double>(Clock::now() - start).count());
-  int64_t halves_total = 0;
-  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
-    const HelpSlot& h = driver.trainer().learner(a).help_slot();
-    halves_total += h.run_by_helper() + h.run_by_owner();
+  int64_t helped[kNumAgents], halves[kNumAgents];
+  for (int a = 0; a < kNumAgents; ++a) {
+    const HelpSlot& h = driver.trainer().learner(static_cast<AgentId>(a)).help_slot();
+    helped[a] = h.run_by_helper();
+    halves[a] = helped[a] + h.run_by_owner();
   }
-  if (cfg.train.num_threads >= 2 && halves_total > 0) {  // none: minibatches below 256 rows
-    const auto halves = [&](AgentId a) {
-      const HelpSlot& h = driver.trainer().learner(a).help_slot();
-      return fmt::format("{} of {}", h.run_by_helper(), h.run_by_helper() + h.run_by_owner());
-    };
-    spdlog::info("minibatch halves computed by the other agent's thread: observer {}, target {}",
-                 halves(AgentId::kObserver), halves(AgentId::kTarget));
+  if (cfg.train.num_threads >= 2 && halves[0] + halves[1] > 0) {  // none: minibatches < 256 rows
+    spdlog::info(
+        "minibatch halves computed by the other agent's thread: observer {} of {}, target {} of {}",
+        helped[0], halves[0], helped[1], halves[1]);
   }
   if (group) {
     spdlog::info("learner rank {} of {}: {:.2f} s in the group's collectives, {:.2f} s training",

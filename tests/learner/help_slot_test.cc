@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cstdio>
 #include <functional>
+#include <future>
 #include <thread>
 #include <vector>
 
@@ -41,26 +42,29 @@ TEST(HelpSlot, EveryOfferedTaskRunsOnceOnTheHelperOrTheOwner) {
 }
 
 TEST(HelpSlot, FinishWaitsForATaskTheHelperTook) {
+  constexpr auto kDeadline = std::chrono::seconds(30);
   HelpSlot slot;
   slot.Open();
   std::thread helper([&] { slot.Serve(); });
-  std::atomic<bool> started{false}, release{false}, done{false};
+  std::promise<void> started, release, finishing;
+  std::shared_future<void> released = release.get_future().share();
+  std::atomic<bool> done{false};
   const std::function<void()> task = [&] {
-    started = true;
-    while (!release) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    started.set_value();
+    released.wait_for(kDeadline);  // held until the owner is inside Finish
     done = true;
   };
   slot.Offer(&task);
-  const auto deadline = Clock::now() + std::chrono::seconds(30);
-  while (!started && Clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  ASSERT_TRUE(started) << "the helper never took the task";
-  std::thread releaser([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    release = true;
+  ASSERT_EQ(started.get_future().wait_for(kDeadline), std::future_status::ready)
+      << "the helper never took the task";
+  // Releases the task once the owner has gone into Finish (it may not have blocked yet: either
+  // way Finish must not return before the task is done).
+  std::thread releaser([&, entered = finishing.get_future()] {
+    entered.wait_for(kDeadline);
+    release.set_value();
   });
-  slot.Finish();  // must not return before the helper finished the task
+  finishing.set_value();
+  slot.Finish();
   EXPECT_TRUE(done);
   releaser.join();
   EXPECT_EQ(slot.run_by_helper(), 1);
