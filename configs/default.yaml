@@ -35,10 +35,10 @@ model:
   vf_hidden: [64, 64]
   free_log_std: true       # state-independent log-std parameter (docs/training.md, "Choosing the defaults")
   orthogonal_init: true
-  init_log_std: 0.0
-  log_std_max: -0.5       # cap of the action log-std (std <= 0.61): see docs/training.md
+  init_log_std: -0.5       # a fixed exploration std exp(-0.5) = 0.61 (docs/training.md, "A fixed std")
+  log_std_max: -0.5        # cap of the action log-std (std <= 0.61), should it be learned
   central_critic: true     # value MLP sees both agents' observations (docs/training.md)
-  learn_log_std: true      # false: the free log-std stays at init_log_std
+  learn_log_std: false     # the free log-std stays at init_log_std
 ppo:
   gamma: 0.99
   lambda: 0.95

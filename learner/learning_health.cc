@@ -6,8 +6,23 @@
 namespace cotrain {
 
 LearningHealth::LearningHealth(const Config& config)
-    : cap_on_(config.model.log_std_max < 1e8 && config.model.learn_log_std),
+    : cap_on_(config.model.log_std_max < 1e8 && config.model.learn_log_std &&
+              FrozenLogStdWarning(config.model).empty()),
       log_std_max_(config.model.log_std_max) {}
+
+std::string LearningHealth::FrozenLogStdWarning(const ModelConfig& m) {
+  if (!m.free_log_std || !m.learn_log_std || !(m.init_log_std > m.log_std_max)) return "";
+  char buf[640];
+  std::snprintf(buf, sizeof buf,
+                "model.init_log_std %g is above model.log_std_max %g with a free, learned log-std: "
+                "the cap holds it with a zero gradient, so it is never learned and both agents' "
+                "action std stays exp(%g) = %.3g for the whole run. Say so with "
+                "model.learn_log_std: false and model.init_log_std: %g (the same training), or "
+                "start at or below the cap to learn it (docs/training.md, \"A fixed std\")",
+                m.init_log_std, m.log_std_max, m.log_std_max, std::exp(m.log_std_max),
+                m.log_std_max);
+  return buf;
+}
 
 std::vector<std::string> LearningHealth::Update(int64_t iteration,
                                                 const AgentTrainStats (&agents)[kNumAgents],

@@ -1,7 +1,8 @@
 // Warnings a user must see without reading metrics.csv: a critic that explains nothing of its
 // value targets, or a policy whose learned action std is held at model.log_std_max, for
 // kPatienceIterations in a row. One warning when a condition begins; it is re-armed once the
-// condition ends. Shared by every training driver.
+// condition ends. And, before the first iteration, a config whose free log-std can never be
+// learned. Shared by every training driver.
 #pragma once
 
 #include <string>
@@ -19,6 +20,12 @@ class LearningHealth {
   static constexpr double kCappedShare = 0.9;  // of a batch's rows whose log-std sits at the cap
 
   explicit LearningHealth(const Config& config);
+
+  // Empty, or the warning for a free, learned log-std that starts above model.log_std_max: the
+  // cap is a clamp, so its gradient is zero there and the std stays exp(log_std_max) for the
+  // whole run, as with model.learn_log_std: false (which says so). Such a config is accepted,
+  // since checkpoints of earlier runs carry it; the per-iteration cap warning is then not given.
+  static std::string FrozenLogStdWarning(const ModelConfig& model);
 
   // The warnings that begin with this iteration's statistics (usually none). `trained[a]` is
   // false for an agent that is not learning (frozen): it is never warned about.

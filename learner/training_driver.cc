@@ -115,6 +115,9 @@ Status TrainingDriver::StopHere(bool failed) {
 }
 
 Status TrainingDriver::Start(BatchSource* source) {
+  if (const std::string w = LearningHealth::FrozenLogStdWarning(config_.model); !w.empty()) {
+    Say(o_.warn, w);
+  }
   if (o_.group != nullptr) {
     trainer_.SetGroup(o_.group);
     if (!lead()) {  // the run's state is rank 0's: its checkpoint, its metrics.csv

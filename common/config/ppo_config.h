@@ -18,6 +18,8 @@ struct ModelConfig {
   // Upper bound of the action log-std, applied wherever the policy produces it (training, sampling,
   // export). Actions are clipped to [-1, 1] by the env, so beyond std ~1 more noise only turns the
   // policy into a random bang-bang one; the target's log-std was seen to drift there. 1e9 = off.
+  // A clamp: above the cap the gradient is zero, so a free log-std that starts above it is never
+  // learned (a warning at the start; docs/training.md, "A fixed std").
   double log_std_max = 1e9;
   // The value MLP sees both agents' observations (the observer's 6 entries, then the target's 4),
   // the policy only its own: a centralised critic (as in MAPPO). The target's own observation

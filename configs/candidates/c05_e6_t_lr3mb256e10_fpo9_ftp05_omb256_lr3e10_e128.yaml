@@ -33,8 +33,9 @@ model:
   vf_hidden: [64, 64]
   free_log_std: true
   orthogonal_init: true
-  init_log_std: 0.0
+  init_log_std: -0.5       # = the cap: a start above it had a zero gradient (a fixed std)
   log_std_max: -0.5        # cap of the action log-std (std <= 1): see docs/training.md
+  learn_log_std: false     # the same training as learn_log_std: true from above the cap
   central_critic: true    # value MLP sees both agents' observations (docs/training.md)
 ppo:
   gamma: 0.99

@@ -10,7 +10,10 @@
 #include <fstream>
 #include <sstream>
 
+#include "actor/sampler.h"
+#include "learner/co_trainer.h"
 #include "learner/metrics.h"
+#include "tests/testing/configs.h"
 
 namespace cotrain {
 namespace {
@@ -72,6 +75,90 @@ TEST(LearningHealth, StdAtTheCapIsReportedOnlyWhenACapIsSetAndNeverForAFrozenAge
     LearningHealth health(c);
     const bool trained[kNumAgents] = {true, true};
     for (int it = 1; it <= 30; ++it) EXPECT_TRUE(health.Update(it, s, trained).empty());
+  }
+}
+
+Config AboveTheCap() {
+  Config c;
+  c.model.free_log_std = true;
+  c.model.init_log_std = 0.0;
+  c.model.log_std_max = -0.5;
+  return c;
+}
+
+// A free log-std that starts above its cap can never be learned: one warning at the start names
+// both keys and how to say "a fixed std"; the cap warning of every 20 iterations is then not given.
+TEST(LearningHealth, AFreeLogStdThatStartsAboveItsCapIsNamedOnceBeforeTraining) {
+  const Config above = AboveTheCap();
+  const std::string w = LearningHealth::FrozenLogStdWarning(above.model);
+  EXPECT_THAT(w, ::testing::HasSubstr("model.init_log_std 0 is above model.log_std_max -0.5"));
+  EXPECT_THAT(w, ::testing::HasSubstr("exp(-0.5) = 0.607"));
+  EXPECT_THAT(w, ::testing::HasSubstr("model.learn_log_std: false and model.init_log_std: -0.5"));
+  ModelConfig at_cap = above.model, fixed = above.model, state_dependent = above.model;
+  at_cap.init_log_std = -0.5;  // clamp_max passes the gradient at the cap: it can move down
+  fixed.learn_log_std = false;
+  state_dependent.free_log_std = false;  // an MLP output, free to move below the cap per state
+  for (const ModelConfig& m : {at_cap, fixed, state_dependent}) {
+    EXPECT_EQ(LearningHealth::FrozenLogStdWarning(m), "");
+  }
+  LearningHealth health(above);
+  AgentTrainStats s[kNumAgents];
+  s[0].explained_var = s[1].explained_var = 0.5;
+  s[0].std_capped = s[1].std_capped = 1.0;
+  const bool trained[kNumAgents] = {true, true};
+  for (int it = 1; it <= 30; ++it) EXPECT_TRUE(health.Update(it, s, trained).empty());
+}
+
+// What the warning says, checked: such a run trains exactly the weights of the fixed std it names
+// (learn_log_std false, init at the cap), with the hand-derived and with the autograd update, and
+// its log-std parameter ends where it started.
+TEST(LearningHealth, AFreeLogStdAboveItsCapTrainsTheSameBitsAsTheFixedStdItNames) {
+  for (const bool fused : {true, false}) {
+    Config above = AboveTheCap();
+    const Config small = testing::SmallTrainingConfig(5, 64, 512);
+    above.seed = small.seed;
+    above.model.hidden = small.model.hidden;
+    above.model.vf_hidden = small.model.vf_hidden;
+    above.train = small.train;
+    above.train.num_threads = 1;
+    above.ppo = small.ppo;
+    above.ppo.fused_update = fused;
+    Config fixed = above;
+    fixed.model.learn_log_std = false;
+    fixed.model.init_log_std = -0.5;
+    CoTrainer a(above), b(fixed), untrained(above);
+    Sampler sa(above, 8, 1), sb(fixed, 8, 1);
+    ASSERT_TRUE(sa.init_status().ok() && sb.init_status().ok());
+    for (int it = 0; it < 3; ++it) {
+      ASSERT_TRUE(sa.SetWeights(a.Weights()).ok());
+      ASSERT_TRUE(sb.SetWeights(b.Weights()).ok());
+      std::vector<Fragment> fa(1), fb(1);
+      sa.Sample(&fa[0]);
+      sb.Sample(&fb[0]);
+      ASSERT_TRUE(a.Train(fa).status.ok());
+      ASSERT_TRUE(b.Train(fb).status.ok());
+    }
+    for (AgentId id : {AgentId::kObserver, AgentId::kTarget}) {
+      const auto pa = a.learner(id).model()->named_parameters();
+      const auto pb = b.learner(id).model()->named_parameters();
+      ASSERT_EQ(pa.size(), pb.size());
+      const auto p0 = untrained.learner(id).model()->named_parameters();
+      int compared = 0, moved = 0;
+      for (const auto& item : pa) {
+        const torch::Tensor x = item.value(), y = pb[item.key()];
+        if (item.key() == "pi.log_std") {
+          EXPECT_EQ(x.item<float>(), 0.0f) << "fused " << fused << ": it never moves";
+          EXPECT_EQ(y.item<float>(), -0.5f);
+          continue;
+        }
+        EXPECT_TRUE(torch::equal(x, y)) << "fused " << fused << ", " << AgentName(id) << " "
+                                        << item.key();
+        ++compared;
+        moved += torch::equal(x, p0[item.key()]) ? 0 : 1;
+      }
+      EXPECT_GT(compared, 6);
+      EXPECT_GT(moved, 0) << "fused " << fused << ": the " << AgentName(id) << " trained nothing";
+    }
   }
 }
 
