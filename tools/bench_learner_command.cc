@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "actor/sampler.h"
+#include "common/nn/blas.h"
 #include "common/nn/compute_threads.h"
 #include "learner/ppo.h"
 #include "tools/commands.h"
@@ -201,8 +202,9 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
   std::printf(
       "| model | MFLOP/update | GEMM peak GFLOP/s | project ms | GFLOP/s | %% of peak | "
       "project autograd ms | bare autograd ms | vs bare | python ms | vs python | "
-      "project, 2 threads ms | 2 threads speed-up |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+      "project, 2 threads ms | 2 threads speed-up | project, BLAS products ms | "
+      "small kernel speed-up |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (int h : sizes) {
     Config cfg;
     cfg.model.hidden = {h, h};
@@ -218,7 +220,7 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
     const double flops = UpdateFlops(cfg, kObserverObsDim, o.minibatch);
     if (o.project_only) {
       const double t = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
-      std::printf("| %dx%d | %.1f | - | %.3f | %.1f | - | - | - | - | - | - | - | - |\n", h, h,
+      std::printf("| %dx%d | %.1f | - | %.3f | %.1f | - | - | - | - | - | - | - | - | - | - |\n", h, h,
                   flops * 1e-6, t * 1e3, flops / t * 1e-9);
       continue;
     }
@@ -231,6 +233,9 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
     const double bare = BareUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
     const double python = PythonUpdate(o.python, h, o.minibatch, o.updates, o.repeats);
     const double helped = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats, true);
+    SetSmallSgemmEnabled(false);  // every product in the BLAS, as before the small kernel
+    const double blas_only = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
+    SetSmallSgemmEnabled(true);
     const double gflops = flops / fused * 1e-9;
     char py[64] = "-", vs_py[64] = "-";
     if (python > 0) {
@@ -239,16 +244,19 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
     }
     std::printf(
         "| %dx%d | %.1f | %.1f | %.3f | %.1f | %.0f%% | %.3f | %.3f | %.2f | %s | %s | %.3f | "
-        "%.2f |\n",
+        "%.2f | %.3f | %.2f |\n",
         h, h, flops * 1e-6, peak, fused * 1e3, gflops, 100.0 * gflops / peak, autograd * 1e3,
-        bare * 1e3, bare / fused, py, vs_py, helped * 1e3, fused / helped);
+        bare * 1e3, bare / fused, py, vs_py, helped * 1e3, fused / helped, blas_only * 1e3,
+        blas_only / fused);
     std::fflush(stdout);
   }
   std::printf(
       "(GFLOP/s counts the matrix products of forward, weight gradients and input "
       "gradients; vs bare and vs python are their time per update over the project's; "
       "2 threads: a second thread computes half of each minibatch, as in training once the "
-      "other agent is done)\n");
+      "other agent is done; BLAS products: the same update with every matrix product in "
+      "OpenBLAS instead of the project's small-product kernel, common/nn/blas.h; GEMM peak is "
+      "LibTorch's mm, i.e. OpenBLAS)\n");
   return 0;
 }
 

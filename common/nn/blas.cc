@@ -1,10 +1,13 @@
 #include "common/nn/blas.h"
 
 #include <dlfcn.h>
+#include <immintrin.h>
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdint>
+#include <vector>
 
 namespace cotrain {
 
@@ -21,11 +24,153 @@ SgemmFn FindSgemm() {
   return fn;
 }
 
+bool HasAvx2Fma() {
+  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return has;
+}
+
+std::atomic<bool> small_kernel_enabled{true};
+
+// Lanes [0, w) of an 8-float mask (w in 1..8).
+__attribute__((target("avx2,fma"))) inline __m256i LaneMask(int w) {
+  return _mm256_cmpgt_epi32(_mm256_set1_epi32(w), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+}
+
+// C[R rows, 8 V columns] = beta C + op(A) B over k, in registers: 2 V R accumulators (R <= 6,
+// V <= 2: at most 12, with the two B vectors and the broadcast 15 of the 16 ymm registers). The
+// last vector stores only `mask`'s lanes when kMasked. A[r, p] is a[r lda + p], or a[p lda + r]
+// when kTransA; B[p, j] is b[p ldb + j]. No packing: B's rows are contiguous, and a block of
+// them (16 x k floats) stays in L1 while the block row of A streams by.
+template <bool kTransA, int R, int V, bool kMasked>
+__attribute__((target("avx2,fma"))) inline void Block(int k, const float* a, int lda,
+                                                      const float* b, int ldb, bool accumulate,
+                                                      float* c, int ldc, __m256i mask) {
+  __m256 acc[R][V];
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) acc[r][v] = _mm256_setzero_ps();
+  }
+  for (int p = 0; p < k; ++p) {
+    const float* bp = b + static_cast<int64_t>(p) * ldb;
+    __m256 bv[V];
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) {
+      bv[v] = (kMasked && v == V - 1) ? _mm256_maskload_ps(bp + 8 * v, mask)
+                                      : _mm256_loadu_ps(bp + 8 * v);
+    }
+#pragma GCC unroll 6
+    for (int r = 0; r < R; ++r) {
+      const __m256 ar = _mm256_broadcast_ss(kTransA ? a + static_cast<int64_t>(p) * lda + r
+                                                    : a + static_cast<int64_t>(r) * lda + p);
+#pragma GCC unroll 2
+      for (int v = 0; v < V; ++v) acc[r][v] = _mm256_fmadd_ps(ar, bv[v], acc[r][v]);
+    }
+  }
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+    float* cr = c + static_cast<int64_t>(r) * ldc;
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) {
+      const bool masked = kMasked && v == V - 1;
+      __m256 out = acc[r][v];
+      if (accumulate) {
+        out = _mm256_add_ps(out, masked ? _mm256_maskload_ps(cr + 8 * v, mask)
+                                        : _mm256_loadu_ps(cr + 8 * v));
+      }
+      if (masked) {
+        _mm256_maskstore_ps(cr + 8 * v, mask, out);
+      } else {
+        _mm256_storeu_ps(cr + 8 * v, out);
+      }
+    }
+  }
+}
+
+// Every block row of one column block (V vectors wide) of C.
+template <bool kTransA, int V, bool kMasked>
+__attribute__((target("avx2,fma"))) void ColumnBlock(int m, int k, const float* a, int lda,
+                                                     const float* b, int ldb, bool accumulate,
+                                                     float* c, int ldc, __m256i mask) {
+  const auto a_at = [&](int i) {
+    return kTransA ? a + i : a + static_cast<int64_t>(i) * lda;
+  };
+  int i = 0;
+  for (; i + 6 <= m; i += 6) {
+    Block<kTransA, 6, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate,
+                                  c + static_cast<int64_t>(i) * ldc, ldc, mask);
+  }
+  float* ci = c + static_cast<int64_t>(i) * ldc;
+  switch (m - i) {
+    case 5: Block<kTransA, 5, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
+    case 4: Block<kTransA, 4, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
+    case 3: Block<kTransA, 3, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
+    case 2: Block<kTransA, 2, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
+    case 1: Block<kTransA, 1, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
+    default: break;
+  }
+}
+
+// Row-major C = op(A) B + beta C with beta 0 or 1, column blocks of 16, then 8, then a masked one.
+template <bool kTransA>
+__attribute__((target("avx2,fma"))) void SmallSgemm(int m, int n, int k, const float* a, int lda,
+                                                    const float* b, int ldb, bool accumulate,
+                                                    float* c, int ldc) {
+  const __m256i all = _mm256_set1_epi32(-1);
+  int j = 0;
+  for (; j + 16 <= n; j += 16) {
+    ColumnBlock<kTransA, 2, false>(m, k, a, lda, b + j, ldb, accumulate, c + j, ldc, all);
+  }
+  const int rest = n - j;
+  if (rest > 8) {
+    ColumnBlock<kTransA, 2, true>(m, k, a, lda, b + j, ldb, accumulate, c + j, ldc,
+                                  LaneMask(rest - 8));
+  } else if (rest == 8) {
+    ColumnBlock<kTransA, 1, false>(m, k, a, lda, b + j, ldb, accumulate, c + j, ldc, all);
+  } else if (rest > 0) {
+    ColumnBlock<kTransA, 1, true>(m, k, a, lda, b + j, ldb, accumulate, c + j, ldc,
+                                  LaneMask(rest));
+  }
+}
+
+// Where the kernel above beats OpenBLAS on this machine (docs/performance.md, "Small products"):
+// outputs up to 64 wide, whose packing and beta pass cost OpenBLAS more than the product, and any
+// product with a short inner dimension. Wider ones (paper.yaml's 256) stay with the BLAS.
+bool UseSmallKernel(int n, int k, float beta) {
+  return (beta == 0.0f || beta == 1.0f) && (n <= 64 || k <= 16) &&
+         small_kernel_enabled.load(std::memory_order_relaxed) && HasAvx2Fma();
+}
+
 }  // namespace
+
+void SetSmallSgemmEnabled(bool enabled) { small_kernel_enabled.store(enabled); }
+
+bool SmallSgemmInUse(int n, int k) { return UseSmallKernel(n, k, 0.0f); }
 
 void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int lda, const float* b,
            int ldb, float beta, float* c, int ldc) {
   if (m == 0 || n == 0) return;
+  if (UseSmallKernel(n, k, beta)) {
+    const bool accumulate = beta == 1.0f;
+    if (trans_b) {
+      // op(B) = B^T with B [n, k]: its [k, n] transpose, row-major, in a buffer of this thread
+      // (k x n floats, 1/m of the product's work).
+      thread_local std::vector<float> bt;
+      bt.resize(static_cast<size_t>(k) * n);
+      for (int j = 0; j < n; ++j) {
+        const float* row = b + static_cast<int64_t>(j) * ldb;
+        for (int p = 0; p < k; ++p) bt[static_cast<size_t>(p) * n + j] = row[p];
+      }
+      b = bt.data();
+      ldb = n;
+    }
+    if (trans_a) {
+      SmallSgemm<true>(m, n, k, a, lda, b, ldb, accumulate, c, ldc);
+    } else {
+      SmallSgemm<false>(m, n, k, a, lda, b, ldb, accumulate, c, ldc);
+    }
+    return;
+  }
   if (SgemmFn fn = FindSgemm()) {
     // Row-major C = op(A) op(B) is column-major C^T = op(B)^T op(A)^T: the same buffers, the
     // operands swapped.

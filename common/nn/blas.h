@@ -1,9 +1,10 @@
 // Single-precision matrix products on row-major float buffers, straight into the BLAS that
 // LibTorch itself calls (Debian: OpenBLAS, through libblas.so.3), found at run time. It skips
 // LibTorch's per-call dispatch and checks, about 3 us per product: 16 products make a 64x64
-// minibatch update, 10% of its time (docs/performance.md). The hand-derived update
-// (learner/fused_ppo.h) and the actor's inference (actor/sampler.h) use it; everything else keeps
-// LibTorch's ops.
+// minibatch update, 10% of its time (docs/performance.md). Products of the 64-wide layers go to a
+// register-blocked AVX2 kernel of this file instead (SmallSgemmInUse below). The hand-derived
+// update (learner/fused_ppo.h) and the actor's inference (actor/sampler.h) use it; everything
+// else keeps LibTorch's ops.
 #pragma once
 
 namespace cotrain {
@@ -21,5 +22,14 @@ void LinearForward(const float* x, int ldx, int rows, int in, const float* w, co
 
 // True when Sgemm calls the BLAS directly (false: it falls back to LibTorch's addmm).
 bool SgemmIsDirect();
+
+// Products up to 64 outputs wide, or with an inner dimension up to 16, and beta 0 or 1, run in
+// this project's AVX2 + FMA kernel (register blocks of 6 x 16, no packing) when the CPU has
+// them: OpenBLAS spends more on packing and on its beta pass than on such products
+// (docs/performance.md, "Small products"). SmallSgemmInUse says whether an output n wide with
+// inner dimension k takes it; SetSmallSgemmEnabled(false) sends every product to the BLAS (tests
+// and `cotrain bench learner` compare the two).
+bool SmallSgemmInUse(int n, int k);
+void SetSmallSgemmEnabled(bool enabled);
 
 }  // namespace cotrain

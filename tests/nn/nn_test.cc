@@ -60,6 +60,62 @@ TEST(Blas, SgemmMatchesMmForEveryTranspositionAndLinearForwardIsAddmm) {
   std::printf("Sgemm: %s\n", SgemmIsDirect() ? "the BLAS directly" : "LibTorch's addmm");
 }
 
+// The project's small-product kernel (SmallSgemmInUse) against LibTorch's mm over the shapes it
+// takes and the edges of its register blocks: rows 1..13 and 128 (blocks of 6 and every
+// remainder), outputs 1..64 wide (blocks of 16, 8 and masked lanes), inner dimensions 1..130,
+// every transposition, strides wider than the rows, beta 0 over NaNs and beta 1; then the same
+// products with the kernel switched off (the BLAS) agree with it.
+TEST(Blas, TheSmallProductKernelMatchesMmAtEveryBlockEdge) {
+  torch::manual_seed(4);
+  int small = 0;
+  for (int m : {1, 5, 6, 7, 13, 128}) {
+    for (int n : {1, 2, 6, 8, 9, 15, 16, 17, 31, 64, 70}) {
+      for (int k : {1, 3, 16, 64, 130}) {
+        small += SmallSgemmInUse(n, k) ? 1 : 0;
+        for (int t = 0; t < 4; ++t) {
+          const bool ta = t & 1, tb = t & 2;
+          const int pad = 3;
+          const torch::Tensor a = torch::randn({ta ? k : m, (ta ? m : k) + pad});
+          const torch::Tensor b = torch::randn({tb ? n : k, (tb ? k : n) + pad});
+          const torch::Tensor av = a.narrow(1, 0, ta ? m : k), bv = b.narrow(1, 0, tb ? k : n);
+          const torch::Tensor want = torch::mm(ta ? av.t() : av, tb ? bv.t() : bv);
+          const torch::Tensor c0 = torch::randn({m, n});
+          torch::Tensor results[2];
+          for (int blas = 0; blas < 2; ++blas) {
+            SetSmallSgemmEnabled(blas == 0);
+            torch::Tensor c = torch::full({m, n + pad}, std::nanf(""));
+            Sgemm(ta, tb, m, n, k, a.data_ptr<float>(), static_cast<int>(a.stride(0)),
+                  b.data_ptr<float>(), static_cast<int>(b.stride(0)), 0.0f, c.data_ptr<float>(),
+                  static_cast<int>(c.stride(0)));
+            const std::string where = "m " + std::to_string(m) + " n " + std::to_string(n) +
+                                      " k " + std::to_string(k) + " ta " + std::to_string(ta) +
+                                      " tb " + std::to_string(tb) + " blas " +
+                                      std::to_string(blas);
+            EXPECT_TRUE(torch::allclose(c.narrow(1, 0, n), want, 1e-4, 1e-4)) << where;
+            EXPECT_TRUE(torch::isnan(c.narrow(1, n, pad)).all().item<bool>()) << where;
+            c.narrow(1, 0, n).copy_(c0);
+            Sgemm(ta, tb, m, n, k, a.data_ptr<float>(), static_cast<int>(a.stride(0)),
+                  b.data_ptr<float>(), static_cast<int>(b.stride(0)), 1.0f, c.data_ptr<float>(),
+                  static_cast<int>(c.stride(0)));
+            EXPECT_TRUE(torch::allclose(c.narrow(1, 0, n), c0 + want, 1e-4, 1e-4)) << where;
+            EXPECT_TRUE(torch::isnan(c.narrow(1, n, pad)).all().item<bool>()) << where;
+            results[blas] = c.narrow(1, 0, n).clone();
+          }
+          SetSmallSgemmEnabled(true);
+          EXPECT_TRUE(torch::allclose(results[0], results[1], 1e-4, 1e-4));
+        }
+      }
+    }
+  }
+  // On a CPU without AVX2 + FMA every product goes to the BLAS; this machine has them.
+  std::printf("shapes the small kernel takes: %d of %d\n", small, 6 * 11 * 5);
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
+    EXPECT_GT(small, 200);
+    EXPECT_TRUE(SmallSgemmInUse(64, 64));
+    EXPECT_FALSE(SmallSgemmInUse(256, 256));
+  }
+}
+
 TEST(Gaussian, LogProbMatchesClosedForm) {
   const torch::Tensor a = torch::tensor({0.3, -1.7, 2.5}, torch::kFloat64);
   const torch::Tensor m = torch::tensor({0.1, 0.5, -0.2}, torch::kFloat64);
