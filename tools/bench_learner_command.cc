@@ -220,8 +220,8 @@ int RunBenchLearner(const BenchLearnerOptions& o) {
     const double flops = UpdateFlops(cfg, kObserverObsDim, o.minibatch);
     if (o.project_only) {
       const double t = ProjectUpdate(cfg, packed, o.minibatch, o.updates, o.repeats);
-      std::printf("| %dx%d | %.1f | - | %.3f | %.1f | - | - | - | - | - | - | - | - | - | - |\n", h, h,
-                  flops * 1e-6, t * 1e3, flops / t * 1e-9);
+      std::printf("| %dx%d | %.1f | - | %.3f | %.1f | - | - | - | - | - | - | - | - | - | - |\n", h,
+                  h, flops * 1e-6, t * 1e3, flops / t * 1e-9);
       continue;
     }
     const double peak = std::max(GemmGflops(o.minibatch, h, h, o.repeats),

@@ -75,8 +75,8 @@ __attribute__((target("avx2,fma"))) inline void Block(int k, const float* a, int
       const bool masked = kMasked && v == V - 1;
       __m256 out = acc[r][v];
       if (accumulate) {
-        out = _mm256_add_ps(out, masked ? _mm256_maskload_ps(cr + 8 * v, mask)
-                                        : _mm256_loadu_ps(cr + 8 * v));
+        out = _mm256_add_ps(
+            out, masked ? _mm256_maskload_ps(cr + 8 * v, mask) : _mm256_loadu_ps(cr + 8 * v));
       }
       if (masked) {
         _mm256_maskstore_ps(cr + 8 * v, mask, out);
@@ -92,9 +92,7 @@ template <bool kTransA, int V, bool kMasked>
 __attribute__((target("avx2,fma"))) void ColumnBlock(int m, int k, const float* a, int lda,
                                                      const float* b, int ldb, bool accumulate,
                                                      float* c, int ldc, __m256i mask) {
-  const auto a_at = [&](int i) {
-    return kTransA ? a + i : a + static_cast<int64_t>(i) * lda;
-  };
+  const auto a_at = [&](int i) { return kTransA ? a + i : a + static_cast<int64_t>(i) * lda; };
   int i = 0;
   for (; i + 6 <= m; i += 6) {
     Block<kTransA, 6, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate,
@@ -102,12 +100,23 @@ __attribute__((target("avx2,fma"))) void ColumnBlock(int m, int k, const float* 
   }
   float* ci = c + static_cast<int64_t>(i) * ldc;
   switch (m - i) {
-    case 5: Block<kTransA, 5, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
-    case 4: Block<kTransA, 4, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
-    case 3: Block<kTransA, 3, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
-    case 2: Block<kTransA, 2, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
-    case 1: Block<kTransA, 1, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask); break;
-    default: break;
+    case 5:
+      Block<kTransA, 5, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
+      break;
+    case 4:
+      Block<kTransA, 4, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
+      break;
+    case 3:
+      Block<kTransA, 3, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
+      break;
+    case 2:
+      Block<kTransA, 2, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
+      break;
+    case 1:
+      Block<kTransA, 1, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
+      break;
+    default:
+      break;
   }
 }
 
@@ -128,8 +137,7 @@ __attribute__((target("avx2,fma"))) void SmallSgemm(int m, int n, int k, const f
   } else if (rest == 8) {
     ColumnBlock<kTransA, 1, false>(m, k, a, lda, b + j, ldb, accumulate, c + j, ldc, all);
   } else if (rest > 0) {
-    ColumnBlock<kTransA, 1, true>(m, k, a, lda, b + j, ldb, accumulate, c + j, ldc,
-                                  LaneMask(rest));
+    ColumnBlock<kTransA, 1, true>(m, k, a, lda, b + j, ldb, accumulate, c + j, ldc, LaneMask(rest));
   }
 }
 

@@ -151,8 +151,8 @@ TEST(LearningHealth, AFreeLogStdAboveItsCapTrainsTheSameBitsAsTheFixedStdItNames
           EXPECT_EQ(y.item<float>(), -0.5f);
           continue;
         }
-        EXPECT_TRUE(torch::equal(x, y)) << "fused " << fused << ", " << AgentName(id) << " "
-                                        << item.key();
+        EXPECT_TRUE(torch::equal(x, y))
+            << "fused " << fused << ", " << AgentName(id) << " " << item.key();
         ++compared;
         moved += torch::equal(x, p0[item.key()]) ? 0 : 1;
       }

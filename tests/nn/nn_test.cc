@@ -87,10 +87,9 @@ TEST(Blas, TheSmallProductKernelMatchesMmAtEveryBlockEdge) {
             Sgemm(ta, tb, m, n, k, a.data_ptr<float>(), static_cast<int>(a.stride(0)),
                   b.data_ptr<float>(), static_cast<int>(b.stride(0)), 0.0f, c.data_ptr<float>(),
                   static_cast<int>(c.stride(0)));
-            const std::string where = "m " + std::to_string(m) + " n " + std::to_string(n) +
-                                      " k " + std::to_string(k) + " ta " + std::to_string(ta) +
-                                      " tb " + std::to_string(tb) + " blas " +
-                                      std::to_string(blas);
+            const std::string where = "m " + std::to_string(m) + " n " + std::to_string(n) + " k " +
+                                      std::to_string(k) + " ta " + std::to_string(ta) + " tb " +
+                                      std::to_string(tb) + " blas " + std::to_string(blas);
             EXPECT_TRUE(torch::allclose(c.narrow(1, 0, n), want, 1e-4, 1e-4)) << where;
             EXPECT_TRUE(torch::isnan(c.narrow(1, n, pad)).all().item<bool>()) << where;
             c.narrow(1, 0, n).copy_(c0);
