@@ -9,6 +9,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/nn/fast_math.h"
+
 namespace cotrain {
 
 namespace {
@@ -22,11 +24,6 @@ using SgemmFn = void (*)(const char* transa, const char* transb, const int* m, c
 SgemmFn FindSgemm() {
   static const SgemmFn fn = reinterpret_cast<SgemmFn>(::dlsym(RTLD_DEFAULT, "sgemm_"));
   return fn;
-}
-
-bool HasAvx2Fma() {
-  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return has;
 }
 
 std::atomic<bool> small_kernel_enabled{true};
@@ -87,6 +84,20 @@ __attribute__((target("avx2,fma"))) inline void Block(int k, const float* a, int
   }
 }
 
+// The last rows (< 6) of a column block: Block for R = rows, found by counting down from 5.
+template <bool kTransA, int V, bool kMasked, int R = 5>
+__attribute__((target("avx2,fma"))) inline void TailBlock(int rows, int k, const float* a, int lda,
+                                                          const float* b, int ldb, bool accumulate,
+                                                          float* c, int ldc, __m256i mask) {
+  if constexpr (R > 0) {
+    if (rows == R) {
+      Block<kTransA, R, V, kMasked>(k, a, lda, b, ldb, accumulate, c, ldc, mask);
+    } else {
+      TailBlock<kTransA, V, kMasked, R - 1>(rows, k, a, lda, b, ldb, accumulate, c, ldc, mask);
+    }
+  }
+}
+
 // Every block row of one column block (V vectors wide) of C.
 template <bool kTransA, int V, bool kMasked>
 __attribute__((target("avx2,fma"))) void ColumnBlock(int m, int k, const float* a, int lda,
@@ -98,26 +109,8 @@ __attribute__((target("avx2,fma"))) void ColumnBlock(int m, int k, const float* 
     Block<kTransA, 6, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate,
                                   c + static_cast<int64_t>(i) * ldc, ldc, mask);
   }
-  float* ci = c + static_cast<int64_t>(i) * ldc;
-  switch (m - i) {
-    case 5:
-      Block<kTransA, 5, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
-      break;
-    case 4:
-      Block<kTransA, 4, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
-      break;
-    case 3:
-      Block<kTransA, 3, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
-      break;
-    case 2:
-      Block<kTransA, 2, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
-      break;
-    case 1:
-      Block<kTransA, 1, V, kMasked>(k, a_at(i), lda, b, ldb, accumulate, ci, ldc, mask);
-      break;
-    default:
-      break;
-  }
+  TailBlock<kTransA, V, kMasked>(m - i, k, a_at(i), lda, b, ldb, accumulate,
+                                 c + static_cast<int64_t>(i) * ldc, ldc, mask);
 }
 
 // Row-major C = op(A) B + beta C with beta 0 or 1, column blocks of 16, then 8, then a masked one.
@@ -146,7 +139,7 @@ __attribute__((target("avx2,fma"))) void SmallSgemm(int m, int n, int k, const f
 // product with a short inner dimension. Wider ones (paper.yaml's 256) stay with the BLAS.
 bool UseSmallKernel(int n, int k, float beta) {
   return (beta == 0.0f || beta == 1.0f) && (n <= 64 || k <= 16) &&
-         small_kernel_enabled.load(std::memory_order_relaxed) && HasAvx2Fma();
+         small_kernel_enabled.load(std::memory_order_relaxed) && FastMathVectorised();
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 
 #include "common/nn/blas.h"
 #include "common/nn/export.h"
+#include "common/nn/fast_math.h"
 #include "common/nn/models.h"
 #include "common/nn/torch_policy.h"
 #include "common/nn/weights.h"
@@ -108,7 +109,7 @@ TEST(Blas, TheSmallProductKernelMatchesMmAtEveryBlockEdge) {
   }
   // On a CPU without AVX2 + FMA every product goes to the BLAS; this machine has them.
   std::printf("shapes the small kernel takes: %d of %d\n", small, 6 * 11 * 5);
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
+  if (FastMathVectorised()) {
     EXPECT_GT(small, 200);
     EXPECT_TRUE(SmallSgemmInUse(64, 64));
     EXPECT_FALSE(SmallSgemmInUse(256, 256));
