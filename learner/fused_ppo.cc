@@ -67,11 +67,7 @@ void FusedPpoGradient::Bind(Mlp& mlp, Net* net, int64_t batch, const FlatGradien
 
 namespace {
 
-// A [rows, cols] float matrix with unit column stride: its data and row stride.
-struct RowMajor {
-  float* data;
-  int rows, cols, ld;
-};
+using RowMajor = FusedPpoGradient::RowMajor;
 
 RowMajor View(const torch::Tensor& t) {
   COTRAIN_CHECK_EQ(t.dim(), 2);
@@ -82,9 +78,9 @@ RowMajor View(const torch::Tensor& t) {
 
 }  // namespace
 
-void FusedPpoGradient::Forward(Net& net, const torch::Tensor& x) {
+void FusedPpoGradient::Forward(Net& net, const RowMajor& x) {
   const size_t n = net.w.size();
-  RowMajor in = View(x);
+  RowMajor in = x;
   for (size_t i = 0; i < n; ++i) {
     const RowMajor w = View(net.w[i]);                        // [out, in]
     const RowMajor h = View(i + 1 < n ? net.h[i] : net.out);  // contiguous: ld == cols
@@ -96,11 +92,11 @@ void FusedPpoGradient::Forward(Net& net, const torch::Tensor& x) {
   }
 }
 
-void FusedPpoGradient::Backward(Net& net, const torch::Tensor& x, const torch::Tensor& dout) {
+void FusedPpoGradient::Backward(Net& net, const RowMajor& x, const torch::Tensor& dout) {
   const size_t n = net.w.size();
   RowMajor g = View(dout);
   for (size_t i = n; i-- > 0;) {
-    const RowMajor input = View(i == 0 ? x : net.h[i - 1]);
+    const RowMajor input = i == 0 ? x : View(net.h[i - 1]);
     const RowMajor gw = View(net.gw[i]);
     // gW = g^T input: [out, B] x [B, in].
     Sgemm(true, false, gw.rows, gw.cols, g.rows, g.data, g.ld, input.data, input.ld, 0.0f, gw.data,
@@ -119,12 +115,17 @@ void FusedPpoGradient::Backward(Net& net, const torch::Tensor& x, const torch::T
 
 PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConfig& ppo,
                                         double kl_coeff, const FlatGradient* into) {
+  COTRAIN_CHECK_EQ(rows.dim(), 2);
+  COTRAIN_CHECK_EQ(rows.size(1), cols_.count());
+  COTRAIN_CHECK(rows.is_contiguous());
+  return Compute(rows.data_ptr<float>(), rows.size(0), ppo, kl_coeff, into);
+}
+
+PpoLossValues FusedPpoGradient::Compute(const float* rows, int64_t B, const PpoConfig& ppo,
+                                        double kl_coeff, const FlatGradient* into) {
   torch::NoGradGuard ng;
   const PackedColumns& c = cols_;
   const int cols = c.count();
-  COTRAIN_CHECK_EQ(rows.size(1), cols);
-  COTRAIN_CHECK(rows.is_contiguous());
-  const int64_t B = rows.size(0);
   GaussianPolicy& pi = model_->pi;
   Bind(pi->net, &pi_, B, into);
   Bind(model_->vf->net, &vf_, B, into);
@@ -133,16 +134,20 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
     dpi_ = torch::empty({B, pi_.out.size(1)}, torch::kFloat32);
     dvf_ = torch::empty({B, 1}, torch::kFloat32);
   }
-  const torch::Tensor x = rows.narrow(1, 0, c.obs_dim);
-  const torch::Tensor xv = rows.narrow(1, c.critic_begin(), c.critic_width());
+  // Column blocks of the rows as raw views: a narrow() per block costs a tensor allocation and a
+  // dispatch, which at 32-wide layers was a tenth of a minibatch.
+  float* data = const_cast<float*>(rows);  // read only: RowMajor is the kernels' mutable view
+  const int b32 = static_cast<int>(B);
+  const RowMajor x{data, b32, c.obs_dim, cols};
+  const RowMajor xv{data + c.critic_begin(), b32, c.critic_width(), cols};
   Forward(pi_, x);
   Forward(vf_, xv);
 
   const bool free_ls = pi->free_log_std;
   const int k = free_ls ? 1 : 2;
   const double cap = pi->log_std_max;
-  const double free_raw = free_ls ? pi->log_std.item<double>() : 0.0;
-  const float* r = rows.data_ptr<float>();
+  const double free_raw = free_ls ? static_cast<double>(*pi->log_std.data_ptr<float>()) : 0.0;
+  const float* r = rows;
   const float* o = pi_.out.data_ptr<float>();
   const float* v = vf_.out.data_ptr<float>();
   float* dpi = dpi_.data_ptr<float>();
@@ -202,7 +207,9 @@ PpoLossValues FusedPpoGradient::Compute(const torch::Tensor& rows, const PpoConf
       log_std_grad_ = GradOf(pi->log_std, into);
     }
     log_std_grad_for_ = into ? into->grad.data_ptr() : nullptr;
-    log_std_grad_.fill_(learn_log_std_ ? sum_dls : 0.0);
+    float* gls = log_std_grad_.data_ptr<float>();
+    std::fill(gls, gls + log_std_grad_.numel(),
+              learn_log_std_ ? static_cast<float>(sum_dls) : 0.0f);
   }
   PpoLossValues out;
   out.surrogate = sum_surr * inv_b;

@@ -62,6 +62,16 @@ class FusedPpoGradient {
   // parameter's grad, or with `into` into that buffer (the parameters' grads untouched).
   PpoLossValues Compute(const torch::Tensor& rows, const PpoConfig& ppo, double kl_coeff,
                         const FlatGradient* into = nullptr);
+  // The same on B rows at `rows`, contiguous, columns.count() floats each (read only). No tensor
+  // is made or dispatched per call, so that halves of a minibatch cost no more than their rows.
+  PpoLossValues Compute(const float* rows, int64_t B, const PpoConfig& ppo, double kl_coeff,
+                        const FlatGradient* into = nullptr);
+
+  // A [rows, cols] float matrix with unit column stride: its data and row stride.
+  struct RowMajor {
+    float* data;
+    int rows, cols, ld;
+  };
 
  private:
   // One MLP's tensors for this call: weights, biases and their gradients, activations.
@@ -75,9 +85,9 @@ class FusedPpoGradient {
   void Bind(Mlp& mlp, Net* net, int64_t batch, const FlatGradient* into);
   // p's gradient: p.grad(), or its view in `into`.
   static torch::Tensor GradOf(const torch::Tensor& p, const FlatGradient* into);
-  static void Forward(Net& net, const torch::Tensor& x);
+  static void Forward(Net& net, const RowMajor& x);
   // dout: [B, out] gradient of the loss w.r.t. the output; fills gw, gb.
-  static void Backward(Net& net, const torch::Tensor& x, const torch::Tensor& dout);
+  static void Backward(Net& net, const RowMajor& x, const torch::Tensor& dout);
 
   ActorCritic model_;
   PackedColumns cols_;

@@ -324,15 +324,16 @@ PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
     }
     const int64_t rows_all = rows.size(0), rows_first = rows_all / 2;
     if (rows_first < kMinHalfRows) return fused_->Compute(rows, config_.ppo, kl_coeff_);
-    const torch::Tensor first = rows.narrow(0, 0, rows_first);
-    const torch::Tensor second = rows.narrow(0, rows_first, rows_all - rows_first);
+    COTRAIN_CHECK(rows.is_contiguous());
+    const float* first = rows.data_ptr<float>();
+    const float* second = first + rows_first * cols_.count();
     const FlatGradient into{flat_.data_ptr<float>(), half_grad_};
     PpoLossValues v_second;
     const std::function<void()> second_half = [&] {
-      v_second = fused_half_->Compute(second, config_.ppo, kl_coeff_, &into);
+      v_second = fused_half_->Compute(second, rows_all - rows_first, config_.ppo, kl_coeff_, &into);
     };
     help_.Offer(&second_half);
-    const PpoLossValues v_first = fused_->Compute(first, config_.ppo, kl_coeff_);
+    const PpoLossValues v_first = fused_->Compute(first, rows_first, config_.ppo, kl_coeff_);
     help_.Finish();
     // Both halves' losses are means over their rows: weight them by their rows.
     const double d1 = static_cast<double>(rows_first) / static_cast<double>(rows_all);
