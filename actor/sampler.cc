@@ -25,7 +25,8 @@ Sampler::Sampler(const Config& config, int num_envs, uint64_t seed)
   // generator is left as it was.
   const ScopedTorchSeed init_seed(StreamSeed(seed, kStreamSamplerInitWeights));
   for (int a = 0; a < kNumAgents; ++a) {
-    pi_[a] = GaussianPolicy(ObsDim(static_cast<AgentId>(a)), config.model);
+    pi_[a] = GaussianPolicy(ObsDim(static_cast<AgentId>(a)),
+                            AgentModel(config.model, static_cast<AgentId>(a)));
     pi_[a]->eval();
     obs_[a] = torch::from_blob(const_cast<float*>(env_.obs(static_cast<AgentId>(a))),
                                {num_envs, ObsDim(static_cast<AgentId>(a))}, torch::kFloat32);
@@ -120,7 +121,7 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
   for (const PoolEntry& e : w.pool) {
     const std::pair<int, int64_t> key{static_cast<int>(e.agent), e.id};
     if (!snapshot_nets_.count(key)) {
-      GaussianPolicy net(ObsDim(e.agent), config_.model);
+      GaussianPolicy net(ObsDim(e.agent), AgentModel(config_.model, e.agent));
       net->eval();
       COTRAIN_RETURN_IF_ERROR(NamedTensorsToModule(e.weights, *net, "pool snapshot"));
       snapshot_nets_.emplace(key, net);

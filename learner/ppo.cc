@@ -79,7 +79,8 @@ AgentLearner::AgentLearner(AgentId agent, const Config& config)
   lr_scale_ = config_.ppo.lr / config.ppo.lr;
   cols_.obs_dim = obs_dim_;
   cols_.critic_dim = config.model.central_critic ? kObserverObsDim + kTargetObsDim : 0;
-  model_ = ActorCritic(obs_dim_, CriticInputDim(agent, config.model), config.model);
+  model_ =
+      ActorCritic(obs_dim_, CriticInputDim(agent, config.model), AgentModel(config.model, agent));
   Flatten();
   adam_.exp_avg = torch::zeros_like(flat_);
   adam_.exp_avg_sq = torch::zeros_like(flat_);

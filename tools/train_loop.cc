@@ -7,6 +7,7 @@
 #include "actor/sampler.h"
 #include "common/nn/compute_threads.h"
 #include "common/nn/frozen_policy.h"
+#include "common/nn/models.h"
 #include "learner/training_driver.h"
 #include "tools/commands.h"
 
@@ -97,8 +98,15 @@ int TrainInProcess(const Config& config, const InProcessTrainOptions& o) {
 
   const int E = cfg.train.num_envs, L = cfg.train.fragment_length;
   const int fragments = std::max(1, (cfg.ppo.train_batch_size + E * L - 1) / (E * L));
-  std::string model;
-  for (int h : cfg.model.hidden) model += (model.empty() ? "" : "x") + std::to_string(h);
+  const auto widths = [&](AgentId a) {
+    std::string w;
+    for (int h : AgentModel(cfg.model, a).hidden) w += (w.empty() ? "" : "x") + std::to_string(h);
+    return w;
+  };
+  std::string model = widths(AgentId::kObserver);
+  if (widths(AgentId::kTarget) != model) {
+    model = "observer " + model + ", target " + widths(AgentId::kTarget);
+  }
   std::printf(
       "%s: %lld steps, %d envs x %d steps x %d fragments = %d samples per batch, "
       "%d epochs of minibatches of %d, model [%s], threads %d, seed %llu\n",

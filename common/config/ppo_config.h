@@ -9,6 +9,22 @@
 
 namespace cotrain {
 
+// One agent's own network widths over the shared model.hidden / model.vf_hidden: the two agents
+// solve tasks of different difficulty, and the target, which trains on most rows for most epochs,
+// is most of an update's arithmetic (docs/training.md, "Per-agent widths"). Empty: the shared list.
+struct AgentModelConfig {
+  std::vector<int> hidden;     // policy MLP hidden sizes; empty: model.hidden
+  std::vector<int> vf_hidden;  // value MLP hidden sizes; empty: model.vf_hidden
+};
+
+template <class V>
+void VisitFields(AgentModelConfig& c, V& v) {
+  v("hidden", c.hidden, Bounds::Closed(1, 4096),
+    "this agent's policy hidden layer sizes, [] = model.hidden");
+  v("vf_hidden", c.vf_hidden, Bounds::Closed(1, 4096),
+    "this agent's value hidden layer sizes, [] = model.vf_hidden");
+}
+
 struct ModelConfig {
   std::vector<int> hidden = {64, 64};     // policy MLP hidden sizes, tanh
   std::vector<int> vf_hidden = {64, 64};  // value MLP hidden sizes, tanh
@@ -31,7 +47,18 @@ struct ModelConfig {
   // the environment, so a learned std is pushed up by clipped actions whatever the task
   // (measured: the observer's std sat at model.log_std_max for entire runs).
   bool learn_log_std = true;
+  // Per-agent widths (model.observer.*, model.target.*); see AgentModelConfig.
+  AgentModelConfig observer;
+  AgentModelConfig target;
 };
+
+// `model` with one agent's non-empty AgentModelConfig lists in place of the shared ones (use
+// AgentModel in common/nn/models.h to pick the agent).
+inline ModelConfig WithAgentModel(ModelConfig model, const AgentModelConfig& u) {
+  if (!u.hidden.empty()) model.hidden = u.hidden;
+  if (!u.vf_hidden.empty()) model.vf_hidden = u.vf_hidden;
+  return model;
+}
 
 template <class V>
 void VisitFields(ModelConfig& c, V& v) {
@@ -46,6 +73,8 @@ void VisitFields(ModelConfig& c, V& v) {
     "value MLP sees both agents' observations (policies only their own)");
   v("learn_log_std", c.learn_log_std, Bounds::Any(),
     "false: the free log-std stays at init_log_std (fixed exploration noise)");
+  v.Section("observer", c.observer);
+  v.Section("target", c.target);
 }
 
 // One agent's own step sizes, over the shared ppo values: both agents learn from the same train

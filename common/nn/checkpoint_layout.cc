@@ -410,7 +410,9 @@ Result<Config> LoadCheckpointConfig(const std::string& dir) {
   // The config's bounds limit each layer's width, not the number of layers: a damaged config.yaml
   // could ask the loader to allocate a model of many GiB before any file is checked. Refuse models
   // far beyond anything this project trains.
-  for (const std::vector<int>* layers : {&cfg->model.hidden, &cfg->model.vf_hidden}) {
+  for (const std::vector<int>* layers :
+       {&cfg->model.hidden, &cfg->model.vf_hidden, &cfg->model.observer.hidden,
+        &cfg->model.observer.vf_hidden, &cfg->model.target.hidden, &cfg->model.target.vf_hidden}) {
     double params = 0.0;
     int width = 64;  // about the widest observation
     for (const int h : *layers) {

@@ -74,6 +74,12 @@ inline int CriticInputDim(AgentId agent, const ModelConfig& config) {
   return config.central_critic ? kObserverObsDim + kTargetObsDim : ObsDim(agent);
 }
 
+// The model config of `agent`'s networks: the shared widths, or its own (model.observer.*,
+// model.target.*). Every place that builds an agent's network from a config goes through this.
+inline ModelConfig AgentModel(const ModelConfig& config, AgentId agent) {
+  return WithAgentModel(config, agent == AgentId::kObserver ? config.observer : config.target);
+}
+
 // Both networks of one agent: submodules "pi" (input obs_dim) and "vf" (input critic_dim: obs_dim,
 // or both agents' observations with model.central_critic).
 struct ActorCriticImpl : torch::nn::Module {

@@ -53,7 +53,7 @@ Result<GaussianPolicy> LoadCheckpointPolicyNet(const std::string& dir, AgentId a
   if (!resolved.ok()) return resolved.status();
   Result<Config> cfg = LoadCheckpointConfig(*resolved);
   if (!cfg.ok()) return cfg.status();
-  ActorCritic ac(ObsDim(agent), CriticInputDim(agent, cfg->model), cfg->model);
+  ActorCritic ac(ObsDim(agent), CriticInputDim(agent, cfg->model), AgentModel(cfg->model, agent));
   try {
     LoadModuleChecked(*ac,
                       (std::filesystem::path(*resolved) / CheckpointModelFile(agent)).string());

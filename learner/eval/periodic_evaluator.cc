@@ -25,8 +25,9 @@ const std::vector<std::string>& PeriodicEvaluator::ColumnNames() {
 Result<PeriodicEvalResult> PeriodicEvaluator::Run(const PolicyWeights& weights, int64_t iteration) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
-  GaussianPolicy pi[kNumAgents] = {GaussianPolicy(ObsDim(AgentId::kObserver), config_.model),
-                                   GaussianPolicy(ObsDim(AgentId::kTarget), config_.model)};
+  GaussianPolicy pi[kNumAgents] = {
+      GaussianPolicy(ObsDim(AgentId::kObserver), AgentModel(config_.model, AgentId::kObserver)),
+      GaussianPolicy(ObsDim(AgentId::kTarget), AgentModel(config_.model, AgentId::kTarget))};
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentId id = static_cast<AgentId>(a);
     Status st = NamedTensorsToModule(weights.agents[a], *pi[a],

@@ -111,6 +111,30 @@ TEST(Sampler, DeterministicAndVersioned) {
   EXPECT_EQ(p, fa.agents[0].obs.data());
 }
 
+// Per-agent widths (model.target.hidden): the trainer's and the sampler's networks agree on
+// each agent's shapes, and the sampler acts with the trainer's target network.
+TEST(Sampler, PerAgentWidthsMatchTheTrainers) {
+  Config cfg = ShortEpisodes();
+  cfg.model.hidden = {12, 12};
+  cfg.model.target.hidden = {5};
+  CoTrainer trainer(cfg);
+  EXPECT_EQ(trainer.learner(AgentId::kTarget).model()->pi->net->layers[0]->weight.size(0), 5);
+  EXPECT_EQ(trainer.learner(AgentId::kObserver).model()->pi->net->layers[0]->weight.size(0), 12);
+  Sampler s(cfg, 3, 2);
+  ASSERT_TRUE(s.SetWeights(trainer.Weights()).ok());
+  Fragment f;
+  s.Sample(&f);
+  torch::NoGradGuard ng;
+  const torch::Tensor obs = torch::from_blob(f.agents[1].obs.data(), {3, kTargetObsDim}).clone();
+  auto [mean, ls] = trainer.learner(AgentId::kTarget).model()->pi->forward(obs);
+  for (int e = 0; e < 3; ++e) EXPECT_NEAR(f.agents[1].mean[e], mean[e][0].item<float>(), 1e-6);
+  // A sampler built with the shared widths refuses the narrower target.
+  Config shared = cfg;
+  shared.model.target.hidden.clear();
+  Sampler wrong(shared, 2, 1);
+  EXPECT_FALSE(wrong.SetWeights(trainer.Weights()).ok());
+}
+
 TEST(Sampler, SetWeightsRejectsMismatch) {
   const Config cfg = ShortEpisodes();
   Sampler s(cfg, 2, 1);

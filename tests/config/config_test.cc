@@ -117,6 +117,30 @@ TEST(Config, PerAgentStepSizes) {
               HasSubstr("ppo.target.sgd_minibatch_size (9000) must not exceed"));
 }
 
+// model.observer.* / model.target.*: an empty list keeps the shared widths.
+TEST(Config, PerAgentWidths) {
+  Result<Config> r = LoadConfigFromString(
+      "model:\n  hidden: [32, 32]\n  vf_hidden: [48]\n  target:\n    hidden: [16, 8]\n");
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_TRUE(r->model.observer.hidden.empty());
+  EXPECT_EQ(WithAgentModel(r->model, r->model.observer).hidden, (std::vector<int>{32, 32}));
+  const ModelConfig tgt = WithAgentModel(r->model, r->model.target);
+  EXPECT_EQ(tgt.hidden, (std::vector<int>{16, 8}));
+  EXPECT_EQ(tgt.vf_hidden, (std::vector<int>{48}));  // not given: the shared one
+  EXPECT_THAT(ErrorOf("model:\n  target:\n    hidden: [16, 0]\n"),
+              HasSubstr("model.target.hidden[1]' = 0"));
+  EXPECT_THAT(ErrorOf("model:\n  observer:\n    vf_hidden: 16\n"),
+              HasSubstr("model.observer.vf_hidden"));
+  EXPECT_THAT(ErrorOf("model:\n  target:\n    width: [16]\n"),
+              HasSubstr("unknown key 'model.target.width'"));
+  const std::string dumped = DumpConfig(*r);
+  Result<Config> back = LoadConfigFromString(dumped);
+  ASSERT_TRUE(back.ok()) << back.status().ToString() << "\n" << dumped;
+  EXPECT_EQ(back->model.target.hidden, (std::vector<int>{16, 8}));
+  EXPECT_TRUE(back->model.target.vf_hidden.empty());
+  EXPECT_EQ(DumpConfig(*back), dumped);
+}
+
 TEST(Config, DumpRoundTrips) {
   Config c;
   c.env.fov = 1.2345678901234567;

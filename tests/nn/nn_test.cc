@@ -325,5 +325,47 @@ TEST(Policies, TsAndCkptSchemes) {
   fs::remove_all(dir);
 }
 
+// Per-agent widths survive the checkpoint, the ckpt: loader and the TorchScript export: the
+// narrower target acts the same from all three.
+TEST(Policies, PerAgentWidthsThroughCheckpointAndExport) {
+  RegisterTorchPolicies();
+  Config cfg;
+  cfg.model.hidden = {24, 24};
+  cfg.model.target.hidden = {8, 8};
+  cfg.model.target.vf_hidden = {6};
+  CoTrainer trainer(cfg);
+  const fs::path dir = TempDir("per_agent");
+  ASSERT_TRUE(trainer.Export((dir / "export").string()).ok());
+  ASSERT_TRUE(trainer.SaveCheckpoint(dir.string()).ok());
+  auto ts = MakePolicy("ts:" + (dir / "export" / "target.pt").string(), AgentId::kTarget, cfg);
+  ASSERT_TRUE(ts.ok()) << ts.status().message();
+  auto ck = MakePolicy("ckpt:" + dir.string(), AgentId::kTarget, cfg);
+  ASSERT_TRUE(ck.ok()) << ck.status().message();
+  std::vector<float> obs(3 * kTargetObsDim);
+  for (size_t i = 0; i < obs.size(); ++i) obs[i] = std::cos(0.3 * i);
+  ActInput in;
+  in.batch = 3;
+  in.obs = obs.data();
+  float a1[3], a2[3];
+  (*ts)->Act(in, a1);
+  (*ck)->Act(in, a2);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(a1[i], a2[i], 1e-6);
+  Result<std::string> latest = CoTrainer::LatestCheckpoint(dir.string());
+  ASSERT_TRUE(latest.ok()) << latest.status().message();
+  CoTrainer resumed(cfg);
+  const Status loaded = resumed.LoadCheckpoint(*latest);
+  ASSERT_TRUE(loaded.ok()) << loaded.message();
+  EXPECT_EQ(resumed.learner(AgentId::kTarget).model()->vf->net->layers[0]->weight.size(0), 6);
+  // The same checkpoint under shared widths does not fit, and says so.
+  Config shared = cfg;
+  shared.model.target = AgentModelConfig{};
+  CoTrainer other(shared);
+  const Status refused = other.LoadCheckpoint(*latest);
+  EXPECT_FALSE(refused.ok());
+  EXPECT_NE(refused.message().find("different model config"), std::string::npos)
+      << refused.message();
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace cotrain
