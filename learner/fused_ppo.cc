@@ -147,6 +147,11 @@ PpoLossValues FusedPpoGradient::Compute(const float* rows, int64_t B, const PpoC
   const int k = free_ls ? 1 : 2;
   const double cap = pi->log_std_max;
   const double free_raw = free_ls ? static_cast<double>(*pi->log_std.data_ptr<float>()) : 0.0;
+  // With a free log-std, exp(-ls) and exp(-2 ls) are the same for every row: once, not per row
+  // (the same doubles, so the same results).
+  const double free_ls_capped = std::min(free_raw, cap);
+  const double free_inv_std = std::exp(-free_ls_capped),
+               free_e2ls = std::exp(-2.0 * free_ls_capped);
   const float* r = rows;
   const float* o = pi_.out.data_ptr<float>();
   const float* v = vf_.out.data_ptr<float>();
@@ -165,7 +170,7 @@ PpoLossValues FusedPpoGradient::Compute(const float* rows, int64_t B, const PpoC
     const double raw = free_ls ? free_raw : o[i * k + 1];
     const double ls = std::min(raw, cap);
     const bool ls_passes = raw <= cap;  // clamp_max lets the gradient through where raw <= cap
-    const double inv_std = std::exp(-ls);
+    const double inv_std = free_ls ? free_inv_std : std::exp(-ls);
     const double z = (a - m) * inv_std;
     const double logp = -0.5 * z * z - ls - kHalfLog2Pi;
     const double ratio = std::exp(logp - old_logp);
@@ -178,7 +183,7 @@ PpoLossValues FusedPpoGradient::Compute(const float* rows, int64_t B, const PpoC
     const double g_logp = -dsurr * ratio * inv_b;  // d(-mean surr) / d logp_i
     const double dm_ = om - m;
     const double var_ratio = std::exp(2.0 * ols - 2.0 * ls);
-    const double e2ls = std::exp(-2.0 * ls);
+    const double e2ls = free_ls ? free_e2ls : std::exp(-2.0 * ls);
     sum_kl += ls - ols + 0.5 * var_ratio + 0.5 * dm_ * dm_ * e2ls - 0.5;
     sum_ent += ls + 0.5 + kHalfLog2Pi;
     const double d_mean = g_logp * z * inv_std + kl_w * (-dm_ * e2ls);
