@@ -1,7 +1,8 @@
 # cotrain default configuration: every key of every section. env/baselines are the SPEC values;
-# model/ppo/train/pool were chosen by scripts/sweep.sh over 20 seeds per finalist (docs/training.md,
+# model/ppo/train/pool were chosen by scripts/sweep.sh over 20-30 seeds per finalist (docs/training.md,
 # "Choosing the defaults"; the candidates are in configs/candidates/; this default is
-# c05_e6_t_lr3mb256e15_fpo9_ftp05_omb256_lr3e10_e128).
+# league_w32_tlr5: the league default c05_e6_t_lr3mb256e15_fpo9_ftp05_omb256_lr3e10_e128 with
+# 32-wide networks and the target's rate 5e-3, "Narrower networks").
 seed: 0
 env:
   fov: 1.4                 # rad
@@ -31,8 +32,8 @@ baselines:
   k_observer: 1.0
   k_target: 0.2
 model:
-  hidden: [64, 64]
-  vf_hidden: [64, 64]
+  hidden: [32, 32]         # both agents' policy MLP (docs/training.md, "Narrower networks")
+  vf_hidden: [32, 32]      # both agents' value MLP
   free_log_std: true       # state-independent log-std parameter (docs/training.md, "Choosing the defaults")
   orthogonal_init: true
   init_log_std: -0.5       # a fixed exploration std exp(-0.5) = 0.61 (docs/training.md, "A fixed std")
@@ -66,7 +67,7 @@ ppo:
     num_sgd_iter: 10
     sgd_minibatch_size: 256
   target:                  # the target's larger steps make it an adversary of the P observer
-    lr: 0.003              # (docs/training.md, "Per-agent step sizes" and "The league default")
+    lr: 0.005              # (docs/training.md, "Per-agent step sizes" and "The league default")
     num_sgd_iter: 15
     sgd_minibatch_size: 256
 train:
