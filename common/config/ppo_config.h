@@ -11,7 +11,8 @@ namespace cotrain {
 
 // One agent's own network widths over the shared model.hidden / model.vf_hidden: the two agents
 // solve tasks of different difficulty, and the target, which trains on most rows for most epochs,
-// is most of an update's arithmetic (docs/training.md, "Per-agent widths"). Empty: the shared list.
+// is most of an update's arithmetic (docs/training.md, "Narrower networks"). Empty: the shared
+// list.
 struct AgentModelConfig {
   std::vector<int> hidden;     // policy MLP hidden sizes; empty: model.hidden
   std::vector<int> vf_hidden;  // value MLP hidden sizes; empty: model.vf_hidden

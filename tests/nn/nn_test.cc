@@ -297,18 +297,15 @@ TEST(Export, TorchScriptMatchesInCppAndPython) {
   fs::remove_all(dir);
 }
 
-TEST(Policies, TsAndCkptSchemes) {
-  RegisterTorchPolicies();
-  Config cfg;
-  CoTrainer trainer(cfg);
-  const fs::path dir = TempDir("schemes");
-  ASSERT_TRUE(trainer.Export((dir / "export").string()).ok());
-  ASSERT_TRUE(trainer.SaveCheckpoint(dir.string()).ok());
-  auto ts = MakePolicy("ts:" + (dir / "export" / "observer.pt").string(), AgentId::kObserver, cfg);
+// `agent`'s exported policy (dir/export/<agent>.pt, the ts: scheme) and its checkpoint (the
+// ckpt: scheme on dir) choose the same actions for three observations.
+void ExpectTsAndCkptActAlike(const fs::path& dir, AgentId agent, const Config& cfg) {
+  const std::string file = (dir / "export" / (AgentName(agent) + std::string(".pt"))).string();
+  auto ts = MakePolicy("ts:" + file, agent, cfg);
   ASSERT_TRUE(ts.ok()) << ts.status().message();
-  auto ck = MakePolicy("ckpt:" + dir.string(), AgentId::kObserver, cfg);
+  auto ck = MakePolicy("ckpt:" + dir.string(), agent, cfg);
   ASSERT_TRUE(ck.ok()) << ck.status().message();
-  std::vector<float> obs(3 * 6);
+  std::vector<float> obs(3 * static_cast<size_t>(ObsDim(agent)));
   for (size_t i = 0; i < obs.size(); ++i) obs[i] = std::sin(0.7 * i);
   ActInput in;
   in.batch = 3;
@@ -317,6 +314,16 @@ TEST(Policies, TsAndCkptSchemes) {
   (*ts)->Act(in, a1);
   (*ck)->Act(in, a2);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(a1[i], a2[i], 1e-6);
+}
+
+TEST(Policies, TsAndCkptSchemes) {
+  RegisterTorchPolicies();
+  Config cfg;
+  CoTrainer trainer(cfg);
+  const fs::path dir = TempDir("schemes");
+  ASSERT_TRUE(trainer.Export((dir / "export").string()).ok());
+  ASSERT_TRUE(trainer.SaveCheckpoint(dir.string()).ok());
+  ExpectTsAndCkptActAlike(dir, AgentId::kObserver, cfg);
   // The target's file as an observer: wrong shape, clear error.
   auto wrong = MakePolicy("ts:" + (dir / "export" / "target.pt").string(), AgentId::kObserver, cfg);
   EXPECT_FALSE(wrong.ok());
@@ -337,19 +344,8 @@ TEST(Policies, PerAgentWidthsThroughCheckpointAndExport) {
   const fs::path dir = TempDir("per_agent");
   ASSERT_TRUE(trainer.Export((dir / "export").string()).ok());
   ASSERT_TRUE(trainer.SaveCheckpoint(dir.string()).ok());
-  auto ts = MakePolicy("ts:" + (dir / "export" / "target.pt").string(), AgentId::kTarget, cfg);
-  ASSERT_TRUE(ts.ok()) << ts.status().message();
-  auto ck = MakePolicy("ckpt:" + dir.string(), AgentId::kTarget, cfg);
-  ASSERT_TRUE(ck.ok()) << ck.status().message();
-  std::vector<float> obs(3 * kTargetObsDim);
-  for (size_t i = 0; i < obs.size(); ++i) obs[i] = std::cos(0.3 * i);
-  ActInput in;
-  in.batch = 3;
-  in.obs = obs.data();
-  float a1[3], a2[3];
-  (*ts)->Act(in, a1);
-  (*ck)->Act(in, a2);
-  for (int i = 0; i < 3; ++i) EXPECT_NEAR(a1[i], a2[i], 1e-6);
+  ExpectTsAndCkptActAlike(dir, AgentId::kTarget, cfg);
+  ExpectTsAndCkptActAlike(dir, AgentId::kObserver, cfg);
   Result<std::string> latest = CoTrainer::LatestCheckpoint(dir.string());
   ASSERT_TRUE(latest.ok()) << latest.status().message();
   CoTrainer resumed(cfg);
