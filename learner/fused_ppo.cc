@@ -135,8 +135,8 @@ PpoLossValues FusedPpoGradient::Compute(const float* rows, int64_t B, const PpoC
     dvf_ = torch::empty({B, 1}, torch::kFloat32);
   }
   // Column blocks of the rows as raw views: a narrow() per block costs a tensor allocation and a
-  // dispatch (with item() and fill_() below, LibTorch fell from 12% to 8.7% of the learner's perf
-  // samples at 32-wide layers when they went).
+  // dispatch (with item() and fill_() below, the learner's LibTorch fell from 12.2% to 8.7% of all
+  // perf samples of train.sh at 32-wide layers when they went; docs/performance.md).
   float* data = const_cast<float*>(rows);  // read only: RowMajor is the kernels' mutable view
   const int b32 = static_cast<int>(B);
   const RowMajor x{data, b32, c.obs_dim, cols};
