@@ -9,19 +9,6 @@
 
 namespace cotrain {
 
-namespace {
-
-// out[c] = sum over rows r of a[r * ld + c].
-void ColumnSums(const float* a, int64_t rows, int64_t cols, int64_t ld, float* out) {
-  std::fill(out, out + cols, 0.0f);
-  for (int64_t r = 0; r < rows; ++r) {
-    const float* row = a + r * ld;
-    for (int64_t c = 0; c < cols; ++c) out[c] += row[c];
-  }
-}
-
-}  // namespace
-
 FusedPpoGradient::FusedPpoGradient(ActorCritic model, PackedColumns columns, bool learn_log_std)
     : model_(std::move(model)), cols_(columns), learn_log_std_(learn_log_std) {}
 

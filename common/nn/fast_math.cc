@@ -2,6 +2,7 @@
 
 #include <immintrin.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace cotrain {
@@ -123,6 +124,77 @@ __attribute__((target("avx2,fma"))) void AdamAvx2(float* p, float* m, float* v, 
   for (; i < n; ++i) AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
 }
 
+void ColumnSumsGeneric(const float* a, int64_t rows, int64_t cols, int64_t ld, float* out) {
+  for (int64_t c = 0; c < cols; ++c) out[c] = 0.0f;
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* row = a + r * ld;
+    for (int64_t c = 0; c < cols; ++c) out[c] += row[c];
+  }
+}
+
+// Up to 8 vectors of 8 columns summed in registers over all rows; the last vector masked to
+// `tail` lanes (1..8). Each lane adds its column's rows in order, as the generic loop does.
+template <int V>
+__attribute__((target("avx2,fma"))) void ColumnSumsBlock(const float* a, int64_t rows, int64_t ld,
+                                                         int tail, float* out) {
+  const __m256i mask =
+      _mm256_cmpgt_epi32(_mm256_set1_epi32(tail), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  __m256 acc[V];
+#pragma GCC unroll 8
+  for (int v = 0; v < V; ++v) acc[v] = _mm256_setzero_ps();
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* row = a + r * ld;
+#pragma GCC unroll 8
+    for (int v = 0; v < V; ++v) {
+      const __m256 x =
+          v + 1 < V ? _mm256_loadu_ps(row + 8 * v) : _mm256_maskload_ps(row + 8 * v, mask);
+      acc[v] = _mm256_add_ps(acc[v], x);
+    }
+  }
+#pragma GCC unroll 8
+  for (int v = 0; v + 1 < V; ++v) _mm256_storeu_ps(out + 8 * v, acc[v]);
+  _mm256_maskstore_ps(out + 8 * (V - 1), mask, acc[V - 1]);
+}
+
+__attribute__((target("avx2,fma"))) void ColumnSumsAvx2(const float* a, int64_t rows, int64_t cols,
+                                                        int64_t ld, float* out) {
+  if (cols < 8) {  // one short column block (the value head, the policy's mean): no vector
+    ColumnSumsGeneric(a, rows, cols, ld, out);
+    return;
+  }
+  for (int64_t c = 0; c < cols; c += 64) {
+    const int64_t width = std::min<int64_t>(64, cols - c);
+    const int vectors = static_cast<int>((width + 7) / 8);
+    const int tail = static_cast<int>(width - 8 * (vectors - 1));
+    switch (vectors) {
+      case 1:
+        ColumnSumsBlock<1>(a + c, rows, ld, tail, out + c);
+        break;
+      case 2:
+        ColumnSumsBlock<2>(a + c, rows, ld, tail, out + c);
+        break;
+      case 3:
+        ColumnSumsBlock<3>(a + c, rows, ld, tail, out + c);
+        break;
+      case 4:
+        ColumnSumsBlock<4>(a + c, rows, ld, tail, out + c);
+        break;
+      case 5:
+        ColumnSumsBlock<5>(a + c, rows, ld, tail, out + c);
+        break;
+      case 6:
+        ColumnSumsBlock<6>(a + c, rows, ld, tail, out + c);
+        break;
+      case 7:
+        ColumnSumsBlock<7>(a + c, rows, ld, tail, out + c);
+        break;
+      default:
+        ColumnSumsBlock<8>(a + c, rows, ld, tail, out + c);
+        break;
+    }
+  }
+}
+
 bool HasAvx2Fma() {
   static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
   return has;
@@ -153,6 +225,20 @@ void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1,
   } else {
     AdamGeneric(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   }
+}
+
+void ColumnSums(const float* a, int64_t rows, int64_t cols, int64_t ld, float* out) {
+  if (HasAvx2Fma()) {
+    ColumnSumsAvx2(a, rows, cols, ld, out);
+  } else {
+    ColumnSumsGeneric(a, rows, cols, ld, out);
+  }
+}
+
+int64_t CountAbsAbove(const float* x, int64_t n, float threshold) {
+  int64_t count = 0;
+  for (int64_t i = 0; i < n; ++i) count += std::fabs(x[i]) > threshold ? 1 : 0;
+  return count;
 }
 
 bool FastMathVectorised() { return HasAvx2Fma(); }

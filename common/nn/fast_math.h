@@ -23,6 +23,14 @@ void TanhBackward(const float* h, const float* dh, float* dz, int64_t n);
 void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
               float step, float inv_sqrt_bc2, float eps);
 
+// out[c] = sum over r < rows of a[r * ld + c], for c < cols: each column summed in row order from
+// 0.0f, so the result is bit for bit the plain double loop's (AVX2 keeps 64 columns' sums in
+// registers instead of storing and reloading the row of sums for every row).
+void ColumnSums(const float* a, int64_t rows, int64_t cols, int64_t ld, float* out);
+
+// How many of x[0..n) have |x| > threshold.
+int64_t CountAbsAbove(const float* x, int64_t n, float threshold);
+
 // True when the AVX2 + FMA kernels are in use.
 bool FastMathVectorised();
 

@@ -283,5 +283,34 @@ TEST(FastMath, AdamStepIsTheAdamFormula) {
   }
 }
 
+// The bias gradient's column sums add each column's rows in order from 0, as the plain loop does,
+// so the vectorised kernel is bit for bit that loop: every width the networks use (1, 2, 11, 22,
+// 32, 64, 256) and the tails around them, with a row stride wider than the columns.
+TEST(FastMath, ColumnSumsAreThePlainLoopBitForBit) {
+  Rng rng(5);
+  for (const int64_t cols : {1, 2, 7, 8, 9, 11, 16, 22, 31, 32, 33, 63, 64, 65, 130, 256}) {
+    for (const int64_t rows : {0, 1, 5, 128, 257}) {
+      const int64_t ld = cols + 3;
+      std::vector<float> a(static_cast<size_t>(std::max<int64_t>(rows, 1) * ld));
+      for (float& v : a) v = static_cast<float>(rng.Uniform() * 2.0 - 1.0) * 1e3f;
+      std::vector<float> got(static_cast<size_t>(cols) + 1, -7.0f), want(cols, 0.0f);
+      for (int64_t r = 0; r < rows; ++r) {
+        for (int64_t c = 0; c < cols; ++c) want[c] += a[r * ld + c];
+      }
+      ColumnSums(a.data(), rows, cols, ld, got.data());
+      for (int64_t c = 0; c < cols; ++c) {
+        ASSERT_EQ(got[c], want[c]) << "cols " << cols << " rows " << rows << " column " << c;
+      }
+      EXPECT_EQ(got[cols], -7.0f) << "wrote past column " << cols;
+    }
+  }
+}
+
+TEST(FastMath, CountAbsAboveCountsStrictlyBeyondTheThreshold) {
+  const std::vector<float> x = {0.0f, 0.99f, -0.99f, 0.991f, -0.995f, 1.0f, -1.0f, 0.5f, 2.0f};
+  EXPECT_EQ(CountAbsAbove(x.data(), static_cast<int64_t>(x.size()), 0.99f), 5);
+  EXPECT_EQ(CountAbsAbove(x.data(), 0, 0.99f), 0);
+}
+
 }  // namespace
 }  // namespace cotrain
