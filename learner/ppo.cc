@@ -292,8 +292,14 @@ void AgentLearner::MeasureHealth(const torch::Tensor& packed, AgentTrainStats* s
     const size_t layers = net->layers.size();
     sat->assign(layers - 1, std::nan(""));
     for (size_t i = 0; i + 1 < layers; ++i) {
-      x = torch::tanh(net->layers[i]->forward(x));
-      (*sat)[i] = (x.abs() > kSaturated).to(torch::kFloat32).mean().item<double>();
+      // The activations the update's forward computes (fast_math.h's tanh), counted in one pass:
+      // LibTorch's tanh and four reductions had cost ~5% of the learner's time at 32-wide.
+      x = net->layers[i]->forward(x).contiguous();
+      float* h = x.data_ptr<float>();
+      TanhInPlace(h, x.numel());
+      // A float quotient, as the float mean it replaces.
+      (*sat)[i] = static_cast<float>(CountAbsAbove(h, x.numel(), static_cast<float>(kSaturated))) /
+                  static_cast<float>(x.numel());
     }
     return net->layers.back()->forward(x);
   };
