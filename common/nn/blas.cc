@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
+#include <cstring>
 #include <vector>
 
 #include "common/nn/fast_math.h"
@@ -176,7 +177,16 @@ void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int 
     // Row-major C = op(A) op(B) is column-major C^T = op(B)^T op(A)^T: the same buffers, the
     // operands swapped.
     const float one = 1.0f;
-    fn(trans_b ? "T" : "N", trans_a ? "T" : "N", &n, &m, &k, &one, b, &ldb, a, &lda, &beta, c,
+    float beta_blas = beta;
+    if (beta == 0.0f) {
+      // OpenBLAS zeroes C for beta 0 in a pass of its own (sgemm_beta_ZEN, 4% of paper.yaml's
+      // learner samples) and then adds the product to it; a memset of the rows and beta 1 does
+      // the same additions onto the same zeros, faster.
+      for (int r = 0; r < m; ++r)
+        std::memset(c + static_cast<int64_t>(r) * ldc, 0, sizeof(float) * n);
+      beta_blas = 1.0f;
+    }
+    fn(trans_b ? "T" : "N", trans_a ? "T" : "N", &n, &m, &k, &one, b, &ldb, a, &lda, &beta_blas, c,
        &ldc);
     return;
   }
