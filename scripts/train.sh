@@ -95,7 +95,7 @@ if needs_build; then
 fi
 
 # Free ports: one per learner rank, and the ranks' rendezvous.
-read -r -a PORTS <<< "$(/usr/bin/python3 -c '
+read -r -a PORTS <<< "$(/usr/bin/python3 -S -c '
 import socket, sys
 socks = [socket.socket() for _ in range(int(sys.argv[1]) + 1)]
 for s in socks: s.bind(("127.0.0.1", 0))
@@ -108,10 +108,16 @@ PIDS=()
 LEARNER_PID=""
 RANK_PIDS=()  # learner ranks 1 .. N-1
 alive() { [ -e "/proc/$1/stat" ] && ! grep -q '^[0-9]* (.*) Z' "/proc/$1/stat" 2>/dev/null; }
+any_alive() {
+  local p
+  for p in "$@"; do alive "$p" && return 0; done
+  return 1
+}
 cleanup() {
   trap - EXIT INT TERM
   for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
-  sleep 0.2
+  # Up to 0.2 s for them to go (a run that ended normally has nothing left: no wait at all).
+  for _ in $(seq 1 20); do any_alive "${PIDS[@]}" || break; sleep 0.01; done
   for p in "${PIDS[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
   wait 2>/dev/null || true  # every process started here, the tee included (it ends at EOF)
   [ -n "${LOG_FIFO_DIR:-}" ] && rm -rf "$LOG_FIFO_DIR"
@@ -148,7 +154,7 @@ if [ "$LEARNERS" -gt 1 ]; then
   echo "train.sh: $LEARNERS learner ranks on ports ${PORTS[*]:0:$LEARNERS}, rendezvous $RENDEZVOUS"
 fi
 echo "train.sh: learner on $ADDR, $ACTORS actor(s) x $ENVS envs, run dir $RUN_DIR${CONFIG:+, config $CONFIG}"
-START=$(date +%s.%N)
+START=$(date +%s%N)  # ns
 # The learner's output goes through a FIFO to a tee of our own (not a process substitution, which
 # bash does not wait for): the script returns only after the last line of learner.log is written.
 LOG_FIFO_DIR=$(mktemp -d)
@@ -191,11 +197,10 @@ for r in "${!RANK_PIDS[@]}"; do
   fi
 done
 set -e
-END=$(date +%s.%N)
-# Actors exit by themselves on the learner's Stop; give them a moment, then cleanup() ends them.
-for p in "${PIDS[@]:1}"; do
-  for _ in $(seq 1 50); do alive "$p" || break; sleep 0.05; done
-done
+END=$(date +%s%N)
+# Actors exit by themselves on the learner's Stop; give them up to 2.5 s, then cleanup() ends them.
+for _ in $(seq 1 250); do any_alive "${PIDS[@]:1}" || break; sleep 0.01; done
 wait "$TEE_PID" 2>/dev/null || true
-echo "train.sh: learner exited $RC after $(/usr/bin/python3 -c "print(f'{$END - $START:.1f}')") s; run dir $RUN_DIR"
+TENTHS=$(((END - START + 50000000) / 100000000))
+echo "train.sh: learner exited $RC after $((TENTHS / 10)).$((TENTHS % 10)) s; run dir $RUN_DIR"
 exit "$RC"
