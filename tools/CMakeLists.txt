@@ -15,4 +15,4 @@ target_link_libraries(cotrain_tools PUBLIC cotrain_learner_group)
 target_precompile_headers(cotrain_tools REUSE_FROM cotrain_nn)
 
 add_executable(cotrain cotrain_main.cc)
-target_link_libraries(cotrain PRIVATE cotrain_tools cotrain_warnings)
+target_link_libraries(cotrain PRIVATE cotrain_tools spdlog::spdlog cotrain_warnings)

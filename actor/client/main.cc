@@ -175,4 +175,6 @@ int Main(int argc, char** argv) {
 
 }  // namespace
 
-int main(int argc, char** argv) { return cotrain::GuardedMain("cotrain-actor", Main, argc, argv); }
+int main(int argc, char** argv) {
+  cotrain::ExitWithoutTeardown(cotrain::GuardedMain("cotrain-actor", Main, argc, argv));
+}

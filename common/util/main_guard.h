@@ -3,11 +3,13 @@
 // std::terminate's abort), the stop flag set by SIGINT/SIGTERM, and the process's CPU time.
 #pragma once
 
+#include <spdlog/spdlog.h>
 #include <sys/resource.h>
 
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 
 namespace cotrain {
@@ -22,6 +24,16 @@ inline int GuardedMain(const char* name, int (*body)(int, char**), int argc, cha
     std::fprintf(stderr, "%s: internal error (unknown exception)\n", name);
   }
   return 1;
+}
+
+// Ends the process with `rc` once main's work is done: stdio and every spdlog logger flushed, and
+// then no static destructors. Those only free memory, and LibTorch's unregister each of its
+// thousands of operators: ~8% of a `cotrain-learner --help` (perf), ~50 ms at every exit. Every
+// file of a run is closed before body() returns (its objects are body's locals).
+[[noreturn]] inline void ExitWithoutTeardown(int rc) {
+  spdlog::shutdown();
+  std::fflush(nullptr);
+  std::_Exit(rc);
 }
 
 // The flag that SIGINT and SIGTERM set (installed on the first call; the same flag after).

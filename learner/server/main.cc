@@ -182,5 +182,5 @@ int Main(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  return cotrain::GuardedMain("cotrain-learner", Main, argc, argv);
+  cotrain::ExitWithoutTeardown(cotrain::GuardedMain("cotrain-learner", Main, argc, argv));
 }
