@@ -156,6 +156,17 @@ __attribute__((target("avx2,fma"))) void ColumnSumsBlock(const float* a, int64_t
   _mm256_maskstore_ps(out + 8 * (V - 1), mask, acc[V - 1]);
 }
 
+// ColumnSumsBlock<V> for V = vectors (1..8), found by counting down from 8.
+template <int V = 8>
+__attribute__((target("avx2,fma"))) void ColumnSumsOfWidth(int vectors, const float* a,
+                                                           int64_t rows, int64_t ld, int tail,
+                                                           float* out) {
+  if constexpr (V > 1) {
+    if (vectors < V) return ColumnSumsOfWidth<V - 1>(vectors, a, rows, ld, tail, out);
+  }
+  ColumnSumsBlock<V>(a, rows, ld, tail, out);
+}
+
 __attribute__((target("avx2,fma"))) void ColumnSumsAvx2(const float* a, int64_t rows, int64_t cols,
                                                         int64_t ld, float* out) {
   if (cols < 8) {  // one short column block (the value head, the policy's mean): no vector
@@ -166,32 +177,7 @@ __attribute__((target("avx2,fma"))) void ColumnSumsAvx2(const float* a, int64_t 
     const int64_t width = std::min<int64_t>(64, cols - c);
     const int vectors = static_cast<int>((width + 7) / 8);
     const int tail = static_cast<int>(width - 8 * (vectors - 1));
-    switch (vectors) {
-      case 1:
-        ColumnSumsBlock<1>(a + c, rows, ld, tail, out + c);
-        break;
-      case 2:
-        ColumnSumsBlock<2>(a + c, rows, ld, tail, out + c);
-        break;
-      case 3:
-        ColumnSumsBlock<3>(a + c, rows, ld, tail, out + c);
-        break;
-      case 4:
-        ColumnSumsBlock<4>(a + c, rows, ld, tail, out + c);
-        break;
-      case 5:
-        ColumnSumsBlock<5>(a + c, rows, ld, tail, out + c);
-        break;
-      case 6:
-        ColumnSumsBlock<6>(a + c, rows, ld, tail, out + c);
-        break;
-      case 7:
-        ColumnSumsBlock<7>(a + c, rows, ld, tail, out + c);
-        break;
-      default:
-        ColumnSumsBlock<8>(a + c, rows, ld, tail, out + c);
-        break;
-    }
+    ColumnSumsOfWidth(vectors, a + c, rows, ld, tail, out + c);
   }
 }
 
