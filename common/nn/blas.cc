@@ -207,6 +207,28 @@ void LinearForward(const float* x, int ldx, int rows, int in, const float* w, co
   Sgemm(false, true, rows, out, in, x, ldx, w, in, 1.0f, y, out);
 }
 
+void LinearForwardAsLibTorch(const float* x, int ldx, int rows, int in, const float* w,
+                             const float* b, int out, float* y) {
+  if (rows == 0 || out == 0) return;
+  SgemmFn fn = FindSgemm();
+  if (fn == nullptr || in == 0) {
+    torch::NoGradGuard ng;
+    const torch::Tensor tx =
+        torch::from_blob(const_cast<float*>(x), {rows, in}, {ldx, 1}, torch::kFloat32);
+    const torch::Tensor tw = torch::from_blob(const_cast<float*>(w), {out, in}, torch::kFloat32);
+    const torch::Tensor tb = torch::from_blob(const_cast<float*>(b), {out}, torch::kFloat32);
+    torch::Tensor ty = torch::from_blob(y, {rows, out}, torch::kFloat32);
+    torch::addmm_out(ty, tb, tx, tw.t());
+    return;
+  }
+  for (int r = 0; r < rows; ++r) std::copy(b, b + out, y + static_cast<int64_t>(r) * out);
+  // at::addmm's call for a row-major [rows, out] result, as the column-major BLAS sees the
+  // buffers: y^T [out, rows] = op(W) x^T, W's [in, out] column-major view read transposed ("T"),
+  // x^T [in, rows] with leading dimension ldx ("N"), beta 1 onto the bias.
+  const float one = 1.0f;
+  fn("T", "N", &out, &rows, &in, &one, w, &in, x, &ldx, &one, y, &out);
+}
+
 bool SgemmIsDirect() { return FindSgemm() != nullptr; }
 
 }  // namespace cotrain

@@ -20,6 +20,13 @@ void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int 
 void LinearForward(const float* x, int ldx, int rows, int in, const float* w, const float* b,
                    int out, float* y);
 
+// The same layer computed as LibTorch's torch::nn::Linear computes it on the CPU, bit for bit: b
+// copied into every row of y, then the BLAS's sgemm ("T", "N", beta 1) exactly as at::addmm
+// calls it (tests/nn/nn_test.cc checks the bits at the policies' shapes), without the
+// dispatches. For inference that must give the numbers a LibTorch module gives (ModulePolicy).
+void LinearForwardAsLibTorch(const float* x, int ldx, int rows, int in, const float* w,
+                             const float* b, int out, float* y);
+
 // True when Sgemm calls the BLAS directly (false: it falls back to LibTorch's addmm).
 bool SgemmIsDirect();
 

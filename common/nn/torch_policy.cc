@@ -1,18 +1,43 @@
 #include "common/nn/torch_policy.h"
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 
+#include "common/nn/blas.h"
 #include "common/nn/checkpoint_files.h"
+#include "common/nn/fast_math.h"
+#include "common/util/check.h"
 
 namespace cotrain {
 
 void ModulePolicy::Act(const ActInput& in, float* actions) {
-  torch::NoGradGuard ng;
-  const torch::Tensor obs =
-      torch::from_blob(const_cast<float*>(in.obs), {in.batch, ObsDim(agent_)}, torch::kFloat32);
-  const torch::Tensor mean = pi_->forward(obs).first.clamp(-1.0, 1.0).contiguous();
-  std::copy(mean.data_ptr<float>(), mean.data_ptr<float>() + in.batch, actions);
+  if (in.batch <= 0) return;
+  const std::vector<torch::nn::Linear>& layers = pi_->net->layers;
+  const int rows = static_cast<int>(in.batch);
+  const float* x = in.obs;
+  int width = ObsDim(agent_);
+  for (size_t i = 0; i < layers.size(); ++i) {
+    const torch::Tensor& w = layers[i]->weight;
+    const torch::Tensor& b = layers[i]->bias;
+    COTRAIN_CHECK(w.scalar_type() == torch::kFloat32 && w.is_contiguous() && b.is_contiguous());
+    COTRAIN_CHECK_EQ(w.size(1), width);
+    const int out = static_cast<int>(w.size(0));
+    std::vector<float>& y = h_[i % 2];
+    y.resize(static_cast<size_t>(rows) * out);
+    LinearForwardAsLibTorch(x, width, rows, width, w.data_ptr<float>(), b.data_ptr<float>(), out,
+                            y.data());
+    if (i + 1 < layers.size()) TanhInPlace(y.data(), static_cast<int64_t>(y.size()));
+    x = y.data();
+    width = out;
+  }
+  // The mean: the only output with a free log-std, else the first of (mean, log-std). clamp
+  // as at::clamp: NaN stays NaN.
+  const int stride = width;
+  for (int r = 0; r < rows; ++r) {
+    const float m = x[static_cast<size_t>(r) * stride];
+    actions[r] = std::isnan(m) ? m : std::min(std::max(m, -1.0f), 1.0f);
+  }
 }
 
 void ScriptPolicy::Act(const ActInput& in, float* actions) {

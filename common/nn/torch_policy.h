@@ -8,6 +8,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "common/nn/models.h"
 #include "common/policy/policy.h"
@@ -21,12 +22,17 @@ class ModulePolicy : public Policy {
       : pi_(std::move(pi)), agent_(agent), name_(std::move(name)) {}
   AgentId agent() const override { return agent_; }
   std::string name() const override { return name_; }
+  // The module's forward pass and clamp, bit for bit (Policies.ModulePolicyActsAsItsModule), on
+  // raw buffers: LinearForwardAsLibTorch per layer and fast_math's tanh, as MlpImpl::forward
+  // computes without a graph, but none of LibTorch's ~10 dispatches per call (the periodic
+  // evaluation's forwards were ~40% of its time). Not thread-safe: the buffers are members.
   void Act(const ActInput& in, float* actions) override;
 
  private:
   GaussianPolicy pi_;
   AgentId agent_;
   std::string name_;
+  std::vector<float> h_[2];  // alternate layers' outputs, [batch, width] each
 };
 
 class ScriptPolicy : public Policy {

@@ -116,6 +116,31 @@ TEST(Blas, TheSmallProductKernelMatchesMmAtEveryBlockEdge) {
   }
 }
 
+// LinearForwardAsLibTorch is torch::nn::Linear bit for bit at the shapes the policies' layers
+// have (rows of the evaluation's batches, inputs 4-256 wide, outputs 1-256 wide), so that
+// ModulePolicy gives the numbers the module itself gives.
+TEST(Blas, LinearForwardAsLibTorchIsLinearBitForBit) {
+  torch::NoGradGuard ng;
+  torch::manual_seed(3);
+  ASSERT_TRUE(SgemmIsDirect());  // the BLAS path is the one under test
+  for (const int rows : {1, 2, 5, 20, 60, 64, 128}) {
+    for (const int in : {4, 6, 10, 32, 64, 256}) {
+      for (const int out : {1, 2, 32, 64, 256}) {
+        torch::nn::Linear lin(in, out);
+        const torch::Tensor x = torch::randn({rows, in}) * 3.0;
+        const torch::Tensor want = lin->forward(x).contiguous();
+        std::vector<float> got(static_cast<size_t>(rows) * out, std::nanf(""));
+        LinearForwardAsLibTorch(x.data_ptr<float>(), in, rows, in, lin->weight.data_ptr<float>(),
+                                lin->bias.data_ptr<float>(), out, got.data());
+        const float* w = want.data_ptr<float>();
+        int64_t differ = 0;
+        for (size_t i = 0; i < got.size(); ++i) differ += got[i] != w[i] ? 1 : 0;
+        ASSERT_EQ(differ, 0) << rows << " x " << in << " -> " << out;
+      }
+    }
+  }
+}
+
 TEST(Gaussian, LogProbMatchesClosedForm) {
   const torch::Tensor a = torch::tensor({0.3, -1.7, 2.5}, torch::kFloat64);
   const torch::Tensor m = torch::tensor({0.1, 0.5, -0.2}, torch::kFloat64);
@@ -314,6 +339,43 @@ void ExpectTsAndCkptActAlike(const fs::path& dir, AgentId agent, const Config& c
   (*ts)->Act(in, a1);
   (*ck)->Act(in, a2);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(a1[i], a2[i], 1e-6);
+}
+
+// ModulePolicy's raw forward acts exactly as its module: the mean of pi->forward, clamped to
+// [-1, 1], for both agents, a free and a learned log-std, two widths, and inputs large enough to
+// saturate the clamp.
+TEST(Policies, ModulePolicyActsAsItsModule) {
+  torch::NoGradGuard ng;
+  torch::manual_seed(5);
+  for (const AgentId agent : {AgentId::kObserver, AgentId::kTarget}) {
+    for (const bool free_log_std : {true, false}) {
+      for (const int width : {32, 64}) {
+        ModelConfig mc;
+        mc.hidden = {width, width};
+        mc.free_log_std = free_log_std;
+        GaussianPolicy pi(ObsDim(agent), mc);
+        for (auto& p : pi->parameters()) p.add_(torch::randn_like(p) * 0.5);  // not the init
+        ModulePolicy policy(pi, agent, "module");
+        for (const int batch : {1, 20, 60}) {
+          const torch::Tensor obs = torch::randn({batch, ObsDim(agent)}) * 4.0;
+          const torch::Tensor want = pi->forward(obs).first.clamp(-1.0, 1.0).contiguous();
+          std::vector<float> got(static_cast<size_t>(batch), std::nanf(""));
+          ActInput in;
+          in.batch = batch;
+          in.obs = obs.data_ptr<float>();
+          policy.Act(in, got.data());
+          int clamped = 0;
+          for (int i = 0; i < batch; ++i) {
+            ASSERT_EQ(got[i], want.data_ptr<float>()[i])
+                << AgentName(agent) << " free " << free_log_std << " width " << width << " row "
+                << i;
+            clamped += std::abs(got[i]) == 1.0f ? 1 : 0;
+          }
+          if (batch == 60) EXPECT_GT(clamped, 0) << "no input saturated the clamp";
+        }
+      }
+    }
+  }
 }
 
 TEST(Policies, TsAndCkptSchemes) {
