@@ -3,8 +3,9 @@
 // LibTorch's per-call dispatch and checks, about 3 us per product: 16 products make a 64x64
 // minibatch update, 10% of its time (docs/performance.md). Products of the 64-wide layers go to a
 // register-blocked AVX2 kernel of this file instead (SmallSgemmInUse below). The hand-derived
-// update (learner/fused_ppo.h) and the actor's inference (actor/sampler.h) use it; everything
-// else keeps LibTorch's ops.
+// update (learner/fused_ppo.h) and the actor's inference (actor/sampler.h) use it; ModulePolicy
+// (common/nn/torch_policy.h) uses LinearForwardAsLibTorch, which keeps LibTorch's arithmetic;
+// everything else keeps LibTorch's ops.
 #pragma once
 
 namespace cotrain {
