@@ -149,30 +149,12 @@ void SetSmallSgemmEnabled(bool enabled) { small_kernel_enabled.store(enabled); }
 
 bool SmallSgemmInUse(int n, int k) { return UseSmallKernel(n, k, 0.0f); }
 
-void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int lda, const float* b,
-           int ldb, float beta, float* c, int ldc) {
-  if (m == 0 || n == 0) return;
-  if (UseSmallKernel(n, k, beta)) {
-    const bool accumulate = beta == 1.0f;
-    if (trans_b) {
-      // op(B) = B^T with B [n, k]: its [k, n] transpose, row-major, in a buffer of this thread
-      // (k x n floats, 1/m of the product's work).
-      thread_local std::vector<float> bt;
-      bt.resize(static_cast<size_t>(k) * n);
-      for (int j = 0; j < n; ++j) {
-        const float* row = b + static_cast<int64_t>(j) * ldb;
-        for (int p = 0; p < k; ++p) bt[static_cast<size_t>(p) * n + j] = row[p];
-      }
-      b = bt.data();
-      ldb = n;
-    }
-    if (trans_a) {
-      SmallSgemm<true>(m, n, k, a, lda, b, ldb, accumulate, c, ldc);
-    } else {
-      SmallSgemm<false>(m, n, k, a, lda, b, ldb, accumulate, c, ldc);
-    }
-    return;
-  }
+namespace {
+
+// Sgemm's product in the BLAS LibTorch calls (or, without one, LibTorch's addmm): never the small
+// kernel, so that LinearForwardAsLibTorch keeps LibTorch's arithmetic.
+void BlasSgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int lda,
+               const float* b, int ldb, float beta, float* c, int ldc) {
   if (SgemmFn fn = FindSgemm()) {
     // Row-major C = op(A) op(B) is column-major C^T = op(B)^T op(A)^T: the same buffers, the
     // operands swapped.
@@ -201,32 +183,57 @@ void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int 
   tc.addmm_(ta, tb, beta == 0.0f ? 1.0f : beta, 1.0f);
 }
 
+}  // namespace
+
+void Sgemm(bool trans_a, bool trans_b, int m, int n, int k, const float* a, int lda, const float* b,
+           int ldb, float beta, float* c, int ldc) {
+  if (m == 0 || n == 0) return;
+  if (UseSmallKernel(n, k, beta)) {
+    const bool accumulate = beta == 1.0f;
+    if (trans_b) {
+      // op(B) = B^T with B [n, k]: its [k, n] transpose, row-major, in a buffer of this thread
+      // (k x n floats, 1/m of the product's work).
+      thread_local std::vector<float> bt;
+      bt.resize(static_cast<size_t>(k) * n);
+      for (int j = 0; j < n; ++j) {
+        const float* row = b + static_cast<int64_t>(j) * ldb;
+        for (int p = 0; p < k; ++p) bt[static_cast<size_t>(p) * n + j] = row[p];
+      }
+      b = bt.data();
+      ldb = n;
+    }
+    if (trans_a) {
+      SmallSgemm<true>(m, n, k, a, lda, b, ldb, accumulate, c, ldc);
+    } else {
+      SmallSgemm<false>(m, n, k, a, lda, b, ldb, accumulate, c, ldc);
+    }
+    return;
+  }
+  BlasSgemm(trans_a, trans_b, m, n, k, a, lda, b, ldb, beta, c, ldc);
+}
+
+namespace {
+
+// y[r, :] = b for every row: the bias a linear layer's product is then added onto (beta 1).
+void FillRows(const float* b, int rows, int out, float* y) {
+  for (int r = 0; r < rows; ++r) std::copy(b, b + out, y + static_cast<int64_t>(r) * out);
+}
+
+}  // namespace
+
 void LinearForward(const float* x, int ldx, int rows, int in, const float* w, const float* b,
                    int out, float* y) {
-  for (int r = 0; r < rows; ++r) std::copy(b, b + out, y + static_cast<int64_t>(r) * out);
+  FillRows(b, rows, out, y);
   Sgemm(false, true, rows, out, in, x, ldx, w, in, 1.0f, y, out);
 }
 
 void LinearForwardAsLibTorch(const float* x, int ldx, int rows, int in, const float* w,
                              const float* b, int out, float* y) {
   if (rows == 0 || out == 0) return;
-  SgemmFn fn = FindSgemm();
-  if (fn == nullptr || in == 0) {
-    torch::NoGradGuard ng;
-    const torch::Tensor tx =
-        torch::from_blob(const_cast<float*>(x), {rows, in}, {ldx, 1}, torch::kFloat32);
-    const torch::Tensor tw = torch::from_blob(const_cast<float*>(w), {out, in}, torch::kFloat32);
-    const torch::Tensor tb = torch::from_blob(const_cast<float*>(b), {out}, torch::kFloat32);
-    torch::Tensor ty = torch::from_blob(y, {rows, out}, torch::kFloat32);
-    torch::addmm_out(ty, tb, tx, tw.t());
-    return;
-  }
-  for (int r = 0; r < rows; ++r) std::copy(b, b + out, y + static_cast<int64_t>(r) * out);
-  // at::addmm's call for a row-major [rows, out] result, as the column-major BLAS sees the
-  // buffers: y^T [out, rows] = op(W) x^T, W's [in, out] column-major view read transposed ("T"),
-  // x^T [in, rows] with leading dimension ldx ("N"), beta 1 onto the bias.
-  const float one = 1.0f;
-  fn("T", "N", &out, &rows, &in, &one, w, &in, x, &ldx, &one, y, &out);
+  FillRows(b, rows, out, y);
+  // at::addmm's call for a row-major [rows, out] result: the bias copied in, then sgemm with
+  // beta 1, "T" for W and "N" for x as the column-major BLAS sees them; the same as Sgemm's.
+  BlasSgemm(false, true, rows, out, in, x, ldx, w, in, 1.0f, y, out);
 }
 
 bool SgemmIsDirect() { return FindSgemm() != nullptr; }
