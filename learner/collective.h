@@ -16,6 +16,15 @@
 
 namespace cotrain {
 
+// A sum over the ranks bound to one buffer of the caller's (CollectiveChannel::BindFloats):
+// Run() is SumFloats on that buffer without the copies into and out of the channel's own buffers,
+// for the large sums of every minibatch (configs/paper.yaml: 2 x 540 KB a call; docs/cluster.md).
+class BoundSum {
+ public:
+  virtual ~BoundSum() = default;
+  virtual Status Run() = 0;
+};
+
 class CollectiveChannel {
  public:
   virtual ~CollectiveChannel() = default;
@@ -24,6 +33,9 @@ class CollectiveChannel {
   // Element-wise sum over the ranks, in place: afterwards every rank holds the same sums.
   virtual Status SumFloats(float* data, int64_t n) = 0;
   virtual Status SumDoubles(double* data, int64_t n) = 0;
+  // A BoundSum of data[0, n): made in the same order on every rank, as the calls are; `data` must
+  // outlive it. Its Run()s are calls on this channel, with the same contract.
+  virtual std::unique_ptr<BoundSum> BindFloats(float* data, int64_t n) = 0;
   // Rank 0's values to every rank, in place.
   virtual Status BroadcastFloats(float* data, int64_t n) = 0;
   virtual Status BroadcastDoubles(double* data, int64_t n) = 0;

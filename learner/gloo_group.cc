@@ -1,5 +1,6 @@
 #include "learner/gloo_group.h"
 
+#include <gloo/allreduce_halving_doubling.h>
 #include <gloo/allreduce_ring.h>
 #include <gloo/broadcast_one_to_all.h>
 #include <gloo/rendezvous/context.h>
@@ -43,6 +44,24 @@ class StoreAdapter : public gloo::rendezvous::Store {
   c10::intrusive_ptr<c10d::Store> store_;
 };
 
+// The sum over the ranks of data[0, n), in place, as a Gloo algorithm bound to `data` (its slots
+// taken now, in the caller's order). Every rank must end with the same bits, or the ranks' weights
+// drift apart. With two ranks the ring's one exchange gives a + b on one and b + a on the other:
+// the same floats. From three on the ring adds in another order on each rank (rank 0
+// (g0 + g2) + g1, rank 1 (g1 + g0) + g2: other bits,
+// LearnerGroup.BoundSumsAreTheCopyingSumsInPlace), so there halving-doubling runs: each part of the
+// buffer is reduced on one rank and copied to the others, in about 2 log2(N) steps instead of the
+// ring's 2 (N - 1).
+template <typename T>
+std::unique_ptr<gloo::Algorithm> MakeSum(const std::shared_ptr<gloo::Context>& context, T* data,
+                                         int64_t n) {
+  const std::vector<T*> ptrs{data};
+  if (context->size == 2) {
+    return std::make_unique<gloo::AllreduceRing<T>>(context, ptrs, static_cast<int>(n));
+  }
+  return std::make_unique<gloo::AllreduceHalvingDoubling<T>>(context, ptrs, static_cast<int>(n));
+}
+
 bool IsLoopback(const std::string& host) {
   return host == "localhost" || host.rfind("127.", 0) == 0 || host == "::1" || host == "[::1]";
 }
@@ -59,53 +78,57 @@ class GlooChannel : public CollectiveChannel {
 
   Status SumFloats(float* data, int64_t n) override { return Sum(data, n, &float_sums_); }
   Status SumDoubles(double* data, int64_t n) override { return Sum(data, n, &double_sums_); }
+  std::unique_ptr<BoundSum> BindFloats(float* data, int64_t n) override;
   Status BroadcastFloats(float* data, int64_t n) override { return Broadcast(data, n); }
   Status BroadcastDoubles(double* data, int64_t n) override { return Broadcast(data, n); }
 
  private:
+  friend class GlooBoundSum;
+
   // One ring per size, over its own buffer: Gloo's algorithms bind their buffers and take a
   // slot at construction, and the sizes come in the same order on every rank, so the slots match.
   template <typename T>
   struct Ring {
     std::vector<T> buffer;
-    std::unique_ptr<gloo::AllreduceRing<T>> algorithm;
+    std::unique_ptr<gloo::Algorithm> algorithm;
   };
 
-  template <typename T>
-  Status Sum(T* data, int64_t n, std::map<int64_t, Ring<T>>* rings) {
+  // Runs `collective` as the call `what` of n values: timed, with Gloo's exceptions (a peer gone
+  // or past the timeout) kept as this channel's error, which every later call returns.
+  template <typename Fn>
+  Status Guarded(const char* what, int64_t n, Fn&& collective) {
     if (n <= 0) return OkStatus();
     if (!error_.ok()) return error_;
     const auto start = Clock::now();
     try {
-      Ring<T>& ring = (*rings)[n];
-      if (!ring.algorithm) {
-        ring.buffer.resize(static_cast<size_t>(n));
-        ring.algorithm = std::make_unique<gloo::AllreduceRing<T>>(
-            context_, std::vector<T*>{ring.buffer.data()}, static_cast<int>(n));
-      }
-      std::copy(data, data + n, ring.buffer.data());
-      ring.algorithm->run();
-      std::copy(ring.buffer.data(), ring.buffer.data() + n, data);
+      collective();
     } catch (const std::exception& e) {
-      error_ = Failed("sum of " + std::to_string(n) + " values", e.what());
+      error_ = Failed(std::string(what) + " of " + std::to_string(n) + " values", e.what());
     }
     seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
     return error_;
   }
 
   template <typename T>
+  Status Sum(T* data, int64_t n, std::map<int64_t, Ring<T>>* rings) {
+    return Guarded("sum", n, [&] {
+      Ring<T>& ring = (*rings)[n];
+      if (!ring.algorithm) {
+        ring.buffer.resize(static_cast<size_t>(n));
+        ring.algorithm = MakeSum(context_, ring.buffer.data(), n);
+      }
+      std::copy(data, data + n, ring.buffer.data());
+      ring.algorithm->run();
+      std::copy(ring.buffer.data(), ring.buffer.data() + n, data);
+    });
+  }
+
+  template <typename T>
   Status Broadcast(T* data, int64_t n) {
-    if (n <= 0) return OkStatus();
-    if (!error_.ok()) return error_;
-    const auto start = Clock::now();
-    try {
+    return Guarded("broadcast", n, [&] {
       gloo::BroadcastOneToAll<T> b(context_, std::vector<T*>{data}, static_cast<size_t>(n), 0);
       b.run();
-    } catch (const std::exception& e) {
-      error_ = Failed("broadcast of " + std::to_string(n) + " values", e.what());
-    }
-    seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
-    return error_;
+    });
   }
 
   Status Failed(const std::string& what, const std::string& why) const {
@@ -127,6 +150,33 @@ class GlooChannel : public CollectiveChannel {
   Status error_;
   double seconds_ = 0.0;
 };
+
+// MakeSum on the caller's buffer: the channel's copies into and out of its own buffer are gone.
+class GlooBoundSum : public BoundSum {
+ public:
+  GlooBoundSum(GlooChannel* channel, float* data, int64_t n) : channel_(channel), n_(n) {
+    if (n <= 0) return;
+    // Made here, in the caller's order (the ring takes its slot at construction); a peer gone
+    // already surfaces at the first Run(), as a call's failure.
+    (void)channel_->Guarded("binding of a sum", n,
+                            [&] { ring_ = MakeSum(channel_->context_, data, n); });
+  }
+  Status Run() override {
+    if (n_ > 0 && ring_ == nullptr && channel_->error_.ok()) {
+      return Internal("a bound sum of " + std::to_string(n_) + " values was never made");
+    }
+    return channel_->Guarded("sum", n_, [&] { ring_->run(); });
+  }
+
+ private:
+  GlooChannel* channel_;
+  int64_t n_;
+  std::unique_ptr<gloo::Algorithm> ring_;
+};
+
+std::unique_ptr<BoundSum> GlooChannel::BindFloats(float* data, int64_t n) {
+  return std::make_unique<GlooBoundSum>(this, data, n);
+}
 
 }  // namespace
 

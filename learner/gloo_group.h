@@ -1,7 +1,8 @@
 // The learner ranks' group over Gloo (the collective library LibTorch's c10d uses), with the
-// rendezvous on LibTorch's c10d::TCPStore served by rank 0. Gloo's ring all-reduce is called
-// directly, with its TCP pairs in synchronous mode (the calling thread reads its socket; no
-// polling thread): on this machine ~60 us for a 64x64 agent's 9.5k gradients, where
+// rendezvous on LibTorch's c10d::TCPStore served by rank 0. Gloo's all-reduce algorithms are
+// called directly (the ring for two ranks, halving-doubling from three on: both give every rank
+// the same bits), with their TCP pairs in synchronous mode (the calling thread reads its socket;
+// no polling thread): on this machine ~60 us for a 64x64 agent's 9.5k gradients, where
 // c10d::ProcessGroupGloo's queue takes ~2.3 ms (`cotrain bench allreduce`; docs/cluster.md).
 #pragma once
 

@@ -122,17 +122,31 @@ void JointRows(const float* obs_o, const float* obs_t, int64_t rows, float* out)
 
 // sum g[i]^2 in double. Eight independent partial sums: one running sum is a chain of dependent
 // adds (4 cycles each), which made this 40% of UpdateMinibatch at 256x256 (perf, paper.yaml).
-double SquaredNorm(const float* g, int64_t n) {
+// Scaled by `scale` first (g[i] *= scale, in float) when kScale: one pass over the ranks' summed
+// gradients instead of two, with the bits of a scaling pass and then SquaredNorm.
+template <bool kScale>
+double SquaredNormOf(float* g, int64_t n, float scale) {
   constexpr int kLanes = 8;
   double acc[kLanes] = {};
   int64_t i = 0;
   for (; i + kLanes <= n; i += kLanes) {
-    for (int k = 0; k < kLanes; ++k) acc[k] += static_cast<double>(g[i + k]) * g[i + k];
+    for (int k = 0; k < kLanes; ++k) {
+      if constexpr (kScale) g[i + k] *= scale;
+      acc[k] += static_cast<double>(g[i + k]) * g[i + k];
+    }
   }
-  for (; i < n; ++i) acc[0] += static_cast<double>(g[i]) * g[i];
+  for (; i < n; ++i) {
+    if constexpr (kScale) g[i] *= scale;
+    acc[0] += static_cast<double>(g[i]) * g[i];
+  }
   double sq = 0.0;
   for (double a : acc) sq += a;
   return sq;
+}
+
+double SquaredNorm(float* g, int64_t n) { return SquaredNormOf<false>(g, n, 1.0f); }
+double ScaleAndSquaredNorm(float* g, int64_t n, float scale) {
+  return SquaredNormOf<true>(g, n, scale);
 }
 
 }  // namespace
@@ -382,12 +396,16 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   torch::NoGradGuard ng;
   const int64_t n = flat_.numel();
   float* g = flat_grad_.data_ptr<float>();
+  double squared_norm = 0.0;
   if (channel_ != nullptr) {  // the mean of the ranks' gradients
-    if (group_error_.ok()) group_error_ = channel_->SumFloats(g, n);
+    if (grad_sum_ == nullptr) grad_sum_ = channel_->BindFloats(g, n);
+    if (group_error_.ok()) group_error_ = grad_sum_->Run();
     if (!group_error_.ok()) return 0.0;  // no step: this rank's weights stay as they were
-    Eigen::Map<Eigen::ArrayXf>(g, n) *= 1.0f / static_cast<float>(channel_->world_size());
+    squared_norm = ScaleAndSquaredNorm(g, n, 1.0f / static_cast<float>(channel_->world_size()));
+  } else {
+    squared_norm = SquaredNorm(g, n);
   }
-  const double gnorm = std::sqrt(SquaredNorm(g, n));
+  const double gnorm = std::sqrt(squared_norm);
   Eigen::Map<Eigen::ArrayXf> grad(g, n);
   if (config_.ppo.grad_clip > 0.0 && gnorm > config_.ppo.grad_clip) {
     grad *= static_cast<float>(config_.ppo.grad_clip / (gnorm + 1e-6));

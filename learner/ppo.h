@@ -139,7 +139,10 @@ class AgentLearner {
   // normalisation, advantage standardisation, explained variance), the number of minibatches,
   // every minibatch's gradient (averaged) and the KL of the batch are taken over all ranks, so
   // every rank makes the same update. nullptr (the default): this learner alone. Not owned.
-  void set_channel(CollectiveChannel* channel) { channel_ = channel; }
+  void set_channel(CollectiveChannel* channel) {
+    channel_ = channel;
+    grad_sum_.reset();
+  }
   // The first failed collective (the run cannot go on); OK without a channel.
   const Status& group_error() const { return group_error_; }
 
@@ -167,6 +170,9 @@ class AgentLearner {
   torch::Tensor half_grad_;
   HelpSlot help_;
   CollectiveChannel* channel_ = nullptr;
+  // The every-minibatch sum of flat_grad_ over the ranks, bound on first use (flat_grad_ keeps
+  // its storage for the learner's life: Flatten runs once, in the constructor).
+  std::unique_ptr<BoundSum> grad_sum_;
   Status group_error_;
   // Sums over the ranks in place (no-op without a channel); false once a collective failed.
   bool GroupSum(double* data, int64_t n);

@@ -37,7 +37,7 @@ double OnRanks(int ranks, F body) {
   return out[0];
 }
 
-// Microseconds per SumFloats of `n` floats on the group's observer channel; < 0 on an error.
+// Microseconds per bound sum of `n` floats on the group's observer channel; < 0 on an error.
 double GroupMicros(int ranks, int64_t n, int calls) {
   const std::string rendezvous = "127.0.0.1:" + std::to_string(FreeLoopbackPort());
   return OnRanks(ranks, [&](int r) {
@@ -53,12 +53,14 @@ double GroupMicros(int ranks, int64_t n, int calls) {
     }
     CollectiveChannel& ch = *(*g)->agents[0];
     std::vector<float> v(static_cast<size_t>(n), 1.0f);
-    for (int i = 0; i < 20; ++i) {  // warm-up: the ring for this size is made once
-      if (!ch.SumFloats(v.data(), n).ok()) return -1.0;
+    // Bound to the buffer, as each minibatch's gradient sum is (AgentLearner::UpdateMinibatch).
+    const std::unique_ptr<BoundSum> sum = ch.BindFloats(v.data(), n);
+    for (int i = 0; i < 20; ++i) {
+      if (!sum->Run().ok()) return -1.0;
     }
     const auto start = Clock::now();
     for (int i = 0; i < calls; ++i) {
-      if (!ch.SumFloats(v.data(), n).ok()) return -1.0;
+      if (!sum->Run().ok()) return -1.0;
     }
     return 1e6 * std::chrono::duration<double>(Clock::now() - start).count() / calls;
   });
@@ -113,7 +115,7 @@ int RunBenchAllreduce(const BenchAllreduceOptions& o) {
     const double p = pg ? ProcessGroupMicros(o.ranks, n, pg_calls) : 0.0;
     if (g < 0 || p < 0) return CommandError("bench allreduce", "a collective failed (above)");
     std::printf("  %8lld floats:", static_cast<long long>(n));
-    if (group) std::printf("  group (Gloo ring, sync pairs) %8.1f us/call", g);
+    if (group) std::printf("  group (Gloo, bound, sync pairs) %8.1f us/call", g);
     if (pg) std::printf("  c10d::ProcessGroupGloo %8.1f us/call (%d calls)", p, pg_calls);
     std::printf("\n");
     std::fflush(stdout);

@@ -4,8 +4,10 @@
 // differ, a peer that stops, dies or hangs.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <functional>
 #include <thread>
 #include <vector>
@@ -104,6 +106,50 @@ TEST(LearnerGroup, SumsAndBroadcastsReachEveryRank) {
   }
 }
 
+// A bound sum (the per-minibatch gradient sum) is the copying sum on the caller's buffer, bit for
+// bit, between other calls on its channel; it fails as a call does when a peer is silent.
+TEST(LearnerGroup, BoundSumsAreTheCopyingSumsInPlace) {
+  constexpr int64_t kN = 10007;
+  // Three and more ranks: sums in a different order per rank would give different bits.
+  for (int world : {2, 3, 4, 5}) {
+    auto groups = LocalGroup(world);
+    ASSERT_EQ(groups.size(), static_cast<size_t>(world));
+    std::vector<std::vector<float>> bound(world), copied(world);
+    std::vector<Status> st(world);
+    OnEveryRank(world, [&](int r) {
+      CollectiveChannel& ch = *groups[r]->agents[1];
+      bound[r].resize(kN);
+      for (int64_t i = 0; i < kN; ++i) bound[r][i] = 0.1f * static_cast<float>(r + 1) + 1e-3f * i;
+      copied[r] = bound[r];
+      std::unique_ptr<BoundSum> sum = ch.BindFloats(bound[r].data(), kN);
+      std::vector<float> other = {1.0f};
+      Status s = sum->Run();
+      if (s.ok()) s = ch.SumFloats(copied[r].data(), kN);
+      if (s.ok()) s = ch.SumFloats(other.data(), 1);
+      if (s.ok()) s = sum->Run();  // the same buffer again: `world` ranks of the first sums
+      if (s.ok()) s = ch.SumFloats(copied[r].data(), kN);
+      st[r] = s;
+    });
+    float first = 0.0f;  // the first sum at i = 7, summed in rank order
+    for (int r = 0; r < world; ++r) first += 0.1f * static_cast<float>(r + 1) + 7e-3f;
+    for (int r = 0; r < world; ++r) {
+      ASSERT_TRUE(st[r].ok()) << st[r].message();
+      EXPECT_EQ(std::memcmp(bound[r].data(), copied[r].data(), sizeof(float) * kN), 0)
+          << "rank " << r << " of " << world;
+      EXPECT_EQ(std::memcmp(bound[r].data(), bound[0].data(), sizeof(float) * kN), 0)
+          << "rank " << r << " of " << world << " holds other bits than rank 0";
+      EXPECT_NEAR(bound[r][7], world * first, 1e-5 * world * first) << world;
+    }
+  }
+  auto silent = LocalGroup(2, 2.0);
+  std::vector<float> v(100, 1.0f);
+  std::unique_ptr<BoundSum> alone = silent[0]->agents[0]->BindFloats(v.data(), 100);
+  const Status s = alone->Run();
+  EXPECT_EQ(s.code(), StatusCode::kUnavailable);
+  EXPECT_NE(s.message().find("rank 1"), std::string::npos) << s.message();
+  EXPECT_EQ(v, std::vector<float>(100, 1.0f));  // no partial sum left behind
+}
+
 // Rows as PackBatch lays them out, random but well-formed (log-std and log-prob consistent).
 torch::Tensor RandomRows(const PackedColumns& c, int64_t batch, uint64_t seed) {
   Rng rng(seed);
@@ -180,18 +226,23 @@ std::vector<Fragment> Sample(const Config& cfg, uint64_t seed, int fragments,
   return out;
 }
 
-// threads: train.num_threads of both ranks; with 2 an agent's thread, once done, computes half of
+// threads: train.num_threads of every rank; with 2 an agent's thread, once done, computes half of
 // each of the other agent's minibatches while that agent's all-reduces run.
 // *trained: rank 0's trained weights, both agents'.
 // minibatch: ppo.sgd_minibatch_size (from 2 * AgentLearner::kMinHalfRows on, halved).
-void TwoRanksStayIdenticalAndCountBothBatches(int threads, int minibatch,
-                                              std::vector<float>* trained) {
+// world: ranks; rank r samples 1 fragment per batch when r is even, 2 when odd.
+void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vector<float>* trained,
+                                          int world = 2) {
   Config cfg = SmallConfig();
   cfg.train.num_threads = threads;
   cfg.ppo.sgd_minibatch_size = minibatch;
-  auto groups = LocalGroup(2);
-  std::unique_ptr<CoTrainer> t[2];
-  for (int r = 0; r < 2; ++r) {
+  auto groups = LocalGroup(world);
+  ASSERT_EQ(groups.size(), static_cast<size_t>(world));
+  const auto fragments = [](int r) { return r % 2 == 0 ? 1 : 2; };
+  int all_fragments = 0;
+  for (int r = 0; r < world; ++r) all_fragments += fragments(r);
+  std::vector<std::unique_ptr<CoTrainer>> t(static_cast<size_t>(world));
+  for (int r = 0; r < world; ++r) {
     t[r] = std::make_unique<CoTrainer>(cfg);
     t[r]->SetGroup(groups[r].get());
   }
@@ -200,46 +251,46 @@ void TwoRanksStayIdenticalAndCountBothBatches(int threads, int minibatch,
     torch::NoGradGuard ng;
     t[1]->learner(AgentId::kTarget).flat_params().add_(0.5f);
   }
-  Status sync[2];
-  OnEveryRank(2, [&](int r) { sync[r] = t[r]->SyncFromRankZero(); });
-  ASSERT_TRUE(sync[0].ok()) << sync[0].message();
-  ASSERT_TRUE(sync[1].ok()) << sync[1].message();
-  TrainReport rep[2][3];
-  OnEveryRank(2, [&](int r) {
+  std::vector<Status> sync(static_cast<size_t>(world));
+  OnEveryRank(world, [&](int r) { sync[r] = t[r]->SyncFromRankZero(); });
+  for (int r = 0; r < world; ++r) ASSERT_TRUE(sync[r].ok()) << sync[r].message();
+  std::vector<std::array<TrainReport, 3>> rep(static_cast<size_t>(world));
+  OnEveryRank(world, [&](int r) {
     for (int it = 0; it < 3; ++it) {
       const PolicyWeights w = t[r]->Weights();
       // Each rank its own samples: another seed, another number of fragments per batch.
-      const std::vector<Fragment> batch = Sample(cfg, 100 + 10 * r + it, r == 0 ? 1 : 2, &w);
+      const std::vector<Fragment> batch = Sample(cfg, 100 + 10 * r + it, fragments(r), &w);
       rep[r][it] = t[r]->Train(batch);
     }
   });
   const int64_t steps = static_cast<int64_t>(cfg.train.num_envs) * cfg.train.fragment_length;
-  for (int r = 0; r < 2; ++r) {
+  for (int r = 0; r < world; ++r) {
     for (int it = 0; it < 3; ++it) {
       ASSERT_TRUE(rep[r][it].status.ok()) << rep[r][it].status.message();
       EXPECT_FALSE(rep[r][it].peer_stopped);
-      EXPECT_EQ(rep[r][it].trained_steps, 3 * steps);  // 1 + 2 fragments
-      EXPECT_EQ(rep[r][it].local_steps, (r == 0 ? 1 : 2) * steps);
+      EXPECT_EQ(rep[r][it].trained_steps, all_fragments * steps);
+      EXPECT_EQ(rep[r][it].local_steps, fragments(r) * steps);
     }
-    EXPECT_EQ(t[r]->counters().env_steps, 9 * steps);
+    EXPECT_EQ(t[r]->counters().env_steps, 3 * all_fragments * steps);
     EXPECT_EQ(t[r]->version(), 3);
   }
-  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
-    EXPECT_TRUE(torch::equal(t[0]->learner(a).flat_params(), t[1]->learner(a).flat_params()))
-        << AgentName(a);
-    EXPECT_TRUE(
-        torch::equal(t[0]->learner(a).adam().exp_avg_sq, t[1]->learner(a).adam().exp_avg_sq));
-    EXPECT_EQ(t[0]->learner(a).kl_coeff(), t[1]->learner(a).kl_coeff());
-    EXPECT_EQ(t[0]->learner(a).model()->vf->ret_mean_value(),
-              t[1]->learner(a).model()->vf->ret_mean_value());
-    // The KL and the value statistics are the group's: equal on both ranks.
-    EXPECT_EQ(rep[0][2].agents[static_cast<int>(a)].kl, rep[1][2].agents[static_cast<int>(a)].kl);
+  for (int r = 1; r < world; ++r) {
+    for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+      EXPECT_TRUE(torch::equal(t[0]->learner(a).flat_params(), t[r]->learner(a).flat_params()))
+          << AgentName(a) << ", rank " << r << " of " << world;
+      EXPECT_TRUE(
+          torch::equal(t[0]->learner(a).adam().exp_avg_sq, t[r]->learner(a).adam().exp_avg_sq));
+      EXPECT_EQ(t[0]->learner(a).kl_coeff(), t[r]->learner(a).kl_coeff());
+      EXPECT_EQ(t[0]->learner(a).model()->vf->ret_mean_value(),
+                t[r]->learner(a).model()->vf->ret_mean_value());
+      // The KL and the value statistics are the group's: equal on every rank.
+      EXPECT_EQ(rep[0][2].agents[static_cast<int>(a)].kl, rep[r][2].agents[static_cast<int>(a)].kl);
+    }
+    EXPECT_EQ(t[0]->CurrentLr(), t[r]->CurrentLr());
   }
-  EXPECT_EQ(t[0]->CurrentLr(), t[1]->CurrentLr());
-  Status verify[2];
-  OnEveryRank(2, [&](int r) { verify[r] = t[r]->VerifyIdenticalWeights(); });
-  EXPECT_TRUE(verify[0].ok()) << verify[0].message();
-  EXPECT_TRUE(verify[1].ok()) << verify[1].message();
+  std::vector<Status> verify(static_cast<size_t>(world));
+  OnEveryRank(world, [&](int r) { verify[r] = t[r]->VerifyIdenticalWeights(); });
+  for (int r = 0; r < world; ++r) EXPECT_TRUE(verify[r].ok()) << verify[r].message();
   trained->clear();
   for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
     const torch::Tensor p = t[0]->learner(a).flat_params().contiguous();
@@ -251,8 +302,8 @@ void TwoRanksStayIdenticalAndCountBothBatches(int threads, int minibatch,
     torch::NoGradGuard ng;
     t[1]->learner(AgentId::kObserver).flat_params()[7].add_(1e-3f);
   }
-  OnEveryRank(2, [&](int r) { verify[r] = t[r]->VerifyIdenticalWeights(); });
-  for (int r = 0; r < 2; ++r) {
+  OnEveryRank(world, [&](int r) { verify[r] = t[r]->VerifyIdenticalWeights(); });
+  for (int r = 0; r < world; ++r) {
     EXPECT_EQ(verify[r].code(), StatusCode::kFailedPrecondition);
     EXPECT_NE(verify[r].message().find("learner ranks 1 differ"), std::string::npos)
         << verify[r].message();
@@ -261,14 +312,20 @@ void TwoRanksStayIdenticalAndCountBothBatches(int threads, int minibatch,
 
 TEST(CoTrainerGroup, TwoRanksStayIdenticalAndCountBothBatches) {
   std::vector<float> trained;
-  TwoRanksStayIdenticalAndCountBothBatches(1, SmallConfig().ppo.sgd_minibatch_size, &trained);
+  RanksStayIdenticalAndCountAllBatches(1, SmallConfig().ppo.sgd_minibatch_size, &trained);
+}
+
+// Three ranks: the sums must give every rank the same bits (a ring adds in a per-rank order).
+TEST(CoTrainerGroup, ThreeRanksStayIdenticalAndCountAllBatches) {
+  std::vector<float> trained;
+  RanksStayIdenticalAndCountAllBatches(1, SmallConfig().ppo.sgd_minibatch_size, &trained, 3);
 }
 
 TEST(CoTrainerGroup, TwoRanksOfTwoThreadsEachThatHelpEachOtherStayIdentical) {
   std::vector<float> one, two;
   const int halved = 2 * AgentLearner::kMinHalfRows;  // each rank has 256 or 512 rows
-  TwoRanksStayIdenticalAndCountBothBatches(1, halved, &one);
-  TwoRanksStayIdenticalAndCountBothBatches(2, halved, &two);
+  RanksStayIdenticalAndCountAllBatches(1, halved, &one);
+  RanksStayIdenticalAndCountAllBatches(2, halved, &two);
   // The same bits as with one thread per rank: the halves are summed in a fixed order.
   EXPECT_EQ(two, one);
 }
