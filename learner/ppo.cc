@@ -323,7 +323,7 @@ void AgentLearner::MeasureHealth(const torch::Tensor& packed, AgentTrainStats* s
     stats->policy_std = stats->std_capped = std::nan("");
     return;
   }
-  const int64_t stride = std::max<int64_t>(1, n / kMaxRows);
+  const int64_t stride = (n + kMaxRows - 1) / kMaxRows;  // every stride-th row: <= kMaxRows
   const torch::Tensor sample = packed.index_select(0, torch::arange(0, n, stride, torch::kInt64));
   const torch::Tensor obs = sample.narrow(1, 0, obs_dim_);
   const torch::Tensor out = hidden_saturation(model_->pi->net, obs, &stats->pi_saturation);

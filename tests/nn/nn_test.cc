@@ -371,7 +371,9 @@ TEST(Policies, ModulePolicyActsAsItsModule) {
                 << i;
             clamped += std::abs(got[i]) == 1.0f ? 1 : 0;
           }
-          if (batch == 60) EXPECT_GT(clamped, 0) << "no input saturated the clamp";
+          if (batch == 60) {
+            EXPECT_GT(clamped, 0) << "no input saturated the clamp";
+          }
         }
       }
     }
