@@ -386,6 +386,37 @@ class PipelineTest(unittest.TestCase):
                 lines = f.read().splitlines()
             self.assertTrue(any("learner done" in line for line in lines[-3:]), lines[-3:])
 
+    def test_train_sh_three_learner_ranks_stay_identical(self):
+        """Three ranks: the group's sums give every rank the same bits, so the weight checks at
+        iterations 10 and 20 pass and the run reaches its budget (a plain ring stopped it at 10)."""
+        with tempfile.TemporaryDirectory() as d:
+            cfg = os.path.join(d, "tiny.yaml")
+            with open(cfg, "w") as f:
+                f.write(TINY_CONFIG)
+            run = os.path.join(d, "run")
+            env = dict(os.environ, COTRAIN_BUILD_DIR=os.path.dirname(cotrain_bin()),
+                       COTRAIN_SKIP_BUILD="1")
+            # 3 ranks x 256 steps an iteration: 21 iterations.
+            p = subprocess.run([os.path.join(ROOT, "scripts", "train.sh"), "--learners", "3",
+                                "--actors", "3", "--steps", "16000", "--config", cfg,
+                                "--run-dir", run], capture_output=True, text=True, env=env,
+                               timeout=240)
+            logs = ""
+            for name in ("learner.log", "learner-rank-1.log", "learner-rank-2.log"):
+                with open(os.path.join(run, name)) as f:
+                    logs += f.read()
+            self.assertEqual(p.returncode, 0, p.stdout + p.stderr + logs[-3000:])
+            self.assertNotIn("differ from rank 0", logs)
+            for r in range(3):
+                self.assertIn("learner rank %d of 3: group connected" % r, logs)
+            with open(os.path.join(run, "metrics.csv")) as f:
+                rows = list(csv.DictReader(f))
+            self.assertGreaterEqual(len(rows), 20)
+            self.assertEqual(rows[-1]["ranks"], "3")
+            self.assertGreaterEqual(int(float(rows[-1]["env_steps"])), 16000)
+            for agent in ("observer", "target"):
+                self.assertTrue(os.path.isfile(os.path.join(run, "export", agent + ".pt")), agent)
+
     def test_bad_arguments(self):
         sh = os.path.join(ROOT, "scripts", "reproduce.sh")
         p = subprocess.run([sh, "--runs", "0", "--steps", "10", "--out", "/tmp/x"], capture_output=True,
