@@ -396,19 +396,19 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   torch::NoGradGuard ng;
   const int64_t n = flat_.numel();
   float* g = flat_grad_.data_ptr<float>();
-  double squared_norm = 0.0;
-  if (channel_ != nullptr) {  // the mean of the ranks' gradients
+  const bool clip = config_.ppo.grad_clip > 0.0;
+  double squared_norm = -1.0;  // < 0: taken in Adam's pass below, as nothing needs it before
+  if (channel_ != nullptr) {   // the mean of the ranks' gradients
     if (grad_sum_ == nullptr) grad_sum_ = channel_->BindFloats(g, n);
     if (group_error_.ok()) group_error_ = grad_sum_->Run();
     if (!group_error_.ok()) return 0.0;  // no step: this rank's weights stay as they were
     squared_norm = ScaleAndSquaredNorm(g, n, 1.0f / static_cast<float>(channel_->world_size()));
-  } else {
+  } else if (clip) {
     squared_norm = SquaredNorm(g, n);
   }
-  const double gnorm = std::sqrt(squared_norm);
-  Eigen::Map<Eigen::ArrayXf> grad(g, n);
-  if (config_.ppo.grad_clip > 0.0 && gnorm > config_.ppo.grad_clip) {
-    grad *= static_cast<float>(config_.ppo.grad_clip / (gnorm + 1e-6));
+  if (clip && std::sqrt(squared_norm) > config_.ppo.grad_clip) {
+    Eigen::Map<Eigen::ArrayXf>(g, n) *=
+        static_cast<float>(config_.ppo.grad_clip / (std::sqrt(squared_norm) + 1e-6));
   }
   // Adam, as torch::optim::Adam (betas 0.9, 0.999, bias-corrected, no weight decay), over the
   // flat buffer in one pass.
@@ -419,8 +419,17 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   const float inv_sqrt_bc2 = static_cast<float>(1.0 / std::sqrt(bc2));
   const float step = static_cast<float>(lr / bc1);
   const float eps = static_cast<float>(config_.ppo.adam_eps);
-  AdamStep(flat_.data_ptr<float>(), adam_.exp_avg.data_ptr<float>(),
-           adam_.exp_avg_sq.data_ptr<float>(), g, n, b1, b2, step, inv_sqrt_bc2, eps);
+  float* p = flat_.data_ptr<float>();
+  float* m = adam_.exp_avg.data_ptr<float>();
+  float* sq = adam_.exp_avg_sq.data_ptr<float>();
+  if (squared_norm < 0.0) {
+    // The same bits as SquaredNorm, without a pass of its own over g (2% of a paper.yaml
+    // profile).
+    squared_norm = AdamStepAndSquaredNorm(p, m, sq, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+  } else {
+    AdamStep(p, m, sq, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+  }
+  const double gnorm = std::sqrt(squared_norm);
   if (values) *values = v;
   return gnorm;
 }

@@ -96,22 +96,49 @@ inline void AdamScalar(float* p, float* m, float* v, float g, float b1, float b2
   *p -= step * mi / (std::sqrt(vi) * inv_sqrt_bc2 + eps);
 }
 
-void AdamGeneric(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
-                 float step, float inv_sqrt_bc2, float eps) {
-  for (int64_t i = 0; i < n; ++i)
+// With kNorm, also sum g[i]^2 in double into eight lanes (lane i % 8; a tail after the last
+// whole eight into lane 0) and return the lanes' sum in lane order; else return 0.
+template <bool kNorm>
+double AdamGeneric(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
+                   float step, float inv_sqrt_bc2, float eps) {
+  double acc[8] = {};
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    for (int k = 0; k < 8; ++k) {
+      if constexpr (kNorm) acc[k] += static_cast<double>(g[i + k]) * g[i + k];
+      AdamScalar(p + i + k, m + i + k, v + i + k, g[i + k], b1, b2, step, inv_sqrt_bc2, eps);
+    }
+  }
+  for (; i < n; ++i) {
+    if constexpr (kNorm) acc[0] += static_cast<double>(g[i]) * g[i];
     AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
+  }
+  double sq = 0.0;
+  for (double a : acc) sq += a;
+  return sq;
 }
 
-__attribute__((target("avx2,fma"))) void AdamAvx2(float* p, float* m, float* v, const float* g,
-                                                  int64_t n, float b1, float b2, float step,
-                                                  float inv_sqrt_bc2, float eps) {
+// AdamGeneric<kNorm>, eight wide: the same lanes for the squared norm (lanes 0-3 and 4-7 in two
+// registers), so the same bits. (A float's square is exact in double: fused into the add by the
+// compiler or not, the sums are the same.)
+template <bool kNorm>
+__attribute__((target("avx2,fma"))) double AdamAvx2(float* p, float* m, float* v, const float* g,
+                                                    int64_t n, float b1, float b2, float step,
+                                                    float inv_sqrt_bc2, float eps) {
   const __m256 vb1 = _mm256_set1_ps(b1), vc1 = _mm256_set1_ps(1.0f - b1);
   const __m256 vb2 = _mm256_set1_ps(b2), vc2 = _mm256_set1_ps(1.0f - b2);
   const __m256 vstep = _mm256_set1_ps(step), vbc = _mm256_set1_ps(inv_sqrt_bc2);
   const __m256 veps = _mm256_set1_ps(eps);
+  __m256d acc_lo = _mm256_setzero_pd(), acc_hi = _mm256_setzero_pd();
   int64_t i = 0;
   for (; i + 8 <= n; i += 8) {
     const __m256 gi = _mm256_loadu_ps(g + i);
+    if constexpr (kNorm) {
+      const __m256d lo = _mm256_cvtps_pd(_mm256_castps256_ps128(gi));
+      const __m256d hi = _mm256_cvtps_pd(_mm256_extractf128_ps(gi, 1));
+      acc_lo = _mm256_add_pd(acc_lo, _mm256_mul_pd(lo, lo));
+      acc_hi = _mm256_add_pd(acc_hi, _mm256_mul_pd(hi, hi));
+    }
     const __m256 mi = _mm256_fmadd_ps(vb1, _mm256_loadu_ps(m + i), _mm256_mul_ps(vc1, gi));
     const __m256 vi =
         _mm256_fmadd_ps(vb2, _mm256_loadu_ps(v + i), _mm256_mul_ps(_mm256_mul_ps(vc2, gi), gi));
@@ -121,7 +148,16 @@ __attribute__((target("avx2,fma"))) void AdamAvx2(float* p, float* m, float* v, 
     const __m256 upd = _mm256_div_ps(_mm256_mul_ps(vstep, mi), den);
     _mm256_storeu_ps(p + i, _mm256_sub_ps(_mm256_loadu_ps(p + i), upd));
   }
-  for (; i < n; ++i) AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
+  double acc[8];
+  _mm256_storeu_pd(acc, acc_lo);
+  _mm256_storeu_pd(acc + 4, acc_hi);
+  for (; i < n; ++i) {
+    if constexpr (kNorm) acc[0] += static_cast<double>(g[i]) * g[i];
+    AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
+  }
+  double sq = 0.0;
+  for (double a : acc) sq += a;
+  return kNorm ? sq : 0.0;
 }
 
 void ColumnSumsGeneric(const float* a, int64_t rows, int64_t cols, int64_t ld, float* out) {
@@ -207,10 +243,16 @@ void TanhBackward(const float* h, const float* dh, float* dz, int64_t n) {
 void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
               float step, float inv_sqrt_bc2, float eps) {
   if (HasAvx2Fma()) {
-    AdamAvx2(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+    AdamAvx2<false>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   } else {
-    AdamGeneric(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+    AdamGeneric<false>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   }
+}
+
+double AdamStepAndSquaredNorm(float* p, float* m, float* v, const float* g, int64_t n, float b1,
+                              float b2, float step, float inv_sqrt_bc2, float eps) {
+  return HasAvx2Fma() ? AdamAvx2<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps)
+                      : AdamGeneric<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
 }
 
 void ColumnSums(const float* a, int64_t rows, int64_t cols, int64_t ld, float* out) {

@@ -23,6 +23,13 @@ void TanhBackward(const float* h, const float* dh, float* dz, int64_t n);
 void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
               float step, float inv_sqrt_bc2, float eps);
 
+// AdamStep, returning sum g[i]^2 in double from the same pass (for a step that needs no gradient
+// clipping, so the norm is only reported): the squares added into eight lanes, lane i % 8 (a tail
+// after the last whole eight into lane 0), then the lanes in order, so the bits are those of that
+// plain loop (AgentLearner's SquaredNorm).
+double AdamStepAndSquaredNorm(float* p, float* m, float* v, const float* g, int64_t n, float b1,
+                              float b2, float step, float inv_sqrt_bc2, float eps);
+
 // out[c] = sum over r < rows of a[r * ld + c], for c < cols: each column summed in row order from
 // 0.0f, so the result is bit for bit the plain double loop's (AVX2 keeps 64 columns' sums in
 // registers instead of storing and reloading the row of sums for every row).

@@ -283,6 +283,43 @@ TEST(FastMath, AdamStepIsTheAdamFormula) {
   }
 }
 
+// Adam's pass with the squared norm: the same parameters and moments as AdamStep, bit for bit, and
+// the norm of the plain eight-lane loop (AgentLearner's SquaredNorm), bit for bit, for lengths
+// with and without a tail, up to paper.yaml's 135,000 parameters.
+TEST(FastMath, AdamStepAndSquaredNormIsAdamStepAndThePlainNorm) {
+  for (int n : {1, 7, 8, 37, 1000, 135003}) {
+    Rng rng(static_cast<uint64_t>(n));
+    std::vector<float> p(n), m(n), v(n), g(n);
+    for (int i = 0; i < n; ++i) {
+      p[i] = static_cast<float>(rng.Uniform() - 0.5);
+      m[i] = static_cast<float>(0.1 * (rng.Uniform() - 0.5));
+      v[i] = static_cast<float>(0.01 * rng.Uniform());
+      g[i] = static_cast<float>((rng.Uniform() - 0.5) * std::exp(8.0 * (rng.Uniform() - 0.5)));
+    }
+    std::vector<float> p2 = p, m2 = m, v2 = v;
+    const float b1 = 0.9f, b2 = 0.999f, step = 3e-3f, inv_sqrt_bc2 = 1.7f, eps = 1e-5f;
+    AdamStep(p.data(), m.data(), v.data(), g.data(), n, b1, b2, step, inv_sqrt_bc2, eps);
+    const double got = AdamStepAndSquaredNorm(p2.data(), m2.data(), v2.data(), g.data(), n, b1, b2,
+                                              step, inv_sqrt_bc2, eps);
+    double acc[8] = {};
+    int i = 0;
+    for (; i + 8 <= n; i += 8) {
+      for (int k = 0; k < 8; ++k) {
+        acc[k] += static_cast<double>(g[i + k]) * g[i + k];
+      }
+    }
+    for (; i < n; ++i) {
+      acc[0] += static_cast<double>(g[i]) * g[i];
+    }
+    double want = 0.0;
+    for (double a : acc) want += a;
+    EXPECT_EQ(got, want) << n;
+    EXPECT_EQ(p2, p) << n;
+    EXPECT_EQ(m2, m) << n;
+    EXPECT_EQ(v2, v) << n;
+  }
+}
+
 // The bias gradient's column sums add each column's rows in order from 0, as the plain loop does,
 // so the vectorised kernel is bit for bit that loop: every width the networks use (1, 2, 11, 22,
 // 32, 64, 256) and the tails around them, with a row stride wider than the columns.
