@@ -261,6 +261,16 @@ def cotrain_bin():
     return os.environ.get("COTRAIN_BIN", os.path.join(ROOT, "build", "bin"))
 
 
+def tiny_train_sh(d):
+    """TINY_CONFIG written into d, a run dir in d, and the environment for scripts/train.sh on the
+    built binaries: (config, run dir, env)."""
+    cfg = os.path.join(d, "tiny.yaml")
+    with open(cfg, "w") as f:
+        f.write(TINY_CONFIG)
+    env = dict(os.environ, COTRAIN_BUILD_DIR=os.path.dirname(cotrain_bin()), COTRAIN_SKIP_BUILD="1")
+    return cfg, os.path.join(d, "run"), env
+
+
 class PipelineTest(unittest.TestCase):
     def test_tiny_pipeline(self):
         self.assertTrue(os.access(os.path.join(cotrain_bin(), "cotrain"), os.X_OK), cotrain_bin())
@@ -357,12 +367,7 @@ class PipelineTest(unittest.TestCase):
     def test_train_sh_waits_for_its_processes(self):
         """train.sh returns only when every process it started has ended and learner.log is whole."""
         with tempfile.TemporaryDirectory() as d:
-            cfg = os.path.join(d, "tiny.yaml")
-            with open(cfg, "w") as f:
-                f.write(TINY_CONFIG)
-            run = os.path.join(d, "run")
-            env = dict(os.environ, COTRAIN_BUILD_DIR=os.path.dirname(cotrain_bin()),
-                       COTRAIN_SKIP_BUILD="1")
+            cfg, run, env = tiny_train_sh(d)
             p = subprocess.Popen([os.path.join(ROOT, "scripts", "train.sh"), "--steps", "4096",
                                   "--config", cfg, "--run-dir", run], stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True, env=env,
@@ -390,12 +395,7 @@ class PipelineTest(unittest.TestCase):
         """Three ranks: the group's sums give every rank the same bits, so the weight checks at
         iterations 10 and 20 pass and the run reaches its budget (a plain ring stopped it at 10)."""
         with tempfile.TemporaryDirectory() as d:
-            cfg = os.path.join(d, "tiny.yaml")
-            with open(cfg, "w") as f:
-                f.write(TINY_CONFIG)
-            run = os.path.join(d, "run")
-            env = dict(os.environ, COTRAIN_BUILD_DIR=os.path.dirname(cotrain_bin()),
-                       COTRAIN_SKIP_BUILD="1")
+            cfg, run, env = tiny_train_sh(d)
             # 3 ranks x 256 steps an iteration: 21 iterations.
             p = subprocess.run([os.path.join(ROOT, "scripts", "train.sh"), "--learners", "3",
                                 "--actors", "3", "--steps", "16000", "--config", cfg,
