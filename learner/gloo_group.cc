@@ -85,8 +85,8 @@ class GlooChannel : public CollectiveChannel {
  private:
   friend class GlooBoundSum;
 
-  // One ring per size, over its own buffer: Gloo's algorithms bind their buffers and take a
-  // slot at construction, and the sizes come in the same order on every rank, so the slots match.
+  // One sum (MakeSum) per size, over its own buffer: Gloo's algorithms bind their buffers and take
+  // slots at construction, and the sizes come in the same order on every rank, so the slots match.
   template <typename T>
   struct Ring {
     std::vector<T> buffer;
