@@ -120,35 +120,6 @@ void JointRows(const float* obs_o, const float* obs_t, int64_t rows, float* out)
   }
 }
 
-// sum g[i]^2 in double. Eight independent partial sums: one running sum is a chain of dependent
-// adds (4 cycles each), which made this 40% of UpdateMinibatch at 256x256 (perf, paper.yaml).
-// Scaled by `scale` first (g[i] *= scale, in float) when kScale: one pass over the ranks' summed
-// gradients instead of two, with the bits of a scaling pass and then SquaredNorm.
-template <bool kScale>
-double SquaredNormOf(float* g, int64_t n, float scale) {
-  constexpr int kLanes = 8;
-  double acc[kLanes] = {};
-  int64_t i = 0;
-  for (; i + kLanes <= n; i += kLanes) {
-    for (int k = 0; k < kLanes; ++k) {
-      if constexpr (kScale) g[i + k] *= scale;
-      acc[k] += static_cast<double>(g[i + k]) * g[i + k];
-    }
-  }
-  for (; i < n; ++i) {
-    if constexpr (kScale) g[i] *= scale;
-    acc[0] += static_cast<double>(g[i]) * g[i];
-  }
-  double sq = 0.0;
-  for (double a : acc) sq += a;
-  return sq;
-}
-
-double SquaredNorm(float* g, int64_t n) { return SquaredNormOf<false>(g, n, 1.0f); }
-double ScaleAndSquaredNorm(float* g, int64_t n, float scale) {
-  return SquaredNormOf<true>(g, n, scale);
-}
-
 }  // namespace
 
 torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& fragments,
@@ -397,18 +368,17 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   const int64_t n = flat_.numel();
   float* g = flat_grad_.data_ptr<float>();
   const bool clip = config_.ppo.grad_clip > 0.0;
-  double squared_norm = -1.0;  // < 0: taken in Adam's pass below, as nothing needs it before
-  if (channel_ != nullptr) {   // the mean of the ranks' gradients
+  double gnorm = -1.0;        // < 0: taken in Adam's pass below, as nothing needs it before
+  if (channel_ != nullptr) {  // the mean of the ranks' gradients
     if (grad_sum_ == nullptr) grad_sum_ = channel_->BindFloats(g, n);
     if (group_error_.ok()) group_error_ = grad_sum_->Run();
     if (!group_error_.ok()) return 0.0;  // no step: this rank's weights stay as they were
-    squared_norm = ScaleAndSquaredNorm(g, n, 1.0f / static_cast<float>(channel_->world_size()));
+    gnorm = std::sqrt(ScaleAndSquaredNorm(g, n, 1.0f / static_cast<float>(channel_->world_size())));
   } else if (clip) {
-    squared_norm = SquaredNorm(g, n);
+    gnorm = std::sqrt(SquaredNorm(g, n));
   }
-  if (clip && std::sqrt(squared_norm) > config_.ppo.grad_clip) {
-    Eigen::Map<Eigen::ArrayXf>(g, n) *=
-        static_cast<float>(config_.ppo.grad_clip / (std::sqrt(squared_norm) + 1e-6));
+  if (clip && gnorm > config_.ppo.grad_clip) {
+    Eigen::Map<Eigen::ArrayXf>(g, n) *= static_cast<float>(config_.ppo.grad_clip / (gnorm + 1e-6));
   }
   // Adam, as torch::optim::Adam (betas 0.9, 0.999, bias-corrected, no weight decay), over the
   // flat buffer in one pass.
@@ -422,14 +392,12 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   float* p = flat_.data_ptr<float>();
   float* m = adam_.exp_avg.data_ptr<float>();
   float* sq = adam_.exp_avg_sq.data_ptr<float>();
-  if (squared_norm < 0.0) {
-    // The same bits as SquaredNorm, without a pass of its own over g (2% of a paper.yaml
-    // profile).
-    squared_norm = AdamStepAndSquaredNorm(p, m, sq, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+  if (gnorm < 0.0) {
+    // SquaredNorm's bits, without a pass of its own over g (2% of a paper.yaml profile).
+    gnorm = std::sqrt(AdamStepAndSquaredNorm(p, m, sq, g, n, b1, b2, step, inv_sqrt_bc2, eps));
   } else {
     AdamStep(p, m, sq, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   }
-  const double gnorm = std::sqrt(squared_norm);
   if (values) *values = v;
   return gnorm;
 }

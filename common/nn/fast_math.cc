@@ -96,30 +96,34 @@ inline void AdamScalar(float* p, float* m, float* v, float g, float b1, float b2
   *p -= step * mi / (std::sqrt(vi) * inv_sqrt_bc2 + eps);
 }
 
-// With kNorm, also sum g[i]^2 in double into eight lanes (lane i % 8; a tail after the last
-// whole eight into lane 0) and return the lanes' sum in lane order; else return 0.
-template <bool kNorm>
-double AdamGeneric(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
-                   float step, float inv_sqrt_bc2, float eps) {
+void AdamGeneric(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
+                 float step, float inv_sqrt_bc2, float eps) {
+  for (int64_t i = 0; i < n; ++i)
+    AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
+}
+
+// SquaredNorm, and with kScale the scaling before it in the same pass.
+template <bool kScale, typename F>  // F: const float without kScale
+double SquaredNormOf(F* g, int64_t n, float scale) {
   double acc[8] = {};
   int64_t i = 0;
   for (; i + 8 <= n; i += 8) {
     for (int k = 0; k < 8; ++k) {
-      if constexpr (kNorm) acc[k] += static_cast<double>(g[i + k]) * g[i + k];
-      AdamScalar(p + i + k, m + i + k, v + i + k, g[i + k], b1, b2, step, inv_sqrt_bc2, eps);
+      if constexpr (kScale) g[i + k] *= scale;
+      acc[k] += static_cast<double>(g[i + k]) * g[i + k];
     }
   }
   for (; i < n; ++i) {
-    if constexpr (kNorm) acc[0] += static_cast<double>(g[i]) * g[i];
-    AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
+    if constexpr (kScale) g[i] *= scale;
+    acc[0] += static_cast<double>(g[i]) * g[i];
   }
   double sq = 0.0;
   for (double a : acc) sq += a;
   return sq;
 }
 
-// AdamGeneric<kNorm>, eight wide: the same lanes for the squared norm (lanes 0-3 and 4-7 in two
-// registers), so the same bits. (A float's square is exact in double: fused into the add by the
+// AdamGeneric, eight wide; with kNorm also SquaredNorm's lanes (0-3 and 4-7 in two registers),
+// so its bits. (A float's square is exact in double: fused into the add by the
 // compiler or not, the sums are the same.)
 template <bool kNorm>
 __attribute__((target("avx2,fma"))) double AdamAvx2(float* p, float* m, float* v, const float* g,
@@ -245,14 +249,22 @@ void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1,
   if (HasAvx2Fma()) {
     AdamAvx2<false>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   } else {
-    AdamGeneric<false>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+    AdamGeneric(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   }
 }
 
 double AdamStepAndSquaredNorm(float* p, float* m, float* v, const float* g, int64_t n, float b1,
                               float b2, float step, float inv_sqrt_bc2, float eps) {
-  return HasAvx2Fma() ? AdamAvx2<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps)
-                      : AdamGeneric<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+  if (HasAvx2Fma()) return AdamAvx2<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+  const double squared_norm = SquaredNorm(g, n);
+  AdamGeneric(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+  return squared_norm;
+}
+
+double SquaredNorm(const float* g, int64_t n) { return SquaredNormOf<false>(g, n, 1.0f); }
+
+double ScaleAndSquaredNorm(float* g, int64_t n, float scale) {
+  return SquaredNormOf<true>(g, n, scale);
 }
 
 void ColumnSums(const float* a, int64_t rows, int64_t cols, int64_t ld, float* out) {

@@ -23,10 +23,17 @@ void TanhBackward(const float* h, const float* dh, float* dz, int64_t n);
 void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
               float step, float inv_sqrt_bc2, float eps);
 
-// AdamStep, returning sum g[i]^2 in double from the same pass (for a step that needs no gradient
-// clipping, so the norm is only reported): the squares added into eight lanes, lane i % 8 (a tail
-// after the last whole eight into lane 0), then the lanes in order, so the bits are those of that
-// plain loop (AgentLearner's SquaredNorm).
+// sum g[i]^2 in double: the squares added into eight lanes, lane i % 8 (a tail after the last
+// whole eight into lane 0), then the lanes in order. Eight independent sums: one running sum is a
+// chain of dependent adds (4 cycles each), which made this 40% of UpdateMinibatch at 256x256.
+double SquaredNorm(const float* g, int64_t n);
+
+// g[i] *= scale (in float), then SquaredNorm of the result, in one pass: the same bits as a
+// scaling pass and then SquaredNorm.
+double ScaleAndSquaredNorm(float* g, int64_t n, float scale);
+
+// AdamStep, returning SquaredNorm(g, n), bit for bit, from the same pass (for a step that needs no
+// gradient clipping, so that the norm is only reported).
 double AdamStepAndSquaredNorm(float* p, float* m, float* v, const float* g, int64_t n, float b1,
                               float b2, float step, float inv_sqrt_bc2, float eps);
 

@@ -33,9 +33,8 @@ void ModulePolicy::Act(const ActInput& in, float* actions) {
   }
   // The mean: the only output with a free log-std, else the first of (mean, log-std). clamp
   // as at::clamp: NaN stays NaN.
-  const int stride = width;
   for (int r = 0; r < rows; ++r) {
-    const float m = x[static_cast<size_t>(r) * stride];
+    const float m = x[static_cast<size_t>(r) * width];
     actions[r] = std::isnan(m) ? m : std::min(std::max(m, -1.0f), 1.0f);
   }
 }

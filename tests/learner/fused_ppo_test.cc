@@ -284,7 +284,7 @@ TEST(FastMath, AdamStepIsTheAdamFormula) {
 }
 
 // Adam's pass with the squared norm: the same parameters and moments as AdamStep, bit for bit, and
-// the norm of the plain eight-lane loop (AgentLearner's SquaredNorm), bit for bit, for lengths
+// the norm of the plain eight-lane loop, bit for bit, as SquaredNorm's, for lengths
 // with and without a tail, up to paper.yaml's 135,000 parameters.
 TEST(FastMath, AdamStepAndSquaredNormIsAdamStepAndThePlainNorm) {
   for (int n : {1, 7, 8, 37, 1000, 135003}) {
@@ -314,6 +314,7 @@ TEST(FastMath, AdamStepAndSquaredNormIsAdamStepAndThePlainNorm) {
     double want = 0.0;
     for (double a : acc) want += a;
     EXPECT_EQ(got, want) << n;
+    EXPECT_EQ(SquaredNorm(g.data(), n), want) << n;
     EXPECT_EQ(p2, p) << n;
     EXPECT_EQ(m2, m) << n;
     EXPECT_EQ(v2, v) << n;
