@@ -7,13 +7,16 @@
 #include <gloo/rendezvous/prefix_store.h>
 #include <gloo/rendezvous/store.h>
 #include <gloo/transport/tcp/device.h>
+#include <netdb.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <charconv>
 #include <chrono>
 #include <map>
+#include <thread>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 #include <vector>
 
@@ -60,6 +63,33 @@ std::unique_ptr<gloo::Algorithm> MakeSum(const std::shared_ptr<gloo::Context>& c
     return std::make_unique<gloo::AllreduceRing<T>>(context, ptrs, static_cast<int>(n));
   }
   return std::make_unique<gloo::AllreduceHalvingDoubling<T>>(context, ptrs, static_cast<int>(n));
+}
+
+// Returns once a TCP connection to host:port succeeds (closing it at once), false if none did
+// before `deadline`. Tries every 10 ms: c10d::TCPStore's client, when refused, sleeps a whole
+// second before it tries again, so a rank that starts a moment before rank 0 listens lost ~1 s
+// of every run's start (the learner ranks then listened for their actors that much later).
+bool WaitUntilListening(const std::string& host, int port, Clock::time_point deadline) {
+  const std::string service = std::to_string(port);
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  while (true) {
+    addrinfo* found = nullptr;
+    if (getaddrinfo(host.c_str(), service.c_str(), &hints, &found) == 0) {
+      bool connected = false;
+      for (addrinfo* a = found; a != nullptr && !connected; a = a->ai_next) {
+        const int fd = socket(a->ai_family, a->ai_socktype, a->ai_protocol);
+        if (fd < 0) continue;
+        connected = connect(fd, a->ai_addr, a->ai_addrlen) == 0;
+        close(fd);
+      }
+      freeaddrinfo(found);
+      if (connected) return true;
+    }  // else the name does not resolve yet (e.g. rank 0's pod is not up): try again
+    if (Clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
 }
 
 bool IsLoopback(const std::string& host) {
@@ -248,13 +278,27 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o)
   }
   const auto timeout = std::chrono::milliseconds(static_cast<int64_t>(o.timeout_s * 1000.0));
   auto group = std::make_unique<LearnerGroup>();
+  const auto rendezvous_failed = [&](const std::string& why) {
+    return Unavailable("learner rank " + std::to_string(o.rank) + " of " +
+                       std::to_string(o.world_size) + ": rendezvous at " + o.rendezvous +
+                       " failed (" + why + "); every rank must start within " +
+                       std::to_string(static_cast<int>(o.timeout_s)) +
+                       " s of each other, with the same --rendezvous and --world-size");
+  };
+  const Clock::time_point deadline = Clock::now() + timeout;
+  if (o.rank != 0 && !WaitUntilListening(host, port, deadline)) {
+    return rendezvous_failed("rank 0's store at " + o.rendezvous + " did not accept a connection");
+  }
   try {
     c10d::TCPStoreOptions so;
     so.port = static_cast<uint16_t>(port);
     so.isServer = o.rank == 0;
     so.numWorkers = static_cast<size_t>(o.world_size);
     so.waitWorkers = false;
-    so.timeout = timeout;
+    // What is left of the timeout after waiting for rank 0's store (at least 1 s).
+    so.timeout =
+        std::max(std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()),
+                 std::chrono::milliseconds(1000));
     auto store = c10::make_intrusive<c10d::TCPStore>(host, so);
     StoreAdapter adapter(store);
     gloo::transport::tcp::attr attr;
@@ -277,11 +321,7 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o)
     }
     group->control = connect("control");
   } catch (const std::exception& e) {
-    return Unavailable("learner rank " + std::to_string(o.rank) + " of " +
-                       std::to_string(o.world_size) + ": rendezvous at " + o.rendezvous +
-                       " failed (" + e.what() + "); every rank must start within " +
-                       std::to_string(static_cast<int>(o.timeout_s)) +
-                       " s of each other, with the same --rendezvous and --world-size");
+    return rendezvous_failed(e.what());
   }
   return group;
 }

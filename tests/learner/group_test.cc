@@ -21,13 +21,16 @@ namespace cotrain {
 namespace {
 
 // `world` ranks of one group, connected from one thread each (the rendezvous blocks until all
-// have come).
-std::vector<std::unique_ptr<LearnerGroup>> LocalGroup(int world, double timeout_s = 60.0) {
+// have come); `highest_first`: the threads start from the highest rank down, so that the others
+// usually look for rank 0's store before it listens.
+std::vector<std::unique_ptr<LearnerGroup>> LocalGroup(int world, double timeout_s = 60.0,
+                                                      bool highest_first = false) {
   const std::string rendezvous = "127.0.0.1:" + std::to_string(FreeLoopbackPort());
   std::vector<std::unique_ptr<LearnerGroup>> groups(static_cast<size_t>(world));
   std::vector<Status> errors(static_cast<size_t>(world));
   std::vector<std::thread> threads;
-  for (int r = 0; r < world; ++r) {
+  for (int i = 0; i < world; ++i) {
+    const int r = highest_first ? world - 1 - i : i;
     threads.emplace_back([&, r] {
       GroupOptions o;
       o.world_size = world;
@@ -68,6 +71,44 @@ TEST(LearnerGroup, BadOptionsNameTheFlag) {
   EXPECT_NE(ConnectLearnerGroup(o).status().message().find("not HOST:PORT"), std::string::npos);
   o.rendezvous = "localhost:70000";
   EXPECT_NE(ConnectLearnerGroup(o).status().message().find("1-65535"), std::string::npos);
+}
+
+TEST(LearnerGroup, RanksThatStartBeforeRankZeroMeetItWhenItComes) {
+  auto groups = LocalGroup(3, 60.0, /*highest_first=*/true);
+  ASSERT_EQ(groups.size(), 3u);
+  std::vector<Status> st(3);
+  std::vector<std::vector<double>> v(3);
+  OnEveryRank(3, [&](int r) {
+    v[static_cast<size_t>(r)] = {static_cast<double>(r + 1)};
+    st[static_cast<size_t>(r)] =
+        groups[static_cast<size_t>(r)]->control->SumDoubles(v[static_cast<size_t>(r)].data(), 1);
+  });
+  for (int r = 0; r < 3; ++r) {
+    ASSERT_TRUE(st[static_cast<size_t>(r)].ok()) << st[static_cast<size_t>(r)].message();
+    EXPECT_EQ(v[static_cast<size_t>(r)][0], 6.0);
+  }
+}
+
+TEST(LearnerGroup, ARankWhoseRankZeroNeverListensFailsNamingTheStoreWithinTheTimeout) {
+  GroupOptions o;
+  o.world_size = 2;
+  o.rank = 1;
+  o.rendezvous = "127.0.0.1:" + std::to_string(FreeLoopbackPort());  // nothing listens there
+  o.timeout_s = 1.0;
+  const auto start = std::chrono::steady_clock::now();
+  const Result<std::unique_ptr<LearnerGroup>> g = ConnectLearnerGroup(o);
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_FALSE(g.ok());
+  EXPECT_EQ(g.status().code(), StatusCode::kUnavailable);
+  const std::string& m = g.status().message();
+  EXPECT_NE(m.find("learner rank 1 of 2"), std::string::npos) << m;
+  EXPECT_NE(m.find("rank 0's store at " + o.rendezvous + " did not accept a connection"),
+            std::string::npos)
+      << m;
+  EXPECT_NE(m.find("within 1 s"), std::string::npos) << m;
+  EXPECT_GE(waited, 0.9);   // it kept trying for the whole timeout ...
+  EXPECT_LT(waited, 30.0);  // ... and then gave up
 }
 
 TEST(LearnerGroup, SumsAndBroadcastsReachEveryRank) {
