@@ -368,12 +368,19 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   const int64_t n = flat_.numel();
   float* g = flat_grad_.data_ptr<float>();
   const bool clip = config_.ppo.grad_clip > 0.0;
-  double gnorm = -1.0;        // < 0: taken in Adam's pass below, as nothing needs it before
-  if (channel_ != nullptr) {  // the mean of the ranks' gradients
+  double gnorm = -1.0;  // < 0: taken in Adam's pass below, as nothing needs it before
+  // The factor that makes the ranks' summed gradients their mean, applied where the gradient is
+  // next read: in the clipping pass, or else in Adam's.
+  float grad_scale = 1.0f;
+  if (channel_ != nullptr) {
     if (grad_sum_ == nullptr) grad_sum_ = channel_->BindFloats(g, n);
     if (group_error_.ok()) group_error_ = grad_sum_->Run();
     if (!group_error_.ok()) return 0.0;  // no step: this rank's weights stay as they were
-    gnorm = std::sqrt(ScaleAndSquaredNorm(g, n, 1.0f / static_cast<float>(channel_->world_size())));
+    grad_scale = 1.0f / static_cast<float>(channel_->world_size());
+  }
+  if (clip && grad_scale != 1.0f) {
+    gnorm = std::sqrt(ScaleAndSquaredNorm(g, n, grad_scale));
+    grad_scale = 1.0f;
   } else if (clip) {
     gnorm = std::sqrt(SquaredNorm(g, n));
   }
@@ -393,8 +400,10 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   float* m = adam_.exp_avg.data_ptr<float>();
   float* sq = adam_.exp_avg_sq.data_ptr<float>();
   if (gnorm < 0.0) {
-    // SquaredNorm's bits, without a pass of its own over g (2% of a paper.yaml profile).
-    gnorm = std::sqrt(AdamStepAndSquaredNorm(p, m, sq, g, n, b1, b2, step, inv_sqrt_bc2, eps));
+    // SquaredNorm's bits (of the scaled gradient), without a pass of its own over g (2% of a
+    // paper.yaml profile; with ranks, the scaling pass was 1.0% of two ranks' samples).
+    gnorm = std::sqrt(
+        AdamStepAndSquaredNorm(p, m, sq, g, n, b1, b2, step, inv_sqrt_bc2, eps, grad_scale));
   } else {
     AdamStep(p, m, sq, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   }

@@ -128,7 +128,10 @@ double SquaredNormOf(F* g, int64_t n, float scale) {
 template <bool kNorm>
 __attribute__((target("avx2,fma"))) double AdamAvx2(float* p, float* m, float* v, const float* g,
                                                     int64_t n, float b1, float b2, float step,
-                                                    float inv_sqrt_bc2, float eps) {
+                                                    float inv_sqrt_bc2, float eps,
+                                                    float grad_scale = 1.0f) {
+  const bool scaled = grad_scale != 1.0f;
+  const __m256 vscale = _mm256_set1_ps(grad_scale);
   const __m256 vb1 = _mm256_set1_ps(b1), vc1 = _mm256_set1_ps(1.0f - b1);
   const __m256 vb2 = _mm256_set1_ps(b2), vc2 = _mm256_set1_ps(1.0f - b2);
   const __m256 vstep = _mm256_set1_ps(step), vbc = _mm256_set1_ps(inv_sqrt_bc2);
@@ -136,7 +139,8 @@ __attribute__((target("avx2,fma"))) double AdamAvx2(float* p, float* m, float* v
   __m256d acc_lo = _mm256_setzero_pd(), acc_hi = _mm256_setzero_pd();
   int64_t i = 0;
   for (; i + 8 <= n; i += 8) {
-    const __m256 gi = _mm256_loadu_ps(g + i);
+    __m256 gi = _mm256_loadu_ps(g + i);
+    if (scaled) gi = _mm256_mul_ps(gi, vscale);
     if constexpr (kNorm) {
       const __m256d lo = _mm256_cvtps_pd(_mm256_castps256_ps128(gi));
       const __m256d hi = _mm256_cvtps_pd(_mm256_extractf128_ps(gi, 1));
@@ -156,8 +160,9 @@ __attribute__((target("avx2,fma"))) double AdamAvx2(float* p, float* m, float* v
   _mm256_storeu_pd(acc, acc_lo);
   _mm256_storeu_pd(acc + 4, acc_hi);
   for (; i < n; ++i) {
-    if constexpr (kNorm) acc[0] += static_cast<double>(g[i]) * g[i];
-    AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
+    const float gi = scaled ? g[i] * grad_scale : g[i];
+    if constexpr (kNorm) acc[0] += static_cast<double>(gi) * gi;
+    AdamScalar(p + i, m + i, v + i, gi, b1, b2, step, inv_sqrt_bc2, eps);
   }
   double sq = 0.0;
   for (double a : acc) sq += a;
@@ -254,11 +259,29 @@ void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1,
 }
 
 double AdamStepAndSquaredNorm(float* p, float* m, float* v, const float* g, int64_t n, float b1,
-                              float b2, float step, float inv_sqrt_bc2, float eps) {
-  if (HasAvx2Fma()) return AdamAvx2<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
-  const double squared_norm = SquaredNorm(g, n);
-  AdamGeneric(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
-  return squared_norm;
+                              float b2, float step, float inv_sqrt_bc2, float eps,
+                              float grad_scale) {
+  if (HasAvx2Fma()) {
+    return AdamAvx2<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps, grad_scale);
+  }
+  // SquaredNormOf's lanes, on the scaled gradient, beside AdamScalar.
+  double acc[8] = {};
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    for (int k = 0; k < 8; ++k) {
+      const float gi = g[i + k] * grad_scale;
+      acc[k] += static_cast<double>(gi) * gi;
+      AdamScalar(p + i + k, m + i + k, v + i + k, gi, b1, b2, step, inv_sqrt_bc2, eps);
+    }
+  }
+  for (; i < n; ++i) {
+    const float gi = g[i] * grad_scale;
+    acc[0] += static_cast<double>(gi) * gi;
+    AdamScalar(p + i, m + i, v + i, gi, b1, b2, step, inv_sqrt_bc2, eps);
+  }
+  double sq = 0.0;
+  for (double a : acc) sq += a;
+  return sq;
 }
 
 double SquaredNorm(const float* g, int64_t n) { return SquaredNormOf<false>(g, n, 1.0f); }

@@ -32,10 +32,13 @@ double SquaredNorm(const float* g, int64_t n);
 // scaling pass and then SquaredNorm.
 double ScaleAndSquaredNorm(float* g, int64_t n, float scale);
 
-// AdamStep, returning SquaredNorm(g, n), bit for bit, from the same pass (for a step that needs no
-// gradient clipping, so that the norm is only reported).
+// AdamStep on the gradient g[i] * grad_scale (in float; g itself is not written), returning that
+// gradient's SquaredNorm, bit for bit, from the same pass (for a step that needs no gradient
+// clipping, so that the norm is only reported). With grad_scale the bits of ScaleAndSquaredNorm
+// and then AdamStep, without their second pass over g (the learner ranks' mean, 1/N of the sum).
 double AdamStepAndSquaredNorm(float* p, float* m, float* v, const float* g, int64_t n, float b1,
-                              float b2, float step, float inv_sqrt_bc2, float eps);
+                              float b2, float step, float inv_sqrt_bc2, float eps,
+                              float grad_scale = 1.0f);
 
 // out[c] = sum over r < rows of a[r * ld + c], for c < cols: each column summed in row order from
 // 0.0f, so the result is bit for bit the plain double loop's (AVX2 keeps 64 columns' sums in

@@ -318,6 +318,21 @@ TEST(FastMath, AdamStepAndSquaredNormIsAdamStepAndThePlainNorm) {
     EXPECT_EQ(p2, p) << n;
     EXPECT_EQ(m2, m) << n;
     EXPECT_EQ(v2, v) << n;
+    // With a gradient scale (the learner ranks' 1/N): the bits of scaling g in place with
+    // ScaleAndSquaredNorm and then AdamStep, and g itself left as it was.
+    for (const float scale : {0.5f, 1.0f / 3.0f}) {
+      std::vector<float> gs = g, p3 = p, m3 = m, v3 = v, p4 = p, m4 = m, v4 = v;
+      const double want_scaled = ScaleAndSquaredNorm(gs.data(), n, scale);
+      AdamStep(p3.data(), m3.data(), v3.data(), gs.data(), n, b1, b2, step, inv_sqrt_bc2, eps);
+      const std::vector<float> g_before = g;
+      const double got_scaled = AdamStepAndSquaredNorm(p4.data(), m4.data(), v4.data(), g.data(), n,
+                                                       b1, b2, step, inv_sqrt_bc2, eps, scale);
+      EXPECT_EQ(got_scaled, want_scaled) << n << " " << scale;
+      EXPECT_EQ(p4, p3) << n << " " << scale;
+      EXPECT_EQ(m4, m3) << n << " " << scale;
+      EXPECT_EQ(v4, v3) << n << " " << scale;
+      EXPECT_EQ(g, g_before) << n << " " << scale;
+    }
   }
 }
 
