@@ -47,10 +47,49 @@ class StoreAdapter : public gloo::rendezvous::Store {
   c10::intrusive_ptr<c10d::Store> store_;
 };
 
+// Gloo's AllreduceRing for two ranks and one buffer, sending straight from `data` instead of a copy
+// of it (the ring's outbox: one memcpy of the whole gradient per call, 540 KB for paper.yaml's
+// agents). The exchange is the ring's, notification included: send, receive into the inbox, wait
+// for the send, then data += inbox, so the bits are the ring's (a + b on one rank, b + a on the
+// other).
+template <typename T>
+class TwoRankSum : public gloo::Algorithm {
+ public:
+  TwoRankSum(const std::shared_ptr<gloo::Context>& context, T* data, int count)
+      : gloo::Algorithm(context), data_(data), count_(count), inbox_(static_cast<size_t>(count)) {
+    const size_t bytes = static_cast<size_t>(count) * sizeof(T);
+    auto& left = this->getLeftPair();
+    auto& right = this->getRightPair();
+    const auto slot = this->context_->nextSlot();
+    send_ = right->createSendBuffer(slot, data_, bytes);
+    recv_ = left->createRecvBuffer(slot, inbox_.data(), bytes);
+    const auto notification_slot = this->context_->nextSlot();
+    send_ready_ = left->createSendBuffer(notification_slot, &dummy_, sizeof(dummy_));
+    recv_ready_ = right->createRecvBuffer(notification_slot, &dummy_, sizeof(dummy_));
+  }
+
+  void run() override {
+    if (count_ == 0) return;
+    send_->send();
+    recv_->waitRecv();
+    send_->waitSend();  // data_ is the send's source until here
+    gloo::ReductionFunction<T>::sum->call(data_, inbox_.data(), static_cast<size_t>(count_));
+    send_ready_->send();  // our inbox is free for the next call's data
+    recv_ready_->waitRecv();
+  }
+
+ private:
+  T* data_;
+  const int count_;
+  std::vector<T> inbox_;
+  int dummy_ = 0;
+  std::unique_ptr<gloo::transport::Buffer> send_, recv_, send_ready_, recv_ready_;
+};
+
 // The sum over the ranks of data[0, n), in place, as a Gloo algorithm bound to `data` (its slots
 // taken now, in the caller's order). Every rank must end with the same bits, or the ranks' weights
-// drift apart. With two ranks the ring's one exchange gives a + b on one and b + a on the other:
-// the same floats. From three on the ring adds in another order on each rank (rank 0
+// drift apart. With two ranks the ring's one exchange (TwoRankSum) gives a + b on one and b + a
+// on the other: the same floats. From three on the ring adds in another order on each rank (rank 0
 // (g0 + g2) + g1, rank 1 (g1 + g0) + g2: other bits,
 // LearnerGroup.BoundSumsAreTheCopyingSumsInPlace), so there halving-doubling runs: each part of the
 // buffer is reduced on one rank and copied to the others, in about 2 log2(N) steps instead of the
@@ -59,9 +98,8 @@ template <typename T>
 std::unique_ptr<gloo::Algorithm> MakeSum(const std::shared_ptr<gloo::Context>& context, T* data,
                                          int64_t n) {
   const std::vector<T*> ptrs{data};
-  if (context->size == 2) {
-    return std::make_unique<gloo::AllreduceRing<T>>(context, ptrs, static_cast<int>(n));
-  }
+  if (context->size == 2)
+    return std::make_unique<TwoRankSum<T>>(context, data, static_cast<int>(n));
   return std::make_unique<gloo::AllreduceHalvingDoubling<T>>(context, ptrs, static_cast<int>(n));
 }
 

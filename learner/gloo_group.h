@@ -1,9 +1,10 @@
 // The learner ranks' group over Gloo (the collective library LibTorch's c10d uses), with the
 // rendezvous on LibTorch's c10d::TCPStore served by rank 0. Gloo's all-reduce algorithms are
-// called directly (the ring for two ranks, halving-doubling from three on: both give every rank
-// the same bits), with their TCP pairs in synchronous mode (the calling thread reads its socket;
-// no polling thread): on this machine ~60 us for a 64x64 agent's 9.5k gradients, where
-// c10d::ProcessGroupGloo's queue takes ~2.3 ms (`cotrain bench allreduce`; docs/cluster.md).
+// called directly (the ring for two ranks, sending from the caller's buffer: TwoRankSum in
+// gloo_group.cc; halving-doubling from three on: both give every rank the same bits), with their
+// TCP pairs in synchronous mode (the calling thread reads its socket; no polling thread): on this
+// machine ~60 us for a 64x64 agent's 9.5k gradients, where c10d::ProcessGroupGloo's queue takes
+// ~2.3 ms (`cotrain bench allreduce`; docs/cluster.md).
 #pragma once
 
 #include <memory>
