@@ -1,7 +1,7 @@
 #include "learner/gloo_group.h"
 
+#include <gloo/algorithm.h>
 #include <gloo/allreduce_halving_doubling.h>
-#include <gloo/allreduce_ring.h>
 #include <gloo/broadcast_one_to_all.h>
 #include <gloo/rendezvous/context.h>
 #include <gloo/rendezvous/prefix_store.h>
@@ -97,10 +97,11 @@ class TwoRankSum : public gloo::Algorithm {
 template <typename T>
 std::unique_ptr<gloo::Algorithm> MakeSum(const std::shared_ptr<gloo::Context>& context, T* data,
                                          int64_t n) {
-  const std::vector<T*> ptrs{data};
-  if (context->size == 2)
+  if (context->size == 2) {
     return std::make_unique<TwoRankSum<T>>(context, data, static_cast<int>(n));
-  return std::make_unique<gloo::AllreduceHalvingDoubling<T>>(context, ptrs, static_cast<int>(n));
+  }
+  return std::make_unique<gloo::AllreduceHalvingDoubling<T>>(context, std::vector<T*>{data},
+                                                             static_cast<int>(n));
 }
 
 // Returns once a TCP connection to host:port succeeds (closing it at once), false if none did

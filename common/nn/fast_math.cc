@@ -96,35 +96,46 @@ inline void AdamScalar(float* p, float* m, float* v, float g, float b1, float b2
   *p -= step * mi / (std::sqrt(vi) * inv_sqrt_bc2 + eps);
 }
 
-void AdamGeneric(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
-                 float step, float inv_sqrt_bc2, float eps) {
-  for (int64_t i = 0; i < n; ++i)
-    AdamScalar(p + i, m + i, v + i, g[i], b1, b2, step, inv_sqrt_bc2, eps);
-}
-
-// SquaredNorm, and with kScale the scaling before it in the same pass.
-template <bool kScale, typename F>  // F: const float without kScale
-double SquaredNormOf(F* g, int64_t n, float scale) {
+// sum over i < n of term(i), a double, added into eight lanes: lane i % 8 for the whole eights, a
+// tail after the last whole eight into lane 0, then the lanes in order. SquaredNorm's order, so
+// every generic loop that reports a squared norm gives its bits.
+template <typename Term>
+double EightLaneSum(int64_t n, Term&& term) {
   double acc[8] = {};
   int64_t i = 0;
   for (; i + 8 <= n; i += 8) {
-    for (int k = 0; k < 8; ++k) {
-      if constexpr (kScale) g[i + k] *= scale;
-      acc[k] += static_cast<double>(g[i + k]) * g[i + k];
-    }
+    for (int k = 0; k < 8; ++k) acc[k] += term(i + k);
   }
-  for (; i < n; ++i) {
-    if constexpr (kScale) g[i] *= scale;
-    acc[0] += static_cast<double>(g[i]) * g[i];
-  }
+  for (; i < n; ++i) acc[0] += term(i);
   double sq = 0.0;
   for (double a : acc) sq += a;
   return sq;
 }
 
-// AdamGeneric, eight wide; with kNorm also SquaredNorm's lanes (0-3 and 4-7 in two registers),
-// so its bits. (A float's square is exact in double: fused into the add by the
-// compiler or not, the sums are the same.)
+// Adam on the gradient g[i] * grad_scale; with kNorm also that gradient's squared norm, in
+// EightLaneSum's order (else 0).
+template <bool kNorm>
+double AdamGeneric(float* p, float* m, float* v, const float* g, int64_t n, float b1, float b2,
+                   float step, float inv_sqrt_bc2, float eps, float grad_scale = 1.0f) {
+  return EightLaneSum(n, [&](int64_t i) {
+    const float gi = g[i] * grad_scale;
+    AdamScalar(p + i, m + i, v + i, gi, b1, b2, step, inv_sqrt_bc2, eps);
+    return kNorm ? static_cast<double>(gi) * gi : 0.0;
+  });
+}
+
+// SquaredNorm, and with kScale the scaling before it in the same pass.
+template <bool kScale, typename F>  // F: const float without kScale
+double SquaredNormOf(F* g, int64_t n, float scale) {
+  return EightLaneSum(n, [&](int64_t i) {
+    if constexpr (kScale) g[i] *= scale;
+    return static_cast<double>(g[i]) * g[i];
+  });
+}
+
+// AdamGeneric<kNorm>, eight wide; with kNorm also EightLaneSum's lanes (0-3 and 4-7 in two
+// registers), so its bits. (A float's square is exact in double: fused into the add by the compiler
+// or not, the sums are the same.)
 template <bool kNorm>
 __attribute__((target("avx2,fma"))) double AdamAvx2(float* p, float* m, float* v, const float* g,
                                                     int64_t n, float b1, float b2, float step,
@@ -254,34 +265,16 @@ void AdamStep(float* p, float* m, float* v, const float* g, int64_t n, float b1,
   if (HasAvx2Fma()) {
     AdamAvx2<false>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   } else {
-    AdamGeneric(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
+    AdamGeneric<false>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps);
   }
 }
 
 double AdamStepAndSquaredNorm(float* p, float* m, float* v, const float* g, int64_t n, float b1,
                               float b2, float step, float inv_sqrt_bc2, float eps,
                               float grad_scale) {
-  if (HasAvx2Fma()) {
-    return AdamAvx2<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps, grad_scale);
-  }
-  // SquaredNormOf's lanes, on the scaled gradient, beside AdamScalar.
-  double acc[8] = {};
-  int64_t i = 0;
-  for (; i + 8 <= n; i += 8) {
-    for (int k = 0; k < 8; ++k) {
-      const float gi = g[i + k] * grad_scale;
-      acc[k] += static_cast<double>(gi) * gi;
-      AdamScalar(p + i + k, m + i + k, v + i + k, gi, b1, b2, step, inv_sqrt_bc2, eps);
-    }
-  }
-  for (; i < n; ++i) {
-    const float gi = g[i] * grad_scale;
-    acc[0] += static_cast<double>(gi) * gi;
-    AdamScalar(p + i, m + i, v + i, gi, b1, b2, step, inv_sqrt_bc2, eps);
-  }
-  double sq = 0.0;
-  for (double a : acc) sq += a;
-  return sq;
+  return HasAvx2Fma()
+             ? AdamAvx2<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps, grad_scale)
+             : AdamGeneric<true>(p, m, v, g, n, b1, b2, step, inv_sqrt_bc2, eps, grad_scale);
 }
 
 double SquaredNorm(const float* g, int64_t n) { return SquaredNormOf<false>(g, n, 1.0f); }
