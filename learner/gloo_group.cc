@@ -47,49 +47,72 @@ class StoreAdapter : public gloo::rendezvous::Store {
   c10::intrusive_ptr<c10d::Store> store_;
 };
 
-// Gloo's AllreduceRing for two ranks and one buffer, sending straight from `data` instead of a copy
-// of it (the ring's outbox: one memcpy of the whole gradient per call, 540 KB for paper.yaml's
-// agents). The exchange is the ring's, notification included: send, receive into the inbox, wait
-// for the send, then data += inbox, so the bits are the ring's (a + b on one rank, b + a on the
-// other).
+// The sum of two ranks' buffers in one exchange: each rank sends its whole `data` (straight from
+// the caller's buffer: Gloo's AllreduceRing first copies it into an outbox) into the peer's inbox,
+// receives the peer's and adds it, data += inbox: a + b on one rank and b + a on the other, the
+// same floats. The ring then also sends a notification that the inbox is free again, and waits
+// for the peer's: a second message each way and a second wait for the peer in every call, about
+// a third of a small sum's time. Small sums skip it, and their two inboxes alternate instead: a
+// rank can start call k + 1 only once it holds the peer's data of call k, which the peer sent
+// after it had finished call k - 1, so the inbox that call k + 1 writes (call k - 1's) has been
+// read. Large sums keep the notification: a send larger than the socket's buffers blocks until
+// the peer reads, and one that the peer is not yet reading (it is still adding the last call's)
+// holds up the peer's own send: 135,000 floats took 190-200 us a call against 130 us with it.
+// Pairs are in sync mode: send() writes from `data` in the calling thread.
 template <typename T>
 class TwoRankSum : public gloo::Algorithm {
  public:
+  // Largest sum sent without the notification: far below the sockets' buffers (Linux: >= 200 KB).
+  static constexpr size_t kMaxBytesWithoutNotification = 64 * 1024;
+
   TwoRankSum(const std::shared_ptr<gloo::Context>& context, T* data, int count)
-      : gloo::Algorithm(context), data_(data), count_(count), inbox_(static_cast<size_t>(count)) {
+      : gloo::Algorithm(context),
+        data_(data),
+        count_(count),
+        notify_(static_cast<size_t>(count) * sizeof(T) > kMaxBytesWithoutNotification) {
     const size_t bytes = static_cast<size_t>(count) * sizeof(T);
-    auto& left = this->getLeftPair();
-    auto& right = this->getRightPair();
-    const auto slot = this->context_->nextSlot();
-    send_ = right->createSendBuffer(slot, data_, bytes);
-    recv_ = left->createRecvBuffer(slot, inbox_.data(), bytes);
-    const auto notification_slot = this->context_->nextSlot();
-    send_ready_ = left->createSendBuffer(notification_slot, &dummy_, sizeof(dummy_));
-    recv_ready_ = right->createRecvBuffer(notification_slot, &dummy_, sizeof(dummy_));
+    auto& peer = this->getRightPair();  // with two ranks, also the left one
+    for (int i = 0; i < (notify_ ? 1 : 2); ++i) {
+      inbox_[i].resize(static_cast<size_t>(count));
+      const auto slot = this->context_->nextSlot();
+      send_[i] = peer->createSendBuffer(slot, data_, bytes);
+      recv_[i] = peer->createRecvBuffer(slot, inbox_[i].data(), bytes);
+    }
+    if (notify_) {
+      const auto slot = this->context_->nextSlot();
+      send_ready_ = peer->createSendBuffer(slot, &dummy_, sizeof(dummy_));
+      recv_ready_ = peer->createRecvBuffer(slot, &dummy_, sizeof(dummy_));
+    }
   }
 
   void run() override {
     if (count_ == 0) return;
-    send_->send();
-    recv_->waitRecv();
-    send_->waitSend();  // data_ is the send's source until here
-    gloo::ReductionFunction<T>::sum->call(data_, inbox_.data(), static_cast<size_t>(count_));
-    send_ready_->send();  // our inbox is free for the next call's data
-    recv_ready_->waitRecv();
+    const int i = parity_;
+    if (!notify_) parity_ = 1 - parity_;
+    send_[i]->send();
+    recv_[i]->waitRecv();
+    send_[i]->waitSend();  // data_ is the send's source until here
+    gloo::ReductionFunction<T>::sum->call(data_, inbox_[i].data(), static_cast<size_t>(count_));
+    if (notify_) {
+      send_ready_->send();  // our inbox is free for the next call's data
+      recv_ready_->waitRecv();
+    }
   }
 
  private:
   T* data_;
   const int count_;
-  std::vector<T> inbox_;
+  const bool notify_;
+  int parity_ = 0;  // the inbox (and slot) of the next call
+  std::vector<T> inbox_[2];
   int dummy_ = 0;
-  std::unique_ptr<gloo::transport::Buffer> send_, recv_, send_ready_, recv_ready_;
+  std::unique_ptr<gloo::transport::Buffer> send_[2], recv_[2], send_ready_, recv_ready_;
 };
 
 // The sum over the ranks of data[0, n), in place, as a Gloo algorithm bound to `data` (its slots
 // taken now, in the caller's order). Every rank must end with the same bits, or the ranks' weights
-// drift apart. With two ranks the ring's one exchange (TwoRankSum) gives a + b on one and b + a
-// on the other: the same floats. From three on the ring adds in another order on each rank (rank 0
+// drift apart. With two ranks one exchange (TwoRankSum) gives a + b on one and b + a on the
+// other: the same floats. From three on the ring adds in another order on each rank (rank 0
 // (g0 + g2) + g1, rank 1 (g1 + g0) + g2: other bits,
 // LearnerGroup.BoundSumsAreTheCopyingSumsInPlace), so there halving-doubling runs: each part of the
 // buffer is reduced on one rank and copied to the others, in about 2 log2(N) steps instead of the

@@ -191,6 +191,57 @@ TEST(LearnerGroup, BoundSumsAreTheCopyingSumsInPlace) {
   EXPECT_EQ(v, std::vector<float>(100, 1.0f));  // no partial sum left behind
 }
 
+// Calls in a row, one rank far ahead of the other: each call of a bound sum must add the other
+// rank's data of that same call, never the next call's (the two-rank sum sends without waiting
+// for the peer to have read its inbox), with a second bound sum of another size interleaved on
+// the channel.
+TEST(LearnerGroup, BoundSumsOfARankRunningAheadAddTheSameCallsData) {
+  constexpr int kCalls = 300;
+  constexpr int64_t kBig = 4099, kSmall = 3;
+  for (int world : {2, 3}) {
+    auto groups = LocalGroup(world);
+    ASSERT_EQ(groups.size(), static_cast<size_t>(world));
+    // Whole numbers below 2^24: every sum is exact, whatever the order, so a call that added
+    // another call's data (off by a multiple of 1,000) shows as inequality.
+    const auto value = [](int r, int call, int64_t i) {
+      return static_cast<float>(1000 * (kCalls + call) + 10 * r + i % 7);
+    };
+    std::vector<int> wrong(static_cast<size_t>(world), 0);
+    std::vector<Status> st(static_cast<size_t>(world));
+    OnEveryRank(world, [&](int r) {
+      CollectiveChannel& ch = *groups[r]->agents[0];
+      std::vector<float> big(kBig), small(kSmall);
+      std::unique_ptr<BoundSum> big_sum = ch.BindFloats(big.data(), kBig);
+      std::unique_ptr<BoundSum> small_sum = ch.BindFloats(small.data(), kSmall);
+      volatile double spin = 0.0;  // the last rank lags: work between its calls
+      for (int call = 0; call < kCalls && st[r].ok(); ++call) {
+        for (int64_t i = 0; i < kBig; ++i) big[i] = value(r, call, i);
+        for (int64_t i = 0; i < kSmall; ++i) small[i] = value(r, -call, i);
+        if (r == world - 1) {
+          for (int k = 0; k < 20000; ++k) spin = spin + 1e-9 * k;
+        }
+        st[r] = big_sum->Run();
+        if (st[r].ok() && call % 3 == 0) st[r] = small_sum->Run();
+        if (!st[r].ok()) break;
+        for (int64_t i = 0; i < kBig; i += 409) {
+          float want = 0.0f;
+          for (int q = 0; q < world; ++q) want += value(q, call, i);
+          if (big[i] != want) ++wrong[r];
+        }
+        if (call % 3 == 0) {
+          float want = 0.0f;
+          for (int q = 0; q < world; ++q) want += value(q, -call, 1);
+          if (small[1] != want) ++wrong[r];
+        }
+      }
+    });
+    for (int r = 0; r < world; ++r) {
+      ASSERT_TRUE(st[r].ok()) << st[r].message();
+      EXPECT_EQ(wrong[r], 0) << "rank " << r << " of " << world;
+    }
+  }
+}
+
 // Rows as PackBatch lays them out, random but well-formed (log-std and log-prob consistent).
 torch::Tensor RandomRows(const PackedColumns& c, int64_t batch, uint64_t seed) {
   Rng rng(seed);
