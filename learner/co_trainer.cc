@@ -3,12 +3,14 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <mutex>
 #include <thread>
 
 #include "common/nn/checkpoint_layout.h"
 #include "common/nn/export.h"
 #include "common/nn/frozen_policy.h"
 #include "common/nn/weights.h"
+#include "common/util/cpu_affinity.h"
 
 namespace cotrain {
 
@@ -100,9 +102,29 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     // (AgentLearner::help_slot); with one agent to train, the second thread only helps. A rank
     // given one thread does not help: its second agent thread is there to wait, not to compute.
     const bool help = config_.train.num_threads >= 2;
+    // Ranks on one host (group->cpu): once one agent is done, the other's thread moves to the
+    // rank's own CPU. Left to the scheduler, the ranks' threads of that agent, which wake each
+    // other through their sockets at every minibatch, often shared one CPU while the other
+    // idled (docs/cluster.md, "Ranks on one host").
+    const int cpu = group_ != nullptr && !help ? group_->cpu : -1;
+    std::mutex pin_mu;
+    pthread_t threads[kNumAgents] = {pthread_self(), pthread_self()};  // guarded by pin_mu
+    bool done[kNumAgents] = {false, false};                            // guarded by pin_mu
     // A frozen agent's thread goes straight to helping (Serve of a closed slot returns at once).
     const auto train_then_help = [&](int a) {
       if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
+      if (cpu >= 0) {
+        std::lock_guard<std::mutex> lock(pin_mu);
+        done[a] = true;
+        if (!done[1 - a]) {
+          const Status st = SetThreadCpus(threads[1 - a], {cpu});
+          if (st.ok()) {
+            ++pinned_updates_;
+          } else if (pin_error_.ok()) {
+            pin_error_ = st;
+          }
+        }
+      }
       learners_[a]->help_slot().Close();
       if (help) learners_[1 - a]->help_slot().Serve();
     };
@@ -110,9 +132,18 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
       if (help) {
         for (auto& l : learners_) l->help_slot().Open();
       }
+      std::unique_lock<std::mutex> starting(pin_mu);
       std::thread other([&] { train_then_help(1); });
+      threads[1] = other.native_handle();
+      starting.unlock();
       train_then_help(0);
       other.join();
+      if (cpu >= 0 && !cpus_.empty()) {
+        // This thread may have been the one moved; it goes on with the driver's work.
+        if (const Status st = SetThreadCpus(pthread_self(), cpus_); !st.ok() && pin_error_.ok()) {
+          pin_error_ = st;
+        }
+      }
     } else {
       for (int a = 0; a < kNumAgents; ++a) {
         if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
@@ -145,6 +176,7 @@ Status CoTrainer::AnnounceStop(bool failed) {
 
 void CoTrainer::SetGroup(LearnerGroup* group) {
   group_ = group;
+  cpus_ = AllowedCpus();
   for (int a = 0; a < kNumAgents; ++a) {
     learners_[a]->set_channel(group ? group->agents[a].get() : nullptr);
   }

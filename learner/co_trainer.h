@@ -67,8 +67,15 @@ class CoTrainer {
   // over the group (AgentLearner::set_channel), and the counters advance by all ranks' steps, so
   // every rank holds the same weights, counters and learning rate. nullptr: this trainer alone.
   // Not owned; must outlive the trainer.
+  // With group->cpu >= 0 and one thread per rank, the thread of the agent that finishes its
+  // update last is moved to that CPU when the other agent's is done, and the calling thread gets
+  // the CPUs it had at SetGroup back after each Train.
   void SetGroup(LearnerGroup* group);
   LearnerGroup* group() const { return group_; }
+  // Updates in which the last agent's thread was moved to group->cpu, and the first failure to
+  // move it (the update goes on where the thread was).
+  int64_t pinned_updates() const { return pinned_updates_; }
+  const Status& pin_error() const { return pin_error_; }
   // Makes every rank's trainer rank 0's: checks that the configs agree (FailedPrecondition
   // naming the ranks that differ), then copies rank 0's weights, Adam state, KL coefficients,
   // value statistics, counters and version to the others. Every rank calls it once, after rank 0
@@ -121,6 +128,9 @@ class CoTrainer {
   Counters counters_;
   OpponentPool pool_;
   LearnerGroup* group_ = nullptr;
+  std::vector<int> cpus_;  // the calling thread's CPUs at SetGroup
+  int64_t pinned_updates_ = 0;
+  Status pin_error_;
   // The per-iteration exchange, summed over the ranks: env steps and fragments of each rank's
   // batch, and how many ranks stop (AnnounceStop).
   enum ExchangeSlot {

@@ -48,6 +48,9 @@ class CollectiveChannel {
 struct LearnerGroup {
   std::unique_ptr<CollectiveChannel> agents[kNumAgents];
   std::unique_ptr<CollectiveChannel> control;
+  // For ranks sharing a host's cores (GroupOptions::cpu): the CPU that, in each update, the
+  // thread of the agent still training keeps once the other agent is done; -1: none.
+  int cpu = -1;
   int rank() const { return control->rank(); }
   int world_size() const { return control->world_size(); }
   double seconds() const {

@@ -20,6 +20,8 @@
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 #include <vector>
 
+#include "common/util/cpu_affinity.h"
+
 namespace cotrain {
 
 namespace {
@@ -323,6 +325,14 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o)
     return InvalidArgument("--group-timeout " + std::to_string(o.timeout_s) +
                            ": must be 1-86400 s");
   }
+  if (o.cpu != -1) {
+    const std::vector<int> allowed = AllowedCpus();
+    if (!std::binary_search(allowed.begin(), allowed.end(), o.cpu)) {
+      return InvalidArgument("--rank-cpu " + std::to_string(o.cpu) +
+                             " is not among the CPUs this process may use (" +
+                             FormatCpuList(allowed) + ")");
+    }
+  }
   std::string host;
   int port = 0;
   COTRAIN_RETURN_IF_ERROR(ParseHostPort(o.rendezvous, "--rendezvous", &host, &port));
@@ -382,6 +392,7 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o)
       group->agents[a] = connect(AgentName(static_cast<AgentId>(a)));
     }
     group->control = connect("control");
+    group->cpu = o.cpu;
   } catch (const std::exception& e) {
     return rendezvous_failed(e.what());
   }

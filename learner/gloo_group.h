@@ -25,6 +25,12 @@ struct GroupOptions {
   // A collective that gets no answer from a peer within this long fails, and so does a
   // rendezvous in which not every rank showed up, s.
   double timeout_s = 120.0;
+  // --rank-cpu: ranks on one host give each rank a CPU of its own (scripts/train.sh does), and
+  // in each update the thread of the agent still training stays there once the other agent is
+  // done: left to the scheduler, the ranks' lockstep threads, which wake each other through
+  // their sockets, were often stacked on one CPU (docs/cluster.md, "Ranks on one host").
+  // One of the CPUs this process may use; -1: none.
+  int cpu = -1;
 };
 
 // Checks the options (InvalidArgument naming the flag), meets every other rank at the

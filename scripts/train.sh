@@ -4,14 +4,17 @@
 # older than the sources, shows the learner's progress, stops every process it started on exit or
 # Ctrl-C and returns the learner's exit status.
 # Usage: ./scripts/train.sh [--actors M] [--learners N] [--envs-per-actor E] [--steps S]
-#                           [--config FILE] [--run-dir DIR] [--seed K] [--resume RUN_DIR]
+#                           [--config FILE] [--run-dir DIR] [--seed K] [--resume RUN_DIR] [--no-pin]
 #   --learners N      N data-parallel learner ranks (docs/cluster.md, "Learner ranks"), one
 #                     update thread each; actor i feeds rank i mod N, so M >= N. Rank 0 keeps the
 #                     run (metrics.csv, checkpoints, export/); rank r logs to learner-rank-r.log.
+#                     With at least N CPUs, rank r's update thread gets the r-th of them
+#                     (cotrain-learner --rank-cpu; docs/cluster.md, "Ranks on one host").
+#   --no-pin          leave the ranks' threads to the scheduler instead
 #   --resume RUN_DIR  continue the run in RUN_DIR from its newest loadable checkpoint (the learner
 #                     exits 1 with a message when there is none); give the same --steps/--config.
 # Defaults (measured on 2 cores, docs/performance.md): 1 learner, 1 actor with the config's
-# train.num_envs env copies (64 in configs/default.yaml; 64 when the file does not set it).
+# train.num_envs env copies (128 in configs/default.yaml; 64 when the file does not set it).
 # Environment: COTRAIN_BUILD_DIR (default build), COTRAIN_SKIP_BUILD=1 to never build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,7 +27,8 @@ CONFIG=configs/default.yaml
 RUN_DIR=""
 SEED=""
 RESUME=0
-usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; }
+PIN=1
+usage() { sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) ACTORS=$2; shift 2 ;;
@@ -36,6 +40,7 @@ while [ $# -gt 0 ]; do
     --seed) SEED=$2; shift 2 ;;
     --resume) [ $# -ge 2 ] || { echo "train.sh: --resume needs RUN_DIR" >&2; exit 2; }
               RUN_DIR=$2; RESUME=1; shift 2 ;;
+    --no-pin) PIN=0; shift ;;
     -h|--help) usage; exit 0 ;;
     *) echo "train.sh: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
   esac
@@ -103,6 +108,12 @@ print(" ".join(str(s.getsockname()[1]) for s in socks))' "$LEARNERS")"
 mkdir -p "$RUN_DIR"
 ADDR=127.0.0.1:${PORTS[0]}
 RENDEZVOUS=127.0.0.1:${PORTS[$LEARNERS]}
+# The CPUs this script may use (a container's or taskset's share, not the machine's), ascending.
+read -r -a CPUS <<< "$(/usr/bin/python3 -S -c 'import os; print(" ".join(map(str, sorted(os.sched_getaffinity(0)))))')"
+RANK_CPU=()  # rank r's --rank-cpu, when every rank gets a CPU of its own
+if [ "$LEARNERS" -gt 1 ] && [ "$PIN" = 1 ] && [ "${#CPUS[@]}" -ge "$LEARNERS" ]; then
+  RANK_CPU=("${CPUS[@]:0:$LEARNERS}")
+fi
 
 PIDS=()
 LEARNER_PID=""
@@ -152,6 +163,12 @@ if [ "$LEARNERS" -gt 1 ]; then
   LEARNER_ARGS+=(--world-size "$LEARNERS" --rendezvous "$RENDEZVOUS" --threads 1)
   RANK_ARGS=(--rank 0)
   echo "train.sh: $LEARNERS learner ranks on ports ${PORTS[*]:0:$LEARNERS}, rendezvous $RENDEZVOUS"
+  if [ "${#RANK_CPU[@]}" -gt 0 ]; then
+    RANK_ARGS+=(--rank-cpu "${RANK_CPU[0]}")
+    echo "train.sh: the ranks' update threads on CPUs ${RANK_CPU[*]} (rank 0 first; --no-pin: anywhere)"
+  elif [ "$PIN" = 1 ]; then
+    echo "train.sh: $LEARNERS ranks on ${#CPUS[@]} CPUs: the ranks' threads run where the scheduler puts them"
+  fi
 fi
 echo "train.sh: learner on $ADDR, $ACTORS actor(s) x $ENVS envs, run dir $RUN_DIR${CONFIG:+, config $CONFIG}"
 START=$(date +%s%N)  # ns
@@ -170,7 +187,8 @@ PIDS+=("$LEARNER_PID")
 for r in $(seq 1 $((LEARNERS - 1))); do
   # Ranks 1.. keep no files of the run (rank 0 does): their run dirs stay empty.
   "$BIN/cotrain-learner" --listen "127.0.0.1:${PORTS[$r]}" --run-dir "$RUN_DIR/rank-$r" \
-    "${LEARNER_ARGS[@]}" --rank "$r" >> "$RUN_DIR/learner-rank-$r.log" 2>&1 &
+    "${LEARNER_ARGS[@]}" --rank "$r" ${RANK_CPU[$r]:+--rank-cpu "${RANK_CPU[$r]}"} \
+    >> "$RUN_DIR/learner-rank-$r.log" 2>&1 &
   RANK_PIDS+=("$!")
   PIDS+=("$!")
 done

@@ -322,6 +322,12 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     }
     group = std::move(*g);
     spdlog::info("learner rank {} of {}: group connected", o.group.rank, o.group.world_size);
+    if (o.group.cpu >= 0) {
+      spdlog::info(
+          "learner rank {} of {}: in each update, the thread of the agent still training runs "
+          "on CPU {} once the other agent is done (--rank-cpu)",
+          o.group.rank, o.group.world_size, o.group.cpu);
+    }
   }
   DriverOptions driver_options = MakeDriverOptions(o, group.get());
   if (metrics_server) {
@@ -438,6 +444,17 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     spdlog::info("learner rank {} of {}: {:.2f} s in the group's collectives, {:.2f} s training",
                  o.group.rank, o.group.world_size, driver.allreduce_seconds(),
                  driver.train_seconds());
+    const CoTrainer& t = driver.trainer();
+    if (o.group.cpu >= 0) {
+      spdlog::info(
+          "learner rank {} of {}: {} of {} updates moved their last agent's thread to "
+          "CPU {}",
+          o.group.rank, o.group.world_size, t.pinned_updates(), summary.iterations, o.group.cpu);
+    }
+    if (!t.pin_error().ok()) {
+      spdlog::warn("learner rank {} of {}: --rank-cpu {}: {} (the updates ran where they were)",
+                   o.group.rank, o.group.world_size, o.group.cpu, t.pin_error().message());
+    }
   }
   if (summary_out) *summary_out = summary;
   return ok ? 0 : 1;

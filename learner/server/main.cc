@@ -3,7 +3,7 @@
 //                 [--tls-cert F --tls-key F] [--token-file F] [--insecure] [--health-addr H:P]
 //                 [--metrics-addr H:P]
 //                 [--world-size N --rank R --rendezvous HOST:PORT [--group-host H]
-//                  [--group-timeout S] [--verify-every K]]
+//                  [--group-timeout S] [--verify-every K] [--rank-cpu C]]
 // Serves cotrain.v1 to the actors and trains both agents; exits 0 at the step budget (after
 // exporting RUN_DIR/export/{observer,target}.pt) or on SIGINT/SIGTERM (after a checkpoint); 2 on
 // bad flags, config or security files (docs/service.md, "Security").
@@ -77,6 +77,12 @@ int Main(int argc, char** argv) {
       ->check(CLI::Range(1.0, 86400.0))
       ->capture_default_str()
       ->group("Learner ranks");
+  app.add_option("--rank-cpu", o.group.cpu,
+                 "ranks sharing a host: this rank's CPU, which in each update the thread of the "
+                 "agent still training keeps once the other agent is done (scripts/train.sh "
+                 "gives rank r the r-th CPU; default -1: none)")
+      ->check(CLI::Range(-1, 1 << 20))
+      ->group("Learner ranks");
   app.add_option("--verify-every", o.verify_every,
                  "iterations between checks that every rank holds the same weights (0: never)")
       ->check(CLI::Range(0, 1000000))
@@ -115,8 +121,10 @@ int Main(int argc, char** argv) {
               << std::endl;
     return 2;
   }
-  if (o.group.world_size == 1 && (o.group.rank != 0 || !o.group.rendezvous.empty())) {
-    std::cerr << "cotrain-learner: error: --rank and --rendezvous need --world-size >= 2"
+  if (o.group.world_size == 1 &&
+      (o.group.rank != 0 || !o.group.rendezvous.empty() || o.group.cpu != -1)) {
+    std::cerr << "cotrain-learner: error: --rank, --rendezvous and --rank-cpu need --world-size "
+                 ">= 2"
               << std::endl;
     return 2;
   }

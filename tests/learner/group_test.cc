@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "actor/sampler.h"
+#include "common/util/cpu_affinity.h"
 #include "learner/co_trainer.h"
 #include "learner/gloo_group.h"
 #include "learner/ppo.h"
@@ -71,6 +72,13 @@ TEST(LearnerGroup, BadOptionsNameTheFlag) {
   EXPECT_NE(ConnectLearnerGroup(o).status().message().find("not HOST:PORT"), std::string::npos);
   o.rendezvous = "localhost:70000";
   EXPECT_NE(ConnectLearnerGroup(o).status().message().find("1-65535"), std::string::npos);
+  o.rendezvous = "127.0.0.1:1";
+  o.cpu = AllowedCpus().back() + 1;  // a CPU this process may not use
+  const Status cpu = ConnectLearnerGroup(o).status();
+  EXPECT_EQ(cpu.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(cpu.message().find("--rank-cpu " + std::to_string(o.cpu) + " is not among the CPUs"),
+            std::string::npos)
+      << cpu.message();
 }
 
 TEST(LearnerGroup, RanksThatStartBeforeRankZeroMeetItWhenItComes) {
@@ -323,13 +331,19 @@ std::vector<Fragment> Sample(const Config& cfg, uint64_t seed, int fragments,
 // *trained: rank 0's trained weights, both agents'.
 // minibatch: ppo.sgd_minibatch_size (from 2 * AgentLearner::kMinHalfRows on, halved).
 // world: ranks; rank r samples 1 fragment per batch when r is even, 2 when odd.
+// pin: rank r gets the (r mod n)-th of the n CPUs this test may use as its LearnerGroup::cpu.
 void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vector<float>* trained,
-                                          int world = 2) {
+                                          int world = 2, bool pin = false) {
   Config cfg = SmallConfig();
   cfg.train.num_threads = threads;
   cfg.ppo.sgd_minibatch_size = minibatch;
   auto groups = LocalGroup(world);
   ASSERT_EQ(groups.size(), static_cast<size_t>(world));
+  const std::vector<int> cpus = AllowedCpus();
+  ASSERT_FALSE(cpus.empty());
+  if (pin) {
+    for (int r = 0; r < world; ++r) groups[r]->cpu = cpus[static_cast<size_t>(r) % cpus.size()];
+  }
   const auto fragments = [](int r) { return r % 2 == 0 ? 1 : 2; };
   int all_fragments = 0;
   for (int r = 0; r < world; ++r) all_fragments += fragments(r);
@@ -347,6 +361,7 @@ void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vecto
   OnEveryRank(world, [&](int r) { sync[r] = t[r]->SyncFromRankZero(); });
   for (int r = 0; r < world; ++r) ASSERT_TRUE(sync[r].ok()) << sync[r].message();
   std::vector<std::array<TrainReport, 3>> rep(static_cast<size_t>(world));
+  std::vector<std::vector<int>> cpus_after(static_cast<size_t>(world));
   OnEveryRank(world, [&](int r) {
     for (int it = 0; it < 3; ++it) {
       const PolicyWeights w = t[r]->Weights();
@@ -354,7 +369,15 @@ void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vecto
       const std::vector<Fragment> batch = Sample(cfg, 100 + 10 * r + it, fragments(r), &w);
       rep[r][it] = t[r]->Train(batch);
     }
+    cpus_after[r] = AllowedCpus();
   });
+  for (int r = 0; r < world; ++r) {
+    // With one thread per rank the agent that finishes last is moved in every update; the
+    // calling thread has all its CPUs back.
+    EXPECT_EQ(t[r]->pinned_updates(), pin && threads == 1 ? 3 : 0) << "rank " << r;
+    EXPECT_TRUE(t[r]->pin_error().ok()) << t[r]->pin_error().message();
+    EXPECT_EQ(cpus_after[r], cpus) << "rank " << r;
+  }
   const int64_t steps = static_cast<int64_t>(cfg.train.num_envs) * cfg.train.fragment_length;
   for (int r = 0; r < world; ++r) {
     for (int it = 0; it < 3; ++it) {
@@ -408,6 +431,14 @@ TEST(CoTrainerGroup, TwoRanksStayIdenticalAndCountBothBatches) {
 }
 
 // Three ranks: the sums must give every rank the same bits (a ring adds in a per-rank order).
+// Ranks sharing a host's CPUs (--rank-cpu): where a thread runs changes no bits.
+TEST(CoTrainerGroup, RanksGivenCpusOfTheirOwnTrainTheSameBits) {
+  std::vector<float> free, pinned;
+  RanksStayIdenticalAndCountAllBatches(1, SmallConfig().ppo.sgd_minibatch_size, &free);
+  RanksStayIdenticalAndCountAllBatches(1, SmallConfig().ppo.sgd_minibatch_size, &pinned, 2, true);
+  EXPECT_EQ(pinned, free);
+}
+
 TEST(CoTrainerGroup, ThreeRanksStayIdenticalAndCountAllBatches) {
   std::vector<float> trained;
   RanksStayIdenticalAndCountAllBatches(1, SmallConfig().ppo.sgd_minibatch_size, &trained, 3);

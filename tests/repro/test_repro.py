@@ -8,6 +8,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -416,6 +417,37 @@ class PipelineTest(unittest.TestCase):
             self.assertGreaterEqual(int(float(rows[-1]["env_steps"])), 16000)
             for agent in ("observer", "target"):
                 self.assertTrue(os.path.isfile(os.path.join(run, "export", agent + ".pt")), agent)
+
+    def test_train_sh_gives_two_ranks_a_cpu_each(self):
+        """With as many CPUs as ranks, rank r's last agent thread of each update runs on the r-th
+        CPU this script may use (cotrain-learner --rank-cpu); --no-pin leaves it to the
+        scheduler."""
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) < 2:
+            self.fail("this test needs 2 CPUs (train.sh pins only when every rank gets one)")
+        for pin in (True, False):
+            with tempfile.TemporaryDirectory() as d:
+                cfg, run, env = tiny_train_sh(d)
+                p = subprocess.run([os.path.join(ROOT, "scripts", "train.sh"), "--learners", "2",
+                                    "--actors", "2", "--steps", "4096", "--config", cfg,
+                                    "--run-dir", run] + ([] if pin else ["--no-pin"]),
+                                   capture_output=True, text=True, env=env, timeout=240)
+                logs = [open(os.path.join(run, name)).read()
+                        for name in ("learner.log", "learner-rank-1.log")]
+                self.assertEqual(p.returncode, 0, p.stdout + p.stderr + logs[0][-2000:])
+                said = "the ranks' update threads on CPUs %d %d" % (cpus[0], cpus[1])
+                self.assertEqual(said in p.stdout, pin, p.stdout)
+                for r in range(2):
+                    moved = re.search(r"learner rank %d of 2: (\d+) of (\d+) updates moved their "
+                                      r"last agent's thread to CPU %d" % (r, cpus[r]), logs[r])
+                    if pin:
+                        self.assertIsNotNone(moved, logs[r][-2000:])
+                        # Every update trains both agents here, so every one moves a thread.
+                        self.assertGreater(int(moved.group(1)), 0)
+                        self.assertEqual(moved.group(1), moved.group(2))
+                    else:
+                        self.assertIsNone(moved)
+                        self.assertNotIn("--rank-cpu", logs[r])
 
     def test_bad_arguments(self):
         sh = os.path.join(ROOT, "scripts", "reproduce.sh")
