@@ -322,7 +322,13 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     }
     group = std::move(*g);
     spdlog::info("learner rank {} of {}: group connected", o.group.rank, o.group.world_size);
-    if (o.group.cpu >= 0) {
+    if (o.group.cpu >= 0 && cfg.train.num_threads >= 2) {
+      // CoTrainer::Train: with two threads the agent done first helps the other instead.
+      spdlog::warn(
+          "learner rank {} of {}: --rank-cpu {} does nothing with train.num_threads {}: the "
+          "thread whose agent is done first computes half of the other agent's minibatches",
+          o.group.rank, o.group.world_size, o.group.cpu, cfg.train.num_threads);
+    } else if (o.group.cpu >= 0) {
       spdlog::info(
           "learner rank {} of {}: in each update, the thread of the agent still training runs "
           "on CPU {} once the other agent is done (--rank-cpu)",
@@ -445,7 +451,7 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
                  o.group.rank, o.group.world_size, driver.allreduce_seconds(),
                  driver.train_seconds());
     const CoTrainer& t = driver.trainer();
-    if (o.group.cpu >= 0) {
+    if (o.group.cpu >= 0 && cfg.train.num_threads < 2) {
       spdlog::info(
           "learner rank {} of {}: {} of {} updates moved their last agent's thread to "
           "CPU {}",
