@@ -106,10 +106,11 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     // rank's own CPU. Left to the scheduler, the ranks' threads of that agent, which wake each
     // other through their sockets at every minibatch, often shared one CPU while the other
     // idled (docs/cluster.md, "Ranks on one host").
-    const int cpu = group_ != nullptr && !help ? group_->cpu : -1;
+    const int cpu = pinned_cpu();
     std::mutex pin_mu;
     pthread_t threads[kNumAgents] = {pthread_self(), pthread_self()};  // guarded by pin_mu
     bool done[kNumAgents] = {false, false};                            // guarded by pin_mu
+    bool moved_caller = false;  // agent 0's thread, this one, was moved; guarded by pin_mu
     // A frozen agent's thread goes straight to helping (Serve of a closed slot returns at once).
     const auto train_then_help = [&](int a) {
       if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
@@ -120,6 +121,7 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
           const Status st = SetThreadCpus(threads[1 - a], {cpu});
           if (st.ok()) {
             ++pinned_updates_;
+            moved_caller = a == 1;
           } else if (pin_error_.ok()) {
             pin_error_ = st;
           }
@@ -138,8 +140,7 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
       starting.unlock();
       train_then_help(0);
       other.join();
-      if (cpu >= 0 && !cpus_.empty()) {
-        // This thread may have been the one moved; it goes on with the driver's work.
+      if (moved_caller) {  // it goes on with the driver's work, on the CPUs it had
         if (const Status st = SetThreadCpus(pthread_self(), cpus_); !st.ok() && pin_error_.ok()) {
           pin_error_ = st;
         }

@@ -72,7 +72,13 @@ class CoTrainer {
   // the CPUs it had at SetGroup back after each Train.
   void SetGroup(LearnerGroup* group);
   LearnerGroup* group() const { return group_; }
-  // Updates in which the last agent's thread was moved to group->cpu, and the first failure to
+  // The CPU the last agent's thread moves to in each update: group->cpu with one thread per
+  // rank; -1 without a group or CPU, and with train.num_threads >= 2, where the agent done first
+  // helps the other instead.
+  int pinned_cpu() const {
+    return group_ != nullptr && config_.train.num_threads < 2 ? group_->cpu : -1;
+  }
+  // Updates in which the last agent's thread was moved to pinned_cpu(), and the first failure to
   // move it (the update goes on where the thread was).
   int64_t pinned_updates() const { return pinned_updates_; }
   const Status& pin_error() const { return pin_error_; }

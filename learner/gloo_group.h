@@ -1,6 +1,6 @@
 // The learner ranks' group over Gloo (the collective library LibTorch's c10d uses), with the
 // rendezvous on LibTorch's c10d::TCPStore served by rank 0. Gloo's all-reduce algorithms are
-// called directly (the ring for two ranks, sending from the caller's buffer: TwoRankSum in
+// called directly (for two ranks one exchange straight from the caller's buffer, TwoRankSum in
 // gloo_group.cc; halving-doubling from three on: both give every rank the same bits), with their
 // TCP pairs in synchronous mode (the calling thread reads its socket; no polling thread): on this
 // machine ~60 us for a 64x64 agent's 9.5k gradients, where c10d::ProcessGroupGloo's queue takes
@@ -25,11 +25,8 @@ struct GroupOptions {
   // A collective that gets no answer from a peer within this long fails, and so does a
   // rendezvous in which not every rank showed up, s.
   double timeout_s = 120.0;
-  // --rank-cpu: ranks on one host give each rank a CPU of its own (scripts/train.sh does), and
-  // in each update the thread of the agent still training stays there once the other agent is
-  // done: left to the scheduler, the ranks' lockstep threads, which wake each other through
-  // their sockets, were often stacked on one CPU (docs/cluster.md, "Ranks on one host").
-  // One of the CPUs this process may use; -1: none.
+  // --rank-cpu, for ranks sharing a host (LearnerGroup::cpu): one of the CPUs this process may
+  // use; -1: none.
   int cpu = -1;
 };
 

@@ -322,18 +322,6 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     }
     group = std::move(*g);
     spdlog::info("learner rank {} of {}: group connected", o.group.rank, o.group.world_size);
-    if (o.group.cpu >= 0 && cfg.train.num_threads >= 2) {
-      // CoTrainer::Train: with two threads the agent done first helps the other instead.
-      spdlog::warn(
-          "learner rank {} of {}: --rank-cpu {} does nothing with train.num_threads {}: the "
-          "thread whose agent is done first computes half of the other agent's minibatches",
-          o.group.rank, o.group.world_size, o.group.cpu, cfg.train.num_threads);
-    } else if (o.group.cpu >= 0) {
-      spdlog::info(
-          "learner rank {} of {}: in each update, the thread of the agent still training runs "
-          "on CPU {} once the other agent is done (--rank-cpu)",
-          o.group.rank, o.group.world_size, o.group.cpu);
-    }
   }
   DriverOptions driver_options = MakeDriverOptions(o, group.get());
   if (metrics_server) {
@@ -346,6 +334,17 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
   }
   if (o.resume) {
     spdlog::info("{} env steps dropped for lag so far", source.dropped_steps());
+  }
+  if (const int cpu = driver.trainer().pinned_cpu(); cpu >= 0) {
+    spdlog::info(
+        "learner rank {} of {}: in each update, the thread of the agent still training runs on "
+        "CPU {} once the other agent is done (--rank-cpu)",
+        o.group.rank, o.group.world_size, cpu);
+  } else if (group && o.group.cpu >= 0) {
+    spdlog::warn(
+        "learner rank {} of {}: --rank-cpu {} does nothing with train.num_threads {}: the thread "
+        "whose agent is done first computes half of the other agent's minibatches",
+        o.group.rank, o.group.world_size, o.group.cpu, cfg.train.num_threads);
   }
   int port = 0;
   std::unique_ptr<grpc::Server> server =
@@ -451,11 +450,11 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
                  o.group.rank, o.group.world_size, driver.allreduce_seconds(),
                  driver.train_seconds());
     const CoTrainer& t = driver.trainer();
-    if (o.group.cpu >= 0 && cfg.train.num_threads < 2) {
+    if (t.pinned_cpu() >= 0) {
       spdlog::info(
           "learner rank {} of {}: {} of {} updates moved their last agent's thread to "
           "CPU {}",
-          o.group.rank, o.group.world_size, t.pinned_updates(), summary.iterations, o.group.cpu);
+          o.group.rank, o.group.world_size, t.pinned_updates(), summary.iterations, t.pinned_cpu());
     }
     if (!t.pin_error().ok()) {
       spdlog::warn("learner rank {} of {}: --rank-cpu {}: {} (the updates ran where they were)",

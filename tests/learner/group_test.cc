@@ -375,6 +375,7 @@ void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vecto
     // With one thread per rank the agent that finishes last is moved in every update; the
     // calling thread has all its CPUs back.
     EXPECT_EQ(t[r]->pinned_updates(), pin && threads == 1 ? 3 : 0) << "rank " << r;
+    EXPECT_EQ(t[r]->pinned_cpu(), pin && threads == 1 ? groups[r]->cpu : -1) << "rank " << r;
     EXPECT_TRUE(t[r]->pin_error().ok()) << t[r]->pin_error().message();
     EXPECT_EQ(cpus_after[r], cpus) << "rank " << r;
   }
