@@ -5,7 +5,12 @@
 #   2. per run the cross-play matrix observers {co-trained, p, random} x targets {co-trained, p,
 #      random} with `cotrain eval --format json` (fixed seed, N episodes per cell);
 #   3. generalisation: every run's co-trained observer and the P-controller observer against every
-#      run's co-trained target (OUT/crossrun.json, --cross-episodes per cell);
+#      run's co-trained target and the P-controller target (OUT/crossrun.json, --cross-episodes per
+#      cell): the adversary measure against observers a target never trained with;
+#   3b. exploitability: per run, --exploit-seeds best responses of --exploit-steps steps each
+#      (`cotrain exploit`, trained with --exploit-config): targets trained against the frozen
+#      observer (OUT/runs/run-K/exploit-observer/) and observers trained against the frozen target
+#      (.../exploit-target/); the same for the P-controller observer and target (OUT/exploit-p-*);
 #   4. Tables 1-3 (OUT/table{1,2,3}.md, OUT/results.json) by scripts/repro_aggregate.py, the
 #      sweep table (OUT/summary.md: wins over the P-controller per target, the adversary ratio,
 #      critics' explained variance, the cross-run table) by scripts/sweep_table.py, the
@@ -35,6 +40,12 @@ Usage: scripts/reproduce.sh --runs R --steps S --out DIR [options]
   --trainer T       auto | service | local (default auto: service when scripts/train.sh works)
   --eval-seed K     base seed of the evaluation episodes (default 1000003; episode i = K + i)
   --seed-base B     run k is trained with seed B + k (default 0: seeds 1..R)
+  --exploit-steps S env steps of each best response (default 4000000; 0 = no best responses)
+  --exploit-seeds B best responses per run and side (default 2; seeds --exploit-seed .. + B - 1)
+  --exploit-seed K  training seed of the first best response (default 101)
+  --exploit-config FILE  config the best responses train with (default: configs/default.yaml, so
+                    that every candidate of a sweep meets the same attacker)
+  --exploit-sides L observer,target (default), observer or target: whose best responses to train
   --curve-episodes M  when a run's metrics.csv has no eval_* columns (trainer without periodic
                     evaluation), evaluate each of its checkpoints with M episodes per observer for
                     the training curve (scripts/repro_curve.py; default 10, 0 = off)
@@ -47,6 +58,8 @@ die() { echo "reproduce: $*" >&2; exit 2; }
 RUNS="" STEPS="" OUT="" CONFIG="$ROOT/configs/default.yaml" EPISODES=50 JOBS="" TRAINER=auto
 CROSS_EPISODES=""
 EVAL_SEED=1000003 SEED_BASE=0 CURVE_EPISODES=10
+EXPLOIT_STEPS=4000000 EXPLOIT_SEEDS=2 EXPLOIT_SEED=101 EXPLOIT_CONFIG="$ROOT/configs/default.yaml"
+EXPLOIT_SIDES=observer,target
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --runs) RUNS="${2:-}"; shift 2 ;;
@@ -60,6 +73,11 @@ while [[ $# -gt 0 ]]; do
     --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
     --seed-base) SEED_BASE="${2:-}"; shift 2 ;;
     --curve-episodes) CURVE_EPISODES="${2:-}"; shift 2 ;;
+    --exploit-steps) EXPLOIT_STEPS="${2:-}"; shift 2 ;;
+    --exploit-seeds) EXPLOIT_SEEDS="${2:-}"; shift 2 ;;
+    --exploit-seed) EXPLOIT_SEED="${2:-}"; shift 2 ;;
+    --exploit-config) EXPLOIT_CONFIG="${2:-}"; shift 2 ;;
+    --exploit-sides) EXPLOIT_SIDES="${2:-}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument '$1'" ;;
   esac
@@ -75,7 +93,18 @@ isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVA
 isint "$SEED_BASE" || die "--seed-base must be a non-negative integer, got '$SEED_BASE'"
 isint "$CURVE_EPISODES" || die "--curve-episodes must be a non-negative integer, got '$CURVE_EPISODES'"
 [[ -z "$JOBS" ]] || { isint "$JOBS" && (( JOBS >= 1 )); } || die "--jobs must be a positive integer, got '$JOBS'"
+isint "$EXPLOIT_STEPS" || die "--exploit-steps must be a non-negative integer, got '$EXPLOIT_STEPS'"
+isint "$EXPLOIT_SEEDS" && (( EXPLOIT_SEEDS >= 1 )) || die "--exploit-seeds must be a positive integer, got '$EXPLOIT_SEEDS'"
+isint "$EXPLOIT_SEED" || die "--exploit-seed must be a non-negative integer, got '$EXPLOIT_SEED'"
+case "$EXPLOIT_SIDES" in
+  observer|target|observer,target|target,observer) ;;
+  *) die "--exploit-sides must be observer, target or observer,target, got '$EXPLOIT_SIDES'" ;;
+esac
 [[ -f "$CONFIG" ]] || die "config file '$CONFIG' not found"
+if (( EXPLOIT_STEPS > 0 )); then
+  [[ -f "$EXPLOIT_CONFIG" ]] || die "--exploit-config: file '$EXPLOIT_CONFIG' not found"
+  EXPLOIT_CONFIG="$(cd "$(dirname "$EXPLOIT_CONFIG")" && pwd)/$(basename "$EXPLOIT_CONFIG")"
+fi
 CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
 [[ -x "$BIN/cotrain" ]] || die "$BIN/cotrain not found (build first: scripts/build.sh, or set COTRAIN_BIN)"
 mkdir -p "$OUT/runs"
@@ -214,14 +243,15 @@ if (( CROSS_EPISODES > 0 && RUNS >= 2 )); then
   observers="" targets=""
   for (( k = 1; k <= RUNS; k++ )); do
     observers+="ts:$(run_dir "$k")/export/observer.pt,"
-    targets+="${targets:+,}ts:$(run_dir "$k")/export/target.pt"
+    targets+="ts:$(run_dir "$k")/export/target.pt,"
   done
   observers+="p"
-  key="runs=$RUNS episodes=$CROSS_EPISODES seed=$EVAL_SEED"
+  targets+="p"
+  key="runs=$RUNS episodes=$CROSS_EPISODES seed=$EVAL_SEED targets=runs+p"
   if [[ -s "$OUT/crossrun.json" && "$(cat "$OUT/crossrun.key" 2>/dev/null)" == "$key" ]]; then
     echo "reproduce: cross-run table already done, skipped"
   else
-    echo "reproduce: [$(elapsed)] cross-run table: $(( RUNS + 1 )) observers x $RUNS targets," \
+    echo "reproduce: [$(elapsed)] cross-run table: $(( RUNS + 1 )) observers x $(( RUNS + 1 )) targets," \
          "$CROSS_EPISODES episodes per cell"
     "$BIN/cotrain" eval --config "$CONFIG" --format json --episodes "$CROSS_EPISODES" \
       --seed "$EVAL_SEED" --observer "$observers" --target "$targets" > "$OUT/crossrun.json.tmp" ||
@@ -229,6 +259,86 @@ if (( CROSS_EPISODES > 0 && RUNS >= 2 )); then
     mv "$OUT/crossrun.json.tmp" "$OUT/crossrun.json"
     printf '%s\n' "$key" > "$OUT/crossrun.key"
   fi
+fi
+# 3b. Best responses: per run and side, `cotrain exploit` trains EXPLOIT_SEEDS fresh opponents
+# against the frozen policy; the P-controller gets the same budget once. Each exploit runs on one
+# thread (the same bits as two, docs/training.md), nproc of them at a time. A directory whose
+# exploit.json and exploit.key match these parameters is skipped; any other is redone.
+if (( EXPLOIT_STEPS > 0 )); then
+  EX_CFG="$OUT/exploit-config.yaml"
+  "$PY" - "$EXPLOIT_CONFIG" "$EX_CFG" <<'EOF' || die "cannot prepare the exploit config"
+import sys, yaml
+src, dst = sys.argv[1:3]
+with open(src) as f:
+    doc = yaml.safe_load(f) or {}
+doc.setdefault("train", {})["num_threads"] = 1
+text = "# generated by scripts/reproduce.sh from %s\n" % src + yaml.safe_dump(doc, sort_keys=False)
+try:
+    with open(dst) as f:
+        if f.read() == text:
+            sys.exit(0)
+except OSError:
+    pass
+with open(dst, "w") as f:
+    f.write(text)
+EOF
+  EX_KEY="steps=$EXPLOIT_STEPS seeds=$EXPLOIT_SEEDS seed=$EXPLOIT_SEED episodes=$EPISODES eval-seed=$EVAL_SEED config-sha256=$(sha256sum "$EX_CFG" | cut -d' ' -f1)"
+  ex_todo=()  # "DIR|--observer|SPEC"
+  add_exploit() {  # dir flag spec
+    if [[ -s "$1/exploit.json" && "$(cat "$1/exploit.key" 2>/dev/null)" == "$EX_KEY" ]]; then return; fi
+    ex_todo+=("$1|$2|$3")
+  }
+  for side in ${EXPLOIT_SIDES//,/ }; do
+    add_exploit "$OUT/exploit-p-$side" "--$side" p
+    for (( k = 1; k <= RUNS; k++ )); do
+      add_exploit "$(run_dir "$k")/exploit-$side" "--$side" "ts:$(run_dir "$k")/export/$side.pt"
+    done
+  done
+  EX_JOBS=$(nproc)
+  echo "reproduce: [$(elapsed)] best responses: ${#ex_todo[@]} exploit runs to do ($EXPLOIT_SEEDS x" \
+       "$EXPLOIT_STEPS steps each, sides $EXPLOIT_SIDES, $EX_JOBS at a time, config $EXPLOIT_CONFIG)"
+  exploit_one() {  # dir flag spec; output to dir.log
+    local dir="$1"
+    rm -rf "$dir"
+    "$BIN/cotrain" exploit "$2" "$3" --steps "$EXPLOIT_STEPS" --seeds "$EXPLOIT_SEEDS" \
+      --seed "$EXPLOIT_SEED" --config "$EX_CFG" --out "$dir" --episodes "$EPISODES" \
+      --eval-seed "$EVAL_SEED" > "$dir.log" 2>&1 || return 1
+    printf '%s\n' "$EX_KEY" > "$dir/exploit.key"
+  }
+  declare -A EXP=()
+  ex_failed=0
+  ex_reap() {  # waits for one exploit run to finish
+    local i item
+    while true; do
+      for i in "${!EXP[@]}"; do
+        if ! kill -0 "${EXP[$i]}" 2>/dev/null; then
+          item="${ex_todo[$i]}"
+          if wait "${EXP[$i]}"; then
+            echo "reproduce: [$(elapsed)] best responses done: ${item%%|*}"
+          else
+            echo "reproduce: [$(elapsed)] best responses FAILED: ${item%%|*}, see ${item%%|*}.log:" >&2
+            tail -n 5 "${item%%|*}.log" >&2 || true
+            ex_failed=1
+          fi
+          unset "EXP[$i]"
+          return
+        fi
+      done
+      sleep 1
+    done
+  }
+  trap 'for p in "${EXP[@]}"; do kill "$p" 2>/dev/null || true; done' EXIT INT TERM
+  for i in "${!ex_todo[@]}"; do
+    while (( ${#EXP[@]} >= EX_JOBS )); do ex_reap; done
+    (( ex_failed == 0 )) || break
+    IFS='|' read -r dir flag spec <<< "${ex_todo[$i]}"
+    mkdir -p "$(dirname "$dir")"
+    ( exploit_one "$dir" "$flag" "$spec" ) &
+    EXP[$i]=$!
+  done
+  while (( ${#EXP[@]} > 0 )); do ex_reap; done
+  trap - EXIT INT TERM
+  (( ex_failed == 0 )) || die "best responses failed; rerun the same command to resume"
 fi
 # Training curve of the baselines against the co-trained target: from the eval_* columns of
 # metrics.csv (PeriodicEvaluator), else post-hoc from the run's checkpoints.

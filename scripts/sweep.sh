@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Compares training configs over many seeds: for each config, scripts/reproduce.sh trains R runs
 # (seeds first-seed .. first-seed + R - 1), plays each run's cross-play matrix and the cross-run
-# table, and scripts/sweep_table.py writes one table per config and a comparison (OUT/summary.md).
+# table, trains best responses against each run's observer and target (exploitability), and
+# scripts/sweep_table.py writes one table per config and a comparison ranked by the observer's
+# worst case (OUT/summary.md).
 # Resumable: rerun the same command and finished runs and evaluations are skipped, interrupted
 # runs resume from their latest checkpoint.
 set -euo pipefail
@@ -27,6 +29,12 @@ Usage: scripts/sweep.sh --configs A.yaml[,B.yaml...] --seeds R --steps S --out D
   --episodes N        episodes per cell of each run's 3 x 3 matrix (default 100)
   --cross-episodes N  episodes per cell of the cross-run table (default 50)
   --eval-seed K       base seed of the evaluation episodes (default 1000003)
+  --exploit-steps S   env steps of each best response (default 4000000; 0 = none)
+  --exploit-seeds B   best responses per run and side (default 2)
+  --exploit-seed K    training seed of the first best response (default 101)
+  --exploit-config F  config the best responses of every candidate train with (default
+                      configs/default.yaml: the same attacker for every candidate)
+  --exploit-sides L   observer,target (default), observer or target
   --k8s-job FILE      train nothing here: write FILE, a Kubernetes Indexed Job with one training
                       run per index (and a ConfigMap of the configs), results to a volume in this
                       layout; then rerun the same command without --k8s-job, --out on that volume,
@@ -42,6 +50,7 @@ die() { echo "sweep: $*" >&2; exit 2; }
 
 CONFIGS="" SEEDS="" STEPS="" OUT="" FIRST_SEED=1 TRAINER=local JOBS="" EPISODES=100
 CROSS_EPISODES=50 EVAL_SEED=1000003
+EXPLOIT_ARGS=()
 K8S_JOB="" K8S_NAME=cotrain-sweep K8S_CLAIM=cotrain-sweep-results K8S_NS=cotrain K8S_PAR=16
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -55,6 +64,9 @@ while [[ $# -gt 0 ]]; do
     --episodes) EPISODES="${2:-}"; shift 2 ;;
     --cross-episodes) CROSS_EPISODES="${2:-}"; shift 2 ;;
     --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
+    --exploit-steps|--exploit-seeds|--exploit-seed|--exploit-config|--exploit-sides)
+      [[ $# -ge 2 ]] || die "$1 needs a value"
+      EXPLOIT_ARGS+=("$1" "$2"); shift 2 ;;
     --k8s-job) K8S_JOB="${2:-}"; shift 2 ;;
     --k8s-name) K8S_NAME="${2:-}"; shift 2 ;;
     --k8s-claim) K8S_CLAIM="${2:-}"; shift 2 ;;
@@ -154,7 +166,7 @@ for name in "${NAMES[@]}"; do
   echo "sweep: [$(( $(date +%s) - T0 ))s] config $name (${SEEN[$name]})"
   "$ROOT/scripts/reproduce.sh" --runs "$SEEDS" --steps "$STEPS" --out "$OUT/$name" --config "$cfg" \
     --trainer "$TRAINER" --jobs "$JOBS" --episodes "$EPISODES" --cross-episodes "$CROSS_EPISODES" \
-    --eval-seed "$EVAL_SEED" --seed-base $(( FIRST_SEED - 1 )) --curve-episodes 0 \
+    --eval-seed "$EVAL_SEED" --seed-base $(( FIRST_SEED - 1 )) --curve-episodes 0 "${EXPLOIT_ARGS[@]}" \
     > "$OUT/$name/reproduce.log" 2>&1 ||
     { tail -n 20 "$OUT/$name/reproduce.log" >&2; die "config $name failed (log: $OUT/$name/reproduce.log); rerun to resume"; }
   dirs+=("$OUT/$name")

@@ -9,8 +9,16 @@ run's metrics.csv, and reports:
   * in how many runs the co-trained observer beats the P-controller observer, in return and in OSPA,
     against the co-trained (its own partner), P-controller and random targets;
   * those cells' means with 2 sigma over runs (sigma with ddof = 0, as everywhere in cotrain);
-  * the adversary ratio: the P-controller observer's return against the run's co-trained target
-    over its return against the P-controller target (the paper: 46.9 / 130.9 = 0.36);
+  * the P-observer ratio: the P-controller observer's return against the run's co-trained target
+    over its return against the P-controller target (the paper's adversary measure, 46.9 / 130.9 =
+    0.36; with pool.fixed_observers [p] it scores the target against its own training partner);
+  * the adversary against unseen observers: each run's co-trained target against the *other* runs'
+    co-trained observers (which it never trained against), each pair's return over that observer's
+    return against the P-controller target (crossrun.json), mean over pairs;
+  * exploitability (when the runs have best responses, scripts/reproduce.sh --exploit-steps): per
+    run the observer's worst case (its lowest return over the best-response targets trained
+    against it) and mean, the same for the P-controller observer under the same budget; and the
+    target's: the highest return a best-response observer trained against it reaches;
   * each agent's critic: explained variance, mean of the last 20 iterations of metrics.csv;
   * generalisation: each run's observer against the *other* runs' co-trained targets, pair by pair
     against the P-controller observer on the same targets.
@@ -32,7 +40,63 @@ TARGET_LABELS = {"cotrained": "co-trained (own partner)", "p": "P-controller", "
 LAST_ITERATIONS = 20
 # The issue's bars for the default config ("Done when").
 BARS = {"critic_ev": 0.2, "critic_runs": 0.9, "beats_p_runs": 0.9, "random_return": 150.0,
-        "adversary_ratio": 0.5, "generalisation_pairs": 0.9}
+        "adversary_ratio": 0.5, "generalisation_pairs": 0.95, "worst_case": 150.0,
+        "worst_case_runs": 0.9, "worst_case_median": 250.0, "unseen_adversary": 0.6}
+
+
+def median(values):
+    values = sorted(v for v in values if v is not None and not math.isnan(v))
+    if not values:
+        return float("nan")
+    n = len(values)
+    return values[n // 2] if n % 2 else 0.5 * (values[n // 2 - 1] + values[n // 2])
+
+
+def read_exploit(directory):
+    """An `cotrain exploit` output directory -> {"returns": [observer return per best response],
+    "min", "max", "mean"}, or None when it has no exploit.json."""
+    path = os.path.join(directory, "exploit.json")
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        j = json.load(f)
+    returns = [r["observer_return"]["mean"] for r in j["best_response"]["runs"]]
+    return {"returns": returns, "min": min(returns), "max": max(returns),
+            "mean": sum(returns) / len(returns), "steps": j["steps"], "seeds": j["seeds"]}
+
+
+def exploitability(directory, runs):
+    """Best responses of every run (runs/run-K/exploit-{observer,target}) and of the
+    P-controller (exploit-p-{observer,target}); None when no run has any."""
+    out = {}
+    for side in ("observer", "target"):
+        per = {r: read_exploit(os.path.join(directory, "runs", r, "exploit-" + side)) for r in runs}
+        have = {r: e for r, e in per.items() if e}
+        if not have:
+            continue
+        p = read_exploit(os.path.join(directory, "exploit-p-" + side))
+        if side == "observer":
+            # The observer's worst case: its lowest return over the best responses.
+            worst = {r: e["min"] for r, e in have.items()}
+            out[side] = {"worst_per_run": worst, "mean_per_run": {r: e["mean"] for r, e in have.items()},
+                         "worst_median": median(list(worst.values())),
+                         "worst_mean": mean_2sigma(list(worst.values())),
+                         "runs_at_least": sum(v >= BARS["worst_case"] for v in worst.values()),
+                         "runs": len(have), "p_worst": p["min"] if p else None,
+                         "p_mean": p["mean"] if p else None,
+                         "steps": next(iter(have.values()))["steps"],
+                         "seeds": len(next(iter(have.values()))["seeds"])}
+        else:
+            # The target's worst case: the highest return an observer trained against it reaches.
+            worst = {r: e["max"] for r, e in have.items()}
+            out[side] = {"worst_per_run": worst, "mean_per_run": {r: e["mean"] for r, e in have.items()},
+                         "worst_median": median(list(worst.values())),
+                         "worst_mean": mean_2sigma(list(worst.values())),
+                         "runs": len(have), "p_worst": p["max"] if p else None,
+                         "p_mean": p["mean"] if p else None,
+                         "steps": next(iter(have.values()))["steps"],
+                         "seeds": len(next(iter(have.values()))["seeds"])}
+    return out or None
 
 
 def mean_2sigma(values):
@@ -106,6 +170,7 @@ def summarize(directory):
     s["critic_ev"] = evs
     cross_path = os.path.join(directory, "crossrun.json")
     s["generalisation"] = None
+    s["unseen_adversary"] = None
     if os.path.exists(cross_path):
         with open(cross_path) as f:
             cross = json.load(f)
@@ -130,6 +195,20 @@ def summarize(directory):
         s["generalisation"] = {"pairs": pairs, "won_return": won_return, "won_ospa": won_ospa,
                                "co_return": mean_2sigma(co_r), "p_return": mean_2sigma(p_r),
                                "wins_per_run": per_run, "episodes": cross["cells"][0]["episodes"]}
+        # The adversary against observers it never trained with: target j against observer i != j,
+        # relative to observer i against the P-controller target (both from this table).
+        ratios, per_target = [], {}
+        for j in runs:
+            rs = [m[(j, i)]["return_mean"] / m[("p", i)]["return_mean"] for i in runs
+                  if i != j and (j, i) in m and ("p", i) in m and m[("p", i)]["return_mean"] > 0]
+            if rs:
+                per_target[j] = sum(rs) / len(rs)
+                ratios += rs
+        s["unseen_adversary"] = None
+        if ratios:
+            s["unseen_adversary"] = {"ratio": mean_2sigma(ratios), "pairs": len(ratios),
+                                     "per_target": per_target}
+    s["exploitability"] = exploitability(directory, runs)
     return s
 
 
@@ -160,7 +239,31 @@ def summary_md(s, name=None):
     ev = s["critic_ev"]
     lines.append("- runs in which the co-trained observer beats the P observer against all three "
                  "targets in return and OSPA: **%d/%d**" % (s["beats_all"], n))
-    lines.append("- adversary ratio (P observer vs co-trained target / vs P target): %s per run, "
+    ex = s.get("exploitability") or {}
+    if "observer" in ex:
+        e = ex["observer"]
+        lines.append("- **observer's worst case** (lowest return over %d best-response targets of %d "
+                     "steps each): median **%.1f**, mean %s, runs >= %.0f: **%d/%d**; per run %s; "
+                     "the P-controller observer under the same budget: %s" % (
+                         e["seeds"], e["steps"], e["worst_median"], fmt_ms(e["worst_mean"]),
+                         BARS["worst_case"], e["runs_at_least"], e["runs"],
+                         " / ".join("%.1f" % e["worst_per_run"][r] for r in s["runs"]
+                                    if r in e["worst_per_run"]),
+                         "%.1f" % e["p_worst"] if e["p_worst"] is not None else "not measured"))
+    if "target" in ex:
+        e = ex["target"]
+        lines.append("- target's worst case (highest return of %d best-response observers of %d steps "
+                     "each against it; lower is a stronger target): median %.1f, mean %s; the "
+                     "P-controller target under the same budget: %s" % (
+                         e["seeds"], e["steps"], e["worst_median"], fmt_ms(e["worst_mean"]),
+                         "%.1f" % e["p_worst"] if e["p_worst"] is not None else "not measured"))
+    ua = s.get("unseen_adversary")
+    if ua:
+        lines.append("- **adversary against unseen observers** (co-trained target j vs observer i != j, "
+                     "over observer i vs the P target; %d pairs): **%s** (goal <= %.1f)" % (
+                         ua["pairs"], fmt_ms(ua["ratio"], 2), BARS["unseen_adversary"]))
+    lines.append("- P-observer ratio (P observer vs co-trained target / vs P target; the paper's "
+                 "measure, a training partner's score when pool.fixed_observers has p): %s per run, "
                  "%.2f of the means; runs <= %.1f: %d/%d" % (
                      fmt_ms(s["adversary_ratio"], 2), s["adversary_ratio_of_means"],
                      BARS["adversary_ratio"],
@@ -178,24 +281,41 @@ def summary_md(s, name=None):
 
 def comparison_md(summaries):
     lines = ["## Comparison", "",
-             "Runs out of R in which the co-trained observer beats the P-controller observer (return / "
-             "OSPA) against each target; generalisation = pairs (observer of run i, co-trained target of "
-             "run j != i) won on return; critic EV = runs with explained variance >= 0.2 (last 20 "
-             "iterations).", "",
-             "| config | R | own target | P target | random target | all three | random-target return "
-             "| other runs' targets | adversary ratio | critic EV obs / tgt |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for name, s in summaries:
+             "Ranked by the observer's worst case (median over runs of its lowest return against "
+             "best-response targets; runs >= %.0f in brackets). Runs out of R in which the co-trained "
+             "observer beats the P-controller observer (return / OSPA) against each target; "
+             "generalisation = pairs (observer of run i, co-trained target of run j != i) won on "
+             "return; unseen adversary = co-trained targets against other runs' observers, over those "
+             "observers against the P target; P-observer ratio = the P observer against the "
+             "co-trained target over against the P target; critic EV = runs with explained variance "
+             ">= 0.2 (last 20 iterations)." % BARS["worst_case"], "",
+             "| config | R | observer worst case | target worst case | own target | P target | "
+             "random target | all three | random-target return | other runs' targets | "
+             "unseen adversary | P-observer ratio | critic EV obs / tgt |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def rank_key(item):
+        ex = item[1].get("exploitability") or {}
+        w = ex.get("observer", {}).get("worst_median", float("nan"))
+        return -w if not math.isnan(w) else float("inf")
+
+    for name, s in sorted(summaries, key=rank_key):
         n = len(s["runs"])
         c = s["cells"]
         g = s["generalisation"]
         gen = "%d/%d (%.0f%%)" % (g["won_return"], g["pairs"], 100.0 * g["won_return"] / g["pairs"]) \
             if g and g["pairs"] else "-"
         ev = s["critic_ev"]
-        lines.append("| %s | %d | %d/%d | %d/%d | %d/%d | %d | %.1f | %s | %.2f | %d / %d |" % (
-            name, n, c["cotrained"]["beats_return"], c["cotrained"]["beats_ospa"],
+        ex = s.get("exploitability") or {}
+        ow = "%.1f (%d/%d)" % (ex["observer"]["worst_median"], ex["observer"]["runs_at_least"],
+                               ex["observer"]["runs"]) if "observer" in ex else "-"
+        tw = "%.1f" % ex["target"]["worst_median"] if "target" in ex else "-"
+        ua = s.get("unseen_adversary")
+        uas = "%.2f" % ua["ratio"][0] if ua else "-"
+        lines.append("| %s | %d | %s | %s | %d/%d | %d/%d | %d/%d | %d | %.1f | %s | %s | %.2f | %d / %d |" % (
+            name, n, ow, tw, c["cotrained"]["beats_return"], c["cotrained"]["beats_ospa"],
             c["p"]["beats_return"], c["p"]["beats_ospa"], c["random"]["beats_return"],
-            c["random"]["beats_ospa"], s["beats_all"], c["random"]["co_return"][0], gen,
+            c["random"]["beats_ospa"], s["beats_all"], c["random"]["co_return"][0], gen, uas,
             s["adversary_ratio_of_means"], ev["observer"]["runs_at_least"],
             ev["target"]["runs_at_least"]))
     lines.append("")

@@ -282,7 +282,8 @@ class PipelineTest(unittest.TestCase):
             out = os.path.join(d, "r")
             cmd = [os.path.join(ROOT, "scripts", "reproduce.sh"), "--runs", "2", "--steps", "2048",
                    "--out", out, "--config", cfg, "--episodes", "3", "--trainer", "local",
-                   "--curve-episodes", "2"]
+                   "--curve-episodes", "2", "--exploit-steps", "512", "--exploit-seeds", "2",
+                   "--exploit-config", cfg, "--exploit-sides", "observer"]
             env = dict(os.environ, COTRAIN_BIN=cotrain_bin())
             p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
             self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
@@ -319,6 +320,21 @@ class PipelineTest(unittest.TestCase):
                         lines = f.read().splitlines()
                     self.assertTrue(lines[0].startswith("iteration,env_steps,eval_cotrained_return"))
                     self.assertGreaterEqual(len(lines), 2)
+            # Best responses: two per run against its observer, two against the P-controller;
+            # none against the targets (--exploit-sides observer).
+            for where in ("runs/run-1", "runs/run-2", "."):
+                ed = os.path.join(out, where, "exploit-p-observer" if where == "." else
+                                  "exploit-observer")
+                with open(os.path.join(ed, "exploit.json")) as f:
+                    ej = json.load(f)
+                self.assertEqual((ej["steps"], ej["seeds"], ej["frozen_agent"]),
+                                 (512, [101, 102], "observer"))
+                self.assertFalse(os.path.exists(os.path.join(out, where, "exploit-target")))
+            with open(os.path.join(out, "summary.json")) as f:
+                sj = json.load(f)
+            worst = sj["exploitability"]["observer"]["worst_per_run"]
+            self.assertEqual(sorted(worst), ["run-1", "run-2"])
+            self.assertNotIn("target", sj["exploitability"])
             # Rerun: everything is skipped, same tables.
             with open(os.path.join(out, "table1.md")) as f:
                 before = f.read()
@@ -326,6 +342,7 @@ class PipelineTest(unittest.TestCase):
             self.assertEqual(p2.returncode, 0, p2.stdout + p2.stderr)
             self.assertIn("run-2 already trained, skipped", p2.stdout)
             self.assertIn("cross-play already done, skipped", p2.stdout)
+            self.assertIn("best responses: 0 exploit runs to do", p2.stdout)
             with open(os.path.join(out, "table1.md")) as f:
                 self.assertEqual(f.read(), before)
             # Different parameters into the same directory are refused.
@@ -344,7 +361,7 @@ class PipelineTest(unittest.TestCase):
             out = os.path.join(d, "r")
             cmd = [os.path.join(ROOT, "scripts", "reproduce.sh"), "--runs", "2", "--steps", "4096",
                    "--out", out, "--config", cfg, "--episodes", "2", "--trainer", "service",
-                   "--curve-episodes", "2"]
+                   "--curve-episodes", "2", "--exploit-steps", "0"]
             env = dict(os.environ, COTRAIN_BIN=cotrain_bin(), COTRAIN_SKIP_BUILD="1")
             p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
             self.assertEqual(p.returncode, 0, p.stdout + p.stderr)

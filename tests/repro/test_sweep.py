@@ -58,9 +58,24 @@ def make_reproduction(d):
     cells = [cell(obs[1], tgt[1], 300.0, 100.0), cell(obs[2], tgt[2], 35.0, 440.0),
              cell(obs[1], tgt[2], 90.0, 400.0),   # beats P's 40 on return and its 450 m
              cell(obs[2], tgt[1], 50.0, 460.0),   # loses to P's 60, OSPA 460 > 450: loses both
-             cell("p", tgt[1], 60.0, 450.0), cell("p", tgt[2], 40.0, 450.0)]
+             cell("p", tgt[1], 60.0, 450.0), cell("p", tgt[2], 40.0, 450.0),
+             # Against the P-controller target: the unseen adversary's reference.
+             cell(obs[1], "p", 250.0, 100.0), cell(obs[2], "p", 100.0, 200.0),
+             cell("p", "p", 80.0, 450.0)]
     with open(os.path.join(d, "crossrun.json"), "w") as f:
         json.dump({"cells": cells}, f)
+    # Best responses (cotrain exploit's exploit.json): the observer's return against each.
+    for where, side, returns in (("runs/run-1", "observer", (200.0, 150.0)),
+                                 ("runs/run-2", "observer", (40.0, 90.0)),
+                                 (".", "p-observer", (30.0, 35.0)),
+                                 ("runs/run-1", "target", (300.0, 250.0)),
+                                 ("runs/run-2", "target", (80.0, 120.0)),
+                                 (".", "p-target", (400.0, 380.0))):
+        ed = os.path.join(d, where, "exploit-" + side)
+        os.makedirs(ed)
+        with open(os.path.join(ed, "exploit.json"), "w") as f:
+            json.dump({"steps": 4096, "seeds": [101, 102], "best_response": {"runs": [
+                {"observer_return": {"mean": r, "two_sigma": 1.0}} for r in returns]}}, f)
 
 
 class SweepTableTest(unittest.TestCase):
@@ -85,13 +100,45 @@ class SweepTableTest(unittest.TestCase):
             g = s["generalisation"]
             self.assertEqual((g["pairs"], g["won_return"], g["won_ospa"]), (2, 1, 1))
             self.assertEqual(g["wins_per_run"], {"run-1": 1, "run-2": 0})
+            # Unseen adversary: target 1 vs observer 2, 50 / 100; target 2 vs observer 1, 90 / 250.
+            ua = s["unseen_adversary"]
+            self.assertEqual(ua["pairs"], 2)
+            self.assertAlmostEqual(ua["ratio"][0], (0.5 + 0.36) / 2)
+            self.assertAlmostEqual(ua["ratio"][1], 2 * 0.07)
+            # Worst cases: the observer's lowest return over its best responses, the target's
+            # highest; the P-controller's the same way.
+            ex = s["exploitability"]
+            self.assertEqual(ex["observer"]["worst_per_run"], {"run-1": 150.0, "run-2": 40.0})
+            self.assertAlmostEqual(ex["observer"]["worst_median"], 95.0)
+            self.assertEqual(ex["observer"]["runs_at_least"], 1)
+            self.assertEqual(ex["observer"]["p_worst"], 30.0)
+            self.assertEqual(ex["target"]["worst_per_run"], {"run-1": 300.0, "run-2": 120.0})
+            self.assertAlmostEqual(ex["target"]["worst_median"], 210.0)
+            self.assertEqual(ex["target"]["p_worst"], 400.0)
             md = sweep_table.summary_md(s, "tiny")
             self.assertIn("| random | 250.0 ± 100.0 |", md)
             self.assertIn("**1/2**", md)
             self.assertIn("other runs' co-trained targets (2 pairs)", md)
+            self.assertIn("median **95.0**", md)
+            self.assertIn("runs >= 150: **1/2**; per run 150.0 / 40.0", md)
+            self.assertIn("same budget: 30.0", md)
+            self.assertIn("**0.43 ± 0.14**", md)
             comparison = sweep_table.comparison_md([("tiny", s)])
-            self.assertIn("| tiny | 2 | 1/2 | 2/2 | 2/2 | 1 | 250.0 | 1/2 (50%) | 0.62 | 2 / 1 |",
-                          comparison)
+            self.assertIn("| tiny | 2 | 95.0 (1/2) | 210.0 | 1/2 | 2/2 | 2/2 | 1 | 250.0 | 1/2 (50%) "
+                          "| 0.43 | 0.62 | 2 / 1 |", comparison)
+
+    def test_comparison_ranks_by_the_observers_worst_case(self):
+        with tempfile.TemporaryDirectory() as d:
+            make_reproduction(d)
+            weak = sweep_table.summarize(d)
+            strong = json.loads(json.dumps(weak))
+            strong["exploitability"]["observer"]["worst_median"] = 300.0
+            none = json.loads(json.dumps(weak))
+            none["exploitability"] = None
+            rows = [line for line in sweep_table.comparison_md(
+                [("none", none), ("weak", weak), ("strong", strong)]).splitlines()
+                if line.startswith("| ") and not line.startswith("| config")]
+            self.assertEqual([r.split(" | ")[0] for r in rows], ["| strong", "| weak", "| none"])
 
     def test_missing_results_is_an_error(self):
         with tempfile.TemporaryDirectory() as d:
@@ -157,7 +204,8 @@ class SweepPipelineTest(unittest.TestCase):
             a, b = write_two_configs(d)
             out = os.path.join(d, "sweep")
             cmd = [os.path.join(ROOT, "scripts", "sweep.sh"), "--configs", a + "," + b, "--seeds", "2",
-                   "--steps", "1024", "--out", out, "--episodes", "2", "--cross-episodes", "2"]
+                   "--steps", "1024", "--out", out, "--episodes", "2", "--cross-episodes", "2",
+                   "--exploit-steps", "512", "--exploit-seeds", "1"]
             env = dict(os.environ, COTRAIN_BIN=cotrain_bin())
             p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=400)
             self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
@@ -169,18 +217,31 @@ class SweepPipelineTest(unittest.TestCase):
             for name in ("small", "normalised"):
                 with open(os.path.join(out, name, "crossrun.json")) as f:
                     cells = json.load(f)["cells"]
-                self.assertEqual(len(cells), 3 * 2)  # (2 runs + P) observers x 2 targets
+                self.assertEqual(len(cells), 3 * 3)  # (2 runs + P) observers x (2 runs + P) targets
+                # Best responses against both runs' observers and targets, and the P-controller's.
+                for where in ("runs/run-1/exploit-observer", "runs/run-2/exploit-target",
+                              "exploit-p-observer", "exploit-p-target"):
+                    with open(os.path.join(out, name, where, "exploit.json")) as f:
+                        ej = json.load(f)
+                    self.assertEqual((ej["steps"], ej["seeds"]), (512, [101]))
                 # Each run trained on one thread: the copy of the config says so.
                 with open(os.path.join(out, name, "config.yaml")) as f:
                     self.assertIn("num_threads: 1", f.read())
             with open(os.path.join(out, "summary.json")) as f:
                 j = json.load(f)
             self.assertEqual(sorted(j.keys()), ["normalised", "small"])
+            for name in ("small", "normalised"):
+                self.assertEqual(j[name]["exploitability"]["observer"]["runs"], 2)
+                self.assertIsNotNone(j[name]["exploitability"]["target"]["p_worst"])
+                self.assertEqual(j[name]["unseen_adversary"]["pairs"], 2)
+            self.assertIn("observer's worst case", md)
             # Rerun: nothing is trained again.
             p2 = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=200)
             self.assertEqual(p2.returncode, 0, p2.stdout + p2.stderr)
             with open(os.path.join(out, "small", "reproduce.log")) as f:
-                self.assertIn("run-2 already trained, skipped", f.read())
+                log = f.read()
+            self.assertIn("run-2 already trained, skipped", log)
+            self.assertIn("best responses: 0 exploit runs to do", log)
 
     def test_k8s_indexed_job_then_collect(self):
         """--k8s-job writes a Job that check_manifests.py accepts; running its pod script for
@@ -192,7 +253,7 @@ class SweepPipelineTest(unittest.TestCase):
             out, job = os.path.join(d, "sweep"), os.path.join(d, "job.yaml")
             cmd = [os.path.join(ROOT, "scripts", "sweep.sh"), "--configs", a + "," + b, "--seeds", "2",
                    "--steps", "1024", "--out", out, "--episodes", "2", "--cross-episodes", "2",
-                   "--first-seed", "5"]
+                   "--first-seed", "5", "--exploit-steps", "0"]
             env = dict(os.environ, COTRAIN_BIN=cotrain_bin())
             p = subprocess.run(cmd + ["--k8s-job", job, "--k8s-parallelism", "3"], capture_output=True,
                                text=True, env=env, timeout=60)
