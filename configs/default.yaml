@@ -1,8 +1,10 @@
-# cotrain default configuration: every key of every section. env/baselines are the SPEC values;
-# model/ppo/train/pool were chosen by scripts/sweep.sh over 20-30 seeds per finalist (docs/training.md,
-# "Choosing the defaults"; the candidates are in configs/candidates/; this default is
-# league_w32_tlr5: the league default c05_e6_t_lr3mb256e15_fpo9_ftp05_omb256_lr3e10_e128 with
-# 32-wide networks and the target's rate 5e-3, "Narrower networks").
+# cotrain default configuration: every key of every section. env/baselines are the SPEC values.
+# Training is the paper's method, plain co-training (each agent learns against the other's latest
+# policy), with one addition for the observer: in 20% of the episodes it learns against the scripted
+# P-controller or random target. Chosen for the observer's worst case, its return against best
+# responses trained against it (docs/training.md, "The default: chosen for the observer's worst
+# case"; candidate files in configs/candidates/, this one is coplain_ft2.yaml). model/ppo/train were
+# chosen earlier by scripts/sweep.sh (docs/training.md, "Choosing the defaults: the sweep").
 seed: 0
 env:
   fov: 1.4                 # rad
@@ -62,13 +64,13 @@ ppo:
   value_normalization: true  # PopArt value targets (docs/training.md, "Value normalisation")
   value_norm_decay: 0.1
   fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
-  observer:                # this agent's own step sizes, 0 = the shared value above: the observer
-    lr: 0.003              # trains on its own ~10% of the episodes (pool below), so larger steps
-    num_sgd_iter: 10
+  observer:                # this agent's own step sizes, 0 = the shared value above
+    lr: 0.003              # (docs/training.md, "Per-agent step sizes"; a rate of 1e-3 gave less
+    num_sgd_iter: 10       # robust observers, "The default: chosen for the observer's worst case")
     sgd_minibatch_size: 256
-  target:                  # the target's larger steps make it an adversary of the P observer
-    lr: 0.005              # (docs/training.md, "Per-agent step sizes" and "The league default")
-    num_sgd_iter: 15
+  target:                  # the target's larger steps make it a stronger adversary; they are also
+    lr: 0.005              # the settings of the best responses that measure the observer's worst
+    num_sgd_iter: 15       # case (scripts/reproduce.sh --exploit-config)
     sgd_minibatch_size: 256
 train:
   total_steps: 800000
@@ -89,16 +91,18 @@ service:
   sync: false
   rollout_queue_fragments: 64
   max_message_mb: 64
-pool:                    # opponent pool, prioritised fictitious self-play (docs/robustness.md), and
-  enabled: true          # fixed members (league): the default's opponents (docs/training.md)
+pool:                    # opponent pool: snapshots (prioritised fictitious self-play, docs/robustness.md)
+  enabled: true          # and fixed members; the default uses fixed targets only (docs/training.md)
   snapshot_every: 10     # iterations between snapshots of both agents
   capacity: 8            # snapshots kept per agent (oldest evicted)
-  probability: 0.0       # chance that an episode plays a pool snapshot (none: fixed members only)
+  probability: 0.0       # chance that an episode plays a pool snapshot (none: snapshots lowered the
+                         # observer's worst case, docs/training.md)
   priority_power: 2.0    # snapshot weight (1 - learner's score against it)^power
   score_decay: 0.9       # EMA factor of a snapshot's score per recorded episode
-  fixed_targets: [p]      # fixed targets the observer also meets (league): p, random, ts:, ckpt:
-  fixed_observers: [p]    # fixed observers the target also meets
-  fixed_probability: 0.95 # chance that an episode plays a fixed member (per episode, drawn when one ends)
-  fixed_target_share: 0.947 # both lists set: share of fixed-member episodes in which the target
-                          # learns: 0.9 of all episodes the target against the P observer, 0.05 the
-                          # observer against the P target, 0.05 both latest policies
+  fixed_targets: [p, random] # scripted targets the observer also learns against: p, random, ts:, ckpt:
+  fixed_observers: []    # none: the target learns only against the co-trained observer (training it
+                         # against the P observer made it a P-controller specialist, docs/training.md)
+  fixed_probability: 0.2 # chance that an episode plays a fixed member (per episode, drawn when one
+                         # ends): 80% of the episodes both latest policies, 20% the observer learns
+                         # against the P-controller or the random target (10% each)
+  fixed_target_share: 0.5 # used only when both fixed lists are set

@@ -1,5 +1,14 @@
 # The RLlib PPO defaults the paper used: train batch 4000, minibatch 128, 30 epochs,
 # lr 5e-5, lambda 1.0, clip 0.3, vf clip 10, kl_coeff 0.2, kl_target 0.01, [256, 256] tanh.
+# Two keys depart from RLlib, so that the target learns at all (docs/training.md, "configs/paper.yaml"):
+#   ppo.value_normalization: true  the critics predict in units of their running value statistics;
+#                                  raw, the target's returns (tens to a hundred below zero) saturate
+#                                  its tanh critic and the vf clip of 10 passes no gradient
+#   model.central_critic: true     each critic also sees the other agent's observation: the
+#                                  target's return depends on the observer's track, which the
+#                                  target's own 4 entries do not show (with normalisation alone its
+#                                  critic explained ~0.0 over the last iterations of 800k steps)
+# The policies see only their own observations either way, as in the paper.
 seed: 0
 env:
   fov: 1.4                 # rad
@@ -34,7 +43,7 @@ model:
   free_log_std: false
   orthogonal_init: false
   init_log_std: 0.0
-  central_critic: false    # value MLP sees both agents' observations (docs/training.md)
+  central_critic: true     # departs from RLlib (above): the value MLP sees both agents' observations
   learn_log_std: true      # false: the free log-std stays at init_log_std
 ppo:
   gamma: 0.99
@@ -53,7 +62,7 @@ ppo:
   adam_eps: 1.0e-08
   lr_anneal: false
   standardize_advantages: true
-  value_normalization: false  # PopArt value targets (docs/training.md, "Value normalisation")
+  value_normalization: true   # departs from RLlib (above): PopArt value targets
   value_norm_decay: 0.1
   fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
 train:

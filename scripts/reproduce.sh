@@ -262,7 +262,8 @@ if (( CROSS_EPISODES > 0 && RUNS >= 2 )); then
 fi
 # 3b. Best responses: per run and side, `cotrain exploit` trains EXPLOIT_SEEDS fresh opponents
 # against the frozen policy; the P-controller gets the same budget once. Each exploit runs on one
-# thread (the same bits as two, docs/training.md), nproc of them at a time. A directory whose
+# thread (the same bits as two, docs/training.md), nproc of them at a time, and evaluates with its
+# own defaults (100 episodes per pairing, episode i seeded 7 + i). A directory whose
 # exploit.json and exploit.key match these parameters is skipped; any other is redone.
 if (( EXPLOIT_STEPS > 0 )); then
   EX_CFG="$OUT/exploit-config.yaml"
@@ -282,7 +283,7 @@ except OSError:
 with open(dst, "w") as f:
     f.write(text)
 EOF
-  EX_KEY="steps=$EXPLOIT_STEPS seeds=$EXPLOIT_SEEDS seed=$EXPLOIT_SEED episodes=$EPISODES eval-seed=$EVAL_SEED config-sha256=$(sha256sum "$EX_CFG" | cut -d' ' -f1)"
+  EX_KEY="steps=$EXPLOIT_STEPS seeds=$EXPLOIT_SEEDS seed=$EXPLOIT_SEED config-sha256=$(sha256sum "$EX_CFG" | cut -d' ' -f1)"
   ex_todo=()  # "DIR|--observer|SPEC"
   add_exploit() {  # dir flag spec
     if [[ -s "$1/exploit.json" && "$(cat "$1/exploit.key" 2>/dev/null)" == "$EX_KEY" ]]; then return; fi
@@ -301,8 +302,7 @@ EOF
     local dir="$1"
     rm -rf "$dir"
     "$BIN/cotrain" exploit "$2" "$3" --steps "$EXPLOIT_STEPS" --seeds "$EXPLOIT_SEEDS" \
-      --seed "$EXPLOIT_SEED" --config "$EX_CFG" --out "$dir" --episodes "$EPISODES" \
-      --eval-seed "$EVAL_SEED" > "$dir.log" 2>&1 || return 1
+      --seed "$EXPLOIT_SEED" --config "$EX_CFG" --out "$dir" > "$dir.log" 2>&1 || return 1
     printf '%s\n' "$EX_KEY" > "$dir/exploit.key"
   }
   declare -A EXP=()

@@ -67,35 +67,26 @@ def read_exploit(directory):
 
 def exploitability(directory, runs):
     """Best responses of every run (runs/run-K/exploit-{observer,target}) and of the
-    P-controller (exploit-p-{observer,target}); None when no run has any."""
+    P-controller (exploit-p-{observer,target}); None when no run has any. A side's worst case is
+    the observer's lowest return over its best-response targets (side "observer") or the highest
+    return of the best-response observers trained against the target (side "target")."""
     out = {}
-    for side in ("observer", "target"):
+    for side, worst_of in (("observer", "min"), ("target", "max")):
         per = {r: read_exploit(os.path.join(directory, "runs", r, "exploit-" + side)) for r in runs}
         have = {r: e for r, e in per.items() if e}
         if not have:
             continue
         p = read_exploit(os.path.join(directory, "exploit-p-" + side))
+        worst = {r: e[worst_of] for r, e in have.items()}
+        first = next(iter(have.values()))
+        out[side] = {"worst_per_run": worst, "mean_per_run": {r: e["mean"] for r, e in have.items()},
+                     "worst_median": median(list(worst.values())),
+                     "worst_mean": mean_2sigma(list(worst.values())),
+                     "runs": len(have), "p_worst": p[worst_of] if p else None,
+                     "p_mean": p["mean"] if p else None,
+                     "steps": first["steps"], "seeds": len(first["seeds"])}
         if side == "observer":
-            # The observer's worst case: its lowest return over the best responses.
-            worst = {r: e["min"] for r, e in have.items()}
-            out[side] = {"worst_per_run": worst, "mean_per_run": {r: e["mean"] for r, e in have.items()},
-                         "worst_median": median(list(worst.values())),
-                         "worst_mean": mean_2sigma(list(worst.values())),
-                         "runs_at_least": sum(v >= BARS["worst_case"] for v in worst.values()),
-                         "runs": len(have), "p_worst": p["min"] if p else None,
-                         "p_mean": p["mean"] if p else None,
-                         "steps": next(iter(have.values()))["steps"],
-                         "seeds": len(next(iter(have.values()))["seeds"])}
-        else:
-            # The target's worst case: the highest return an observer trained against it reaches.
-            worst = {r: e["max"] for r, e in have.items()}
-            out[side] = {"worst_per_run": worst, "mean_per_run": {r: e["mean"] for r, e in have.items()},
-                         "worst_median": median(list(worst.values())),
-                         "worst_mean": mean_2sigma(list(worst.values())),
-                         "runs": len(have), "p_worst": p["max"] if p else None,
-                         "p_mean": p["mean"] if p else None,
-                         "steps": next(iter(have.values()))["steps"],
-                         "seeds": len(next(iter(have.values()))["seeds"])}
+            out[side]["runs_at_least"] = sum(v >= BARS["worst_case"] for v in worst.values())
     return out or None
 
 
@@ -240,22 +231,22 @@ def summary_md(s, name=None):
     lines.append("- runs in which the co-trained observer beats the P observer against all three "
                  "targets in return and OSPA: **%d/%d**" % (s["beats_all"], n))
     ex = s.get("exploitability") or {}
-    if "observer" in ex:
-        e = ex["observer"]
-        lines.append("- **observer's worst case** (lowest return over %d best-response targets of %d "
-                     "steps each): median **%.1f**, mean %s, runs >= %.0f: **%d/%d**; per run %s; "
-                     "the P-controller observer under the same budget: %s" % (
-                         e["seeds"], e["steps"], e["worst_median"], fmt_ms(e["worst_mean"]),
-                         BARS["worst_case"], e["runs_at_least"], e["runs"],
-                         " / ".join("%.1f" % e["worst_per_run"][r] for r in s["runs"]
-                                    if r in e["worst_per_run"]),
-                         "%.1f" % e["p_worst"] if e["p_worst"] is not None else "not measured"))
-    if "target" in ex:
-        e = ex["target"]
-        lines.append("- target's worst case (highest return of %d best-response observers of %d steps "
-                     "each against it; lower is a stronger target): median %.1f, mean %s; the "
-                     "P-controller target under the same budget: %s" % (
-                         e["seeds"], e["steps"], e["worst_median"], fmt_ms(e["worst_mean"]),
+    for side, what in (("observer", "**observer's worst case** (lowest return over %d best-response "
+                                    "targets of %d steps each)"),
+                       ("target", "target's worst case (highest return of %d best-response observers "
+                                  "of %d steps each against it; lower is a stronger target)")):
+        if side not in ex:
+            continue
+        e = ex[side]
+        at_least = ""
+        if side == "observer":
+            at_least = ", runs >= %.0f: **%d/%d**; per run %s" % (
+                BARS["worst_case"], e["runs_at_least"], e["runs"],
+                " / ".join("%.1f" % e["worst_per_run"][r] for r in s["runs"] if r in e["worst_per_run"]))
+        lines.append("- " + what % (e["seeds"], e["steps"]) + ": median %s, mean %s%s; the P-controller "
+                     "%s under the same budget: %s" % (
+                         ("**%.1f**" if side == "observer" else "%.1f") % e["worst_median"],
+                         fmt_ms(e["worst_mean"]), at_least, side,
                          "%.1f" % e["p_worst"] if e["p_worst"] is not None else "not measured"))
     ua = s.get("unseen_adversary")
     if ua:
