@@ -43,8 +43,8 @@ Usage: scripts/reproduce.sh --runs R --steps S --out DIR [options]
   --exploit-steps S env steps of each best response (default 4000000; 0 = no best responses)
   --exploit-seeds B best responses per run and side (default 2; seeds --exploit-seed .. + B - 1)
   --exploit-seed K  training seed of the first best response (default 101)
-  --exploit-config FILE  config the best responses train with (default: configs/default.yaml, so
-                    that every candidate of a sweep meets the same attacker)
+  --exploit-config FILE  config the best responses train with (default: configs/best_response.yaml,
+                    the fixed attacker, so that every candidate of a sweep meets the same one)
   --exploit-sides L observer,target (default), observer or target: whose best responses to train
   --curve-episodes M  when a run's metrics.csv has no eval_* columns (trainer without periodic
                     evaluation), evaluate each of its checkpoints with M episodes per observer for
@@ -58,7 +58,7 @@ die() { echo "reproduce: $*" >&2; exit 2; }
 RUNS="" STEPS="" OUT="" CONFIG="$ROOT/configs/default.yaml" EPISODES=50 JOBS="" TRAINER=auto
 CROSS_EPISODES=""
 EVAL_SEED=1000003 SEED_BASE=0 CURVE_EPISODES=10
-EXPLOIT_STEPS=4000000 EXPLOIT_SEEDS=2 EXPLOIT_SEED=101 EXPLOIT_CONFIG="$ROOT/configs/default.yaml"
+EXPLOIT_STEPS=4000000 EXPLOIT_SEEDS=2 EXPLOIT_SEED=101 EXPLOIT_CONFIG="$ROOT/configs/best_response.yaml"
 EXPLOIT_SIDES=observer,target
 while [[ $# -gt 0 ]]; do
   case "$1" in

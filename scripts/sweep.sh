@@ -33,7 +33,7 @@ Usage: scripts/sweep.sh --configs A.yaml[,B.yaml...] --seeds R --steps S --out D
   --exploit-seeds B   best responses per run and side (default 2)
   --exploit-seed K    training seed of the first best response (default 101)
   --exploit-config F  config the best responses of every candidate train with (default
-                      configs/default.yaml: the same attacker for every candidate)
+                      configs/best_response.yaml: the same fixed attacker for every candidate)
   --exploit-sides L   observer,target (default), observer or target
   --k8s-job FILE      train nothing here: write FILE, a Kubernetes Indexed Job with one training
                       run per index (and a ConfigMap of the configs), results to a volume in this
