@@ -2,6 +2,7 @@
 # Configures (Release by default) and builds cotrain into build/, binaries in build/bin/.
 # Usage: scripts/build.sh [extra cmake -D options...]
 set -euo pipefail
+case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/.."
 BUILD_DIR=${COTRAIN_BUILD_DIR:-build}
 JOBS=${COTRAIN_JOBS:-2}

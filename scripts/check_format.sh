@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Fails when a C++ source of the project is not formatted as .clang-format says, naming each file
 # and the first lines that differ. `./scripts/check_format.sh --fix` formats them in place.
+# Usage: scripts/check_format.sh [--fix]
 set -euo pipefail
+case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/.."
 CLANG_FORMAT="${CLANG_FORMAT:-clang-format}"
 if ! command -v "$CLANG_FORMAT" > /dev/null; then

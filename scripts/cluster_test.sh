@@ -40,7 +40,7 @@ while [[ $# -gt 0 ]]; do
     --out) OUT=$2; shift 2 ;;
     --config) CONFIG=$2; shift 2 ;;
     --ranks-only) RANKS_ONLY=1; shift ;;
-    -h|--help) sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;;
     *) echo "cluster_test: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done

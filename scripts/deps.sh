@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs the Debian packages cotrain needs, only those that are missing.
-# Sourced or run by test.sh and train.sh. Needs root (or sudo) when anything is missing.
+# Run by test.sh and train.sh. Needs root (or sudo) when anything is missing.
+# Usage: scripts/deps.sh        (prints nothing when every package is there)
 set -euo pipefail
+case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 COTRAIN_PACKAGES=(
   cmake g++ make pkg-config clang clang-format libclang-rt-14-dev openssl iproute2
   libtorch-dev libopenblas0-pthread libgloo-dev

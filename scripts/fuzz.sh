@@ -7,6 +7,7 @@
 #        scripts/fuzz.sh --no-build S   only run, on what was built (CTest fuzz_brief); exit 77,
 #                                       reported as skipped, when the targets were not built
 set -euo pipefail
+case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/.."
 BUILD_STEP=1
 RUN_STEP=1

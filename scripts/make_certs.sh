@@ -11,7 +11,7 @@
 # are written with mode 0600. Needs openssl.
 set -euo pipefail
 
-usage() { sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; }
 die() { echo "make_certs.sh: $*" >&2; exit 2; }
 
 OUT=""

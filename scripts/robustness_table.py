@@ -28,9 +28,15 @@ def cell(v):
 
 
 def main():
+    if sys.argv[1:2] in (["-h"], ["--help"]):
+        print(__doc__.strip())
+        return 0
     if len(sys.argv) != 2:
         sys.exit(__doc__)
     root = sys.argv[1]
+    if not os.path.isdir(root):
+        print("robustness_table: %s is not a directory" % root, file=sys.stderr)
+        return 2
     print("| observer | run | BR seeds | vs own partner | vs P-controller target | "
           "vs random target | vs best response (mean) | vs worst best response | "
           "OSPA vs best response (m) | lost to BR (vs P target) | lost to BR (vs partner) |")
@@ -69,4 +75,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

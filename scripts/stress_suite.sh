@@ -8,7 +8,7 @@
 # Exit status: 0 when every run passed, else 1.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-case "${1:-}" in -h|--help) sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;; esac
+case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 RUNS=${1:-5}
 OUT=${2:-/tmp/cotrain-stress}
 case "$RUNS" in ''|*[!0-9]*|0) echo "stress_suite: RUNS must be a positive integer" >&2; exit 2 ;; esac

@@ -6,6 +6,7 @@
 #                                   under AddressSanitizer + UndefinedBehaviorSanitizer (build-asan/)
 # Further arguments go to ctest (e.g. -R Ekf).
 set -euo pipefail
+case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/.."
 ./scripts/deps.sh
 if [ "${1:-}" = "--sanitize" ]; then

@@ -28,7 +28,7 @@ RUN_DIR=""
 SEED=""
 RESUME=0
 PIN=1
-usage() { sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) ACTORS=$2; shift 2 ;;

@@ -34,6 +34,11 @@ add_test(NAME disk_full COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/too
 set_tests_properties(disk_full PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
                      SKIP_RETURN_CODE 77 TIMEOUT 600 RESOURCE_LOCK cpu)
 
+# Every script and binary answers --help before it does any work (nothing built or installed).
+add_test(NAME help COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_help.py
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(help PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin" TIMEOUT 300)
+
 foreach(dir nn learner actor service explain deploy repro frozen pool metrics)
   add_subdirectory(${dir})
 endforeach()
