@@ -291,10 +291,26 @@ class Checks:
         ref_text = self.read("configs/default.yaml")
         if ref_text is None:
             return
-        known = set(self.key_paths(yaml.safe_load(ref_text) or {}))
+        ref = yaml.safe_load(ref_text) or {}
+        known = set(self.key_paths(ref))
         for kp in self.key_paths(cfg):
             self.ok(kp in known, where,
                     f"unknown key {'.'.join(map(str, kp))} (not in configs/default.yaml)")
+        # The cluster trains what a local run trains: the same config, not only known keys.
+        diff = [kp for kp in sorted(set(self.key_paths(ref)) | set(self.key_paths(cfg)), key=str)
+                if self.get_path(ref, kp) != self.get_path(cfg, kp)]
+        self.ok(not diff, where, "differs from configs/default.yaml at %s (regenerate it: "
+                "scripts/check_manifests.py --write-configmap)" % ", ".join(
+                    "%s: %r vs %r" % (".".join(map(str, kp)), self.get_path(cfg, kp),
+                                      self.get_path(ref, kp)) for kp in diff[:3]))
+
+    @staticmethod
+    def get_path(d, kp):
+        for k in kp:
+            if not isinstance(d, dict) or k not in d:
+                return "<missing>"
+            d = d[k]
+        return d
 
     def check_container_hardening(self, where, pod_spec, ctr):
         """Non-root (pod or container securityContext), no privilege escalation, CPU and memory
@@ -997,6 +1013,8 @@ def regex_sub(rel, pattern, new):
 
 K = "docker/k8s/"
 MUTATIONS = [
+    ("ConfigMap trains another config", sub(K + "configmap.yaml", "fixed_probability: 0.2",
+                                            "fixed_probability: 0.3"), "differs from configs/default.yaml"),
     ("runtime stage not Debian 12", sub("docker/Dockerfile", "FROM debian:12-slim AS runtime",
                                         "FROM ubuntu:22.04 AS runtime"), "debian:12"),
     ("single stage", regex_sub("docker/Dockerfile", r"^FROM debian:12-slim AS runtime\n", ""),
@@ -1167,14 +1185,43 @@ def sweep_self_test(root, path, verbose):
     return problems
 
 
+CONFIGMAP_HEADER = """\
+# The training configuration, mounted into the learner at /etc/cotrain/config/cotrain.yaml and
+# passed by --config. It is configs/default.yaml, whole, so that a cluster run trains what
+# ./scripts/train.sh trains; scripts/check_manifests.py fails when the two differ. Written by
+# `scripts/check_manifests.py --write-configmap`: change configs/default.yaml, regenerate, `kubectl
+# apply -k docker/k8s`, then restart the learner (`kubectl -n cotrain rollout restart
+# statefulset/cotrain-learner`): it resumes from its checkpoint.
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: cotrain-config
+data:
+  cotrain.yaml: |
+"""
+
+
+def write_configmap(root):
+    with open(os.path.join(root, "configs", "default.yaml"), encoding="utf-8") as f:
+        text = f.read()
+    body = "".join(("    " + line) if line.strip() else "\n" for line in text.splitlines(True))
+    with open(os.path.join(root, "docker", "k8s", "configmap.yaml"), "w", encoding="utf-8") as f:
+        f.write(CONFIGMAP_HEADER + body)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     ap.add_argument("--no-self-test", action="store_true")
     ap.add_argument("--sweep-job", metavar="FILE",
                     help="check only FILE, a Job written by scripts/sweep.sh --k8s-job")
+    ap.add_argument("--write-configmap", action="store_true",
+                    help="write docker/k8s/configmap.yaml from configs/default.yaml and exit")
     ap.add_argument("-v", "--verbose", action="store_true")
     a = ap.parse_args()
+    if a.write_configmap:
+        write_configmap(os.path.abspath(a.root))
+        return 0
     c = Checks(os.path.abspath(a.root), a.verbose)
     if a.sweep_job:
         c.guarded(c.check_sweep_job, os.path.abspath(a.sweep_job))
