@@ -42,6 +42,12 @@ model:
   log_std_max: -0.5        # cap of the action log-std (std <= 0.61), should it be learned
   central_critic: true     # value MLP sees both agents' observations (docs/training.md)
   learn_log_std: false     # the free log-std stays at init_log_std
+  observer:                # this agent's own widths, [] = the shared lists above
+    hidden: []
+    vf_hidden: []
+  target:
+    hidden: []
+    vf_hidden: []
 ppo:
   gamma: 0.99
   lambda: 0.95
@@ -90,6 +96,7 @@ service:
   max_policy_lag: 1
   sync: false
   rollout_queue_fragments: 64
+  max_unacked_fragments: 1 # per actor: fragments sent but not yet queued by the learner
   max_message_mb: 64
 pool:                    # opponent pool: snapshots (prioritised fictitious self-play, docs/robustness.md)
   enabled: true          # and fixed members; the default uses fixed targets only (docs/training.md)
@@ -106,3 +113,6 @@ pool:                    # opponent pool: snapshots (prioritised fictitious self
                          # ends): 80% of the episodes both latest policies, 20% the observer learns
                          # against the P-controller or the random target (10% each)
   fixed_target_share: 0.5 # used only when both fixed lists are set
+frozen:                  # agents that act but never train (docs/robustness.md); "" = trains
+  observer: ""
+  target: ""
