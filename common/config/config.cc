@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -18,7 +19,47 @@ std::string Bounds::Describe() const {
   return os.str();
 }
 
+std::string Bounds::InWords() const {
+  const bool has_lo = std::isfinite(lo);
+  const bool has_hi = std::isfinite(hi);
+  const std::string low = std::string(lo_open ? "above " : "at least ") + FormatNumber(lo);
+  const std::string high = std::string(hi_open ? "below " : "at most ") + FormatNumber(hi);
+  if (has_lo && has_hi) {
+    if (!lo_open && !hi_open) return "between " + FormatNumber(lo) + " and " + FormatNumber(hi);
+    return low + " and " + high;
+  }
+  if (has_lo) return low;
+  if (has_hi) return high;
+  return "a number";
+}
+
 namespace {
+
+// A key twice in one mapping: yaml-cpp keeps both and a lookup finds the first, so an override
+// appended to a copy of a config would silently change nothing. Checked in every mapping, also
+// inside sequences; `path` is the dotted key of `node` ("" at the top).
+Status CheckDuplicateKeys(const YAML::Node& node, const std::string& path) {
+  if (node.IsMap()) {
+    std::map<std::string, int> first_line;
+    for (auto it = node.begin(); it != node.end(); ++it) {
+      if (!it->first.IsScalar()) continue;  // reported as "not a plain name" by the loader
+      const std::string key = it->first.Scalar();
+      const std::string full = path.empty() ? key : path + "." + key;
+      const int line = it->first.Mark().line + 1;
+      const auto [seen, inserted] = first_line.emplace(key, line);
+      if (!inserted) {
+        return InvalidArgument("duplicate key '" + full + "' (line " + std::to_string(line) +
+                               "; first on line " + std::to_string(seen->second) + ")");
+      }
+      COTRAIN_RETURN_IF_ERROR(CheckDuplicateKeys(it->second, full));
+    }
+  } else if (node.IsSequence()) {
+    for (size_t i = 0; i < node.size(); ++i) {
+      COTRAIN_RETURN_IF_ERROR(CheckDuplicateKeys(node[i], path + "[" + std::to_string(i) + "]"));
+    }
+  }
+  return OkStatus();
+}
 
 Status ValidatePlatform(const PlatformConfig& p, const std::string& name) {
   if (!(p.omega_min < p.omega_max)) {
@@ -71,6 +112,9 @@ Result<Config> LoadConfigFromString(const std::string& yaml, const std::string& 
   }
   if (!root.IsMap())
     return InvalidArgument(origin + ": the top level must be a mapping of sections");
+  if (Status st = CheckDuplicateKeys(root, ""); !st.ok()) {
+    return InvalidArgument(origin + ": " + st.message());
+  }
   YamlLoader loader(root, "");
   VisitFields(config, loader);
   loader.CheckUnknownKeys();

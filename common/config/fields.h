@@ -36,7 +36,8 @@ struct Bounds {
     if (hi_open ? !(v < hi) : !(v <= hi)) return false;
     return true;
   }
-  std::string Describe() const;
+  std::string Describe() const;  // "[1, inf]"
+  std::string InWords() const;   // "at least 1", "above 0 and at most 1", "between 0 and 1"
 };
 
 }  // namespace cotrain

@@ -81,7 +81,7 @@ class YamlLoader {
     return "<null>";
   }
 
-  static Status TypeError(const std::string& key, const char* want, const YAML::Node& n) {
+  static Status TypeError(const std::string& key, const std::string& want, const YAML::Node& n) {
     return InvalidArgument("key '" + key + "' expects " + want + ", got '" + Scalar(n) + "'");
   }
 
@@ -106,10 +106,16 @@ class YamlLoader {
       size_t pos = 0;
       const long long v = std::stoll(s, &pos);
       if (pos != s.size()) return TypeError(key, "an integer", n);
-      if (v < static_cast<long long>(std::numeric_limits<I>::min()) ||
-          static_cast<unsigned long long>(v) >
-              static_cast<unsigned long long>(std::numeric_limits<I>::max())) {
-        return TypeError(key, "an integer in the type's range", n);
+      // Compared as long double: a negative value against an unsigned maximum, or the reverse,
+      // must not wrap around (a negative count was once "not in the type's range").
+      const long double lv = static_cast<long double>(v);
+      if (lv < static_cast<long double>(std::numeric_limits<I>::min()) ||
+          lv > static_cast<long double>(std::numeric_limits<I>::max())) {
+        return TypeError(key,
+                         ("an integer from " + std::to_string(std::numeric_limits<I>::min()) +
+                          " to " + std::to_string(std::numeric_limits<I>::max()))
+                             .c_str(),
+                         n);
       }
       *out = static_cast<I>(v);
     } catch (const std::exception&) {
@@ -165,13 +171,14 @@ class YamlLoader {
     if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>) {
       if (!b.Contains(static_cast<double>(value))) {
         return InvalidArgument("key '" + key + "' = " + FormatNumber(static_cast<double>(value)) +
-                               " is out of range " + b.Describe());
+                               " is out of range: it must be " + b.InWords());
       }
     } else if constexpr (std::is_same_v<T, std::vector<int>>) {
       for (size_t i = 0; i < value.size(); ++i) {
         if (!b.Contains(value[i])) {
-          return InvalidArgument("key '" + key + "[" + std::to_string(i) + "]' = " +
-                                 std::to_string(value[i]) + " is out of range " + b.Describe());
+          return InvalidArgument("key '" + key + "[" + std::to_string(i) +
+                                 "]' = " + std::to_string(value[i]) +
+                                 " is out of range: it must be " + b.InWords());
         }
       }
     }

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <sstream>
 
 #include "common/config/visitors.h"
 
@@ -93,6 +94,44 @@ TEST(Config, ImpossibleValuesNameKeyAndValue) {
   EXPECT_THAT(ErrorOf("ppo:\n  sgd_minibatch_size: 9000\n"), HasSubstr("ppo.sgd_minibatch_size"));
   EXPECT_THAT(ErrorOf("model:\n  learn_log_std: false\n"), HasSubstr("model.free_log_std"));
   EXPECT_THAT(ErrorOf("ppo:\n  value_norm_decay: 0\n"), HasSubstr("ppo.value_norm_decay"));
+}
+
+// Issue 35: a negative count was "not in the type's range"; every range is said in words.
+TEST(Config, OutOfRangeSaysTheValidRangeInWords) {
+  EXPECT_THAT(ErrorOf("train:\n  total_steps: -5\n"),
+              HasSubstr("key 'train.total_steps' = -5 is out of range: it must be at least 1"));
+  EXPECT_THAT(ErrorOf("train:\n  total_steps: 0\n"), HasSubstr("it must be at least 1"));
+  EXPECT_THAT(ErrorOf("env:\n  fov: -1\n"), HasSubstr("= -1 is out of range: it must be above 0"));
+  EXPECT_THAT(ErrorOf("train:\n  num_envs: -3\n"),
+              HasSubstr("'train.num_envs' = -3 is out of range"));
+  EXPECT_THAT(ErrorOf("train:\n  num_envs: 99999999999\n"),
+              HasSubstr("expects an integer from -2147483648 to 2147483647"));
+  EXPECT_EQ(Bounds::Closed(0, 1).InWords(), "between 0 and 1");
+  EXPECT_EQ(Bounds::LeftOpen(0, 1).InWords(), "above 0 and at most 1");
+  EXPECT_EQ(Bounds::Open(-1, 1).InWords(), "above -1 and below 1");
+  EXPECT_EQ(Bounds::Positive().InWords(), "above 0");
+  EXPECT_EQ(Bounds::NonNegative().InWords(), "at least 0");
+}
+
+// Issue 35: yaml-cpp keeps both of two equal keys and a lookup finds the first, so an override
+// block appended to a copy of a config changed nothing. Anywhere in a config, it is an error naming
+// the key and both lines.
+TEST(Config, DuplicateKeysAreErrorsNamingKeyAndLines) {
+  EXPECT_THAT(ErrorOf("train:\n  total_steps: 100\n  num_envs: 8\n  total_steps: 200\n"),
+              HasSubstr("test.yaml: duplicate key 'train.total_steps' (line 4; first on line 2)"));
+  EXPECT_THAT(ErrorOf("baselines:\n  k_observer: 1.0\nenv:\n  fov: 1.4\nbaselines:\n"
+                      "  k_observer: 2.0\n"),
+              HasSubstr("duplicate key 'baselines' (line 5; first on line 1)"));
+  EXPECT_THAT(ErrorOf("env:\n  observer:\n    speed: 50\n    speed: 60\n"),
+              HasSubstr("duplicate key 'env.observer.speed' (line 4; first on line 3)"));
+  EXPECT_THAT(ErrorOf("env: {fov: 1.0, fov: 1.2}\n"), HasSubstr("duplicate key 'env.fov'"));
+  // A shipped config with an override block appended: refused, not silently the old values.
+  std::ifstream in("configs/default.yaml");  // tests run in the source root
+  std::stringstream text;
+  text << in.rdbuf();
+  ASSERT_FALSE(text.str().empty());
+  EXPECT_THAT(ErrorOf(text.str() + "train:\n  total_steps: 1000\n"),
+              HasSubstr("duplicate key 'train'"));
 }
 
 // ppo.observer.* / ppo.target.*: 0 keeps the shared value; the override replaces it.
