@@ -1,5 +1,6 @@
 # common/: the environment, configuration, policies. Each sub-folder is one library.
 add_library(cotrain_util STATIC util/status.cc util/metrics_exporter.cc util/atomic_file.cc
+            util/host_port.cc
             util/cpu_affinity.cc)
 target_include_directories(cotrain_util PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(cotrain_util PUBLIC Threads::Threads PRIVATE cotrain_warnings)

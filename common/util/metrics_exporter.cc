@@ -16,6 +16,7 @@
 #include <system_error>
 
 #include "common/util/check.h"
+#include "common/util/host_port.h"
 
 namespace cotrain {
 namespace {
@@ -178,61 +179,12 @@ std::string Respond(const std::string& header, const MetricsRegistry& registry) 
   return Response(200, "OK", kMetricsContentType, registry.Render());
 }
 
-struct ParsedAddress {
-  bool v6 = false;
-  sockaddr_in v4{};
-  sockaddr_in6 v6addr{};
-};
-
-Result<ParsedAddress> ParseAddress(const std::string& addr) {
-  const auto bad = [&](const std::string& why) {
-    return InvalidArgument("metrics address \"" + addr + "\": " + why +
-                           " (expected HOST:PORT, e.g. 0.0.0.0:9100 or 127.0.0.1:0)");
-  };
-  std::string host;
-  std::string port_text;
-  bool v6 = false;
-  if (!addr.empty() && addr[0] == '[') {
-    const size_t close = addr.find(']');
-    if (close == std::string::npos || close + 1 >= addr.size() || addr[close + 1] != ':') {
-      return bad("an IPv6 address must be written [ADDR]:PORT");
-    }
-    host = addr.substr(1, close - 1);
-    port_text = addr.substr(close + 2);
-    v6 = true;
-  } else {
-    const size_t colon = addr.rfind(':');
-    if (colon == std::string::npos) return bad("no port");
-    host = addr.substr(0, colon);
-    port_text = addr.substr(colon + 1);
-  }
-  if (port_text.empty() || !std::all_of(port_text.begin(), port_text.end(),
-                                        [](char c) { return c >= '0' && c <= '9'; })) {
-    return bad("port \"" + port_text + "\" is not a number");
-  }
-  int port = 0;
-  const auto r = std::from_chars(port_text.data(), port_text.data() + port_text.size(), port);
-  if (r.ec != std::errc() || port > 65535) {
-    return bad("port " + port_text + " is out of range 0..65535");
-  }
-  if (host.empty()) return bad("no host (0.0.0.0 listens on all interfaces)");
-  ParsedAddress out;
-  out.v6 = v6;
-  if (v6) {
-    out.v6addr.sin6_family = AF_INET6;
-    out.v6addr.sin6_port = htons(static_cast<uint16_t>(port));
-    if (inet_pton(AF_INET6, host.c_str(), &out.v6addr.sin6_addr) != 1) {
-      return bad("\"" + host + "\" is not an IPv6 address");
-    }
-  } else {
-    out.v4.sin_family = AF_INET;
-    out.v4.sin_port = htons(static_cast<uint16_t>(port));
-    const std::string ip = host == "localhost" ? "127.0.0.1" : host;
-    if (inet_pton(AF_INET, ip.c_str(), &out.v4.sin_addr) != 1) {
-      return bad("\"" + host + "\" is not an IPv4 address or localhost");
-    }
-  }
-  return out;
+// HOST:PORT by the rule of every address flag (common/util/host_port.h): IPv4, [IPv6], a host
+// name (resolved here), or an empty host for all interfaces.
+Result<SocketAddress> ParseAddress(const std::string& addr) {
+  Result<HostPort> hp = ParseHostPort(addr, "metrics address");
+  if (!hp.ok()) return hp.status();
+  return ResolveForBind(*hp, addr, "metrics address");
 }
 
 }  // namespace
@@ -330,10 +282,10 @@ std::string MetricsRegistry::Render() const {
 Result<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
     const std::string& addr, const MetricsRegistry* registry, MetricsHttpServerOptions options) {
   COTRAIN_CHECK(registry != nullptr);
-  Result<ParsedAddress> parsed = ParseAddress(addr);
+  Result<SocketAddress> parsed = ParseAddress(addr);
   if (!parsed.ok()) return parsed.status();
   const auto fail = [&](const std::string& what) {
-    return Unavailable("metrics address \"" + addr + "\": " + what);
+    return Unavailable("metrics address '" + addr + "': " + what);
   };
 
   const int fd =

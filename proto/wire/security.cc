@@ -17,6 +17,8 @@
 #include <memory>
 #include <sstream>
 
+#include "common/util/host_port.h"
+
 namespace cotrain::wire {
 namespace {
 
@@ -190,32 +192,10 @@ bool ConstantTimeEquals(std::string_view given, std::string_view expected) {
 Result<std::string> ListenHost(const std::string& listen) {
   if (listen.rfind("unix:", 0) == 0 || listen.rfind("unix-abstract:", 0) == 0)
     return std::string("unix:");
-  std::string host;
-  std::string port;
-  if (!listen.empty() && listen[0] == '[') {
-    const size_t close = listen.find(']');
-    if (close == std::string::npos || close + 1 >= listen.size() || listen[close + 1] != ':') {
-      return InvalidArgument("--listen '" + listen + "': expected [IPV6]:PORT");
-    }
-    host = listen.substr(1, close - 1);
-    port = listen.substr(close + 2);
-  } else {
-    const size_t colon = listen.rfind(':');
-    if (colon == std::string::npos) {
-      return InvalidArgument("--listen '" + listen + "': expected HOST:PORT");
-    }
-    host = listen.substr(0, colon);
-    port = listen.substr(colon + 1);
-    if (host.find(':') != std::string::npos) {
-      return InvalidArgument("--listen '" + listen + "': write an IPv6 address as [ADDRESS]:PORT");
-    }
-  }
-  if (port.empty() || port.size() > 5 ||
-      !std::all_of(port.begin(), port.end(), [](unsigned char c) { return std::isdigit(c); }) ||
-      std::stoi(port) > 65535) {
-    return InvalidArgument("--listen '" + listen + "': the port must be a number in [0, 65535]");
-  }
-  return host;
+  // The one rule of every address flag (common/util/host_port.h).
+  Result<HostPort> hp = ParseHostPort(listen, "--listen");
+  if (!hp.ok()) return hp.status();
+  return hp->host;
 }
 
 bool IsLoopbackHost(const std::string& host) {

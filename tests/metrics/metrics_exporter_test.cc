@@ -554,16 +554,19 @@ TEST_F(MetricsHttpServerTest, ClientGoneMidResponseDoesNotRaiseSigpipe) {
 
 TEST(MetricsHttpServerStartTest, BadAddressesAreErrorsNamingThem) {
   MetricsRegistry registry;
-  for (const std::string addr : {"300.1.1.1:80", "x:y", ":99999", "127.0.0.1",
-                                 "127.0.0.1:", "127.0.0.1:-1", "127.0.0.1:65536", "127.0.0.1:80x",
-                                 "[::1", "[::1]9100", "[nope]:80", "localhostx:80", ":9100"}) {
+  // The rule of every address flag (common/util/host_port.h); a host name that does not resolve
+  // ("no-such-host.invalid", RFC 2606) is bad input too.
+  for (const std::string addr :
+       {"300.1.1.1:80", "1.2.3.4.5:80", "x:y", ":99999", "127.0.0.1", "127.0.0.1:", "127.0.0.1:-1",
+        "127.0.0.1:65536", "127.0.0.1:80x", "[::1", "[::1]9100", "[nope]:80", "bad_name!:80",
+        "no-such-host.invalid:80", "::1:80"}) {
     const auto r = MetricsHttpServer::Start(addr, &registry);
     ASSERT_FALSE(r.ok()) << addr;
     EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << addr;
-    EXPECT_NE(r.status().message().find("\"" + addr + "\""), std::string::npos)
+    EXPECT_NE(r.status().message().find("'" + addr + "'"), std::string::npos)
         << addr << ": " << r.status().message();
   }
-  EXPECT_NE(MetricsHttpServer::Start(":99999", &registry).status().message().find("range"),
+  EXPECT_NE(MetricsHttpServer::Start(":99999", &registry).status().message().find("[0, 65535]"),
             std::string::npos);
 }
 
@@ -575,7 +578,7 @@ TEST(MetricsHttpServerStartTest, PortInUseIsAnErrorNamingTheAddress) {
   const auto second = MetricsHttpServer::Start(addr, &registry);
   ASSERT_FALSE(second.ok());
   EXPECT_EQ(second.status().code(), StatusCode::kUnavailable);
-  EXPECT_NE(second.status().message().find("\"" + addr + "\""), std::string::npos)
+  EXPECT_NE(second.status().message().find("'" + addr + "'"), std::string::npos)
       << second.status().message();
   EXPECT_NE(second.status().message().find("bind"), std::string::npos) << second.status().message();
 }
@@ -583,7 +586,8 @@ TEST(MetricsHttpServerStartTest, PortInUseIsAnErrorNamingTheAddress) {
 TEST(MetricsHttpServerStartTest, AcceptsLocalhostAndAllInterfaces) {
   MetricsRegistry registry;
   registry.SetGauge("x", "", 7);
-  for (const std::string addr : {"localhost:0", "0.0.0.0:0"}) {
+  // An empty host is all interfaces, as for --listen; "localhost" is a host name like others.
+  for (const std::string addr : {"localhost:0", "0.0.0.0:0", ":0"}) {
     auto server = MetricsHttpServer::Start(addr, &registry);
     ASSERT_TRUE(server.ok()) << addr << ": " << server.status().ToString();
     const HttpResponse r = Exchange(server.value()->port(), Get("/metrics"));
