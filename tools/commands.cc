@@ -8,6 +8,7 @@
 #include "common/env/vector_env.h"
 #include "common/policy/evaluate.h"
 #include "common/policy/policy.h"
+#include "common/util/cli.h"
 #include "tools/trace.h"
 
 namespace cotrain {
@@ -164,7 +165,9 @@ void AddEvalCommand(CLI::App& app, int* exit_code) {
   c->add_option("--observer", o->observers, "observer SPEC[,SPEC...]")->required();
   c->add_option("--target", o->targets, "target SPEC[,SPEC...]")->required();
   c->add_option("--episodes", o->episodes, "episodes per cell")->capture_default_str();
-  c->add_option("--seed", o->seed, "episode i is seeded seed + i")->capture_default_str();
+  c->add_option("--seed", o->seed, "episode i is seeded seed + i")
+      ->capture_default_str()
+      ->check(WholeNumber());
   c->add_option("--format", o->format, "md or json")
       ->check(CLI::IsMember({"md", "json"}))
       ->capture_default_str();
@@ -179,7 +182,9 @@ void AddRolloutCommand(CLI::App& app, int* exit_code) {
   c->add_option("--observer", o->observer, "observer SPEC")->required();
   c->add_option("--target", o->target, "target SPEC")->required();
   c->add_option("--episodes", o->episodes, "episodes")->capture_default_str();
-  c->add_option("--seed", o->seed, "episode i is seeded seed + i")->capture_default_str();
+  c->add_option("--seed", o->seed, "episode i is seeded seed + i")
+      ->capture_default_str()
+      ->check(WholeNumber());
   c->add_option("--trace", o->trace, "output CSV file")->required();
   c->add_option("--config", o->config, "config YAML (default: built-in SPEC values)");
   c->callback([o, exit_code] { *exit_code = RunRollout(*o); });
@@ -196,7 +201,7 @@ void AddBenchEnvCommand(CLI::App& bench, int* exit_code) {
   CLI::App* c = bench.add_subcommand("env", "raw environment steps per second on one core");
   c->add_option("--envs", o->envs, "environment copies")->capture_default_str();
   c->add_option("--seconds", o->seconds, "measuring time")->capture_default_str();
-  c->add_option("--seed", o->seed, "seed")->capture_default_str();
+  c->add_option("--seed", o->seed, "seed")->capture_default_str()->check(WholeNumber());
   c->callback([o, exit_code] { *exit_code = RunBenchEnv(*o); });
 }
 

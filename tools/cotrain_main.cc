@@ -1,8 +1,8 @@
 // The `cotrain` command: evaluation, rollouts with traces, export, local training, benchmarks.
 #include <CLI/CLI.hpp>
-#include <iostream>
 
 #include "common/nn/compute_threads.h"
+#include "common/util/cli.h"
 #include "common/util/main_guard.h"
 #include "tools/commands.h"
 #include "tools/registrations.h"
@@ -16,17 +16,7 @@ int Main(int argc, char** argv) {
   app.require_subcommand(1);
   int exit_code = 0;
   cotrain::RegisterAll(app, &exit_code);
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) return app.exit(e);
-    std::cerr << "cotrain: error: " << e.what() << " (see cotrain --help)" << std::endl;
-    return 2;
-  }
+  if (const int rc = cotrain::ParseCommandLine(app, argc, argv, "cotrain"); rc >= 0) return rc;
   return exit_code;
 }
 

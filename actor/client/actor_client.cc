@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <thread>
@@ -204,6 +206,9 @@ class Actor {
     double backoff = kInitialBackoffS;
     for (int failures = 0; !Stopped(o_); ++failures) {
       reply->Clear();
+      // With --give-up-after, no call and no nap outlasts it: an unreachable learner ends the
+      // actor when it said, not at the end of a 5 s Hello deadline.
+      call_cap_s_ = RemainingS(since);
       const grpc::Status st = HelloWithReason(reply);
       if (st.ok()) return std::nullopt;
       if (const std::optional<int> code = FinalHelloFailure(st)) return code;
@@ -213,10 +218,18 @@ class Actor {
       }
       if (GaveUp(since)) return kExitGaveUp;
       MaybeFailOver(&this_address_since);
-      Nap(o_, backoff);
+      Nap(o_, std::min(backoff, RemainingS(since)));
       backoff = std::min(2 * backoff, o_.max_backoff_s);
     }
     return kExitOk;
+  }
+
+  // Seconds left of give_up_s since `since` (a little more, so that the check after it fires),
+  // or infinity without --give-up-after.
+  double RemainingS(Clock::time_point since) const {
+    if (o_.give_up_s <= 0) return std::numeric_limits<double>::infinity();
+    const double used = std::chrono::duration<double>(Clock::now() - since).count();
+    return std::max(o_.give_up_s - used, 0.0) + 0.02;
   }
 
   // Hello; with TLS, a Hello that only timed out waiting for the channel is repeated failing
@@ -234,9 +247,10 @@ class Actor {
 
   grpc::Status Hello(v1::HelloReply* reply, bool wait_for_ready) {
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() +
-                     std::chrono::duration_cast<std::chrono::system_clock::duration>(
-                         std::chrono::duration<double>(o_.hello_deadline_s)));
+    ctx.set_deadline(
+        std::chrono::system_clock::now() +
+        std::chrono::duration_cast<std::chrono::system_clock::duration>(
+            std::chrono::duration<double>(std::min(o_.hello_deadline_s, call_cap_s_))));
     ctx.set_wait_for_ready(wait_for_ready);
     for (const auto& [key, value] : CallMetadata(o_)) ctx.AddMetadata(key, value);
     v1::HelloRequest req;
@@ -437,6 +451,8 @@ class Actor {
   std::unique_ptr<v1::Learner::Stub> stub_;
   ActorStats totals_;        // for o_.metrics: fragments and steps as written, not as delivered
   double sample_sps_ = 0.0;  // of the last fragment
+  // The longest the next Hello may take, s (what is left of give_up_s; infinity without it).
+  double call_cap_s_ = std::numeric_limits<double>::infinity();
   std::unique_ptr<Sampler> sampler_;
   std::string config_yaml_;  // the config sampler_ was made with
   // Buffers reused from fragment to fragment.
@@ -450,6 +466,19 @@ class Actor {
 };
 
 }  // namespace
+
+uint64_t DistinctSeed() {
+  char host[256] = {0};
+  gethostname(host, sizeof(host) - 1);
+  // splitmix64 of the mixed parts: nearby pids and times give unrelated seeds.
+  uint64_t x = static_cast<uint64_t>(getpid()) * 0x9E3779B97F4A7C15ull ^
+               static_cast<uint64_t>(std::chrono::system_clock::now().time_since_epoch().count()) ^
+               std::hash<std::string>{}(host);
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return (x ^ (x >> 31)) >> 1;  // below 2^63: it prints and parses back as --seed
+}
 
 std::string DefaultActorName() {
   char host[256] = {0};

@@ -68,6 +68,10 @@ std::vector<std::string> LearnerOrder(const std::vector<std::string>& addresses,
 // The actor's default name, "host:pid".
 std::string DefaultActorName();
 
+// A seed for an actor started without --seed: from the pid, the clock and the host name, so that
+// actors started by hand at once, or on several hosts, sample different episodes.
+uint64_t DistinctSeed();
+
 // Runs until Stop. Thread-safe only in the sense that several instances may run in one process.
 int RunActor(const ActorOptions& options, ActorStats* stats = nullptr);
 

@@ -10,20 +10,21 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstdlib>
-#include <iostream>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "actor/client/actor_client.h"
 #include "common/nn/compute_threads.h"
+#include "common/util/cli.h"
+#include "common/util/host_port.h"
 #include "common/util/main_guard.h"
 #include "common/util/metrics_exporter.h"
 #include "proto/wire/security.h"
 
-namespace {}  // namespace
-
 namespace {
+
+constexpr const char* kProgram = "cotrain-actor";
 
 int Main(int argc, char** argv) {
   cotrain::actor::ActorOptions o;
@@ -44,24 +45,28 @@ int Main(int argc, char** argv) {
   app.add_option("--learner-start", learner_start,
                  "index in the --learner list of this actor's home rank (default: a hash of "
                  "--name, so replicas sharing one list spread over the ranks)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(cotrain::AtLeast(0));
   app.add_option("--failover-after", o.failover_s,
                  "with several --learner addresses: move to the next after this many seconds "
                  "without an answer")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(cotrain::Above(0));
   app.add_option("--envs", o.envs, "environment copies E")
       ->capture_default_str()
       ->check(CLI::Range(1, 65536));
-  app.add_option("--seed", o.seed, "base seed of this actor's environments and sampling")
-      ->capture_default_str();
+  CLI::Option* seed_opt =
+      app.add_option("--seed", o.seed,
+                     "base seed of this actor's environments and sampling (default: one of its "
+                     "own from the pid and the time, logged)")
+          ->check(cotrain::WholeNumber());
   app.add_option("--name", o.name, "name in the learner's logs (default host:pid)");
   app.add_option("--max-message-mb", o.max_message_mb, "gRPC message size limit, MiB")
       ->capture_default_str()
       ->check(CLI::Range(1, 1024));
   app.add_option("--give-up-after", o.give_up_s,
                  "exit 3 after this many seconds without a learner (0 = retry forever)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(cotrain::AtLeast(0));
   std::string metrics_addr;
   app.add_option("--metrics-addr", metrics_addr,
                  "serve Prometheus metrics (plaintext HTTP, GET /metrics, read-only) on this "
@@ -87,13 +92,7 @@ int Main(int argc, char** argv) {
       ->group("Security");
   std::string token_on_cli;
   app.add_option("--token", token_on_cli, "refused: use --token-file or COTRAIN_TOKEN")->group("");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) return app.exit(e);  // --help
-    std::cerr << "cotrain-actor: error: " << e.what() << " (see cotrain-actor --help)" << std::endl;
-    return 2;
-  }
+  if (const int rc = cotrain::ParseCommandLine(app, argc, argv, kProgram); rc >= 0) return rc;
   std::vector<std::string> addresses;
   for (size_t begin = 0; begin <= learners.size();) {
     const size_t comma = std::min(learners.find(',', begin), learners.size());
@@ -101,46 +100,42 @@ int Main(int argc, char** argv) {
     begin = comma + 1;
   }
   for (const std::string& a : addresses) {
-    if (a.empty() || a.find(':') == std::string::npos) {
-      std::cerr << "cotrain-actor: error: --learner '" << learners << "': '" << a
-                << "' is not HOST:PORT (see cotrain-actor --help)" << std::endl;
-      return 2;
-    }
+    if (a.rfind("unix:", 0) == 0) continue;  // a gRPC unix-socket target
+    const cotrain::Result<cotrain::HostPort> hp = cotrain::ParseHostPort(a, "--learner");
+    if (!hp.ok()) return cotrain::ErrorExit(kProgram, hp.status().message());
+  }
+  if (!metrics_addr.empty()) {
+    const cotrain::Result<cotrain::HostPort> hp =
+        cotrain::ParseHostPort(metrics_addr, "--metrics-addr");
+    if (!hp.ok()) return cotrain::ErrorExit(kProgram, hp.status().message());
   }
   if (learner_start >= static_cast<int>(addresses.size())) {
-    std::cerr << "cotrain-actor: error: --learner-start " << learner_start << " but --learner has "
-              << addresses.size() << " address(es)" << std::endl;
-    return 2;
+    return cotrain::ErrorExit(kProgram, "--learner-start " + std::to_string(learner_start) +
+                                            " but --learner has " +
+                                            std::to_string(addresses.size()) + " address(es)");
   }
   if (o.name.empty()) o.name = cotrain::actor::DefaultActorName();
   addresses = cotrain::actor::LearnerOrder(addresses, learner_start, o.name);
   o.learner = addresses[0];
   o.other_learners.assign(addresses.begin() + 1, addresses.end());
   if (!token_on_cli.empty() || app.count("--token") > 0) {
-    spdlog::error(
+    return cotrain::ErrorExit(
+        kProgram,
         "--token is not accepted: a token on the command line is visible to every user "
         "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in "
         "the environment variable COTRAIN_TOKEN");
-    return 2;
   }
   if (!o.tls_server_name.empty() && ca_file.empty()) {
-    spdlog::error("--tls-server-name needs --tls-ca");
-    return 2;
+    return cotrain::ErrorExit(kProgram, "--tls-server-name needs --tls-ca");
   }
   if (!ca_file.empty()) {
     cotrain::Result<std::string> ca = cotrain::wire::ReadCertificatesPem(ca_file, "--tls-ca");
-    if (!ca.ok()) {
-      spdlog::error("{}", ca.status().message());
-      return 2;
-    }
+    if (!ca.ok()) return cotrain::ErrorExit(kProgram, ca.status().message());
     o.tls_ca_pem = std::move(*ca);
   }
   cotrain::Result<std::string> token =
       cotrain::wire::LoadToken(token_file, std::getenv(cotrain::wire::kTokenEnvVar));
-  if (!token.ok()) {
-    spdlog::error("{}", token.status().message());
-    return 2;
-  }
+  if (!token.ok()) return cotrain::ErrorExit(kProgram, token.status().message());
   o.token = std::move(*token);
   for (const std::string& a : addresses) {
     if (!o.token.empty() && o.tls_ca_pem.empty() && a.rfind("127.", 0) != 0 &&
@@ -155,13 +150,19 @@ int Main(int argc, char** argv) {
     cotrain::Result<std::unique_ptr<cotrain::MetricsHttpServer>> m =
         cotrain::MetricsHttpServer::Start(metrics_addr, &metrics);
     if (!m.ok()) {
-      spdlog::error("--metrics-addr: {}", m.status().message());
-      return m.status().code() == cotrain::StatusCode::kInvalidArgument ? 2 : 1;
+      return cotrain::ErrorExit(kProgram, "--metrics-addr: " + m.status().message(),
+                                m.status().code() == cotrain::StatusCode::kInvalidArgument ? 2 : 1);
     }
     metrics_server = std::move(*m);
     o.metrics = &metrics;
     spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
                  metrics_addr, metrics_server->port());
+  }
+  if (seed_opt->count() == 0) {
+    // Actors started by hand without --seed must not all sample the same episodes.
+    o.seed = cotrain::actor::DistinctSeed();
+    spdlog::info("actor {}: no --seed given; using seed {} (pass --seed {} to repeat it)", o.name,
+                 o.seed, o.seed);
   }
   o.stop = cotrain::InstallStopSignals();
   cotrain::actor::ActorStats stats;

@@ -3,6 +3,8 @@
 // std::terminate's abort), the stop flag set by SIGINT/SIGTERM, and the process's CPU time.
 #pragma once
 
+#include <spdlog/sinks/base_sink.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <sys/resource.h>
 
@@ -11,11 +13,58 @@
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
+#include <memory>
+#include <mutex>
+#include <string>
 
 namespace cotrain {
 
-// Returns body(argc, argv), or 1 after "<name>: internal error: <what>" on stderr.
+// Prints "program: error: message" on one line of stderr (line breaks become "; "); returns
+// `code`. The one format of every error of the three binaries.
+inline int ErrorExit(const std::string& program, const std::string& message, int code = 2) {
+  std::string line = message;
+  for (size_t i = 0; (i = line.find('\n', i)) != std::string::npos;) line.replace(i, 1, "; ");
+  std::fprintf(stderr, "%s: error: %s\n", program.c_str(), line.c_str());
+  std::fflush(stderr);
+  return code;
+}
+
+// The default logger of a binary: info and warnings on stdout as "[time] [level] ...", errors
+// (spdlog::error, critical) on stderr in the one error format, "program: error: ...".
+class ErrorLineSink final : public spdlog::sinks::base_sink<std::mutex> {
+ public:
+  explicit ErrorLineSink(std::string program)
+      : program_(std::move(program)),
+        below_(std::make_shared<spdlog::sinks::stdout_color_sink_mt>()) {}
+
+ protected:
+  void sink_it_(const spdlog::details::log_msg& msg) override {
+    if (msg.level >= spdlog::level::err) {
+      ErrorExit(program_, std::string(msg.payload.data(), msg.payload.size()));
+    } else {
+      below_->log(msg);
+    }
+  }
+  void flush_() override {
+    below_->flush();
+    std::fflush(stderr);
+  }
+
+ private:
+  std::string program_;
+  std::shared_ptr<spdlog::sinks::sink> below_;
+};
+
+inline void InstallErrorLineLogger(const char* program) {
+  auto logger = std::make_shared<spdlog::logger>("", std::make_shared<ErrorLineSink>(program));
+  logger->set_level(spdlog::default_logger()->level());
+  spdlog::set_default_logger(std::move(logger));
+}
+
+// Returns body(argc, argv), or 1 after "<name>: internal error: <what>" on stderr. Installs the
+// logger of ErrorLineSink first.
 inline int GuardedMain(const char* name, int (*body)(int, char**), int argc, char** argv) {
+  InstallErrorLineLogger(name);
   try {
     return body(argc, argv);
   } catch (const std::exception& e) {

@@ -12,17 +12,18 @@
 #include <CLI/CLI.hpp>
 #include <csignal>
 #include <cstdlib>
-#include <iostream>
 #include <stdexcept>
 
 #include "common/config/config.h"
 #include "common/nn/compute_threads.h"
+#include "common/util/cli.h"
+#include "common/util/host_port.h"
 #include "common/util/main_guard.h"
 #include "learner/server/learner_run.h"
 
-namespace {}  // namespace
-
 namespace {
+
+constexpr const char* kProgram = "cotrain-learner";
 
 int Main(int argc, char** argv) {
   std::string config_path;
@@ -40,14 +41,16 @@ int Main(int argc, char** argv) {
   app.add_option("--run-dir", o.run_dir, "checkpoints, metrics.csv, export/")->required();
   app.add_flag("--resume", o.resume,
                "continue from the newest loadable checkpoint in --run-dir (error if none)");
-  app.add_option("--steps", steps, "environment step budget (overrides train.total_steps)")
-      ->check(CLI::PositiveNumber);
+  CLI::Option* steps_opt =
+      app.add_option("--steps", steps, "environment step budget (overrides train.total_steps)")
+          ->check(cotrain::AtLeast(1));
   int threads = 0;
   app.add_option("--threads", threads,
                  "update threads (overrides train.num_threads; 1: the agents one after the other)")
       ->check(CLI::Range(1, 256));
   unsigned long long seed = 0;
-  CLI::Option* seed_opt = app.add_option("--seed", seed, "base seed of the run (overrides seed)");
+  CLI::Option* seed_opt = app.add_option("--seed", seed, "base seed of the run (overrides seed)")
+                              ->check(cotrain::WholeNumber());
   // Hidden, for tests only (tests/service/bounded_test.cc): a deliberately slow learner.
   app.add_option("--debug-train-delay-ms", o.debug_train_delay_ms,
                  "testing: sleep this long after every training iteration, ms")
@@ -113,50 +116,57 @@ int Main(int argc, char** argv) {
   std::string token_on_cli;
   app.add_option("--token", token_on_cli, "refused: use --token-file or COTRAIN_TOKEN")
       ->group("");  // hidden: only to explain the refusal
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) return app.exit(e);  // --help
-    std::cerr << "cotrain-learner: error: " << e.what() << " (see cotrain-learner --help)"
-              << std::endl;
-    return 2;
-  }
+  if (const int rc = cotrain::ParseCommandLine(app, argc, argv, kProgram); rc >= 0) return rc;
   if (o.group.world_size == 1 &&
       (o.group.rank != 0 || !o.group.rendezvous.empty() || o.group.cpu != -1)) {
-    std::cerr << "cotrain-learner: error: --rank, --rendezvous and --rank-cpu need --world-size "
-                 ">= 2"
-              << std::endl;
-    return 2;
+    return cotrain::ErrorExit(kProgram,
+                              "--rank, --rendezvous and --rank-cpu need --world-size >= 2");
   }
   if (o.group.world_size > 1) {
     if (o.group.rank >= o.group.world_size) {
-      std::cerr << "cotrain-learner: error: --rank " << o.group.rank << " is outside 0.."
-                << o.group.world_size - 1 << " (--world-size " << o.group.world_size << ")"
-                << std::endl;
-      return 2;
+      return cotrain::ErrorExit(kProgram,
+                                "--rank " + std::to_string(o.group.rank) + " is outside 0.." +
+                                    std::to_string(o.group.world_size - 1) + " (--world-size " +
+                                    std::to_string(o.group.world_size) + ")");
     }
     if (o.group.rendezvous.empty()) {
-      std::cerr << "cotrain-learner: error: --world-size " << o.group.world_size
-                << " needs --rendezvous HOST:PORT (rank 0's address, the same on every rank)"
-                << std::endl;
-      return 2;
+      return cotrain::ErrorExit(kProgram, "--world-size " + std::to_string(o.group.world_size) +
+                                              " needs --rendezvous HOST:PORT (rank 0's address, "
+                                              "the same on every rank)");
     }
+  }
+  // Every address by one rule (common/util/host_port.h) before anything starts: the same message
+  // with or without --insecure, and no run dir or metrics.csv for an address that cannot work.
+  const struct {
+    const char* flag;
+    const std::string& addr;
+    bool bind;
+  } addresses[] = {{"--listen", o.listen, true},
+                   {"--metrics-addr", o.metrics_addr, true},
+                   {"--health-addr", o.health_addr, true},
+                   {"--rendezvous", o.group.rendezvous, false}};
+  for (const auto& a : addresses) {
+    if (a.addr.empty() || a.addr.rfind("unix:", 0) == 0 || a.addr.rfind("unix-abstract:", 0) == 0) {
+      continue;
+    }
+    const cotrain::Result<cotrain::HostPort> hp = cotrain::ParseHostPort(a.addr, a.flag);
+    if (!hp.ok()) return cotrain::ErrorExit(kProgram, hp.status().message());
+    if (!a.bind) continue;
+    const cotrain::Result<cotrain::SocketAddress> sa = cotrain::ResolveForBind(*hp, a.addr, a.flag);
+    if (!sa.ok()) return cotrain::ErrorExit(kProgram, sa.status().message());
   }
   if (debug_throw) throw std::runtime_error("--debug-throw: an exception no code catches");
   if (!token_on_cli.empty() || app.count("--token") > 0) {
-    spdlog::error(
+    return cotrain::ErrorExit(
+        kProgram,
         "--token is not accepted: a token on the command line is visible to every user "
         "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in the "
         "environment variable COTRAIN_TOKEN");
-    return 2;
   }
   sec.listen = o.listen;
   sec.env_token = std::getenv("COTRAIN_TOKEN");
   cotrain::Result<cotrain::wire::ServerSecurity> security = cotrain::wire::LoadServerSecurity(sec);
-  if (!security.ok()) {
-    spdlog::error("{}", security.status().message());
-    return 2;
-  }
+  if (!security.ok()) return cotrain::ErrorExit(kProgram, security.status().message());
   o.security = std::move(*security);
   o.insecure = sec.insecure;
   if (sec.insecure) {
@@ -170,12 +180,9 @@ int Main(int argc, char** argv) {
   cotrain::Result<cotrain::Config> cfg = config_path.empty()
                                              ? cotrain::Result<cotrain::Config>(cotrain::Config{})
                                              : cotrain::LoadConfigFromFile(config_path);
-  if (!cfg.ok()) {
-    spdlog::error("{}", cfg.status().message());
-    return 2;
-  }
+  if (!cfg.ok()) return cotrain::ErrorExit(kProgram, cfg.status().message());
   o.config = *cfg;
-  if (steps > 0) o.config.train.total_steps = steps;
+  if (steps_opt->count() > 0) o.config.train.total_steps = steps;
   if (seed_opt->count() > 0) o.config.seed = seed;
   if (threads > 0) o.config.train.num_threads = threads;
   cotrain::ConfigureComputeThreads(cotrain::LearnerIntraOpThreads(o.config.train.num_threads));
