@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 
 #include "common/nn/blas.h"
 #include "common/nn/checkpoint_files.h"
@@ -47,13 +48,38 @@ void ScriptPolicy::Act(const ActInput& in, float* actions) {
   std::copy(a.data_ptr<float>(), a.data_ptr<float>() + in.batch, actions);
 }
 
+namespace {
+
+std::string FirstLineOf(const std::exception& e) {
+  // A c10::Error's what() carries LibTorch's C++ backtrace ("Exception raised from ...",
+  // "frame #0: ..."): never shown to a user.
+  const auto* c10 = dynamic_cast<const c10::Error*>(&e);
+  std::string text = c10 != nullptr ? c10->what_without_backtrace() : e.what();
+  text = text.substr(0, text.find('\n'));
+  if (text.size() > 400) text = text.substr(0, 400) + "...";
+  return text;
+}
+
+}  // namespace
+
 Result<std::unique_ptr<Policy>> LoadScriptPolicy(const std::string& file, AgentId agent) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(file, ec)) {
     return NotFound("TorchScript policy file '" + file + "' does not exist");
   }
   try {
-    torch::jit::Module m = torch::jit::load(file);
+    torch::jit::ExtraFilesMap extra{{"meta.json", ""}};
+    torch::jit::Module m = torch::jit::load(file, c10::nullopt, extra);
+    // An export says whose policy it is (common/nn/export.cc); a module without meta.json is
+    // only checked by its shapes below.
+    const nlohmann::json meta = nlohmann::json::parse(extra["meta.json"], nullptr, false);
+    if (meta.is_object() && meta.contains("agent") && meta["agent"].is_string() &&
+        meta["agent"].get<std::string>() != AgentName(agent)) {
+      const std::string says = meta["agent"].get<std::string>();
+      return InvalidArgument("'" + file + "' is the " + says +
+                             "'s policy (its meta.json says agent: " + says + "), not the " +
+                             AgentName(agent) + "'s");
+    }
     m.eval();
     torch::NoGradGuard ng;
     const torch::Tensor probe = torch::zeros({2, ObsDim(agent)});
@@ -68,7 +94,7 @@ Result<std::unique_ptr<Policy>> LoadScriptPolicy(const std::string& file, AgentI
     return std::unique_ptr<Policy>(new ScriptPolicy(std::move(m), agent, "ts:" + file));
   } catch (const std::exception& e) {
     return InvalidArgument("cannot use '" + file + "' as the " + AgentName(agent) +
-                           "'s TorchScript policy: " + std::string(e.what()).substr(0, 400));
+                           "'s TorchScript policy: " + FirstLineOf(e));
   }
 }
 
@@ -83,7 +109,7 @@ Result<GaussianPolicy> LoadCheckpointPolicyNet(const std::string& dir, AgentId a
                       (std::filesystem::path(*resolved) / CheckpointModelFile(agent)).string());
   } catch (const std::exception& e) {
     return DataLoss("checkpoint '" + *resolved + "': cannot load the " + AgentName(agent) +
-                    " model: " + std::string(e.what()).substr(0, 400));
+                    " model: " + FirstLineOf(e));
   }
   ac->eval();
   return ac->pi;
