@@ -34,6 +34,12 @@ add_test(NAME disk_full COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/too
 set_tests_properties(disk_full PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
                      SKIP_RETURN_CODE 77 TIMEOUT 600 RESOURCE_LOCK cpu)
 
+# The bad-input table (issue 35): every bad invocation of the three binaries gets its exit code
+# and one line "PROGRAM: error: ...", no backtrace, nothing left behind, nothing started.
+add_test(NAME bad_input COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_bad_input.py)
+set_tests_properties(bad_input PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
+                     TIMEOUT 600 RESOURCE_LOCK cpu)
+
 foreach(dir nn learner actor service explain deploy repro frozen pool metrics)
   add_subdirectory(${dir})
 endforeach()
