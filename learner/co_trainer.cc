@@ -264,7 +264,10 @@ Status CoTrainer::SyncFromRankZero() {
 Status CoTrainer::VerifyIdenticalWeights() {
   if (group_ == nullptr) return OkStatus();
   CollectiveChannel& ch = *group_->control;
-  // Position-weighted sums in double: a swapped or a changed value moves them.
+  // A checksum, not a proof: a plain and a position-weighted sum in double. A changed value moves
+  // the first; a swap of two different values moves the second unless their positions are a
+  // multiple of 1021 apart (the weights (i % 1021) + 1 repeat), or the change is below the sums'
+  // rounding. Equal weights give equal sums bit for bit (the same order on every rank).
   double mine[2 * kNumAgents] = {0, 0, 0, 0};
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentLearner& l = *learners_[a];

@@ -232,7 +232,9 @@ TEST(FusedPpo, TheTestRowsClipRatiosAndValuesAndHitTheCap) {
   EXPECT_GT((err * err > 50.0).sum().item<int64_t>(), 100);
 }
 
-TEST(FastMath, TanhWithinAFewUlpOfStdTanhAndItsBackward) {
+// The bound is absolute, 4e-7 (about 7 float ulp near |tanh| = 1, far more ulp near 0): what the
+// policies need, not a claim of ulp accuracy.
+TEST(FastMath, TanhWithin4e7AbsoluteOfStdTanhAndItsBackward) {
   std::vector<float> x(1003), y;
   Rng rng(3);
   for (float& v : x) v = static_cast<float>(12.0 * rng.Uniform() - 6.0);

@@ -155,6 +155,41 @@ TEST(LearnerGroup, SumsAndBroadcastsReachEveryRank) {
   }
 }
 
+// Issue 35: the two-rank sum above 64 KiB (TwoRankSum with the inbox-free notification) is the
+// path paper.yaml's 135,000-float gradients take; the largest sum tested before had 10,007 floats.
+// Repeated calls of one size reuse the one inbox, small sums between them the alternating two.
+TEST(LearnerGroup, TwoRankSumsAbove64KiBAddExactlyCallAfterCall) {
+  constexpr int kWorld = 2;
+  constexpr int64_t kLarge = 135000;  // 540,000 bytes: with the notification
+  static_assert(kLarge * sizeof(float) > 64 * 1024);
+  auto groups = LocalGroup(kWorld);
+  ASSERT_EQ(groups.size(), 2u);
+  std::vector<std::vector<float>> big(kWorld), small(kWorld);
+  std::vector<Status> st(kWorld);
+  OnEveryRank(kWorld, [&](int r) {
+    CollectiveChannel& ch = *groups[r]->agents[0];
+    big[r].resize(kLarge);
+    for (int64_t i = 0; i < kLarge; ++i) big[r][i] = static_cast<float>((r + 1) * (i % 1000));
+    Status s;
+    for (int call = 0; call < 4 && s.ok(); ++call) {
+      s = ch.SumFloats(big[r].data(), kLarge);
+      small[r] = {static_cast<float>(r + call), 1.0f};
+      if (s.ok()) s = ch.SumFloats(small[r].data(), 2);
+    }
+    st[r] = s;
+  });
+  for (int r = 0; r < kWorld; ++r) {
+    ASSERT_TRUE(st[r].ok()) << st[r].message();
+    // (1 + 2) * x after the first call, doubled by each of the three others: 24 x, exact.
+    for (int64_t i = 0; i < kLarge; i += 997) {
+      ASSERT_EQ(big[r][i], 24.0f * static_cast<float>(i % 1000)) << "rank " << r << ", " << i;
+    }
+    EXPECT_EQ(big[r][kLarge - 1], 24.0f * static_cast<float>((kLarge - 1) % 1000));
+    EXPECT_EQ(small[r], (std::vector<float>{0.0f + 1.0f + 2.0f * 3, 2.0f}));
+  }
+  EXPECT_EQ(big[0], big[1]);
+}
+
 // A bound sum (the per-minibatch gradient sum) is the copying sum on the caller's buffer, bit for
 // bit, between other calls on its channel; it fails as a call does when a peer is silent.
 TEST(LearnerGroup, BoundSumsAreTheCopyingSumsInPlace) {
