@@ -6,7 +6,9 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
+#include "common/nn/checkpoint_layout.h"
 #include "common/util/rng_hex.h"
 
 namespace cotrain {
@@ -20,7 +22,7 @@ constexpr const char* kPoolTensors = "opponent_pool.bin";
 constexpr uint32_t kMagic = 0x4c4f4f50;  // "POOL"
 
 template <class T>
-void Put(std::ofstream& out, const T& v) {
+void Put(std::ostream& out, const T& v) {
   out.write(reinterpret_cast<const char*>(&v), sizeof(T));
 }
 template <class T>
@@ -29,7 +31,7 @@ bool Get(std::ifstream& in, T* v) {
 }
 
 // One snapshot's tensors, appended to `out`.
-void WriteTensors(std::ofstream& out, const std::vector<NamedTensor>& ts) {
+void WriteTensors(std::ostream& out, const std::vector<NamedTensor>& ts) {
   Put(out, kMagic);
   Put(out, static_cast<uint64_t>(ts.size()));
   for (const NamedTensor& t : ts) {
@@ -170,7 +172,9 @@ void OpponentPool::Record(AgentId learner, int64_t snapshot_id, double score) {
 
 Status OpponentPool::Save(const std::string& ckpt_dir) const {
   const fs::path tensors = fs::path(ckpt_dir) / kPoolTensors;
-  std::ofstream bin(tensors, std::ios::binary);
+  // Serialised in memory and written by WriteFileBytes: an error names the OS reason
+  // (strerror) and leaves no partial file.
+  std::ostringstream bin(std::ios::binary);
   nlohmann::json j;
   j["rng"] = RngToHex(rng_);
   j["pool_episodes"] = pool_episodes_;
@@ -187,13 +191,8 @@ Status OpponentPool::Save(const std::string& ckpt_dir) const {
       WriteTensors(bin, s.weights);
     }
   }
-  bin.close();
-  if (!bin) return Internal("cannot write '" + tensors.string() + "'");
-  std::ofstream out(fs::path(ckpt_dir) / kPoolFile);
-  out << j.dump(2) << "\n";
-  out.close();
-  if (!out) return Internal("cannot write '" + (fs::path(ckpt_dir) / kPoolFile).string() + "'");
-  return OkStatus();
+  COTRAIN_RETURN_IF_ERROR(WriteFileBytes(tensors.string(), bin.str()));
+  return WriteFileBytes((fs::path(ckpt_dir) / kPoolFile).string(), j.dump(2) + "\n");
 }
 
 Status OpponentPool::Load(const std::string& ckpt_dir) {

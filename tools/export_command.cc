@@ -25,8 +25,8 @@ int RunExport(const ExportOptions& o) {
   CoTrainer trainer(*cfg);
   Status st = trainer.LoadCheckpoint(*dir);
   if (!st.ok()) return CommandError("export", st.message());
-  st = trainer.Export(o.out_dir);
-  if (!st.ok()) return CommandError("export", st.message());
+  st = trainer.Export(o.out_dir);  // a failure here is I/O while working (a full disk): exit 1
+  if (!st.ok()) return RuntimeError("export", st.message());
   std::printf("exported %s (%lld env steps, version %lld) to %s/observer.pt and %s/target.pt\n",
               dir->c_str(), static_cast<long long>(trainer.counters().env_steps),
               static_cast<long long>(trainer.version()), o.out_dir.c_str(), o.out_dir.c_str());

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -362,6 +363,13 @@ CheckpointWriter::~CheckpointWriter() {
 Status WriteFileBytes(const std::string& path, const std::string& bytes) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return Internal("cannot create '" + path + "': " + std::strerror(errno));
+  // A failed write leaves no partial file behind (a regular file only: never unlink a device).
+  struct stat st {};
+  const bool regular = ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode);
+  const auto fail = [&](const std::string& what, int err) {
+    if (regular) ::unlink(path.c_str());
+    return Internal(what + ": " + std::strerror(err));
+  };
   size_t done = 0;
   while (done < bytes.size()) {
     const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
@@ -369,12 +377,13 @@ Status WriteFileBytes(const std::string& path, const std::string& bytes) {
     if (n <= 0) {
       const int err = n < 0 ? errno : EIO;
       ::close(fd);
-      return Internal("cannot write '" + path + "' (" + std::to_string(done) + " of " +
-                      std::to_string(bytes.size()) + " bytes written): " + std::strerror(err));
+      return fail("cannot write '" + path + "' (" + std::to_string(done) + " of " +
+                      std::to_string(bytes.size()) + " bytes written)",
+                  err);
     }
     done += static_cast<size_t>(n);
   }
-  if (::close(fd) != 0) return Internal("cannot write '" + path + "': " + std::strerror(errno));
+  if (::close(fd) != 0) return fail("cannot write '" + path + "'", errno);
   return OkStatus();
 }
 
@@ -395,7 +404,38 @@ Status CheckpointWriter::Commit() {
   COTRAIN_RETURN_IF_ERROR(WriteText(kCheckpointMarker, *marker));
   COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp / kCheckpointMarker, false));
   COTRAIN_RETURN_IF_ERROR(FsyncPath(tmp, true));
-  if (fs::exists(final_dir, ec)) fs::remove_all(final_dir, ec);
+  if (fs::exists(final_dir, ec)) {
+    // A checkpoint of this iteration is there (a run resumed from an older one): it is replaced
+    // without a moment in which neither is complete. The two directories swap atomically; the
+    // old one is then deleted under the temporary name (a crash before that leaves it there as a
+    // dead save's temporary, removed at the next start).
+    if (::renameat2(AT_FDCWD, tmp_.c_str(), AT_FDCWD, final_dir.c_str(), RENAME_EXCHANGE) == 0) {
+      COTRAIN_RETURN_IF_ERROR(FsyncPath(root_, true));
+      fs::remove_all(tmp, ec);
+      return OkStatus();
+    }
+    if (errno != EINVAL && errno != ENOSYS && errno != ENOTSUP) {
+      return Internal("cannot swap '" + tmp_ + "' with '" + final_dir.string() +
+                      "': " + std::strerror(errno));
+    }
+    // A filesystem without RENAME_EXCHANGE: the old one goes aside (a name neither the scan nor
+    // the clean-up of temporaries takes), the new one in, and only then the old one is deleted.
+    const fs::path aside = fs::path(root_) / (".old-" + name_ + "-" + std::to_string(::getpid()));
+    fs::remove_all(aside, ec);
+    fs::rename(final_dir, aside, ec);
+    if (ec) {
+      return Internal("cannot move '" + final_dir.string() + "' aside: " + ec.message());
+    }
+    fs::rename(tmp, final_dir, ec);
+    if (ec) {
+      const std::string why = ec.message();
+      fs::rename(aside, final_dir, ec);  // the old one back
+      return Internal("cannot rename '" + tmp_ + "' to '" + final_dir.string() + "': " + why);
+    }
+    COTRAIN_RETURN_IF_ERROR(FsyncPath(root_, true));
+    fs::remove_all(aside, ec);
+    return OkStatus();
+  }
   fs::rename(tmp, final_dir, ec);
   if (ec) {
     return Internal("cannot rename '" + tmp_ + "' to '" + final_dir.string() +

@@ -191,6 +191,30 @@ TEST(OpponentPool, SurvivesSaveAndLoad) {
   fs::remove_all(dir);
 }
 
+// Issue 35: a failed save says why, with the OS's reason, and names the file.
+TEST(OpponentPool, SaveErrorsCarryTheOsReason) {
+  OpponentPool a(Enabled(), 7);
+  for (int it = 1; it <= 20; ++it) a.MaybeSnapshot(it, FakeWeights(0.5f * it));
+  ASSERT_FALSE(a.snapshots(AgentId::kTarget).empty());  // opponent_pool.bin is not empty
+  const fs::path gone =
+      fs::temp_directory_path() / ("cotrain_pool_gone_" + std::to_string(::getpid())) / "ckpt";
+  fs::remove_all(gone.parent_path());
+  const Status st = a.Save(gone.string());
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find((gone / "opponent_pool.bin").string()), std::string::npos)
+      << st.message();
+  EXPECT_NE(st.message().find("No such file or directory"), std::string::npos) << st.message();
+  if (fs::exists("/dev/full")) {  // a device whose writes fail with ENOSPC
+    fs::create_directories(gone);
+    fs::create_symlink("/dev/full", gone / "opponent_pool.bin");
+    const Status full = a.Save(gone.string());
+    ASSERT_FALSE(full.ok());
+    EXPECT_NE(full.message().find("No space left on device"), std::string::npos) << full.message();
+    EXPECT_TRUE(fs::exists("/dev/full"));  // a device is never unlinked
+    fs::remove_all(gone.parent_path());
+  }
+}
+
 }  // namespace
 }  // namespace cotrain
 

@@ -10,6 +10,7 @@ reports as skipped (SKIP_RETURN_CODE), never as passed.
 """
 
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -67,8 +68,10 @@ def case(name, mnt, first, resume, env=None):
           f"{name}: no escaped exception", out)
     check("checkpoints in a row failed" in out, f"{name}: the error names the failing checkpoints",
           out)
-    check("No space left" in out or "space" in out.lower() or "cannot write" in out,
-          f"{name}: the error says why", out)
+    # The OS's reason, in the line that names the file that could not be written.
+    check(re.search(r"cannot (write|create) '[^']*" + re.escape(name) + r"/checkpoints/[^']*'.*: "
+                    r"No space left on device", out) is not None,
+          f"{name}: the error names the file and says why (No space left on device)", out)
     check(temporaries(run) == [], f"{name}: no .tmp-* directory left: {temporaries(run)}")
     kept = complete_checkpoints(run)
     check(len(kept) >= 1, f"{name}: its complete checkpoints are kept: {kept}")
@@ -78,6 +81,31 @@ def case(name, mnt, first, resume, env=None):
     check(p.returncode == 0, f"{name}: --resume after making room finishes (exit {p.returncode})",
           out)
     check(os.path.exists(os.path.join(run, "export", "target.pt")), f"{name}: exported")
+
+
+def export_case(d, cfg, cotrain):
+    """`cotrain export` onto a full disk: exit 1 naming the file and why, no <agent>.pt.tmp left."""
+    run = os.path.join(d, "export-run")
+    p = subprocess.run([cotrain, "train-local", "--quiet", "--config", cfg, "--steps", "512",
+                        "--run-dir", run], capture_output=True, text=True, timeout=600)
+    check(p.returncode == 0, "export: a one-iteration run to export from", p.stdout + p.stderr)
+    mnt = os.path.join(d, "mnt-export")
+    os.mkdir(mnt)
+    m = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16k", "tmpfs", mnt],
+                       capture_output=True, text=True)
+    check(m.returncode == 0, "export: mount a 16 KiB tmpfs", m.stderr)
+    try:
+        out_dir = os.path.join(mnt, "export")
+        p = subprocess.run([cotrain, "export", "--checkpoint", run, "--out-dir", out_dir],
+                           capture_output=True, text=True, timeout=600)
+        out = p.stdout + p.stderr
+        check(p.returncode == 1, f"export: a full disk is exit 1 (got {p.returncode})", out)
+        check("No space left on device" in out, "export: the error says why", out)
+        left = [n for n in os.listdir(out_dir) if n.endswith(".tmp")] if os.path.isdir(out_dir) \
+            else []
+        check(left == [], f"export: no partial .pt.tmp left behind: {left}", out)
+    finally:
+        subprocess.run(["umount", mnt], check=False)
 
 
 def main():
@@ -117,6 +145,7 @@ def main():
                 case(name, mnt, lambda run: make(run, False), lambda run: make(run, True), env)
             finally:
                 subprocess.run(["umount", mnt], check=False)
+        export_case(d, cfg, cotrain)
     print("disk full: all checks passed")
     return 0
 
