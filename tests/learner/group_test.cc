@@ -372,6 +372,9 @@ void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vecto
   Config cfg = SmallConfig();
   cfg.train.num_threads = threads;
   cfg.ppo.sgd_minibatch_size = minibatch;
+  // Value normalisation on: the value statistics compared below are the group's running ones, not
+  // 0 against 0 (issue 35).
+  cfg.ppo.value_normalization = true;
   auto groups = LocalGroup(world);
   ASSERT_EQ(groups.size(), static_cast<size_t>(world));
   const std::vector<int> cpus = AllowedCpus();
@@ -432,6 +435,7 @@ void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vecto
       EXPECT_TRUE(
           torch::equal(t[0]->learner(a).adam().exp_avg_sq, t[r]->learner(a).adam().exp_avg_sq));
       EXPECT_EQ(t[0]->learner(a).kl_coeff(), t[r]->learner(a).kl_coeff());
+      EXPECT_NE(t[0]->learner(a).model()->vf->ret_mean_value(), 0.0) << AgentName(a);
       EXPECT_EQ(t[0]->learner(a).model()->vf->ret_mean_value(),
                 t[r]->learner(a).model()->vf->ret_mean_value());
       // The KL and the value statistics are the group's: equal on every rank.
