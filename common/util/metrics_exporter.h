@@ -97,10 +97,12 @@ struct MetricsHttpServerOptions {
 class MetricsHttpServer {
  public:
   // Binds HOST:PORT and starts serving `registry` (not owned; must outlive the server, never
-  // null). HOST is an IPv4 literal ("0.0.0.0", "127.0.0.1"), "localhost" (127.0.0.1) or a
-  // bracketed IPv6 literal ("[::]:9100"); PORT is 0..65535, 0 for an ephemeral port. Errors name
-  // the address: InvalidArgument for bad address text or a port out of range, Unavailable when
-  // the socket cannot be created, bound (with strerror) or listened on.
+  // null). The address follows the rule of every address flag (common/util/host_port.h): HOST an
+  // IPv4 literal ("0.0.0.0", "127.0.0.1"), a host name ("localhost", resolved here), empty (all
+  // interfaces) or a bracketed IPv6 literal ("[::]:9100"); PORT is 0..65535, 0 for an ephemeral
+  // port. Errors name the address: InvalidArgument for bad address text, a port out of range or
+  // a name that does not resolve, Unavailable when the socket cannot be created, bound (with
+  // strerror) or listened on.
   static Result<std::unique_ptr<MetricsHttpServer>> Start(const std::string& addr,
                                                           const MetricsRegistry* registry,
                                                           MetricsHttpServerOptions options = {});
