@@ -3,7 +3,9 @@
 // to a constant without normalisation and learns with it.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "common/util/rng.h"
 #include "learner/ppo.h"
@@ -107,6 +109,74 @@ TEST(ValueNormalization, RawTargetsOfTheTargetsScaleSaturateTheCriticNormalisedO
   // The statistics follow the targets (mean about -15 over near and far states).
   EXPECT_LT(normalised.value_mean, -8.0);
   EXPECT_GT(normalised.value_std, 8.0);
+}
+
+// GAE with gamma and lambda > 0 on a normalised critic: the advantages must be computed from the
+// critic's values in return units (ret_mean + ret_std * net), and the value targets given in its
+// normalised units. Computed from normalised values instead, every advantage would be off by the
+// scale of the statistics (here a standard deviation of ~15).
+TEST(ValueNormalization, GaeDiscountsTheCriticsValuesInReturnUnits) {
+  Config cfg;
+  cfg.ppo.gamma = 0.99;
+  cfg.ppo.lambda = 0.95;
+  cfg.ppo.lr = 1e-3;
+  cfg.ppo.num_sgd_iter = 2;
+  cfg.ppo.sgd_minibatch_size = 512;
+  cfg.ppo.train_batch_size = 4096;
+  cfg.ppo.vf_clip_param = 1e4;
+  cfg.ppo.kl_coeff = 0.0;
+  cfg.ppo.standardize_advantages = false;  // the packed advantages are GAE's own
+  cfg.ppo.value_normalization = true;
+  torch::manual_seed(5);
+  AgentLearner learner(AgentId::kTarget, cfg);
+  Rng data(11), shuffle(12);
+  for (int b = 0; b < 5; ++b) {
+    const AgentFragment f = RegressionFragment(data, 64, 64);
+    learner.Train({&f}, cfg.ppo.lr, shuffle);
+  }
+  ValueNet& vf = learner.model()->vf;
+  ASSERT_LT(vf->ret_mean_value(), -5.0);  // the statistics are far from (0, 1)
+  AgentFragment fresh = RegressionFragment(data, 64, 64);
+  const int envs = fresh.num_envs, len = fresh.length;
+  for (int e = 0; e < envs; e += 7) fresh.terminated[static_cast<size_t>(30) * envs + e] = 1;
+  for (size_t i = 0; i < fresh.last_obs.size(); ++i) fresh.last_obs[i] = fresh.obs[i];
+  std::vector<double> v(static_cast<size_t>(envs) * len), v_last(envs);
+  {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor obs = torch::from_blob(fresh.obs.data(), {envs * len, 4}, torch::kFloat);
+    const torch::Tensor last = torch::from_blob(fresh.last_obs.data(), {envs, 4}, torch::kFloat);
+    const torch::Tensor vo = vf->forward(obs).reshape({-1}).to(torch::kDouble).contiguous();
+    const torch::Tensor vl = vf->forward(last).reshape({-1}).to(torch::kDouble).contiguous();
+    std::copy(vo.data_ptr<double>(), vo.data_ptr<double>() + v.size(), v.begin());
+    std::copy(vl.data_ptr<double>(), vl.data_ptr<double>() + envs, v_last.begin());
+  }
+  std::vector<double> adv(v.size());
+  for (int e = 0; e < envs; ++e) {
+    double a = 0.0;
+    for (int t = len - 1; t >= 0; --t) {
+      const size_t i = static_cast<size_t>(t) * envs + e;
+      const bool end = fresh.terminated[i] != 0;
+      const double next = end ? 0.0 : (t == len - 1 ? v_last[e] : v[i + envs]);
+      const double delta = fresh.rewards[i] + cfg.ppo.gamma * next - v[i];
+      a = delta + (end ? 0.0 : cfg.ppo.gamma * cfg.ppo.lambda * a);
+      adv[i] = a;
+    }
+  }
+  AgentTrainStats stats;
+  const torch::Tensor packed = learner.PackBatch({&fresh}, &stats).to(torch::kDouble);
+  const PackedColumns& c = learner.columns();
+  const double mean = vf->ret_mean_value(), std = vf->ret_std.item<double>();
+  double worst_adv = 0.0, worst_target = 0.0, scale = 0.0;
+  for (size_t i = 0; i < adv.size(); ++i) {
+    const double got = packed[static_cast<int64_t>(i)][c.advantage()].item<double>();
+    const double target = packed[static_cast<int64_t>(i)][c.value_target()].item<double>();
+    worst_adv = std::max(worst_adv, std::abs(got - adv[i]));
+    worst_target = std::max(worst_target, std::abs(target - (adv[i] + v[i] - mean) / std));
+    scale = std::max(scale, std::abs(adv[i]));
+  }
+  EXPECT_GT(scale, 10.0);
+  EXPECT_LT(worst_adv, 1e-3 * scale) << "largest advantage " << scale;
+  EXPECT_LT(worst_target, 1e-3) << "normalised value targets, statistics " << mean << ", " << std;
 }
 
 }  // namespace
