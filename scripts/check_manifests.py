@@ -278,7 +278,7 @@ class Checks:
                 yield prefix + (k,)
                 yield from Checks.key_paths(v, prefix + (k,))
 
-    def check_config_keys(self, where, text):
+    def check_config_keys(self, where, text, same_as_default=False):
         try:
             cfg = yaml.safe_load(text)
         except yaml.YAMLError as e:
@@ -296,6 +296,8 @@ class Checks:
         for kp in self.key_paths(cfg):
             self.ok(kp in known, where,
                     f"unknown key {'.'.join(map(str, kp))} (not in configs/default.yaml)")
+        if not same_as_default:
+            return
         # The cluster trains what a local run trains: the same config, not only known keys.
         diff = [kp for kp in sorted(set(self.key_paths(ref)) | set(self.key_paths(cfg)), key=str)
                 if self.get_path(ref, kp) != self.get_path(cfg, kp)]
@@ -664,7 +666,8 @@ class Checks:
                         key = os.path.basename(cfg)
                         data = cmd.get("data") or {}
                         if self.ok(key in data, crel, f"ConfigMap {cm} has no key {key} (--config {cfg})"):
-                            self.check_config_keys(f"{crel} ConfigMap {cm} {key}", data[key])
+                            self.check_config_keys(f"{crel} ConfigMap {cm} {key}", data[key],
+                                                   same_as_default=True)
             scraped(d, ctr, fl, where)
             for f in ("--tls-cert", "--tls-key", "--token-file"):
                 secret_file(spec, ctr, fl, f, where)
