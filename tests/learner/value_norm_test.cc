@@ -67,11 +67,11 @@ AgentFragment RegressionFragment(Rng& rng, int envs, int length) {
   return f;
 }
 
-// Explained variance of fresh regression targets by the critic after `batches` train batches, and
-// the saturation of its hidden layers.
-AgentTrainStats CriticAfterTraining(bool normalise, int batches) {
+// The regression's PPO settings: value targets = rewards (gamma = lambda = 0), no value clip in
+// effect, no KL term.
+Config RegressionConfig(bool normalise) {
   Config cfg;
-  cfg.ppo.gamma = 0.0;  // value target = reward
+  cfg.ppo.gamma = 0.0;
   cfg.ppo.lambda = 0.0;
   cfg.ppo.lr = 1e-3;
   cfg.ppo.num_sgd_iter = 4;
@@ -80,6 +80,13 @@ AgentTrainStats CriticAfterTraining(bool normalise, int batches) {
   cfg.ppo.vf_clip_param = 1e4;
   cfg.ppo.kl_coeff = 0.0;
   cfg.ppo.value_normalization = normalise;
+  return cfg;
+}
+
+// Explained variance of fresh regression targets by the critic after `batches` train batches, and
+// the saturation of its hidden layers.
+AgentTrainStats CriticAfterTraining(bool normalise, int batches) {
+  const Config cfg = RegressionConfig(normalise);
   torch::manual_seed(5);
   AgentLearner learner(AgentId::kTarget, cfg);
   Rng data(11), shuffle(12);
@@ -116,17 +123,10 @@ TEST(ValueNormalization, RawTargetsOfTheTargetsScaleSaturateTheCriticNormalisedO
 // normalised units. Computed from normalised values instead, every advantage would be off by the
 // scale of the statistics (here a standard deviation of ~15).
 TEST(ValueNormalization, GaeDiscountsTheCriticsValuesInReturnUnits) {
-  Config cfg;
+  Config cfg = RegressionConfig(/*normalise=*/true);
   cfg.ppo.gamma = 0.99;
   cfg.ppo.lambda = 0.95;
-  cfg.ppo.lr = 1e-3;
-  cfg.ppo.num_sgd_iter = 2;
-  cfg.ppo.sgd_minibatch_size = 512;
-  cfg.ppo.train_batch_size = 4096;
-  cfg.ppo.vf_clip_param = 1e4;
-  cfg.ppo.kl_coeff = 0.0;
   cfg.ppo.standardize_advantages = false;  // the packed advantages are GAE's own
-  cfg.ppo.value_normalization = true;
   torch::manual_seed(5);
   AgentLearner learner(AgentId::kTarget, cfg);
   Rng data(11), shuffle(12);
