@@ -11,6 +11,8 @@ COTRAIN_PACKAGES=(
   libspdlog-dev libeigen3-dev libgtest-dev libgmock-dev
   libyaml-cpp-dev libcli11-dev nlohmann-json3-dev
   python3-torch python3-numpy python3-sklearn python3-matplotlib python3-yaml
+  prometheus-cpp-dev prometheus
+  podman buildah runc debootstrap
 )
 missing=()
 for p in "${COTRAIN_PACKAGES[@]}"; do

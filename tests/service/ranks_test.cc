@@ -74,7 +74,8 @@ void Start(Ranks* k, bool resume, int delay_ms, int group_timeout_s = 20,
   for (int r = 0; r < 2; ++r) {
     const fs::path port_file = k->dir / ("rank" + std::to_string(r) + ".port");
     const int port = LearnerPort(port_file, k->learner[r], 60);
-    ASSERT_GT(port, 0) << Slurp(k->Log(r));
+    // Both logs: a rank that did not come up is often the other's doing.
+    ASSERT_GT(port, 0) << Slurp(k->Log(r)) << "--- the other rank's log:\n" << Slurp(k->Log(1 - r));
     if (k->port[r] == 0) k->port[r] = port;
     // A running actor reconnects by itself; one whose rank stopped it (an error ends a learner's
     // sessions with Stop) is started again.
@@ -154,14 +155,16 @@ TEST(LearnerRanksTest, AKilledRankStopsTheOtherByNameAndResumeFinishesTheRun) {
 
 // A rank without actors would hold the group up in every update: after 3/4 of --group-timeout
 // it stops, naming the cause, and the other rank stops too with an error (not exit 0, not a hang).
+// The timeout is also the ranks' start-up window (every rank must start within it of the
+// others): 12 s, not less, so that a rank slowed by a loaded machine still meets the group.
 TEST(LearnerRanksTest, ARankWithoutActorsStopsTheGroupWithAnErrorNamingTheCause) {
   Ranks k = Prepare("no_actors", 100);
-  ASSERT_NO_FATAL_FAILURE(Start(&k, false, 0, /*group_timeout_s=*/4, /*actor_of_rank_1=*/false));
+  ASSERT_NO_FATAL_FAILURE(Start(&k, false, 0, /*group_timeout_s=*/12, /*actor_of_rank_1=*/false));
   const int rc1 = WaitFor(k.learner[1], 60);
   const int rc0 = WaitFor(k.learner[0], 30);
   const std::string log0 = Slurp(k.Log(0)), log1 = Slurp(k.Log(1));
   EXPECT_EQ(rc1, 1) << log1;
-  EXPECT_NE(log1.find("learner rank 1: no fragment from any actor for 3 s"), std::string::npos)
+  EXPECT_NE(log1.find("learner rank 1: no fragment from any actor for 9 s"), std::string::npos)
       << log1;
   EXPECT_NE(log1.find("every rank needs actors of its own"), std::string::npos) << log1;
   EXPECT_EQ(rc0, 1) << log0;
