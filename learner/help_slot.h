@@ -38,6 +38,15 @@ class HelpSlot {
   // helper has finished it. Afterwards the slot is empty.
   void Finish() {
     std::unique_lock<std::mutex> lock(mu_);
+    if (state_ == State::kOffered && leave_to_helper_for_testing_) {
+      // Tests: give a helper up to kLeaveToHelperLimit to take it. None came: this task and the
+      // rest run here at once, and run_by_owner() tells the test.
+      serve_cv_.notify_one();
+      if (!done_cv_.wait_for(lock, kLeaveToHelperLimit,
+                             [&] { return state_ != State::kOffered; })) {
+        leave_to_helper_for_testing_ = false;
+      }
+    }
     if (state_ == State::kOffered) {
       state_.store(State::kEmpty, std::memory_order_relaxed);
       const std::function<void()>* task = task_;
@@ -92,6 +101,15 @@ class HelpSlot {
     }
   }
 
+  // Tests only: Finish waits (up to kLeaveToHelperLimit) for a helper to take a task rather than
+  // run it on the owner's thread, so that a test can know every task was a helper's
+  // (run_by_owner() == 0). Set it on one slot only, whose helper does not wait for its owner:
+  // two owners each waiting for the other's thread would stall until the limit.
+  void set_leave_to_helper_for_testing(bool on) {
+    std::lock_guard<std::mutex> lock(mu_);
+    leave_to_helper_for_testing_ = on;
+  }
+
   // Tasks run so far by a helper and by the owner itself (for tests and the log).
   int64_t run_by_helper() const {
     std::lock_guard<std::mutex> lock(mu_);
@@ -108,6 +126,7 @@ class HelpSlot {
   // syscall), not by sleeping: between two minibatches the owner needs ~10-20 us (Adam, the next
   // rows), and a futex wake-up costs about as much again on each side. Longer waits sleep.
   static constexpr std::chrono::nanoseconds kSpin{30000};
+  static constexpr std::chrono::seconds kLeaveToHelperLimit{20};
   template <class Ready>
   static void SpinBriefly(Ready&& ready) {
     const auto end = std::chrono::steady_clock::now() + kSpin;
@@ -125,6 +144,7 @@ class HelpSlot {
   const std::function<void()>* task_ = nullptr;
   std::atomic<bool> open_{false};
   int64_t run_by_helper_ = 0, run_by_owner_ = 0;
+  bool leave_to_helper_for_testing_ = false;
 };
 
 }  // namespace cotrain

@@ -93,10 +93,16 @@ std::vector<float> Flat(const CoTrainer& t, AgentId a) {
 }
 
 // Trains `iterations` batches of one 8-copy fragment each and returns both agents' weights;
-// *helped: the halves the other thread computed.
-std::vector<float> TrainedWeights(Config cfg, int threads, int iterations, int64_t* helped) {
+// *helped: the target's halves the observer's thread computed, *owned: those the target's own
+// thread computed. With two threads the target's slot leaves every half to the helper (the
+// observer's thread, once the observer is done), so that the bit-equality below is a test of
+// halves computed elsewhere, not of a helper that happened to take none.
+std::vector<float> TrainedWeights(Config cfg, int threads, int iterations, int64_t* helped,
+                                  int64_t* owned = nullptr) {
   cfg.train.num_threads = threads;
   CoTrainer trainer(cfg);
+  if (threads >= 2)
+    trainer.learner(AgentId::kTarget).help_slot().set_leave_to_helper_for_testing(true);
   Sampler sampler(cfg, 8, 1);
   EXPECT_TRUE(sampler.init_status().ok());
   for (int it = 0; it < iterations; ++it) {
@@ -109,10 +115,8 @@ std::vector<float> TrainedWeights(Config cfg, int threads, int iterations, int64
   std::vector<float> w = Flat(trainer, AgentId::kObserver);
   const std::vector<float> t = Flat(trainer, AgentId::kTarget);
   w.insert(w.end(), t.begin(), t.end());
-  *helped = 0;
-  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
-    *helped += trainer.learner(a).help_slot().run_by_helper();
-  }
+  *helped = trainer.learner(AgentId::kTarget).help_slot().run_by_helper();
+  if (owned != nullptr) *owned = trainer.learner(AgentId::kTarget).help_slot().run_by_owner();
   return w;
 }
 
@@ -122,18 +126,25 @@ TEST(HelpSlot, OneOrTwoThreadsTrainTheSameWeightsBitForBit) {
   cfg.model.vf_hidden = {64, 64};
   cfg.ppo.sgd_minibatch_size = 2 * AgentLearner::kMinHalfRows;  // minibatches that are halved
   cfg.ppo.target.num_sgd_iter = 6;  // the target trains longer: the observer's thread helps it
-  int64_t helped_one = 0, helped_two = 0;
-  const std::vector<float> one = TrainedWeights(cfg, 1, 3, &helped_one);
-  const std::vector<float> two = TrainedWeights(cfg, 2, 3, &helped_two);
+  int64_t helped_one = 0, owned_one = 0, helped_two = 0, owned_two = 0;
+  const std::vector<float> one = TrainedWeights(cfg, 1, 3, &helped_one, &owned_one);
+  const std::vector<float> two = TrainedWeights(cfg, 2, 3, &helped_two, &owned_two);
   EXPECT_EQ(helped_one, 0) << "one thread: nobody to help";
-  std::printf("two threads: the helper computed %lld halves\n", static_cast<long long>(helped_two));
+  EXPECT_GT(owned_one, 0) << "the minibatches are not halved: the test checks nothing";
+  // Every half of the target's minibatches computed by the other thread, as many as one thread
+  // computed itself.
+  EXPECT_EQ(owned_two, 0);
+  EXPECT_EQ(helped_two, owned_one);
   EXPECT_EQ(one, two) << "two threads (" << helped_two << " halves computed by the helper)";
   // A thread that only helps: the observer frozen, the target trained on two threads.
   Config frozen = cfg;
   frozen.frozen.observer = "p";
-  int64_t h1 = 0, h2 = 0;
-  EXPECT_EQ(TrainedWeights(frozen, 1, 3, &h1), TrainedWeights(frozen, 2, 3, &h2))
+  int64_t h1 = 0, o1 = 0, h2 = 0, o2 = 0;
+  EXPECT_EQ(TrainedWeights(frozen, 1, 3, &h1, &o1), TrainedWeights(frozen, 2, 3, &h2, &o2))
       << h2 << " halves computed by the helper";
+  EXPECT_GT(o1, 0);
+  EXPECT_EQ(o2, 0);
+  EXPECT_EQ(h2, o1);
 }
 
 }  // namespace
