@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "actor/sampler.h"
+#include "common/config/config.h"
 #include "common/util/cpu_affinity.h"
 #include "learner/co_trainer.h"
 #include "learner/gloo_group.h"
@@ -389,6 +390,11 @@ void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vecto
   for (int r = 0; r < world; ++r) {
     t[r] = std::make_unique<CoTrainer>(cfg);
     t[r]->SetGroup(groups[r].get());
+    // Two threads: every half of the target's minibatches is the observer's thread's (so that
+    // the bits compared are those of halves computed on the other thread).
+    if (threads >= 2) {
+      t[r]->learner(AgentId::kTarget).help_slot().set_leave_to_helper_for_testing(true);
+    }
   }
   // Rank 1 starts elsewhere: the sync has to replace its weights with rank 0's.
   {
@@ -427,6 +433,13 @@ void RanksStayIdenticalAndCountAllBatches(int threads, int minibatch, std::vecto
     }
     EXPECT_EQ(t[r]->counters().env_steps, 3 * all_fragments * steps);
     EXPECT_EQ(t[r]->version(), 3);
+    const HelpSlot& slot = t[r]->learner(AgentId::kTarget).help_slot();
+    if (threads >= 2) {
+      EXPECT_GT(slot.run_by_helper(), 0) << "rank " << r;
+      EXPECT_EQ(slot.run_by_owner(), 0) << "rank " << r;
+    } else {
+      EXPECT_EQ(slot.run_by_helper(), 0) << "rank " << r;
+    }
   }
   for (int r = 1; r < world; ++r) {
     for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
@@ -477,6 +490,85 @@ TEST(CoTrainerGroup, RanksGivenCpusOfTheirOwnTrainTheSameBits) {
   RanksStayIdenticalAndCountAllBatches(1, SmallConfig().ppo.sgd_minibatch_size, &free);
   RanksStayIdenticalAndCountAllBatches(1, SmallConfig().ppo.sgd_minibatch_size, &pinned, 2, true);
   EXPECT_EQ(pinned, free);
+}
+
+// configs/default.yaml's own settings on two ranks, as the cluster trains them: the fixed
+// targets of the pool played in part of the copies (their target steps masked), the central
+// critic, value normalisation, per-agent step sizes, two threads that help each other. Only the
+// batch is made small. The ranks end with the same bits, and each agent trained.
+TEST(CoTrainerGroup, TheDefaultConfigTrainsIdenticallyOnTwoRanks) {
+  Result<Config> loaded = LoadConfigFromFile("configs/default.yaml");
+  ASSERT_TRUE(loaded.ok()) << loaded.status().message();
+  Config cfg = *loaded;
+  ASSERT_TRUE(cfg.model.central_critic);
+  ASSERT_TRUE(cfg.ppo.value_normalization);
+  ASSERT_TRUE(cfg.pool.enabled);
+  ASSERT_FALSE(cfg.pool.fixed_targets.empty());
+  ASSERT_GT(cfg.pool.fixed_probability, 0.0);
+  ASSERT_GE(cfg.train.num_threads, 2);
+  cfg.train.num_envs = 16;      // 16 x 32 steps a fragment
+  cfg.pool.snapshot_every = 2;  // snapshots too (the default plays none of them: probability 0)
+  constexpr int kIterations = 4;
+  auto groups = LocalGroup(2);
+  std::vector<std::unique_ptr<CoTrainer>> t(2);
+  for (int r = 0; r < 2; ++r) {
+    t[r] = std::make_unique<CoTrainer>(cfg);
+    t[r]->SetGroup(groups[r].get());
+  }
+  const torch::Tensor initial[kNumAgents] = {
+      t[0]->learner(AgentId::kObserver).flat_params().clone(),
+      t[0]->learner(AgentId::kTarget).flat_params().clone()};
+  std::vector<Status> sync(2);
+  OnEveryRank(2, [&](int r) { sync[r] = t[r]->SyncFromRankZero(); });
+  for (int r = 0; r < 2; ++r) ASSERT_TRUE(sync[r].ok()) << sync[r].message();
+  std::vector<std::array<TrainReport, kIterations>> rep(2);
+  int64_t masked_target_steps[2] = {0, 0};
+  OnEveryRank(2, [&](int r) {
+    for (int it = 0; it < kIterations; ++it) {
+      const PolicyWeights w = t[r]->Weights();
+      const std::vector<Fragment> batch = Sample(cfg, 300 + 10 * r + it, 2, &w);
+      for (const Fragment& f : batch) {
+        const AgentFragment& tf = f.agents[static_cast<int>(AgentId::kTarget)];
+        for (size_t i = 0; i < tf.rewards.size(); ++i) masked_target_steps[r] += !tf.Trainable(i);
+      }
+      rep[r][it] = t[r]->Train(batch);
+    }
+  });
+  for (int r = 0; r < 2; ++r) {
+    // The fixed targets played some copies: those steps are not the co-trained target's.
+    EXPECT_GT(masked_target_steps[r], 0) << "rank " << r;
+    for (int it = 0; it < kIterations; ++it) {
+      ASSERT_TRUE(rep[r][it].status.ok()) << rep[r][it].status.message();
+      EXPECT_TRUE(rep[r][it].trained[0] && rep[r][it].trained[1]) << "rank " << r;
+    }
+    EXPECT_EQ(t[r]->version(), kIterations);
+  }
+  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+    const AgentLearner& l0 = t[0]->learner(a);
+    const AgentLearner& l1 = t[1]->learner(a);
+    EXPECT_TRUE(torch::equal(l0.flat_params(), l1.flat_params())) << AgentName(a);
+    EXPECT_GT((l0.flat_params() - initial[static_cast<int>(a)]).abs().max().item<double>(), 1e-4)
+        << AgentName(a) << " did not train";
+    EXPECT_NE(l0.model()->vf->ret_mean_value(), 0.0) << AgentName(a);
+    EXPECT_EQ(l0.model()->vf->ret_mean_value(), l1.model()->vf->ret_mean_value()) << AgentName(a);
+    EXPECT_EQ(l0.model()->vf->ret_std_value(), l1.model()->vf->ret_std_value()) << AgentName(a);
+    EXPECT_EQ(l0.kl_coeff(), l1.kl_coeff()) << AgentName(a);
+    // The pool's snapshots (iterations 2 and 4) are the same weights on both ranks.
+    const auto& s0 = t[0]->pool().snapshots(a);
+    const auto& s1 = t[1]->pool().snapshots(a);
+    ASSERT_EQ(s0.size(), 2u) << AgentName(a);
+    ASSERT_EQ(s1.size(), s0.size());
+    for (size_t i = 0; i < s0.size(); ++i) {
+      ASSERT_EQ(s0[i].weights.size(), s1[i].weights.size());
+      for (size_t j = 0; j < s0[i].weights.size(); ++j) {
+        EXPECT_EQ(s0[i].weights[j].data, s1[i].weights[j].data)
+            << AgentName(a) << " snapshot " << i << " " << s0[i].weights[j].name;
+      }
+    }
+  }
+  std::vector<Status> verify(2);
+  OnEveryRank(2, [&](int r) { verify[r] = t[r]->VerifyIdenticalWeights(); });
+  for (int r = 0; r < 2; ++r) EXPECT_TRUE(verify[r].ok()) << verify[r].message();
 }
 
 TEST(CoTrainerGroup, ThreeRanksStayIdenticalAndCountAllBatches) {
