@@ -132,9 +132,14 @@ Status TrainingDriver::Start(BatchSource* source) {
   }
   const std::string metrics_path = (fs::path(o_.run_dir) / "metrics.csv").string();
   std::error_code ec;
-  if (const int stale = RemoveStaleCheckpointTemporaries(o_.run_dir); stale > 0) {
+  int restored = 0;
+  if (const int stale = RemoveStaleCheckpointTemporaries(o_.run_dir, &restored); stale > 0) {
     Say(o_.info, "removed " + std::to_string(stale) +
                      " temporary checkpoint directories of an interrupted save");
+  }
+  if (restored > 0) {
+    Say(o_.warn, "put back " + std::to_string(restored) +
+                     " checkpoint(s) that an interrupted save had moved aside to replace them");
   }
   if (o_.resume) {
     CoTrainer::ExtraCounters extra;

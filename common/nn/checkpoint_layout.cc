@@ -285,9 +285,19 @@ Status FsyncPath(const fs::path& p, bool directory) {
   return OkStatus();
 }
 
-// The pid of a ".tmp-<name>-<pid>" directory, or -1.
-long long TempOwner(const std::string& filename) {
-  if (filename.rfind(".tmp-", 0) != 0) return -1;
+// Tests only (SetCommitHooksForTesting).
+CommitTestingHooks g_commit_hooks;
+
+void AtCommitStep(const char* step) {
+  if (g_commit_hooks.at_step != nullptr) g_commit_hooks.at_step(step);
+}
+
+constexpr char kTempPrefix[] = ".tmp-";
+constexpr char kAsidePrefix[] = ".old-";
+
+// The pid of a "<prefix><name>-<pid>" directory, or -1.
+long long TempOwner(const std::string& filename, const char* prefix = kTempPrefix) {
+  if (filename.rfind(prefix, 0) != 0) return -1;
   const size_t dash = filename.rfind('-');
   long long pid = -1;
   const char* first = filename.data() + dash + 1;
@@ -298,18 +308,44 @@ long long TempOwner(const std::string& filename) {
 
 }  // namespace
 
-int RemoveStaleCheckpointTemporaries(const std::string& run_dir) {
+void SetCommitHooksForTesting(const CommitTestingHooks& hooks) { g_commit_hooks = hooks; }
+
+int RemoveStaleCheckpointTemporaries(const std::string& run_dir, int* restored) {
   const fs::path root = fs::path(run_dir) / "checkpoints";
   const long long self = static_cast<long long>(::getpid());
   std::error_code ec;
   int removed = 0;
+  if (restored != nullptr) *restored = 0;
   if (!fs::is_directory(root, ec)) return 0;
+  const auto dead = [self](long long pid) {
+    return pid == self || (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH);
+  };
+  std::vector<fs::path> temporaries, asides;
   for (const auto& entry : fs::directory_iterator(root, ec)) {
-    const long long pid = TempOwner(entry.path().filename().string());
-    if (pid < 0) continue;
-    const bool dead = pid == self || (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH);
+    const std::string name = entry.path().filename().string();
+    if (const long long pid = TempOwner(name); pid > 0 && dead(pid)) {
+      temporaries.push_back(entry.path());
+    } else if (const long long owner = TempOwner(name, kAsidePrefix); owner > 0 && dead(owner)) {
+      asides.push_back(entry.path());
+    }
+  }
+  // A checkpoint moved aside by a Commit that died before the new one took its name (a
+  // filesystem without RENAME_EXCHANGE) is the only complete copy of its iteration: it goes back.
+  for (const fs::path& aside : asides) {
+    const std::string name = aside.filename().string();
+    const fs::path original =
+        root / name.substr(std::strlen(kAsidePrefix), name.rfind('-') - std::strlen(kAsidePrefix));
     std::error_code rm_ec;
-    if (dead && fs::remove_all(entry.path(), rm_ec) > 0 && !rm_ec) ++removed;
+    if (!fs::exists(original, rm_ec)) {
+      fs::rename(aside, original, rm_ec);
+      if (!rm_ec && restored != nullptr) ++*restored;
+    } else if (fs::remove_all(aside, rm_ec) > 0 && !rm_ec) {
+      ++removed;
+    }
+  }
+  for (const fs::path& tmp : temporaries) {
+    std::error_code rm_ec;
+    if (fs::remove_all(tmp, rm_ec) > 0 && !rm_ec) ++removed;
   }
   return removed;
 }
@@ -335,7 +371,7 @@ Result<CheckpointWriter> CheckpointWriter::Begin(const std::string& run_dir, int
   const fs::path root = fs::path(run_dir) / "checkpoints";
   w.root_ = root.string();
   w.name_ = CheckpointDirName(iteration);
-  w.tmp_ = (root / (".tmp-" + w.name_ + "-" + std::to_string(::getpid()))).string();
+  w.tmp_ = (root / (kTempPrefix + w.name_ + "-" + std::to_string(::getpid()))).string();
   std::error_code ec;
   fs::create_directories(root, ec);
   if (ec) return Internal("cannot create '" + root.string() + "': " + ec.message());
@@ -409,29 +445,35 @@ Status CheckpointWriter::Commit() {
     // without a moment in which neither is complete. The two directories swap atomically; the
     // old one is then deleted under the temporary name (a crash before that leaves it there as a
     // dead save's temporary, removed at the next start).
-    if (::renameat2(AT_FDCWD, tmp_.c_str(), AT_FDCWD, final_dir.c_str(), RENAME_EXCHANGE) == 0) {
+    if (!g_commit_hooks.no_exchange &&
+        ::renameat2(AT_FDCWD, tmp_.c_str(), AT_FDCWD, final_dir.c_str(), RENAME_EXCHANGE) == 0) {
+      AtCommitStep("swapped");
       COTRAIN_RETURN_IF_ERROR(FsyncPath(root_, true));
       fs::remove_all(tmp, ec);
       return OkStatus();
     }
-    if (errno != EINVAL && errno != ENOSYS && errno != ENOTSUP) {
+    if (!g_commit_hooks.no_exchange && errno != EINVAL && errno != ENOSYS && errno != ENOTSUP) {
       return Internal("cannot swap '" + tmp_ + "' with '" + final_dir.string() +
                       "': " + std::strerror(errno));
     }
-    // A filesystem without RENAME_EXCHANGE: the old one goes aside (a name neither the scan nor
-    // the clean-up of temporaries takes), the new one in, and only then the old one is deleted.
-    const fs::path aside = fs::path(root_) / (".old-" + name_ + "-" + std::to_string(::getpid()));
+    // A filesystem without RENAME_EXCHANGE: the old one goes aside (a name the scan does not
+    // take), the new one in, and only then the old one is deleted. A crash in between leaves the
+    // old one aside: the next start's RemoveStaleCheckpointTemporaries puts it back.
+    const fs::path aside =
+        fs::path(root_) / (kAsidePrefix + name_ + "-" + std::to_string(::getpid()));
     fs::remove_all(aside, ec);
     fs::rename(final_dir, aside, ec);
     if (ec) {
       return Internal("cannot move '" + final_dir.string() + "' aside: " + ec.message());
     }
+    AtCommitStep("moved aside");
     fs::rename(tmp, final_dir, ec);
     if (ec) {
       const std::string why = ec.message();
       fs::rename(aside, final_dir, ec);  // the old one back
       return Internal("cannot rename '" + tmp_ + "' to '" + final_dir.string() + "': " + why);
     }
+    AtCommitStep("renamed");
     COTRAIN_RETURN_IF_ERROR(FsyncPath(root_, true));
     fs::remove_all(aside, ec);
     return OkStatus();

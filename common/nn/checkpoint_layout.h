@@ -105,8 +105,19 @@ class CheckpointWriter {
 };
 
 // Removes RUN_DIR/checkpoints/.tmp-* directories left by saves whose process is gone (or is this
-// one). Returns how many were removed.
-int RemoveStaleCheckpointTemporaries(const std::string& run_dir);
+// one), and puts back a checkpoint that such a save had moved aside (.old-*) when nothing took its
+// name (else deletes it). Returns how many were removed; *restored (if given): how many put back.
+int RemoveStaleCheckpointTemporaries(const std::string& run_dir, int* restored = nullptr);
+
+// Tests only: `at_step` is called at each step of a Commit that replaces an existing checkpoint
+// ("swapped"; without the exchange: "moved aside", "renamed"), so that a test can end the process
+// there as a crash would; `no_exchange` makes Commit take the path of a filesystem without
+// RENAME_EXCHANGE. Not thread-safe; set before any Commit runs.
+struct CommitTestingHooks {
+  void (*at_step)(const char* step) = nullptr;
+  bool no_exchange = false;
+};
+void SetCommitHooksForTesting(const CommitTestingHooks& hooks);
 
 // Retention: deletes the complete checkpoints of RUN_DIR beyond the newest `keep`, except those
 // whose iteration is a multiple of `keep_every` (> 0). Incomplete ones are left for --resume to

@@ -191,6 +191,67 @@ TEST(Checkpoint, CommitOverAnExistingCheckpointReplacesIt) {
   fs::remove_all(run);
 }
 
+// Writes the files a checkpoint of `iteration` needs (contents `text`) and commits them.
+void CommitCheckpointOf(const fs::path& run, int64_t iteration, const std::string& text) {
+  Result<CheckpointWriter> w = CheckpointWriter::Begin(run.string(), iteration);
+  ASSERT_TRUE(w.ok()) << w.status().message();
+  std::vector<std::string> files = {kCheckpointState, kCheckpointConfig};
+  for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
+    files.push_back(CheckpointModelFile(a));
+    files.push_back(CheckpointOptimFile(a));
+  }
+  for (const std::string& f : files) ASSERT_TRUE(w->WriteText(f, text).ok()) << f;
+  const Status st = w->Commit();
+  ASSERT_TRUE(st.ok()) << st.message();
+}
+
+const char* g_crash_at = "";
+void CrashAt(const char* step) {
+  if (std::strcmp(step, g_crash_at) == 0) ::_exit(0);
+}
+
+// Issue 35: a process killed at any step of replacing a checkpoint of the same iteration (with
+// RENAME_EXCHANGE, and on the path of a filesystem without it) leaves a complete checkpoint of
+// that iteration once the next start has cleaned up, the old contents or the new, and nothing
+// beside it.
+TEST(CheckpointDeathTest, AKillWhileReplacingACheckpointLosesNeitherCopy) {
+  // The default ("fast") style: the child is a fork of this process at the statement and
+  // touches only files, so that it shares the parent's run directory.
+  struct Case {
+    bool no_exchange;
+    const char* step;
+  };
+  for (const Case c : {Case{false, "swapped"}, Case{true, "moved aside"}, Case{true, "renamed"}}) {
+    SCOPED_TRACE(c.step);
+    const fs::path run = TempDir("kill_commit");
+    CommitCheckpointOf(run, 3, "first");
+    EXPECT_EXIT(
+        {
+          g_crash_at = c.step;
+          SetCommitHooksForTesting({&CrashAt, c.no_exchange});
+          CommitCheckpointOf(run, 3, "second");
+          std::exit(1);  // the step was never reached
+        },
+        ::testing::ExitedWithCode(0), "");
+    // The next start: its clean-up, then the scan.
+    int restored = 0;
+    RemoveStaleCheckpointTemporaries(run.string(), &restored);
+    EXPECT_EQ(restored, std::string(c.step) == "moved aside" ? 1 : 0);
+    const fs::path ckpt = run / "checkpoints" / CheckpointDirName(3);
+    EXPECT_TRUE(CheckCheckpointComplete(ckpt.string()).ok());
+    std::ifstream in(ckpt / kCheckpointState);
+    std::string got;
+    in >> got;
+    EXPECT_TRUE(got == "first" || got == "second") << got;
+    std::vector<std::string> names;
+    for (const auto& e : fs::directory_iterator(run / "checkpoints")) {
+      names.push_back(e.path().filename().string());
+    }
+    EXPECT_EQ(names, std::vector<std::string>{CheckpointDirName(3)});
+    fs::remove_all(run);
+  }
+}
+
 TEST(Checkpoint, CrashDuringSaveLeavesPreviousLoadable) {
   const Config cfg = SmallConfig();
   const fs::path run = TempDir("crash");
