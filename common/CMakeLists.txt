@@ -5,8 +5,16 @@ add_library(cotrain_util STATIC util/status.cc util/metrics_exporter.cc util/ato
 target_include_directories(cotrain_util PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(cotrain_util PUBLIC Threads::Threads PRIVATE cotrain_warnings)
 
+# configs/default.yaml compiled in: the defaults of every binary run without --config
+# (config/default_config.h). CMake reconfigures when the file changes.
+file(READ ${PROJECT_SOURCE_DIR}/configs/default.yaml COTRAIN_DEFAULT_YAML)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+             ${PROJECT_SOURCE_DIR}/configs/default.yaml)
+configure_file(config/default_config.cc.in ${CMAKE_CURRENT_BINARY_DIR}/config/default_config.cc
+               @ONLY)
 add_library(cotrain_config STATIC config/config.cc config/components.cc config/ppo_config.cc
-            config/service_config.cc config/frozen_config.cc)
+            config/service_config.cc config/frozen_config.cc
+            ${CMAKE_CURRENT_BINARY_DIR}/config/default_config.cc)
 target_link_libraries(cotrain_config PUBLIC cotrain_util yaml-cpp PRIVATE cotrain_warnings)
 
 add_library(cotrain_env STATIC env/ekf.cc env/tracking_env.cc env/vector_env.cc)

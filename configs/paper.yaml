@@ -43,6 +43,7 @@ model:
   free_log_std: false
   orthogonal_init: false
   init_log_std: 0.0
+  log_std_max: 1.0e+9      # no cap on the action log-std (RLlib has none)
   central_critic: true     # departs from RLlib (above): the value MLP sees both agents' observations
   learn_log_std: true      # false: the free log-std stays at init_log_std
 ppo:
@@ -65,6 +66,14 @@ ppo:
   value_normalization: true   # departs from RLlib (above): PopArt value targets
   value_norm_decay: 0.1
   fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
+  observer:                # both agents train with the shared values above (0 = shared)
+    lr: 0
+    num_sgd_iter: 0
+    sgd_minibatch_size: 0
+  target:
+    lr: 0
+    num_sgd_iter: 0
+    sgd_minibatch_size: 0
 train:
   total_steps: 800000
   num_envs: 40
@@ -84,3 +93,8 @@ service:
   sync: false
   rollout_queue_fragments: 64
   max_message_mb: 64
+pool:                      # plain co-training: each agent against the other's latest policy
+  enabled: false
+  probability: 0.5
+  fixed_targets: []
+  fixed_probability: 0.0

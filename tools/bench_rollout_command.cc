@@ -25,7 +25,7 @@ struct BenchRolloutOptions {
 
 int RunBenchRollout(const BenchRolloutOptions& o) {
   if (!(o.seconds > 0)) return CommandError("bench rollout", "--seconds must be positive");
-  Result<Config> cfg = LoadConfigOrDefaults(o.config);
+  Result<Config> cfg = LoadConfigOrDefault(o.config);
   if (!cfg.ok()) return CommandError("bench rollout", cfg.status().message());
   ConfigureComputeThreads(o.threads);
   std::vector<int> es;
@@ -75,7 +75,7 @@ void AddBenchRolloutCommand(CLI::App& bench, int* exit_code) {
   c->add_option("--envs", o->envs, "env copies E, comma-separated")->capture_default_str();
   c->add_option("--seconds", o->seconds, "measuring time per E")->capture_default_str();
   c->add_option("--seed", o->seed, "seed")->capture_default_str();
-  c->add_option("--config", o->config, "config YAML (default: built-in defaults)");
+  c->add_option("--config", o->config, "config YAML (default: configs/default.yaml, built in)");
   c->add_option("--threads", o->threads, "LibTorch threads")->capture_default_str();
   c->callback([o, exit_code] { *exit_code = RunBenchRollout(*o); });
 }

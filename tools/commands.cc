@@ -13,11 +13,6 @@
 
 namespace cotrain {
 
-Result<Config> LoadConfigOrDefaults(const std::string& path) {
-  if (path.empty()) return Config{};
-  return LoadConfigFromFile(path);
-}
-
 int CommandError(const std::string& command, const std::string& message) {
   std::cerr << "cotrain " << command << ": error: " << message << std::endl;
   return 2;
@@ -55,7 +50,7 @@ struct EvalOptions {
 int RunEval(const EvalOptions& o) {
   if (o.episodes < 1) return CommandError("eval", "--episodes must be at least 1");
   if (o.envs < 1) return CommandError("eval", "--envs must be at least 1");
-  Result<Config> cfg = LoadConfigOrDefaults(o.config);
+  Result<Config> cfg = LoadConfigOrDefault(o.config);
   if (!cfg.ok()) return CommandError("eval", cfg.status().message());
   const std::vector<std::string> obs_specs = SplitList(o.observers);
   const std::vector<std::string> tgt_specs = SplitList(o.targets);
@@ -99,7 +94,7 @@ struct RolloutOptions {
 
 int RunRollout(const RolloutOptions& o) {
   if (o.episodes < 1) return CommandError("rollout", "--episodes must be at least 1");
-  Result<Config> cfg = LoadConfigOrDefaults(o.config);
+  Result<Config> cfg = LoadConfigOrDefault(o.config);
   if (!cfg.ok()) return CommandError("rollout", cfg.status().message());
   auto obs = MakePolicy(o.observer, AgentId::kObserver, *cfg);
   if (!obs.ok()) return CommandError("rollout", obs.status().message());
@@ -171,7 +166,7 @@ void AddEvalCommand(CLI::App& app, int* exit_code) {
   c->add_option("--format", o->format, "md or json")
       ->check(CLI::IsMember({"md", "json"}))
       ->capture_default_str();
-  c->add_option("--config", o->config, "config YAML (default: built-in SPEC values)");
+  c->add_option("--config", o->config, "config YAML (default: configs/default.yaml, built in)");
   c->add_option("--envs", o->envs, "environment copies stepped together")->capture_default_str();
   c->callback([o, exit_code] { *exit_code = RunEval(*o); });
 }
@@ -186,8 +181,30 @@ void AddRolloutCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str()
       ->check(WholeNumber());
   c->add_option("--trace", o->trace, "output CSV file")->required();
-  c->add_option("--config", o->config, "config YAML (default: built-in SPEC values)");
+  c->add_option("--config", o->config, "config YAML (default: configs/default.yaml, built in)");
   c->callback([o, exit_code] { *exit_code = RunRollout(*o); });
+}
+
+void AddConfigCommand(CLI::App& app, int* exit_code) {
+  auto path = std::make_shared<std::string>();
+  auto print = std::make_shared<bool>(false);
+  CLI::App* c = app.add_subcommand("config", "show the effective config");
+  c->add_option("--config", *path, "config YAML (default: configs/default.yaml, built in)");
+  c->add_flag("--print", *print,
+              "print the effective config, every key (after defaults and RLlib aliases), as YAML");
+  c->callback([path, print, exit_code] {
+    if (!*print) {
+      *exit_code = CommandError("config", "nothing to do: give --print");
+      return;
+    }
+    Result<Config> cfg = LoadConfigOrDefault(*path);
+    if (!cfg.ok()) {
+      *exit_code = CommandError("config", cfg.status().message());
+      return;
+    }
+    std::cout << DumpConfig(*cfg) << std::endl;
+    *exit_code = 0;
+  });
 }
 
 CLI::App* AddBenchCommand(CLI::App& app) {

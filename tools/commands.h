@@ -6,12 +6,13 @@
 #include <string>
 
 #include "common/config/config.h"
+#include "common/config/default_config.h"
 #include "common/util/status.h"
 
 namespace cotrain {
 
-// Loads `path`, or the built-in defaults (SPEC values) when it is empty.
-Result<Config> LoadConfigOrDefaults(const std::string& path);
+// LoadConfigOrDefault (common/config/default_config.h): `path`, or configs/default.yaml as built
+// in when it is empty.
 
 // Prints "cotrain <command>: error: <message>" to stderr and returns the exit code 2: bad usage,
 // a bad config or a bad input file, found before any work.
@@ -23,6 +24,8 @@ int RuntimeError(const std::string& command, const std::string& message);
 std::vector<std::string> SplitList(const std::string& s);
 
 void AddEvalCommand(CLI::App& app, int* exit_code);
+// `cotrain config --print [--config F]`: the effective config as YAML.
+void AddConfigCommand(CLI::App& app, int* exit_code);
 void AddRolloutCommand(CLI::App& app, int* exit_code);
 // `cotrain bench ...`; its sub-commands add themselves through the functions below.
 CLI::App* AddBenchCommand(CLI::App& app);

@@ -23,6 +23,7 @@ void RegisterAll(CLI::App& app, int* exit_code) {
   AddExploitCommand(app, exit_code);
   AddEvalCommand(app, exit_code);
   AddRolloutCommand(app, exit_code);
+  AddConfigCommand(app, exit_code);
   CLI::App* bench = AddBenchCommand(app);
   AddBenchEnvCommand(*bench, exit_code);
   AddBenchLearnerCommand(*bench, exit_code);

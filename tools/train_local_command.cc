@@ -23,7 +23,7 @@ struct TrainLocalOptions {
 };
 
 int RunTrainLocal(const TrainLocalOptions& o) {
-  Result<Config> loaded = LoadConfigOrDefaults(o.config);
+  Result<Config> loaded = LoadConfigOrDefault(o.config);
   if (!loaded.ok()) return CommandError("train-local", loaded.status().message());
   Config cfg = *loaded;
   if (o.steps_set) cfg.train.total_steps = o.steps;
@@ -41,7 +41,7 @@ int RunTrainLocal(const TrainLocalOptions& o) {
 void AddTrainLocalCommand(CLI::App& app, int* exit_code) {
   auto o = std::make_shared<TrainLocalOptions>();
   CLI::App* c = app.add_subcommand("train-local", "co-train both agents in one process");
-  c->add_option("--config", o->config, "config YAML (default: built-in defaults)");
+  c->add_option("--config", o->config, "config YAML (default: configs/default.yaml, built in)");
   auto* steps = c->add_option("--steps", o->steps, "env step budget (overrides train.total_steps)")
                     ->check(AtLeast(1));
   auto* seed =

@@ -98,22 +98,52 @@ Status ValidateConfig(const Config& c) {
   return ValidateComponents(c);
 }
 
-Result<Config> LoadConfigFromString(const std::string& yaml, const std::string& origin) {
+namespace {
+
+// The document of `yaml`, checked for what a merge would hide: a top level that is not a mapping,
+// duplicate keys. Null for an empty document.
+Result<YAML::Node> ParseDocument(const std::string& yaml, const std::string& origin) {
   YAML::Node root;
   try {
     root = YAML::Load(yaml);
   } catch (const YAML::Exception& e) {
     return InvalidArgument(origin + ": not valid YAML: " + e.what());
   }
+  if (root.IsNull()) return root;
+  if (!root.IsMap()) {
+    return InvalidArgument(origin + ": the top level must be a mapping of sections");
+  }
+  if (Status st = CheckDuplicateKeys(root, ""); !st.ok()) {
+    return InvalidArgument(origin + ": " + st.message());
+  }
+  return root;
+}
+
+// `over`'s keys replace `base`'s (mappings merged key by key, anything else replaced whole; a
+// key given under its RLlib alias replaces the key of either spelling).
+void MergeInto(YAML::Node base, const YAML::Node& over) {
+  for (auto it = over.begin(); it != over.end(); ++it) {
+    if (!it->first.IsScalar()) {  // left for the loader to report
+      base[it->first] = it->second;
+      continue;
+    }
+    const std::string key = it->first.Scalar();
+    if (it->second.IsMap() && base[key].IsMap()) {
+      MergeInto(base[key], it->second);
+      continue;
+    }
+    const std::string canonical = CanonicalKey(key);
+    base.remove(canonical);
+    if (const char* alias = RllibAliasOf(canonical)) base.remove(std::string(alias));
+    base[key] = YAML::Clone(it->second);
+  }
+}
+
+Result<Config> LoadDocument(const YAML::Node& root, const std::string& origin) {
   Config config;
   if (root.IsNull()) {  // An empty file means all defaults.
     COTRAIN_RETURN_IF_ERROR(ValidateConfig(config));
     return config;
-  }
-  if (!root.IsMap())
-    return InvalidArgument(origin + ": the top level must be a mapping of sections");
-  if (Status st = CheckDuplicateKeys(root, ""); !st.ok()) {
-    return InvalidArgument(origin + ": " + st.message());
   }
   YamlLoader loader(root, "");
   VisitFields(config, loader);
@@ -122,6 +152,25 @@ Result<Config> LoadConfigFromString(const std::string& yaml, const std::string& 
   Status st = ValidateConfig(config);
   if (!st.ok()) return InvalidArgument(origin + ": " + st.message());
   return config;
+}
+
+}  // namespace
+
+Result<Config> LoadConfigFromString(const std::string& yaml, const std::string& origin) {
+  Result<YAML::Node> root = ParseDocument(yaml, origin);
+  if (!root.ok()) return root.status();
+  return LoadDocument(*root, origin);
+}
+
+Result<Config> LoadConfigOver(const std::string& base_yaml, const std::string& yaml,
+                              const std::string& origin) {
+  Result<YAML::Node> base = ParseDocument(base_yaml, "the base config");
+  if (!base.ok()) return base.status();
+  Result<YAML::Node> over = ParseDocument(yaml, origin);
+  if (!over.ok()) return over.status();
+  YAML::Node merged = base->IsNull() ? YAML::Node(YAML::NodeType::Map) : YAML::Clone(*base);
+  if (!over->IsNull()) MergeInto(merged, *over);
+  return LoadDocument(merged, origin);
 }
 
 Result<Config> LoadConfigFromFile(const std::string& path) {

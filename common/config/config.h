@@ -127,6 +127,12 @@ Result<Config> LoadConfigFromString(const std::string& yaml,
                                     const std::string& origin = "<string>");
 Result<Config> LoadConfigFromFile(const std::string& path);
 
+// `yaml` over `base_yaml`: the keys `yaml` sets replace the base's (sections merged key by key,
+// lists replaced whole), every other key is the base's. Errors are reported against `origin`
+// (the file of `yaml`); `base_yaml` must load by itself.
+Result<Config> LoadConfigOver(const std::string& base_yaml, const std::string& yaml,
+                              const std::string& origin);
+
 // The complete configuration as YAML (every key), loadable by LoadConfigFromString.
 std::string DumpConfig(const Config& c);
 

@@ -4,7 +4,9 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <set>
 #include <sstream>
 #include <string>
@@ -20,6 +22,28 @@ std::string FormatNumber(double v);
 // Cross-component checks of sections added after the environment (defined in components.cc).
 Status ValidateComponents(const Config& c);
 
+// RLlib's current names of keys that the config spells as RLlib's older API did (ppo and its
+// per-agent sections), accepted as the same key: {key, alias}.
+inline constexpr const char* kRllibAliases[][2] = {{"lambda", "lambda_"},
+                                                   {"num_sgd_iter", "num_epochs"},
+                                                   {"sgd_minibatch_size", "minibatch_size"}};
+
+// The alias of `key`, or nullptr.
+inline const char* RllibAliasOf(const std::string& key) {
+  for (const auto& a : kRllibAliases) {
+    if (key == a[0]) return a[1];
+  }
+  return nullptr;
+}
+
+// The key that `name` is an alias of, or `name` itself.
+inline std::string CanonicalKey(const std::string& name) {
+  for (const auto& a : kRllibAliases) {
+    if (name == a[1]) return a[0];
+  }
+  return name;
+}
+
 class YamlLoader {
  public:
   YamlLoader(const YAML::Node& node, std::string prefix)
@@ -28,10 +52,21 @@ class YamlLoader {
   template <class T>
   void operator()(const char* key, T& value, Bounds bounds, const char* /*help*/) {
     seen_.insert(key);
+    const char* alias = RllibAliasOf(key);
+    if (alias != nullptr) seen_.insert(alias);
     if (!status_.ok()) return;
-    const YAML::Node n = node_[key];
+    YAML::Node n = node_[key];
+    std::string full = prefix_ + key;
+    if (alias != nullptr && node_[alias].IsDefined()) {
+      if (n.IsDefined()) {
+        status_ = InvalidArgument("keys '" + full + "' and '" + prefix_ + alias +
+                                  "' (RLlib's name for it) are both set: keep one");
+        return;
+      }
+      n = node_[alias];
+      full = prefix_ + alias;  // errors name the key the file has
+    }
     if (!n.IsDefined()) return;  // keep the default
-    const std::string full = prefix_ + key;
     Status st = Parse(n, full, &value);
     if (st.ok()) st = Check(full, value, bounds);
     if (!st.ok()) status_ = st;

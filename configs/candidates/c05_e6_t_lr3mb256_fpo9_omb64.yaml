@@ -2,48 +2,38 @@
 # model/ppo/train are tuned for wall time on a 2-core machine (see docs/training.md).
 seed: 0
 env:
-  fov: 1.4                 # rad
-  sigma_range: 40.0        # m
-  sigma_bearing: 0.005     # rad
+  fov: 1.4
+  sigma_range: 40.0
+  sigma_bearing: 0.005
   kappa_base: 1.05
-  entropy_max: 50.0        # nats
-  d_max: 5000.0            # m
-  t_max: 1200.0            # s (600 steps)
-  tau: 0.5                 # Hz
-  sigma_accel: 2.0         # m/s^2
-  init_pos_sigma: 100.0    # m
-  init_vel_sigma: 20.0     # m/s
-  init_range_min: 1000.0   # m
-  init_range_max: 3000.0   # m
-  init_heading_jitter: 0.5 # rad
-  ospa_cutoff: 500.0       # m
-  observer:
-    omega_min: -0.25
-    omega_max: 0.25
-    speed: 50.0
-  target:
-    omega_min: -0.75
-    omega_max: 0.75
-    speed: 20.0
-baselines:
-  k_observer: 1.0
-  k_target: 0.2
+  entropy_max: 50.0
+  d_max: 5000.0
+  t_max: 1200.0
+  tau: 0.5
+  sigma_accel: 2.0
+  init_pos_sigma: 100.0
+  init_vel_sigma: 20.0
+  init_range_min: 1000.0
+  init_range_max: 3000.0
+  init_heading_jitter: 0.5
+  ospa_cutoff: 500.0
+  observer: {omega_min: -0.25, omega_max: 0.25, speed: 50.0}
+  target: {omega_min: -0.75, omega_max: 0.75, speed: 20.0}
+baselines: {k_observer: 1.0, k_target: 0.2}
 model:
   hidden: [64, 64]
   vf_hidden: [64, 64]
   free_log_std: true
   orthogonal_init: true
-  init_log_std: -0.5       # = the cap: a start above it had a zero gradient (a fixed std)
-  log_std_max: -0.5        # cap of the action log-std (std <= 1): see docs/training.md
-  learn_log_std: false     # the same training as learn_log_std: true from above the cap
-  central_critic: true    # value MLP sees both agents' observations (docs/training.md)
+  init_log_std: -0.5
+  log_std_max: -0.5
+  learn_log_std: false
+  central_critic: true
 ppo:
   gamma: 0.99
   lambda: 0.95
   lr: 0.001
   clip_param: 0.2
-  # Value errors are not clipped in effect: discounted returns reach ~100 (r_O in [0, 1],
-  # gamma 0.99), and RLlib's default 10 would zero the critic's gradient whenever |V - V_t| > 3.2.
   vf_clip_param: 10000.0
   vf_loss_coeff: 1.0
   kl_coeff: 0.2
@@ -56,37 +46,21 @@ ppo:
   adam_eps: 1.0e-05
   lr_anneal: true
   standardize_advantages: true
-  value_normalization: true  # PopArt value targets (docs/training.md, "Value normalisation")
+  value_normalization: true
   value_norm_decay: 0.1
-  fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
-  observer:                # the observer's own step sizes (ppo.observer.*)
-    sgd_minibatch_size: 64
-  target:                  # the target's own step sizes (ppo.target.*)
-    lr: 0.003
-    sgd_minibatch_size: 256
-train:
-  total_steps: 800000
-  num_envs: 64
-  fragment_length: 64
-  num_threads: 2
-  checkpoint_every: 50
-eval:                    # evaluation during training (docs/results.md): deterministic episodes of
-  every: 10              # the current, P-controller and random observers vs the current target
-  episodes: 20           # per observer, episode i seeded seed + i
-  seed: 1000003
-  num_envs: 16
-service:
-  max_policy_lag: 1
-  sync: false
-  rollout_queue_fragments: 64
-  max_message_mb: 64
-pool:                    # opponent pool, prioritised fictitious self-play (docs/robustness.md)
-  enabled: true          # off: every episode plays both latest policies
-  snapshot_every: 10     # iterations between snapshots of both agents
-  capacity: 8            # snapshots kept per agent (oldest evicted)
-  probability: 0.0       # chance that an episode plays a pool snapshot
-  priority_power: 2.0    # snapshot weight (1 - learner's score against it)^power
-  score_decay: 0.9       # EMA factor of a snapshot's score per recorded episode
-  fixed_targets: []       # fixed targets the observer also meets (league): p, random, ts:, ckpt:
-  fixed_observers: [p]     # fixed observers the target also meets
-  fixed_probability: 0.9  # chance that an episode plays a fixed member
+  fused_update: true
+  observer: {sgd_minibatch_size: 64, lr: 0, num_sgd_iter: 0}
+  target: {lr: 0.003, sgd_minibatch_size: 256, num_sgd_iter: 0}
+train: {total_steps: 800000, num_envs: 64, fragment_length: 64, num_threads: 2, checkpoint_every: 50}
+eval: {every: 10, episodes: 20, seed: 1000003, num_envs: 16}
+service: {max_policy_lag: 1, sync: false, rollout_queue_fragments: 64, max_message_mb: 64}
+pool:
+  enabled: true
+  snapshot_every: 10
+  capacity: 8
+  probability: 0.0
+  priority_power: 2.0
+  score_decay: 0.9
+  fixed_targets: []
+  fixed_observers: [p]
+  fixed_probability: 0.9

@@ -14,7 +14,7 @@
 #include <cstdlib>
 #include <stdexcept>
 
-#include "common/config/config.h"
+#include "common/config/default_config.h"
 #include "common/nn/compute_threads.h"
 #include "common/util/cli.h"
 #include "common/util/host_port.h"
@@ -36,7 +36,7 @@ int Main(int argc, char** argv) {
       "1 runtime error (cannot listen, checkpoint/export failed); 2 bad flags, config, "
       "certificate/key/token files, or a non-loopback --listen without TLS and a token "
       "(and no --insecure).\nSee docs/service.md, section Security.");
-  app.add_option("--config", config_path, "config YAML (default: built-in defaults)");
+  app.add_option("--config", config_path, "config YAML (default: configs/default.yaml, built in)");
   app.add_option("--listen", o.listen, "address to serve on, HOST:PORT")->capture_default_str();
   app.add_option("--run-dir", o.run_dir, "checkpoints, metrics.csv, export/")->required();
   app.add_flag("--resume", o.resume,
@@ -177,9 +177,7 @@ int Main(int argc, char** argv) {
                        "feed the run");
   }
 
-  cotrain::Result<cotrain::Config> cfg = config_path.empty()
-                                             ? cotrain::Result<cotrain::Config>(cotrain::Config{})
-                                             : cotrain::LoadConfigFromFile(config_path);
+  cotrain::Result<cotrain::Config> cfg = cotrain::LoadConfigOrDefault(config_path);
   if (!cfg.ok()) return cotrain::ErrorExit(kProgram, cfg.status().message());
   o.config = *cfg;
   if (steps_opt->count() > 0) o.config.train.total_steps = steps;

@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "common/config/default_config.h"
 #include "common/config/visitors.h"
 
 namespace cotrain {
@@ -240,6 +241,110 @@ TEST(Config, DefaultYamlListsEveryEnvironmentKeyWithSpecValue) {
   EXPECT_EQ(YAML::Dump(YAML::Load(DumpConfig(*r))["env"]),
             YAML::Dump(YAML::Load(DumpConfig(spec))["env"]))
       << "configs/default.yaml's env values differ from the SPEC defaults";
+}
+
+std::string ReadDefaultYaml() {
+  std::ifstream in("configs/default.yaml");
+  EXPECT_TRUE(in) << "run from the source root";
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Issue 36: configs/default.yaml names every key of the config (so that it is the reference of
+// the defaults), and the defaults every binary uses without --config are that file.
+TEST(Config, DefaultYamlListsEveryKey) {
+  const YAML::Node root = YAML::Load(ReadDefaultYaml());
+  KeyLister lister;
+  Config c;
+  VisitFields(c, lister);
+  ASSERT_GT(lister.keys.size(), 80u);
+  for (const std::string& key : lister.keys) {
+    YAML::Node n = root;
+    std::string rest = key;
+    for (size_t dot; (dot = rest.find('.')) != std::string::npos; rest = rest.substr(dot + 1)) {
+      n.reset(n[rest.substr(0, dot)]);
+    }
+    EXPECT_TRUE(n.IsMap() && n[rest].IsDefined()) << "configs/default.yaml lacks " << key;
+  }
+}
+
+TEST(Config, TheBuiltInDefaultsAreConfigsDefaultYaml) {
+  EXPECT_EQ(std::string(DefaultConfigYaml()), ReadDefaultYaml())
+      << "the binaries were built from another configs/default.yaml: rebuild";
+  Result<Config> built_in = LoadDefaultConfig();
+  ASSERT_TRUE(built_in.ok()) << built_in.status().message();
+  Result<Config> file = LoadConfigFromFile("configs/default.yaml");
+  ASSERT_TRUE(file.ok()) << file.status().message();
+  EXPECT_EQ(DumpConfig(*built_in), DumpConfig(*file));
+  Result<Config> none = LoadConfigOrDefault("");
+  ASSERT_TRUE(none.ok());
+  EXPECT_EQ(DumpConfig(*none), DumpConfig(*file));
+  // The file is not the structs' own initial values (those are the library's starting point).
+  EXPECT_NE(DumpConfig(*file), DumpConfig(Config{}));
+}
+
+// A --config file sets what it names; the rest is configs/default.yaml's (not the structs'
+// initial values), and a key under its RLlib alias replaces the default file's spelling.
+TEST(Config, AFileOfAFewKeysIsReadOverTheDefaultFile) {
+  const std::filesystem::path f =
+      std::filesystem::temp_directory_path() / "cotrain_config_test_few_keys.yaml";
+  std::ofstream(f) << "train:\n  total_steps: 12345\nppo:\n  lambda_: 0.5\n"
+                      "  observer:\n    num_epochs: 4\n";
+  Result<Config> few = LoadConfigOrDefault(f.string());
+  std::filesystem::remove(f);
+  ASSERT_TRUE(few.ok()) << few.status().message();
+  Result<Config> def = LoadDefaultConfig();
+  ASSERT_TRUE(def.ok());
+  Config expected = *def;
+  expected.train.total_steps = 12345;
+  expected.ppo.lambda = 0.5;
+  expected.ppo.observer.num_sgd_iter = 4;
+  EXPECT_EQ(DumpConfig(*few), DumpConfig(expected));
+  EXPECT_THAT(LoadConfigOrDefault("no/such/file.yaml").status().message(),
+              HasSubstr("cannot read config file 'no/such/file.yaml'"));
+  // Errors still name the user's file and key.
+  const std::filesystem::path bad =
+      std::filesystem::temp_directory_path() / "cotrain_config_test_bad.yaml";
+  std::ofstream(bad) << "train:\n  total_stepz: 1\n";
+  Result<Config> r = LoadConfigOrDefault(bad.string());
+  std::filesystem::remove(bad);
+  ASSERT_FALSE(r.ok());
+  EXPECT_THAT(r.status().message(), HasSubstr(bad.string() + ": unknown key 'train.total_stepz'"));
+}
+
+// Every shipped config sets every key that matters: read over the default file it is the same
+// config as read alone, so that its results do not depend on which way a binary reads it.
+TEST(Config, EveryShippedConfigMeansTheSameOverTheDefaultFile) {
+  for (const auto& dir : {"configs", "configs/candidates"}) {
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      if (e.path().extension() != ".yaml") continue;
+      Result<Config> alone = LoadConfigFromFile(e.path().string());
+      Result<Config> over = LoadConfigOrDefault(e.path().string());
+      ASSERT_TRUE(alone.ok() && over.ok()) << e.path();
+      EXPECT_EQ(DumpConfig(*alone), DumpConfig(*over)) << e.path();
+    }
+  }
+}
+
+// RLlib's current key names are the same keys; both spellings at once is an error naming both.
+TEST(Config, RllibsCurrentNamesAreAliases) {
+  Result<Config> r = LoadConfigFromString(
+      "ppo:\n  lambda_: 0.9\n  num_epochs: 7\n  minibatch_size: 128\n"
+      "  target:\n    num_epochs: 3\n    minibatch_size: 64\n",
+      "rllib.yaml");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->ppo.lambda, 0.9);
+  EXPECT_EQ(r->ppo.num_sgd_iter, 7);
+  EXPECT_EQ(r->ppo.sgd_minibatch_size, 128);
+  EXPECT_EQ(r->ppo.target.num_sgd_iter, 3);
+  EXPECT_EQ(r->ppo.target.sgd_minibatch_size, 64);
+  EXPECT_THAT(ErrorOf("ppo:\n  lambda: 0.9\n  lambda_: 0.8\n"),
+              HasSubstr("keys 'ppo.lambda' and 'ppo.lambda_' (RLlib's name for it) are both set"));
+  // A bad value is reported under the name the file used.
+  EXPECT_THAT(ErrorOf("ppo:\n  num_epochs: -1\n"), HasSubstr("ppo.num_epochs"));
+  // An alias is a key of its own section only.
+  EXPECT_THAT(ErrorOf("train:\n  num_epochs: 3\n"), HasSubstr("unknown key 'train.num_epochs'"));
 }
 
 }  // namespace

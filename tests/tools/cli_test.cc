@@ -93,6 +93,29 @@ TEST(CotrainCli, RolloutWritesTraceDeterministically) {
   EXPECT_EQ(sa, sb);
 }
 
+// `cotrain config --print`: without --config, configs/default.yaml's values (every key); with
+// a file of a few keys, those over the default file; without --print, a one-line usage error.
+TEST(CotrainCli, ConfigPrintShowsTheEffectiveConfig) {
+  const RunResult def = Cotrain("config --print");
+  ASSERT_EQ(def.code, 0) << def.err;
+  const RunResult file = Cotrain("config --print --config configs/default.yaml");
+  ASSERT_EQ(file.code, 0) << file.err;
+  EXPECT_EQ(def.out, file.out);
+  EXPECT_THAT(def.out, ::testing::HasSubstr("fixed_targets: [p, random]"));
+  EXPECT_THAT(def.out, ::testing::HasSubstr("central_critic: true"));
+  const std::string few =
+      testing::TempDir() + "cotrain_cli_few_" + std::to_string(::getpid()) + ".yaml";
+  std::ofstream(few) << "ppo:\n  num_epochs: 3\n";
+  const RunResult over = Cotrain("config --print --config " + few);
+  std::remove(few.c_str());
+  ASSERT_EQ(over.code, 0) << over.err;
+  EXPECT_THAT(over.out, ::testing::HasSubstr("num_sgd_iter: 3"));
+  EXPECT_THAT(over.out, ::testing::HasSubstr("fixed_targets: [p, random]"));
+  const RunResult none = Cotrain("config");
+  EXPECT_EQ(none.code, 2);
+  EXPECT_EQ(none.err, "cotrain config: error: nothing to do: give --print\n");
+}
+
 TEST(CotrainCli, BenchEnvReportsThroughput) {
   const RunResult r = Cotrain("bench env --seconds 0.2");
   ASSERT_EQ(r.code, 0) << r.err;
