@@ -20,6 +20,7 @@
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 #include <vector>
 
+#include "common/nn/torch_policy.h"
 #include "common/util/cpu_affinity.h"
 
 namespace cotrain {
@@ -197,7 +198,7 @@ class GlooChannel : public CollectiveChannel {
     try {
       collective();
     } catch (const std::exception& e) {
-      error_ = Failed(std::string(what) + " of " + std::to_string(n) + " values", e.what());
+      error_ = Failed(std::string(what) + " of " + std::to_string(n) + " values", FirstLineOf(e));
     }
     seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
     return error_;
@@ -394,7 +395,7 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o)
     group->control = connect("control");
     group->cpu = o.cpu;
   } catch (const std::exception& e) {
-    return rendezvous_failed(e.what());
+    return rendezvous_failed(FirstLineOf(e));
   }
   return group;
 }

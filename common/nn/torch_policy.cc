@@ -48,8 +48,6 @@ void ScriptPolicy::Act(const ActInput& in, float* actions) {
   std::copy(a.data_ptr<float>(), a.data_ptr<float>() + in.batch, actions);
 }
 
-namespace {
-
 std::string FirstLineOf(const std::exception& e) {
   // A c10::Error's what() carries LibTorch's C++ backtrace ("Exception raised from ...",
   // "frame #0: ..."): never shown to a user.
@@ -59,8 +57,6 @@ std::string FirstLineOf(const std::exception& e) {
   if (text.size() > 400) text = text.substr(0, 400) + "...";
   return text;
 }
-
-}  // namespace
 
 Result<std::unique_ptr<Policy>> LoadScriptPolicy(const std::string& file, AgentId agent) {
   std::error_code ec;

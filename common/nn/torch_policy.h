@@ -50,6 +50,10 @@ class ScriptPolicy : public Policy {
 };
 
 Result<std::unique_ptr<Policy>> LoadScriptPolicy(const std::string& file, AgentId agent);
+
+// The message of an exception as one line a user may read: for a c10::Error (LibTorch, c10d),
+// without its C++ backtrace ("Exception raised from ...", "frame #0: ..."); at most ~400 chars.
+std::string FirstLineOf(const std::exception& e);
 Result<std::unique_ptr<Policy>> LoadCheckpointPolicy(const std::string& dir, AgentId agent);
 // Loads one agent's policy network from a checkpoint directory (complete or run dir).
 Result<GaussianPolicy> LoadCheckpointPolicyNet(const std::string& dir, AgentId agent);
