@@ -64,3 +64,12 @@ set_tests_properties(trace_matches_independent_model PROPERTIES
                      ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin" RESOURCE_LOCK cpu)
 
 add_subdirectory(fuzz)
+
+# docs/using-policies.md: examples/load_policy.py (torch.jit.load) and build/bin/load_policy
+# (torch::jit::load) on a fresh export act as cotrain does (tests/examples; exit 77 = skipped
+# without python3-torch).
+add_test(NAME examples_load_policy
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/examples/test_load_policy.py)
+set_tests_properties(examples_load_policy PROPERTIES
+                     ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin" SKIP_RETURN_CODE 77
+                     TIMEOUT 300 RESOURCE_LOCK cpu)
