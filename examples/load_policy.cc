@@ -12,6 +12,7 @@
 // another agent than --expect-agent), each with one line "load_policy: error: WHAT" on stderr.
 #include <torch/script.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -20,6 +21,11 @@
 #include <vector>
 
 namespace {
+
+// LibTorch's messages carry a backtrace after the first line; the error is one line.
+std::string FirstLine(const std::string& s) {
+  return s.substr(0, std::min(s.find('\n'), size_t{300}));
+}
 
 int Fail(int code, const std::string& what) {
   std::cerr << "load_policy: error: " << what << "\n";
@@ -71,7 +77,7 @@ int main(int argc, char** argv) {
   try {
     module = torch::jit::load(file, torch::kCPU, extra);
   } catch (const std::exception& e) {
-    return Fail(1, "cannot load '" + file + "': " + std::string(e.what()).substr(0, 200));
+    return Fail(1, "cannot load '" + file + "': " + FirstLine(e.what()));
   }
   module.eval();
   nlohmann::json meta;
@@ -104,7 +110,7 @@ int main(int argc, char** argv) {
     try {
       action = module.forward({x}).toTensor().item<float>();
     } catch (const std::exception& e) {
-      return Fail(1, "forward failed: " + std::string(e.what()).substr(0, 200));
+      return Fail(1, "forward failed: " + FirstLine(e.what()));
     }
     std::printf("%.9g\n", action);
   }
