@@ -57,6 +57,7 @@ DEV_TO_RUNTIME = {
     "libprotobuf-dev": ["libprotobuf32"],
     "libspdlog-dev": ["libspdlog1.10", "libfmt9"],
     "libyaml-cpp-dev": ["libyaml-cpp0.7"],
+    "prometheus-cpp-dev": ["libprometheus-cpp-core1.0", "libprometheus-cpp-pull1.0"],
 }
 # Build-set packages with nothing to carry into the runtime image.
 BUILD_ONLY = {
@@ -66,6 +67,8 @@ BUILD_ONLY = {
     "openssl",                                               # CLI for scripts/make_certs.sh
     "iproute2",                                              # ip netns for scripts/cluster_test.sh
     "clang-format",                                          # the format check of test.sh
+    "prometheus",                                            # the real scrape test (tests/metrics)
+    "podman", "buildah", "runc", "debootstrap",              # scripts/container_test.sh
 }
 # Compilers and their static runtimes (clang and libFuzzer for the fuzz targets) are build-only too.
 BUILD_ONLY_PATTERN = re.compile(r"^(clang(-\d+)?|llvm(-\d+)?(-dev)?|libclang-rt-\d+-dev|lld(-\d+)?)$")
