@@ -173,7 +173,8 @@ void AddEvalCommand(CLI::App& app, int* exit_code) {
 
 void AddRolloutCommand(CLI::App& app, int* exit_code) {
   auto o = std::make_shared<RolloutOptions>();
-  CLI::App* c = app.add_subcommand("rollout", "play episodes and write the SPEC 9 trace CSV");
+  CLI::App* c = app.add_subcommand(
+      "rollout", "play episodes and write the trace CSV (docs/model.md, \"Trace files\")");
   c->add_option("--observer", o->observer, "observer SPEC")->required();
   c->add_option("--target", o->target, "target SPEC")->required();
   c->add_option("--episodes", o->episodes, "episodes")->capture_default_str();

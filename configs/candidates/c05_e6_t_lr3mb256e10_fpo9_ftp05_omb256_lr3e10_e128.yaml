@@ -1,4 +1,4 @@
-# cotrain default configuration: every key of every section. env/baselines are the SPEC values;
+# cotrain default configuration: every key of every section. env/baselines are the model's values (docs/model.md);
 # model/ppo/train are tuned for wall time on a 2-core machine (see docs/training.md).
 seed: 0
 env:

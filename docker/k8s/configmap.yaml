@@ -10,7 +10,7 @@ metadata:
   name: cotrain-config
 data:
   cotrain.yaml: |
-    # cotrain default configuration: every key of every section. env/baselines are the SPEC values.
+    # cotrain default configuration: every key of every section. env/baselines are the model's values (docs/model.md).
     # Training is the paper's method, plain co-training (each agent learns against the other's latest
     # policy), with one addition for the observer: in 20% of the episodes it learns against the scripted
     # P-controller or random target. Chosen for the observer's worst case, its return against best
