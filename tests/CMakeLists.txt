@@ -64,3 +64,14 @@ set_tests_properties(trace_matches_independent_model PROPERTIES
                      ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin" RESOURCE_LOCK cpu)
 
 add_subdirectory(fuzz)
+
+# The images built and run (issue 36): scripts/container_test.sh builds docker/Dockerfile.prebuilt
+# with podman from build/bin, trains a short run in a learner and two actor containers and checks
+# /metrics and the exports from the host. Skipped (exit 77) where podman cannot run: not root, no
+# podman or no runc. No RESOURCE_LOCK cpu: most of its time is debootstrap (first run only), the
+# image build and container starts; the training itself is a few seconds of 2048 steps.
+add_test(NAME container COMMAND ${PROJECT_SOURCE_DIR}/scripts/container_test.sh
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(container PROPERTIES
+                     ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin;COTRAIN_CONTAINER_CACHE=${CMAKE_BINARY_DIR}/container"
+                     LABELS deploy SKIP_RETURN_CODE 77 TIMEOUT 420)
