@@ -66,6 +66,7 @@ BUILD_ONLY = {
     "openssl",                                               # CLI for scripts/make_certs.sh
     "iproute2",                                              # ip netns for scripts/cluster_test.sh
     "clang-format",                                          # the format check of test.sh
+    "podman", "buildah", "runc", "debootstrap",              # scripts/container_test.sh
 }
 # Compilers and their static runtimes (clang and libFuzzer for the fuzz targets) are build-only too.
 BUILD_ONLY_PATTERN = re.compile(r"^(clang(-\d+)?|llvm(-\d+)?(-dev)?|libclang-rt-\d+-dev|lld(-\d+)?)$")
