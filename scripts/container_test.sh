@@ -75,7 +75,12 @@ fail() { echo "container_test: FAILED: $*" >&2; exit 1; }
 
 mkdir -p "$CACHE"
 exec 9>"$CACHE/lock"
-flock -n 9 || fail "another container_test holds $CACHE/lock"
+# One run at a time per cache; a killed run's children (debootstrap, podman build) hold the lock
+# until they end, and are waited for.
+if ! flock -n 9; then
+  log "waiting for $CACHE/lock (another container_test, or what a killed one started)"
+  flock -w 600 9 || fail "$CACHE/lock still held after 600 s"
+fi
 
 WORK="$CACHE/work"
 STORE="$WORK/storage"
@@ -93,9 +98,11 @@ events_logger = "file"
 runtime = "runc"
 EOF
 export CONTAINERS_CONF="$CONF"
+# (9>&-: the containers' conmon processes must not inherit the lock, or a killed run's containers
+# would hold it.)
 pm() {
   podman --root "$STORE/root" --runroot "$STORE/run" --tmpdir "$STORE/tmp" \
-    --storage-driver overlay "$@"
+    --storage-driver overlay "$@" 9>&-
 }
 
 # Unmounts whatever is mounted below $1 (deepest first), then removes it, never leaving its file
@@ -136,11 +143,15 @@ teardown() {
     log "kept $WORK (podman storage: $STORE)"
   else
     clean_work
+    log "removed $WORK"
   fi
   exit "$rc"
 }
 
-clean_work
+if [[ -e "$WORK" ]]; then
+  log "removing what a previous run left in $WORK"
+  clean_work
+fi
 mkdir -p "$WORK" "$STORE/tmp"
 trap teardown EXIT
 trap 'exit 130' INT TERM
