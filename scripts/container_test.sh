@@ -11,16 +11,18 @@
 # 77 = podman cannot run here (not root, no podman or no runc).
 #
 # The libraries: the image gets the binaries' `ldd` closure copied from the host, not apt-get
-# (measured on a 2-core machine: apt-get install of the runtime packages from the Debian mirror
-# took 97 s per build and made a 1.3 GB image; the closure copy takes seconds, needs no network).
+# (measured on a 2-core machine: with --apt, apt-get install of the runtime packages from the
+# Debian mirror took 97-109 s per build and made a 1.3 GB image; the closure copy takes seconds,
+# needs no network and makes a 0.67 GB image).
 # The base image is Debian 12 minbase made by debootstrap from the host's Debian mirror and
-# imported with `podman import` (no registry needed). Its tarball is cached in CACHE (about 90 s
-# to make); everything else (podman storage, images, containers, run dir) lives in CACHE/work,
+# imported with `podman import` (no registry needed). Its tarball is cached in CACHE (90-125 s
+# to make on a 2-core machine); everything else (podman storage, images, containers, run dir) lives in CACHE/work,
 # is removed on exit (also on failure) and at the start of the next run (a killed run's too).
 # The containers use the host network (podman run --network host, --runtime runc), on free ports.
 #
 # Usage: scripts/container_test.sh [--steps N] [--timeout SECONDS] [--apt] [--keep]
-#   --steps N        the run's environment step budget (default 2048: 4 iterations of 512)
+#   --steps N        the run's environment step budget (default 2048: 4 iterations of 512; the
+#                    learner waits 0.75 s after each, so that every container is scraped)
 #   --timeout S      deadline of the training run (default 120)
 #   --apt            the image's libraries from apt-get install (Debian mirror) of the packages that
 #                    docker/Dockerfile's runtime stage lists, not the host's: checks that list
@@ -97,7 +99,14 @@ cgroup_manager = "cgroupfs"
 events_logger = "file"
 runtime = "runc"
 EOF
-export CONTAINERS_CONF="$CONF"
+# Only these two files configure podman here (none of /etc/containers or ~/.config).
+cat >"$CACHE/storage.conf" <<EOF
+[storage]
+driver = "overlay"
+graphroot = "$STORE/root"
+runroot = "$STORE/run"
+EOF
+export CONTAINERS_CONF="$CONF" CONTAINERS_STORAGE_CONF="$CACHE/storage.conf"
 # (9>&-: the containers' conmon processes must not inherit the lock, or a killed run's containers
 # would hold it.)
 pm() {
@@ -236,12 +245,13 @@ log "context: $(find "$CTX/lib" -type f | wc -l) libraries, $(du -sm "$CTX" | cu
 
 # --- the image
 IMAGE=localhost/cotrain:container-test
+build_start=$SECONDS
 if ! pm build --isolation chroot --layers=false --quiet -f "$ROOT/docker/Dockerfile.prebuilt" \
        --build-arg BASE=localhost/cotrain-base:bookworm --build-arg "RUNTIME_PACKAGES=$PACKAGES" -t "$IMAGE" "$CTX" >"$WORK/build.log" 2>&1; then
   tail -n 30 "$WORK/build.log" >&2
   fail "podman build -f docker/Dockerfile.prebuilt failed"
 fi
-log "built $IMAGE ($(pm image inspect -f '{{.Size}}' "$IMAGE" | awk '{printf "%d MB", $1 / 1e6}'))"
+log "built $IMAGE in $((SECONDS - build_start)) s ($(pm image inspect -f '{{.Size}}' "$IMAGE" | awk '{printf "%d MB", $1 / 1e6}'))"
 
 # --- the run: config, secrets, run dir, ports
 /usr/bin/python3 - "$ROOT/configs/default.yaml" "$WORK/cotrain.yaml" "$STEPS" <<'EOF'
