@@ -21,8 +21,8 @@
 # The containers use the host network (podman run --network host, --runtime runc), on free ports.
 #
 # Usage: scripts/container_test.sh [--steps N] [--timeout SECONDS] [--apt] [--keep]
-#   --steps N        the run's environment step budget (default 2048: 4 iterations of 512; the
-#                    learner waits 0.75 s after each, so that every container is scraped)
+#   --steps N        the run's environment step budget, >= 1024 (default 2048: 4 iterations of
+#                    512; the learner waits 0.75 s after each, so that every container is scraped)
 #   --timeout S      deadline of the training run (default 120)
 #   --apt            the image's libraries from apt-get install (Debian mirror) of the packages that
 #                    docker/Dockerfile's runtime stage lists, not the host's: checks that list
@@ -55,6 +55,8 @@ done
 for v in "$STEPS" "$TIMEOUT"; do
   [[ "$v" =~ ^[1-9][0-9]*$ ]] || { echo "container_test: '$v' is not a positive integer" >&2; exit 2; }
 done
+# Two iterations at least: the learner is scraped after its first.
+((STEPS >= 1024)) || { echo "container_test: --steps $STEPS is under 1024 (two iterations of 512)" >&2; exit 2; }
 
 # --- can podman run here? (skip, exit 77, only for these)
 if [[ $(id -u) -ne 0 ]]; then
@@ -157,9 +159,10 @@ teardown() {
   exit "$rc"
 }
 
-if [[ -e "$WORK" ]]; then
-  log "removing what a previous run left in $WORK"
+if [[ -e "$WORK" || -e "$CACHE/rootfs.tmp" ]]; then
+  log "removing what a previous run left in $CACHE"
   clean_work
+  remove_tree "$CACHE/rootfs.tmp"
 fi
 mkdir -p "$WORK" "$STORE/tmp"
 trap teardown EXIT
@@ -259,7 +262,7 @@ import sys
 import yaml
 c = yaml.safe_load(open(sys.argv[1]))
 c["train"].update(total_steps=int(sys.argv[3]), fragment_length=16, num_threads=1,
-                  checkpoint_every=2)
+                  checkpoint_every=1)
 c["ppo"].update(train_batch_size=512, sgd_minibatch_size=256, num_sgd_iter=2)
 for agent in ("observer", "target"):
     c["ppo"][agent].update(num_sgd_iter=0, sgd_minibatch_size=0)
@@ -353,14 +356,18 @@ while [[ $(state ct-learner) = running ]]; do
       fail "actor $i exited $(exit_code "ct-actor-$i") while the learner ran"
     fi
   done
-  [[ $scraped_learner = 1 ]] || ! scrape "$MPORT" "$WORK/metrics-learner.txt" || scraped_learner=1
+  # The learner once it has trained an iteration (its first checkpoint; checkpoint_every 1).
+  if [[ $scraped_learner = 0 ]] && compgen -G "$RUN/checkpoints/ckpt-*" >/dev/null &&
+     scrape "$MPORT" "$WORK/metrics-learner-training.txt"; then
+    scraped_learner=1
+  fi
   [[ $scraped_1 = 1 ]] || ! scrape "$APORT1" "$WORK/metrics-actor-1.txt" || scraped_1=1
   [[ $scraped_2 = 1 ]] || ! scrape "$APORT2" "$WORK/metrics-actor-2.txt" || scraped_2=1
   sleep 0.2
 done
 rc=$(exit_code ct-learner)
 [[ $rc = 0 ]] || fail "the learner exited $rc"
-[[ $scraped_learner = 1 ]] || fail "the learner's /metrics had no cotrain_ line while the actors ran"
+[[ $scraped_learner = 1 ]] || fail "the learner's /metrics had no cotrain_ line while it trained"
 for i in 1 2; do
   v=scraped_$i
   [[ ${!v} = 1 ]] || fail "actor $i's /metrics (127.0.0.1:$([[ $i = 1 ]] && echo "$APORT1" || echo "$APORT2")) had no cotrain_ line while it ran"
