@@ -32,7 +32,7 @@ RUN apt-get update \
  && apt-get install -y --no-install-recommends \
       libtorch1.13 libopenblas0-pthread libgloo0 \
       libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libre2-9 libc-ares2 libssl3 zlib1g \
-      libspdlog1.10 libfmt9 libyaml-cpp0.7 \
+      libspdlog1.10 libfmt9 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0 libyaml-cpp0.7 \
  && rm -rf /var/lib/apt/lists/*
 RUN groupadd --system --gid 10001 cotrain \
  && useradd --system --uid 10001 --gid cotrain --home-dir /var/lib/cotrain --shell /usr/sbin/nologin cotrain \
