@@ -316,10 +316,6 @@ Status CoTrainer::SaveCheckpoint(const std::string& run_dir, const ExtraCounters
   return SaveTrainingCheckpoint(run_dir, source);
 }
 
-Result<std::string> CoTrainer::LatestCheckpoint(const std::string& run_dir) {
-  return LatestCheckpointDir(run_dir);
-}
-
 Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* extra) {
   Result<LoadedCheckpoint> loaded = LoadTrainingCheckpoint(ckpt_dir, config_);
   if (!loaded.ok()) return loaded.status();  // this trainer is unchanged

@@ -109,8 +109,6 @@ class CoTrainer {
   // RUN_DIR/checkpoints/ckpt-<iteration>/ (learner/checkpoint.h) written atomically (temporary
   // directory, fsync, marker with the file sizes last, rename).
   Status SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra = {}) const;
-  // The latest complete checkpoint directory under RUN_DIR (partial ones are skipped).
-  static Result<std::string> LatestCheckpoint(const std::string& run_dir);
   // Restores models, optimizers, KL coefficients, counters, version, RNG state and the opponent
   // pool (a checkpoint without one, e.g. of a run without the pool, leaves it empty); `extra` (if
   // given) receives the saved extra counters (empty for a checkpoint without any). Rejects a

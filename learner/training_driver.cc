@@ -292,7 +292,7 @@ Status TrainingDriver::CheckpointOrCount(BatchSource* source) {
   Say(o_.error, "checkpoint of iteration " + std::to_string(trainer_.counters().iterations) +
                     " failed: " + st.message());
   if (consecutive_checkpoint_failures_ < config_.train.checkpoint_max_failures) return OkStatus();
-  Result<std::string> latest = CoTrainer::LatestCheckpoint(o_.run_dir);
+  Result<std::string> latest = LatestCheckpointDir(o_.run_dir);
   return Internal(std::to_string(consecutive_checkpoint_failures_) +
                   " checkpoints in a row failed (train.checkpoint_max_failures); the last: " +
                   st.message() + "; --resume would continue from " +
@@ -302,7 +302,7 @@ Status TrainingDriver::CheckpointOrCount(BatchSource* source) {
 Status TrainingDriver::Finish(BatchSource* source) {
   if (!lead()) return OkStatus();
   if (const Status st = Checkpoint(source); !st.ok()) {
-    Result<std::string> latest = CoTrainer::LatestCheckpoint(o_.run_dir);
+    Result<std::string> latest = LatestCheckpointDir(o_.run_dir);
     return Internal("final checkpoint failed: " + st.message() + "; --resume would continue from " +
                     (latest.ok() ? *latest : std::string("nothing (no complete checkpoint)")));
   }

@@ -108,7 +108,6 @@ class TrainingDriver {
   const CoTrainer& trainer() const { return trainer_; }
   bool budget_reached() const { return budget_reached_; }
   bool exported() const { return exported_; }
-  const std::string& resumed_from() const { return resumed_from_; }
   int64_t iterations_run() const { return iterations_run_; }     // by this process
   int64_t steps_trained_here() const { return steps_trained_; }  // by this process
   double train_seconds() const { return train_seconds_; }        // inside CoTrainer::Train

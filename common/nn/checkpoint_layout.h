@@ -10,8 +10,8 @@
 //     COMPLETE     marker, written last; a directory without it is a partial checkpoint. Its first
 //                  line is the directory name, then one line "FILE SIZE HASH" per other file
 //                  (bytes; FNV-1a 64 of the content, 16 hex digits), so that a file truncated or
-//                  damaged after the save is refused before LibTorch parses it. Markers of older
-//                  builds (name only, or "FILE SIZE") are checked as far as they go.
+//                  damaged after the save is refused before LibTorch parses it. A marker of the
+//                  name only, or of "FILE SIZE" lines, is checked as far as it goes.
 #pragma once
 
 #include <cstdint>

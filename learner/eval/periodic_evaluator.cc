@@ -66,7 +66,7 @@ Status PeriodicEvaluator::Update(int64_t iteration, const PolicyWeights& weights
     Result<PeriodicEvalResult> r = Run(weights, iteration);
     if (r.ok()) {
       last_ = *r;
-      has_result_ = evaluated_now_ = true;
+      evaluated_now_ = true;
       ++evaluations_;
       total_seconds_ += last_.seconds;
       const double got[6] = {last_.cotrained.observer_return.mean, last_.cotrained.ospa.mean,

@@ -66,7 +66,6 @@ class PeriodicEvaluator {
   // "" after one that did not.
   std::string ProgressSuffix() const;
 
-  bool has_result() const { return has_result_; }
   const PeriodicEvalResult& last() const { return last_; }
   int evaluations() const { return evaluations_; }
   double total_seconds() const { return total_seconds_; }
@@ -74,7 +73,6 @@ class PeriodicEvaluator {
  private:
   Config config_;
   int every_;
-  bool has_result_ = false;
   bool evaluated_now_ = false;
   PeriodicEvalResult last_;
   int evaluations_ = 0;

@@ -38,17 +38,6 @@ class RolloutQueue {
     return true;
   }
 
-  // Blocking with a timeout (for in-process producers): false on timeout or when closed.
-  bool PushFor(QueuedFragment& item, std::chrono::milliseconds timeout) {
-    std::unique_lock<std::mutex> l(mu_);
-    if (!space_cv_.wait_for(l, timeout, [&] { return closed_ || items_.size() < capacity_; }))
-      return false;
-    if (closed_) return false;
-    items_.push_back(std::move(item));
-    cv_.notify_one();
-    return true;
-  }
-
   // Waits up to `timeout` for an item.
   bool PopFor(QueuedFragment* out, std::chrono::milliseconds timeout) {
     {
@@ -56,7 +45,6 @@ class RolloutQueue {
       if (!cv_.wait_for(l, timeout, [&] { return !items_.empty(); })) return false;
       *out = std::move(items_.front());
       items_.pop_front();
-      space_cv_.notify_one();
     }
     if (on_space_) on_space_();
     return true;
@@ -68,7 +56,6 @@ class RolloutQueue {
     closed_ = true;
     const size_t n = items_.size();
     items_.clear();
-    space_cv_.notify_all();
     return n;
   }
 
@@ -82,7 +69,6 @@ class RolloutQueue {
   const size_t capacity_;
   mutable std::mutex mu_;
   std::condition_variable cv_;        // items available
-  std::condition_variable space_cv_;  // space available
   std::deque<QueuedFragment> items_;  // guarded by mu_
   bool closed_ = false;               // guarded by mu_
   std::function<void()> on_space_;    // set before use, then read-only

@@ -23,7 +23,7 @@ class SessionReactor final : public grpc::ServerBidiReactor<RolloutFragment, Lea
  public:
   SessionReactor(SessionHub* hub, grpc::CallbackServerContext* ctx, size_t max_message_bytes)
       : hub_(hub), ctx_(ctx), max_message_bytes_(max_message_bytes) {
-    // The actor id from the call metadata (newer actors send it), so that a session that gets
+    // The actor id from the call metadata (Session calls carry it), so that a session that gets
     // Stop before its first fragment is still known to belong to its actor. Fragments must carry
     // the same id (checked in OnReadDone).
     const auto& md = ctx_->client_metadata();

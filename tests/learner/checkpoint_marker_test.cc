@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "common/nn/checkpoint_files.h"
+#include "common/nn/checkpoint_layout.h"
 #include "common/util/rng.h"
 #include "learner/co_trainer.h"
 
@@ -58,7 +59,7 @@ TEST(CheckpointMarker, RecordsSizesAndDetectsTruncation) {
   EXPECT_EQ(st.code(), StatusCode::kDataLoss);
   EXPECT_NE(st.message().find("target_optim.pt has"), std::string::npos) << st.message();
   EXPECT_NE(st.message().find("truncated"), std::string::npos) << st.message();
-  EXPECT_FALSE(CoTrainer::LatestCheckpoint(run.string()).ok());
+  EXPECT_FALSE(LatestCheckpointDir(run.string()).ok());
   fs::remove_all(run);
 }
 
@@ -76,7 +77,7 @@ TEST(CheckpointMarker, MalformedMarkersAreDataLossNotCrashes) {
     EXPECT_EQ(st.code(), StatusCode::kDataLoss) << text.substr(0, 40);
     EXPECT_FALSE(st.message().empty());
   }
-  // The name-only marker of older builds still counts as complete.
+  // A name-only marker still counts as complete.
   std::ofstream(dir / kCheckpointMarker, std::ios::trunc) << CheckpointDirName(0) << "\n";
   EXPECT_TRUE(CheckCheckpointComplete(dir.string()).ok());
   fs::remove_all(run);
@@ -109,7 +110,7 @@ TEST(CheckpointMarker, ExtraCountersRoundTripAndOldCheckpointsHaveNone) {
   t.counters().env_steps = 4096;
   const CoTrainer::ExtraCounters extra = {{"dropped_steps", 77}, {"received_steps", 5000}};
   ASSERT_TRUE(t.SaveCheckpoint(run.string(), extra).ok());
-  const std::string dir = *CoTrainer::LatestCheckpoint(run.string());
+  const std::string dir = *LatestCheckpointDir(run.string());
   CoTrainer u(TinyModelConfig());
   CoTrainer::ExtraCounters got = {{"stale", 1}};
   ASSERT_TRUE(u.LoadCheckpoint(dir, &got).ok());

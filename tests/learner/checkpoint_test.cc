@@ -8,6 +8,7 @@
 
 #include "actor/sampler.h"
 #include "common/nn/checkpoint_files.h"
+#include "common/nn/checkpoint_layout.h"
 #include "common/nn/torch_policy.h"
 #include "common/policy/policy.h"
 #include "learner/co_trainer.h"
@@ -54,7 +55,7 @@ TEST(Checkpoint, RoundTripRestoresEverythingAndTrainingContinuesIdentically) {
   a.Train(SampleBatch(sampler, 1));
   a.Train(SampleBatch(sampler, 1));
   ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
-  Result<std::string> latest = CoTrainer::LatestCheckpoint(run.string());
+  Result<std::string> latest = LatestCheckpointDir(run.string());
   ASSERT_TRUE(latest.ok()) << latest.status().message();
   EXPECT_EQ(fs::path(*latest).filename().string(), CheckpointDirName(2));
 
@@ -272,7 +273,7 @@ TEST(Checkpoint, CrashDuringSaveLeavesPreviousLoadable) {
   fs::create_directories(run / "checkpoints" / ".tmp-ckpt-00000004-1");
   fs::remove(run / "checkpoints" / CheckpointDirName(2) / kCheckpointMarker);
 
-  Result<std::string> latest = CoTrainer::LatestCheckpoint(run.string());
+  Result<std::string> latest = LatestCheckpointDir(run.string());
   ASSERT_TRUE(latest.ok());
   EXPECT_EQ(fs::path(*latest).filename().string(), CheckpointDirName(1));
   CoTrainer b(cfg);
@@ -290,7 +291,7 @@ TEST(Checkpoint, RejectsMismatchedModelAndCorruptFiles) {
   const fs::path run = TempDir("mismatch");
   CoTrainer a(cfg);
   ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
-  const std::string dir = *CoTrainer::LatestCheckpoint(run.string());
+  const std::string dir = *LatestCheckpointDir(run.string());
   Config bigger = cfg;
   bigger.model.hidden = {32, 32};
   CoTrainer b(bigger);
@@ -305,7 +306,7 @@ TEST(Checkpoint, RejectsMismatchedModelAndCorruptFiles) {
   const Status st2 = c.LoadCheckpoint(dir);
   EXPECT_EQ(st2.code(), StatusCode::kDataLoss) << st2.message();
   ExpectSameWeights(c_before, c.Weights());
-  EXPECT_FALSE(CoTrainer::LatestCheckpoint((run / "none").string()).ok());
+  EXPECT_FALSE(LatestCheckpointDir((run / "none").string()).ok());
   fs::remove_all(run);
 }
 
@@ -316,7 +317,7 @@ TEST(Checkpoint, RejectsSwappedModelFilesAndOverflowingNames) {
   const fs::path run = TempDir("swapped");
   CoTrainer a(cfg);
   ASSERT_TRUE(a.SaveCheckpoint(run.string()).ok());
-  const std::string dir = *CoTrainer::LatestCheckpoint(run.string());
+  const std::string dir = *LatestCheckpointDir(run.string());
   fs::copy_file(fs::path(dir) / "target_model.pt", fs::path(dir) / "observer_model.pt",
                 fs::copy_options::overwrite_existing);
   // The marker's size and checksum would refuse the swapped file first; a name-only marker (older
@@ -330,7 +331,7 @@ TEST(Checkpoint, RejectsSwappedModelFilesAndOverflowingNames) {
   EXPECT_FALSE(policy.ok());
   // A directory name whose number overflows is skipped, not fatal.
   fs::create_directories(run / "checkpoints" / "ckpt-99999999999999999999999");
-  Result<std::string> latest = CoTrainer::LatestCheckpoint(run.string());
+  Result<std::string> latest = LatestCheckpointDir(run.string());
   ASSERT_TRUE(latest.ok()) << latest.status().message();
   EXPECT_EQ(*latest, dir);
   fs::remove_all(run);

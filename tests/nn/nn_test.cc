@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "common/nn/blas.h"
+#include "common/nn/checkpoint_layout.h"
 #include "common/nn/export.h"
 #include "common/nn/fast_math.h"
 #include "common/nn/models.h"
@@ -410,7 +411,7 @@ TEST(Policies, PerAgentWidthsThroughCheckpointAndExport) {
   ASSERT_TRUE(trainer.SaveCheckpoint(dir.string()).ok());
   ExpectTsAndCkptActAlike(dir, AgentId::kTarget, cfg);
   ExpectTsAndCkptActAlike(dir, AgentId::kObserver, cfg);
-  Result<std::string> latest = CoTrainer::LatestCheckpoint(dir.string());
+  Result<std::string> latest = LatestCheckpointDir(dir.string());
   ASSERT_TRUE(latest.ok()) << latest.status().message();
   CoTrainer resumed(cfg);
   const Status loaded = resumed.LoadCheckpoint(*latest);
