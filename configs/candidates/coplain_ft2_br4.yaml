@@ -1,0 +1,114 @@
+# Candidate coplain_ft2_br4: the default, plus 4 best-response targets (trained against the observers of
+# default runs of seeds 901-904) as fixed targets, 30% of the episodes. Needs runs/lib/ made by the
+# commands of docs/training.md, "The default: chosen for the observer's worst case".
+seed: 0
+env:
+  fov: 1.4                 # rad
+  sigma_range: 40.0        # m
+  sigma_bearing: 0.005     # rad
+  kappa_base: 1.05
+  entropy_max: 50.0        # nats
+  d_max: 5000.0            # m
+  t_max: 1200.0            # s (600 steps)
+  tau: 0.5                 # Hz
+  sigma_accel: 2.0         # m/s^2
+  init_pos_sigma: 100.0    # m
+  init_vel_sigma: 20.0     # m/s
+  init_range_min: 1000.0   # m
+  init_range_max: 3000.0   # m
+  init_heading_jitter: 0.5 # rad
+  ospa_cutoff: 500.0       # m
+  observer:
+    omega_min: -0.25
+    omega_max: 0.25
+    speed: 50.0
+  target:
+    omega_min: -0.75
+    omega_max: 0.75
+    speed: 20.0
+baselines:
+  k_observer: 1.0
+  k_target: 0.2
+model:
+  hidden: [32, 32]         # both agents' policy MLP (docs/training.md, "Narrower networks")
+  vf_hidden: [32, 32]      # both agents' value MLP
+  free_log_std: true       # state-independent log-std parameter (docs/training.md, "Choosing the defaults")
+  orthogonal_init: true
+  init_log_std: -0.5       # a fixed exploration std exp(-0.5) = 0.61 (docs/training.md, "A fixed std")
+  log_std_max: -0.5        # cap of the action log-std (std <= 0.61), should it be learned
+  central_critic: true     # value MLP sees both agents' observations (docs/training.md)
+  learn_log_std: false     # the free log-std stays at init_log_std
+  observer:                # this agent's own widths, [] = the shared lists above
+    hidden: []
+    vf_hidden: []
+  target:
+    hidden: []
+    vf_hidden: []
+ppo:
+  gamma: 0.99
+  lambda: 0.95
+  lr: 0.001
+  clip_param: 0.2
+  # Value errors are not clipped in effect: discounted returns reach ~100 (r_O in [0, 1],
+  # gamma 0.99), and RLlib's default 10 would zero the critic's gradient whenever |V - V_t| > 3.2.
+  vf_clip_param: 10000.0
+  vf_loss_coeff: 1.0
+  kl_coeff: 0.2
+  kl_target: 0.01
+  entropy_coeff: 0.0
+  grad_clip: 0.0
+  num_sgd_iter: 6
+  sgd_minibatch_size: 512
+  train_batch_size: 4096
+  adam_eps: 1.0e-05
+  lr_anneal: true
+  standardize_advantages: true
+  value_normalization: true  # PopArt value targets (docs/training.md, "Value normalisation")
+  value_norm_decay: 0.1
+  fused_update: true       # hand-derived minibatch gradient (false: autograd, for checking)
+  observer:                # this agent's own step sizes, 0 = the shared value above
+    lr: 0.003              # (docs/training.md, "Per-agent step sizes"; a rate of 1e-3 gave less
+    num_sgd_iter: 10       # robust observers, "The default: chosen for the observer's worst case")
+    sgd_minibatch_size: 256
+  target:                  # the target's larger steps make it a stronger adversary; they are also
+    lr: 0.005              # the settings of the best responses that measure the observer's worst
+    num_sgd_iter: 15       # case (scripts/reproduce.sh --exploit-config)
+    sgd_minibatch_size: 256
+train:
+  total_steps: 800000
+  num_envs: 128            # 128 copies x 32 steps: twice the episodes per batch of 4096, so that the
+  fragment_length: 32      # observer's few long episodes still vary (its critic; docs/training.md)
+  num_threads: 2
+  checkpoint_every: 50
+  checkpoint_max_failures: 3  # failed checkpoints in a row that stop the run (docs/reliability.md)
+  checkpoint_keep: 5          # newest complete checkpoints kept
+  checkpoint_keep_every: 0    # also keep every K-th iteration's checkpoint (0: none)
+eval:                    # evaluation during training (docs/results.md): deterministic episodes of
+  every: 10              # the current, P-controller and random observers vs the current target
+  episodes: 20           # per observer, episode i seeded seed + i
+  seed: 1000003
+  num_envs: 64           # env copies stepped together: >= episodes plays each pairing in one round
+service:
+  max_policy_lag: 1
+  sync: false
+  rollout_queue_fragments: 64
+  max_unacked_fragments: 1 # per actor: fragments sent but not yet queued by the learner
+  max_message_mb: 64
+pool:                    # opponent pool: snapshots (prioritised fictitious self-play, docs/robustness.md)
+  enabled: true          # and fixed members; the default uses fixed targets only (docs/training.md)
+  snapshot_every: 10     # iterations between snapshots of both agents
+  capacity: 8            # snapshots kept per agent (oldest evicted)
+  probability: 0.0       # chance that an episode plays a pool snapshot (none: snapshots lowered the
+                         # observer's worst case, docs/training.md)
+  priority_power: 2.0    # snapshot weight (1 - learner's score against it)^power
+  score_decay: 0.9       # EMA factor of a snapshot's score per recorded episode
+  fixed_targets: [p, random, 'ts:runs/lib/br-901/br-seed201/export/target.pt', 'ts:runs/lib/br-902/br-seed201/export/target.pt', 'ts:runs/lib/br-903/br-seed201/export/target.pt', 'ts:runs/lib/br-904/br-seed201/export/target.pt']
+  fixed_observers: []    # none: the target learns only against the co-trained observer (training it
+                         # against the P observer made it a P-controller specialist, docs/training.md)
+  fixed_probability: 0.3
+                         # ends): 80% of the episodes both latest policies, 20% the observer learns
+                         # against the P-controller or the random target (10% each)
+  fixed_target_share: 0.5 # used only when both fixed lists are set
+frozen:                  # agents that act but never train (docs/robustness.md); "" = trains
+  observer: ""
+  target: ""
