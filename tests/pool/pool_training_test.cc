@@ -12,6 +12,7 @@
 
 #include "actor/sampler.h"
 #include "common/nn/checkpoint_files.h"
+#include "common/nn/checkpoint_layout.h"
 #include "learner/co_trainer.h"
 #include "learner/metrics.h"
 #include "learner/ppo.h"
@@ -443,7 +444,7 @@ TEST(PoolTrainer, PoolSurvivesCheckpointAndResumeAndDamageIsRefused) {
   Sampler sampler(cfg, 8, 4);
   TrainIterations(&trainer, &sampler, 4);
   ASSERT_TRUE(trainer.SaveCheckpoint(dir.string()).ok());
-  Result<std::string> ckpt = CoTrainer::LatestCheckpoint(dir.string());
+  Result<std::string> ckpt = LatestCheckpointDir(dir.string());
   ASSERT_TRUE(ckpt.ok());
   EXPECT_TRUE(fs::exists(fs::path(*ckpt) / "opponent_pool.bin"));
 
@@ -507,7 +508,7 @@ TEST(PoolTrainer, PoolSurvivesCheckpointAndResumeAndDamageIsRefused) {
   TrainIterations(&off, &s3, 1);
   ASSERT_TRUE(off.SaveCheckpoint(off_dir.string()).ok());
   CoTrainer on(cfg);
-  ASSERT_TRUE(on.LoadCheckpoint(*CoTrainer::LatestCheckpoint(off_dir.string())).ok());
+  ASSERT_TRUE(on.LoadCheckpoint(*LatestCheckpointDir(off_dir.string())).ok());
   EXPECT_EQ(on.pool().snapshots(AgentId::kObserver).size(), 0u);
   EXPECT_EQ(on.version(), 1);
   fs::remove_all(dir);
