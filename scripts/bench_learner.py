@@ -7,10 +7,11 @@ Rows are random with the packed batch's layout (obs dim 6). Prints "seconds_per_
 best of --repeats timings of --updates updates. Run by `cotrain bench learner` beside its own
 figures, so that the ratio is measured in one sitting.
 """
-import argparse
 import math
 import os
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -30,11 +31,11 @@ def mlp(inp, hidden, out):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--hidden", type=int, default=64)
-    ap.add_argument("--minibatch", type=int, default=512)
-    ap.add_argument("--updates", type=int, default=200)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
+    ap.add_argument("--hidden", type=cli_common.positive_int, default=64)
+    ap.add_argument("--minibatch", type=cli_common.positive_int, default=512)
+    ap.add_argument("--updates", type=cli_common.positive_int, default=200)
+    ap.add_argument("--repeats", type=cli_common.positive_int, default=5)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -76,4 +77,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

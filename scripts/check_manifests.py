@@ -29,13 +29,14 @@ Then (unless --no-self-test) it runs the same checks on mutated copies in a temp
 each of them to fail, so that the checks themselves are known to bite.
 Exit status 0 when everything holds, 1 otherwise; every failure is one line naming file and cause.
 """
-import argparse
 import os
 import re
 import shutil
 import stat
 import subprocess
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 import tempfile
 
 try:
@@ -1216,7 +1217,7 @@ def write_configmap(root):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     ap.add_argument("--no-self-test", action="store_true")
     ap.add_argument("--sweep-job", metavar="FILE",
@@ -1255,4 +1256,4 @@ def main():
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

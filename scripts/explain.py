@@ -25,6 +25,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
+
 # SPEC 2 defaults; replaced by meta.json "env" values when the archive has them.
 DEFAULT_ENV = {"kappa_base": 1.05, "d_max": 5000.0, "entropy_max": 50.0,
                "observer_omega_max": 0.25, "target_omega_max": 0.75}
@@ -700,17 +702,17 @@ def cmd_tree(args):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = cli_common.Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--policy", required=True, help="exported TorchScript policy (SPEC 10)")
     common.add_argument("--agent", choices=["observer", "target"],
                         help="needed only if the file has no meta.json and takes both 6 and 4 inputs")
     common.add_argument("--out", required=True, help="output directory")
-    common.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    common.add_argument("--threads", type=cli_common.positive_int, default=1, help="torch threads (default 1)")
     s = sub.add_parser("saliency", parents=[common], help="gradient of the action mean along an episode")
     s.add_argument("--trace", required=True, help="SPEC 9 trace CSV (cotrain rollout --trace)")
-    s.add_argument("--episode", type=int, default=0)
+    s.add_argument("--episode", type=cli_common.count, default=0)
     s.add_argument("--steps", help="only steps START <= t < END of the episode, as START:END (default all)")
     t = sub.add_parser("tree", parents=[common], help="pruned regression tree of the policy on a grid")
     t.add_argument("--grid", type=int, default=21, help="points per dimension (default 21)")
@@ -719,24 +721,24 @@ def main(argv=None):
     t.add_argument("--kappa-min", type=float, default=0.0, help="lower end of the kappa axis (default 0)")
     t.add_argument("--s-range", type=float, nargs=2, default=[0.0, 1.0], metavar=("LO", "HI"),
                    help="range of S/S_max on the grid (default 0 1)")
-    t.add_argument("--batch", type=int, default=65536, help="grid points per policy call")
-    t.add_argument("--fit-samples", type=int, default=60000, help="grid points the tree is fitted on")
-    t.add_argument("--heldout-samples", type=int, default=100000, help="held-out grid points for alpha")
-    t.add_argument("--path-samples", type=int, default=20000, help="points for the pruning path")
-    t.add_argument("--n-alphas", type=int, default=20, help="candidate ccp_alpha values")
+    t.add_argument("--batch", type=cli_common.positive_int, default=65536, help="grid points per policy call")
+    t.add_argument("--fit-samples", type=cli_common.positive_int, default=60000, help="grid points the tree is fitted on")
+    t.add_argument("--heldout-samples", type=cli_common.positive_int, default=100000, help="held-out grid points for alpha")
+    t.add_argument("--path-samples", type=cli_common.positive_int, default=20000, help="points for the pruning path")
+    t.add_argument("--n-alphas", type=cli_common.positive_int, default=20, help="candidate ccp_alpha values")
     t.add_argument("--tolerance", type=float, default=0.01,
                    help="accepted loss of held-out R^2 against the best candidate (default 0.01)")
-    t.add_argument("--min-samples-leaf", type=int, default=5)
-    t.add_argument("--plot-depth", type=int, default=3, help="levels drawn in tree.png (default 3)")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--min-samples-leaf", type=cli_common.positive_int, default=5)
+    t.add_argument("--plot-depth", type=cli_common.positive_int, default=3, help="levels drawn in tree.png (default 3)")
+    t.add_argument("--seed", type=cli_common.count, default=0)
     args = p.parse_args(argv)
     torch.set_num_threads(max(1, args.threads))
     if args.cmd == "saliency":
         return cmd_saliency(args)
     if args.grid < 2 or (args.grid_angle is not None and args.grid_angle < 2):
-        raise SystemExit("error: --grid and --grid-angle need at least 2 points")
+        p.error("--grid and --grid-angle need at least 2 points")
     return cmd_tree(args)
 
 
 if __name__ == "__main__":
-    main()
+    cli_common.run(main)

@@ -4,9 +4,10 @@ mean OSPA (Table 3), rows targets, columns observers, each cell annotated mu +- 
 
 Usage: plot_crossplay.py --results results.json --out FILE.png
 """
-import argparse
 import json
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 import matplotlib
 
@@ -18,7 +19,7 @@ LABELS = {"cotrained": "Co-Training", "p": "P-controller", "random": "Random"}
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--results", required=True)
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
@@ -62,4 +63,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

@@ -9,10 +9,11 @@ instants, and the steps with a measurement marked on the target's trajectory.
 Usage: plot_episode.py --trace TRACE.csv --out FILE.png [--episode 0] [--every 60] [--fov 1.4]
                        [--fov-length 400]
 """
-import argparse
 import csv
 import math
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 import matplotlib
 
@@ -46,11 +47,11 @@ def ellipse_2sigma(px, py, p00, p01, p11, **kw):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--trace", required=True)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--episode", type=int, default=0)
-    ap.add_argument("--every", type=int, default=60, help="steps between FOV wedges and ellipses")
+    ap.add_argument("--episode", type=cli_common.count, default=0)
+    ap.add_argument("--every", type=cli_common.positive_int, default=60, help="steps between FOV wedges and ellipses")
     ap.add_argument("--fov", type=float, default=1.4, help="FOV opening alpha, rad")
     ap.add_argument("--fov-length", type=float, default=400.0, help="wedge radius, m")
     ap.add_argument("--title", default=None)
@@ -116,4 +117,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

@@ -11,11 +11,12 @@ range every run covers).
 
 Usage: plot_training_curve.py --out FILE.png METRICS.csv [METRICS.csv ...]
 """
-import argparse
 import csv
 import math
 import os
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 import warnings
 
 import matplotlib
@@ -85,9 +86,9 @@ def band(ax, grid, curves, color, label, lw=2.2):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True)
-    ap.add_argument("--points", type=int, default=200, help="grid points")
+    ap.add_argument("--points", type=cli_common.positive_int, default=200, help="grid points")
     ap.add_argument("--title", default="Observer learning curves")
     ap.add_argument("metrics", nargs="+")
     a = ap.parse_args(argv)
@@ -146,4 +147,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

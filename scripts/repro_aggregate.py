@@ -15,11 +15,12 @@ observers {co-trained, p, random} against targets {co-trained, p, random} (a spe
 Usage: repro_aggregate.py --out DIR RUN_NAME=EVAL.json [RUN_NAME=EVAL.json ...]
 Writes DIR/table1.md, DIR/table2.md, DIR/table3.md and DIR/results.json.
 """
-import argparse
 import json
 import math
 import os
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 ROLES = ["cotrained", "p", "random"]
 LABELS = {"cotrained": "Co-Training", "p": "P-controller", "random": "Random"}
@@ -143,7 +144,7 @@ def table_md(res, which):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("runs", nargs="+", help="NAME=EVAL.json per run")
     a = ap.parse_args(argv)
@@ -171,4 +172,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

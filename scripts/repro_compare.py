@@ -4,9 +4,10 @@
 
 Usage: repro_compare.py --results results.json
 """
-import argparse
 import json
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 ROLES = ["cotrained", "p", "random"]
 LABEL = {"cotrained": "Co-Training", "p": "P-controller", "random": "Random"}
@@ -28,7 +29,7 @@ def header():
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--results", required=True)
     a = ap.parse_args(argv)
     try:
@@ -91,4 +92,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

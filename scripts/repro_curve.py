@@ -9,12 +9,13 @@ eval_random_return, eval_random_ospa. Per-checkpoint results are cached in RUN/e
 
 Usage: repro_curve.py --run RUN_DIR --bin BIN_DIR [--config FILE] [--episodes 10] [--seed 1000003]
 """
-import argparse
 import csv
 import json
 import os
 import subprocess
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 COLS = ["eval_cotrained_return", "eval_cotrained_ospa", "eval_p_return", "eval_p_ospa",
         "eval_random_return", "eval_random_ospa"]
@@ -33,12 +34,12 @@ def steps_by_iteration(metrics):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--run", required=True)
     ap.add_argument("--bin", required=True)
     ap.add_argument("--config", default=None)
-    ap.add_argument("--episodes", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=1000003)
+    ap.add_argument("--episodes", type=cli_common.positive_int, default=10)
+    ap.add_argument("--seed", type=cli_common.count, default=1000003)
     a = ap.parse_args(argv)
     ck_root = os.path.join(a.run, "checkpoints")
     if not os.path.isdir(ck_root):
@@ -88,4 +89,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

@@ -18,6 +18,8 @@ import os
 import statistics
 import sys
 
+import cli_common  # scripts/: one-line errors, exit 2
+
 GROUPS = [("co", "co-trained"), ("pool", "co-trained, opponent pool on"),
           ("strong", "co-trained, pool p 0.8 every 5"), ("p", "P-controller"),
           ("random", "random")]
@@ -31,12 +33,12 @@ def main():
     if sys.argv[1:2] in (["-h"], ["--help"]):
         print(__doc__.strip())
         return 0
-    if len(sys.argv) != 2:
-        sys.exit(__doc__)
+    if len(sys.argv) != 2 or sys.argv[1].startswith("-"):
+        cli_common.fail("expected one argument, ROOT, the directory of the best-response runs, got %s "
+                        "(see robustness_table.py --help)" % (" ".join(sys.argv[1:]) or "none"))
     root = sys.argv[1]
     if not os.path.isdir(root):
-        print("robustness_table: %s is not a directory" % root, file=sys.stderr)
-        return 2
+        cli_common.fail("'%s' is not a directory" % root)
     print("| observer | run | BR seeds | vs own partner | vs P-controller target | "
           "vs random target | vs best response (mean) | vs worst best response | "
           "OSPA vs best response (m) | lost to BR (vs P target) | lost to BR (vs partner) |")
@@ -75,4 +77,4 @@ def main():
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

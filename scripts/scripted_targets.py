@@ -18,6 +18,8 @@ import sys
 
 import torch
 
+import cli_common  # scripts/: one-line errors, exit 2
+
 D_MAX = 5000.0  # m, SPEC d_max: the target's observation holds d / d_max
 
 
@@ -57,9 +59,9 @@ def main() -> int:
     if sys.argv[1:2] in (["-h"], ["--help"]):
         print(__doc__.strip())
         return 0
-    if len(sys.argv) != 2:
-        print(__doc__.strip(), file=sys.stderr)
-        return 2
+    if len(sys.argv) != 2 or sys.argv[1].startswith("-"):
+        cli_common.fail("expected one argument, the output directory, got %s "
+                        "(see scripted_targets.py --help)" % (" ".join(sys.argv[1:]) or "none"))
     out = sys.argv[1]
     os.makedirs(out, exist_ok=True)
     meta = {"agent": "target", "scripted": True,
@@ -75,4 +77,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

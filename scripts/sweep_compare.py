@@ -7,11 +7,12 @@ two-sided permutation test of that difference.
 
 Usage: sweep_compare.py A/results.json B/results.json [--labels A,B] [--resamples 20000] [--seed 1]
 """
-import argparse
 import json
 import math
 import random
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 TARGETS = [("cotrained", "own target"), ("p", "P target"), ("random", "random target")]
 
@@ -63,12 +64,12 @@ def table(res_a, res_b, labels, resamples, seed):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("a")
     ap.add_argument("b")
     ap.add_argument("--labels", default="A,B")
-    ap.add_argument("--resamples", type=int, default=20000)
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--resamples", type=cli_common.positive_int, default=20000)
+    ap.add_argument("--seed", type=cli_common.count, default=1)
     args = ap.parse_args(argv)
     labels = args.labels.split(",")
     if len(labels) != 2:
@@ -90,4 +91,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

@@ -11,10 +11,11 @@ scripts/reproduce.sh use, so that `scripts/sweep.sh` with the same arguments and
 results volume skips the trained runs and writes the tables. A pod that is restarted resumes its
 run from the newest checkpoint; a run already exported is not trained again.
 """
-import argparse
 import sys
 
 import yaml
+
+import cli_common  # scripts/: one-line errors, exit 2
 
 # The pod's script. COTRAIN_RESULTS / COTRAIN_CONFIGS are set in the container's env; the checks
 # (scripts/check_manifests.py --sweep-job) run it with their own directories and a stub cotrain.
@@ -47,15 +48,15 @@ _Dumper.add_representer(
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True)
-    ap.add_argument("--seeds", type=int, required=True)
-    ap.add_argument("--steps", type=int, required=True)
-    ap.add_argument("--first-seed", type=int, required=True)
+    ap.add_argument("--seeds", type=cli_common.positive_int, required=True)
+    ap.add_argument("--steps", type=cli_common.positive_int, required=True)
+    ap.add_argument("--first-seed", type=cli_common.positive_int, required=True)
     ap.add_argument("--name", required=True)
     ap.add_argument("--claim", required=True)
     ap.add_argument("--namespace", required=True)
-    ap.add_argument("--parallelism", type=int, required=True)
+    ap.add_argument("--parallelism", type=cli_common.positive_int, required=True)
     ap.add_argument("configs", nargs="+", help="NAME=FILE")
     a = ap.parse_args()
     names, data = [], {}
@@ -147,4 +148,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

@@ -28,12 +28,13 @@ Usage:
   sweep_table.py --compare OUT DIR1 DIR2 ...
                                      writes OUT/summary.md (one table per DIR and a comparison)
 """
-import argparse
 import csv
 import json
 import math
 import os
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 TARGETS = ["cotrained", "p", "random"]
 TARGET_LABELS = {"cotrained": "co-trained (own partner)", "p": "P-controller", "random": "random"}
@@ -314,7 +315,7 @@ def comparison_md(summaries):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--compare", metavar="OUT", help="write OUT/summary.md comparing the directories")
     ap.add_argument("dirs", nargs="+", help="scripts/reproduce.sh output directories")
     a = ap.parse_args(argv)
@@ -348,4 +349,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)
