@@ -29,40 +29,49 @@ SEED=""
 RESUME=0
 PIN=1
 usage() { sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; }
+# Bad input: one line on stderr, exit 2, before anything is built, started or created.
+die() { echo "train.sh: error: $*" >&2; exit 2; }
+need() { [ "$1" -ge 2 ] || die "$2 needs a value (see train.sh --help)"; }
+# whole NAME VALUE LEAST: VALUE must be a whole number >= LEAST.
+whole() {
+  local want="at least $3"
+  [ "$3" != 0 ] || want="0 or more"
+  case "$2" in ''|*[!0-9]*) die "$1 must be a whole number $want, got '$2'" ;; esac
+  [ "${#2}" -le 18 ] && [ "$2" -ge "$3" ] || die "$1 must be a whole number $want, got '$2'"
+}
 while [ $# -gt 0 ]; do
   case "$1" in
-    --actors) ACTORS=$2; shift 2 ;;
-    --learners) LEARNERS=$2; shift 2 ;;
-    --envs-per-actor) ENVS=$2; shift 2 ;;
-    --steps) STEPS=$2; shift 2 ;;
-    --config) CONFIG=$2; shift 2 ;;
-    --run-dir) RUN_DIR=$2; shift 2 ;;
-    --seed) SEED=$2; shift 2 ;;
-    --resume) [ $# -ge 2 ] || { echo "train.sh: --resume needs RUN_DIR" >&2; exit 2; }
-              RUN_DIR=$2; RESUME=1; shift 2 ;;
+    --actors) need $# "$1"; ACTORS=$2; shift 2 ;;
+    --learners) need $# "$1"; LEARNERS=$2; shift 2 ;;
+    --envs-per-actor) need $# "$1"; ENVS=$2; ENVS_GIVEN=1; shift 2 ;;
+    --steps) need $# "$1"; STEPS=$2; STEPS_GIVEN=1; shift 2 ;;
+    --config) need $# "$1"; CONFIG=$2; shift 2 ;;
+    --run-dir) need $# "$1"; RUN_DIR=$2; [ -n "$RUN_DIR" ] || die "--run-dir must not be empty"; shift 2 ;;
+    --seed) need $# "$1"; SEED=$2; SEED_GIVEN=1; shift 2 ;;
+    --resume) need $# "$1"; RUN_DIR=$2; RESUME=1; [ -n "$RUN_DIR" ] || die "--resume needs RUN_DIR"; shift 2 ;;
     --no-pin) PIN=0; shift ;;
     -h|--help) usage; exit 0 ;;
-    *) echo "train.sh: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
+    *) die "unknown argument '$1' (see train.sh --help)" ;;
   esac
 done
-case "$ACTORS" in ''|*[!0-9]*) echo "train.sh: --actors must be a positive integer" >&2; exit 2 ;; esac
-[ "$ACTORS" -ge 1 ] || { echo "train.sh: --actors must be at least 1" >&2; exit 2; }
-case "$LEARNERS" in ''|*[!0-9]*) echo "train.sh: --learners must be a positive integer" >&2; exit 2 ;; esac
-[ "$LEARNERS" -ge 1 ] || { echo "train.sh: --learners must be at least 1" >&2; exit 2; }
+whole --actors "$ACTORS" 1
+whole --learners "$LEARNERS" 1
+[ -z "${STEPS_GIVEN:-}" ] || whole --steps "$STEPS" 1
+[ -z "${SEED_GIVEN:-}" ] || whole --seed "$SEED" 0
 if [ "$ACTORS" -lt "$LEARNERS" ]; then
-  echo "train.sh: --actors $ACTORS < --learners $LEARNERS: every learner rank needs an actor" >&2
-  exit 2
+  die "--actors $ACTORS < --learners $LEARNERS: every learner rank needs an actor"
 fi
 if [ ! -f "$CONFIG" ]; then
   if [ "$CONFIG" = configs/default.yaml ]; then
     echo "train.sh: $CONFIG not found; using the built-in defaults" >&2
     CONFIG=""
   else
-    echo "train.sh: config file '$CONFIG' not found" >&2
-    exit 2
+    die "config file '$CONFIG' not found"
   fi
+elif [ ! -r "$CONFIG" ]; then
+  die "config file '$CONFIG' is not readable"
 fi
-if [ -z "$ENVS" ]; then
+if [ -z "${ENVS_GIVEN:-}" ]; then
   # train.num_envs of the config (our YAML layout: a top-level "train:" block, two-space keys).
   ENVS=64
   if [ -n "$CONFIG" ]; then
@@ -71,12 +80,12 @@ if [ -z "$ENVS" ]; then
     [ -n "$FROM_CONFIG" ] && ENVS=$FROM_CONFIG
   fi
 fi
-case "$ENVS" in ''|*[!0-9]*) echo "train.sh: --envs-per-actor must be a positive integer (got '$ENVS')" >&2; exit 2 ;; esac
-[ "$ENVS" -ge 1 ] || { echo "train.sh: --envs-per-actor must be at least 1" >&2; exit 2; }
-RUN_DIR=${RUN_DIR:-runs/$(date +%Y%m%d-%H%M%S)}
+whole --envs-per-actor "$ENVS" 1
 if [ "$RESUME" = 1 ] && [ ! -d "$RUN_DIR" ]; then
-  echo "train.sh: --resume: run dir '$RUN_DIR' does not exist" >&2
-  exit 2
+  die "--resume: run dir '$RUN_DIR' does not exist"
+fi
+if [ -n "$RUN_DIR" ] && [ -e "$RUN_DIR" ] && [ ! -d "$RUN_DIR" ]; then
+  die "--run-dir '$RUN_DIR' exists and is not a directory"
 fi
 BUILD_DIR=${COTRAIN_BUILD_DIR:-build}
 BIN=$BUILD_DIR/bin
@@ -98,6 +107,15 @@ if needs_build; then
   ./scripts/deps.sh
   ./scripts/build.sh
 fi
+
+# The config's contents (duplicate keys, values out of range), checked before any process starts.
+if [ -n "$CONFIG" ] && [ -x "$BIN/cotrain" ]; then
+  if ! CONFIG_ERR=$("$BIN/cotrain" config --config "$CONFIG" --print 2>&1 >/dev/null); then
+    CONFIG_ERR=$(printf '%s\n' "$CONFIG_ERR" | grep -m1 . || true)
+    die "${CONFIG_ERR#*: error: }"
+  fi
+fi
+RUN_DIR=${RUN_DIR:-runs/$(date +%Y%m%d-%H%M%S)}
 
 # Free ports: one per learner rank, and the ranks' rendezvous.
 read -r -a PORTS <<< "$(/usr/bin/python3 -S -c '
