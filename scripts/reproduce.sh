@@ -53,7 +53,8 @@ Binaries are taken from \$COTRAIN_BIN (default: build/bin).
 EOF
 }
 
-die() { echo "reproduce: $*" >&2; exit 2; }
+# Bad input (and a failed step): one line on stderr, exit 2.
+die() { echo "reproduce.sh: error: $*" >&2; exit 2; }
 
 RUNS="" STEPS="" OUT="" CONFIG="$ROOT/configs/default.yaml" EPISODES=50 JOBS="" TRAINER=auto
 CROSS_EPISODES=""
@@ -61,6 +62,11 @@ EVAL_SEED=1000003 SEED_BASE=0 CURVE_EPISODES=10
 EXPLOIT_STEPS=4000000 EXPLOIT_SEEDS=2 EXPLOIT_SEED=101 EXPLOIT_CONFIG="$ROOT/configs/best_response.yaml"
 EXPLOIT_SIDES=observer,target
 while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --runs|--steps|--out|--config|--episodes|--cross-episodes|--jobs|--trainer|--eval-seed|--seed-base|\
+    --curve-episodes|--exploit-steps|--exploit-seeds|--exploit-seed|--exploit-config|--exploit-sides)
+      [[ $# -ge 2 ]] || die "$1 needs a value (see reproduce.sh --help)" ;;
+  esac
   case "$1" in
     --runs) RUNS="${2:-}"; shift 2 ;;
     --steps) STEPS="${2:-}"; shift 2 ;;
@@ -79,13 +85,17 @@ while [[ $# -gt 0 ]]; do
     --exploit-config) EXPLOIT_CONFIG="${2:-}"; shift 2 ;;
     --exploit-sides) EXPLOIT_SIDES="${2:-}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
-    *) usage >&2; die "unknown argument '$1'" ;;
+    *) die "unknown argument '$1' (see reproduce.sh --help)" ;;
   esac
 done
 isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
-[[ -n "$RUNS" && -n "$STEPS" && -n "$OUT" ]] || { usage >&2; die "--runs, --steps and --out are required"; }
-isint "$RUNS" && (( RUNS >= 1 )) || die "--runs must be a positive integer, got '$RUNS'"
-isint "$STEPS" && (( STEPS >= 1 )) || die "--steps must be a positive integer, got '$STEPS'"
+[[ -z "$RUNS" ]] || { isint "$RUNS" && (( RUNS >= 1 )); } || die "--runs must be a positive integer, got '$RUNS'"
+[[ -z "$STEPS" ]] || { isint "$STEPS" && (( STEPS >= 1 )); } || die "--steps must be a positive integer, got '$STEPS'"
+missing=()
+[[ -n "$RUNS" ]] || missing+=(--runs)
+[[ -n "$STEPS" ]] || missing+=(--steps)
+[[ -n "$OUT" ]] || missing+=(--out)
+(( ${#missing[@]} == 0 )) || die "missing the required option(s) ${missing[*]} (see reproduce.sh --help)"
 isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive integer, got '$EPISODES'"
 CROSS_EPISODES="${CROSS_EPISODES:-$EPISODES}"
 isint "$CROSS_EPISODES" || die "--cross-episodes must be a non-negative integer, got '$CROSS_EPISODES'"
@@ -96,6 +106,11 @@ isint "$CURVE_EPISODES" || die "--curve-episodes must be a non-negative integer,
 isint "$EXPLOIT_STEPS" || die "--exploit-steps must be a non-negative integer, got '$EXPLOIT_STEPS'"
 isint "$EXPLOIT_SEEDS" && (( EXPLOIT_SEEDS >= 1 )) || die "--exploit-seeds must be a positive integer, got '$EXPLOIT_SEEDS'"
 isint "$EXPLOIT_SEED" || die "--exploit-seed must be a non-negative integer, got '$EXPLOIT_SEED'"
+case "$TRAINER" in
+  auto|service|local) ;;
+  *) die "--trainer must be auto, service or local, got '$TRAINER'" ;;
+esac
+[[ ! -e "$OUT" || -d "$OUT" ]] || die "--out '$OUT' exists and is not a directory"
 case "$EXPLOIT_SIDES" in
   observer|target|observer,target|target,observer) ;;
   *) die "--exploit-sides must be observer, target or observer,target, got '$EXPLOIT_SIDES'" ;;
@@ -107,8 +122,16 @@ if (( EXPLOIT_STEPS > 0 )); then
 fi
 CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
 [[ -x "$BIN/cotrain" ]] || die "$BIN/cotrain not found (build first: scripts/build.sh, or set COTRAIN_BIN)"
-mkdir -p "$OUT/runs"
-OUT="$(cd "$OUT" && pwd)"
+# The configs' contents (duplicate keys, values out of range), before anything is made.
+check_config() {  # what file
+  local err
+  if ! err="$("$BIN/cotrain" config --config "$2" --print 2>&1 >/dev/null)"; then
+    err="$(printf '%s\n' "$err" | grep -m1 . || true)"
+    die "$1${err#*: error: }"
+  fi
+}
+check_config "" "$CONFIG"
+(( EXPLOIT_STEPS == 0 )) || check_config "--exploit-config: " "$EXPLOIT_CONFIG"
 
 # Trainer.
 case "$TRAINER" in
@@ -118,7 +141,6 @@ case "$TRAINER" in
   service)
     [[ -x "$ROOT/scripts/train.sh" ]] || die "--trainer service: scripts/train.sh not found" ;;
   local) ;;
-  *) die "--trainer must be auto, service or local, got '$TRAINER'" ;;
 esac
 if [[ "$TRAINER" == local ]]; then
   "$BIN/cotrain" --help 2>/dev/null | grep -q '^ *train-local ' ||
@@ -132,6 +154,8 @@ if [[ -z "$JOBS" ]]; then
     JOBS=$(( $(nproc) / threads )); (( JOBS >= 1 )) || JOBS=1
   fi
 fi
+mkdir -p "$OUT/runs"
+OUT="$(cd "$OUT" && pwd)"
 
 # Parameters of this output directory: a rerun must use the same ones.
 PARAMS="runs-steps=$STEPS

@@ -46,13 +46,19 @@ Usage: scripts/sweep.sh --configs A.yaml[,B.yaml...] --seeds R --steps S --out D
 Binaries are taken from \$COTRAIN_BIN (default: build/bin).
 EOF
 }
-die() { echo "sweep: $*" >&2; exit 2; }
+# Bad input (and a failed step): one line on stderr, exit 2.
+die() { echo "sweep.sh: error: $*" >&2; exit 2; }
 
 CONFIGS="" SEEDS="" STEPS="" OUT="" FIRST_SEED=1 TRAINER=local JOBS="" EPISODES=100
 CROSS_EPISODES=50 EVAL_SEED=1000003
 EXPLOIT_ARGS=()
 K8S_JOB="" K8S_NAME=cotrain-sweep K8S_CLAIM=cotrain-sweep-results K8S_NS=cotrain K8S_PAR=16
 while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --configs|--seeds|--steps|--out|--first-seed|--trainer|--jobs|--episodes|--cross-episodes|\
+    --eval-seed|--k8s-job|--k8s-name|--k8s-claim|--k8s-namespace|--k8s-parallelism)
+      [[ $# -ge 2 ]] || die "$1 needs a value (see sweep.sh --help)" ;;
+  esac
   case "$1" in
     --configs) CONFIGS="${2:-}"; shift 2 ;;
     --seeds) SEEDS="${2:-}"; shift 2 ;;
@@ -65,7 +71,7 @@ while [[ $# -gt 0 ]]; do
     --cross-episodes) CROSS_EPISODES="${2:-}"; shift 2 ;;
     --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
     --exploit-steps|--exploit-seeds|--exploit-seed|--exploit-config|--exploit-sides)
-      [[ $# -ge 2 ]] || die "$1 needs a value"
+      [[ $# -ge 2 ]] || die "$1 needs a value (see sweep.sh --help)"
       EXPLOIT_ARGS+=("$1" "$2"); shift 2 ;;
     --k8s-job) K8S_JOB="${2:-}"; shift 2 ;;
     --k8s-name) K8S_NAME="${2:-}"; shift 2 ;;
@@ -73,19 +79,37 @@ while [[ $# -gt 0 ]]; do
     --k8s-namespace) K8S_NS="${2:-}"; shift 2 ;;
     --k8s-parallelism) K8S_PAR="${2:-}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
-    *) usage >&2; die "unknown argument '$1'" ;;
+    *) die "unknown argument '$1' (see sweep.sh --help)" ;;
   esac
 done
 isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
-[[ -n "$CONFIGS" && -n "$SEEDS" && -n "$STEPS" && -n "$OUT" ]] ||
-  { usage >&2; die "--configs, --seeds, --steps and --out are required"; }
-isint "$SEEDS" && (( SEEDS >= 1 )) || die "--seeds must be a positive integer, got '$SEEDS'"
-isint "$STEPS" && (( STEPS >= 1 )) || die "--steps must be a positive integer, got '$STEPS'"
+[[ -z "$SEEDS" ]] || { isint "$SEEDS" && (( SEEDS >= 1 )); } || die "--seeds must be a positive integer, got '$SEEDS'"
+[[ -z "$STEPS" ]] || { isint "$STEPS" && (( STEPS >= 1 )); } || die "--steps must be a positive integer, got '$STEPS'"
+missing=()
+[[ -n "$CONFIGS" ]] || missing+=(--configs)
+[[ -n "$SEEDS" ]] || missing+=(--seeds)
+[[ -n "$STEPS" ]] || missing+=(--steps)
+[[ -n "$OUT" ]] || missing+=(--out)
+(( ${#missing[@]} == 0 )) || die "missing the required option(s) ${missing[*]} (see sweep.sh --help)"
 isint "$FIRST_SEED" && (( FIRST_SEED >= 1 )) || die "--first-seed must be a positive integer, got '$FIRST_SEED'"
 isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive integer, got '$EPISODES'"
 isint "$CROSS_EPISODES" || die "--cross-episodes must be a non-negative integer, got '$CROSS_EPISODES'"
 isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVAL_SEED'"
 case "$TRAINER" in local|service) ;; *) die "--trainer must be local or service, got '$TRAINER'" ;; esac
+# The best-response options go to scripts/reproduce.sh per config: checked here, before the first
+# config trains.
+for (( i = 0; i < ${#EXPLOIT_ARGS[@]}; i += 2 )); do
+  opt="${EXPLOIT_ARGS[$i]}" val="${EXPLOIT_ARGS[$((i + 1))]}"
+  case "$opt" in
+    --exploit-steps|--exploit-seed) isint "$val" || die "$opt must be a non-negative integer, got '$val'" ;;
+    --exploit-seeds) isint "$val" && (( val >= 1 )) || die "$opt must be a positive integer, got '$val'" ;;
+    --exploit-config) [[ -f "$val" ]] || die "--exploit-config: file '$val' not found" ;;
+    --exploit-sides)
+      case "$val" in observer|target|observer,target|target,observer) ;;
+        *) die "--exploit-sides must be observer, target or observer,target, got '$val'" ;; esac ;;
+  esac
+done
+[[ ! -e "$OUT" || -d "$OUT" ]] || die "--out '$OUT' exists and is not a directory"
 if [[ -n "$K8S_JOB" ]]; then
   [[ "$TRAINER" == local ]] || die "--k8s-job runs cotrain train-local in each pod: drop --trainer $TRAINER"
   isint "$K8S_PAR" && (( K8S_PAR >= 1 )) || die "--k8s-parallelism must be a positive integer, got '$K8S_PAR'"
@@ -111,8 +135,10 @@ for f in "${FILES[@]}"; do
   SEEN[$name]="$f"
   NAMES+=("$name")
   # Validate now, not after the first configs have trained for an hour.
-  "$BIN/cotrain" eval --config "$f" --observer p --target p --episodes 1 > /dev/null ||
-    die "config '$f' does not load (see the error above)"
+  if ! err="$("$BIN/cotrain" eval --config "$f" --observer p --target p --episodes 1 2>&1 >/dev/null)"; then
+    err="$(printf '%s\n' "$err" | grep -m1 . || true)"
+    die "config '$f' does not load: ${err#*: error: }"
+  fi
 done
 mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
