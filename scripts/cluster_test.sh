@@ -32,8 +32,11 @@ CUT=20                   # > the learner's keepalive (10 s ping + 5 s timeout)
 OUT=""
 CONFIG="$ROOT/configs/default.yaml"
 RANKS_ONLY=0
+# Bad input: one line on stderr, exit 2, before anything is made or started.
+bad() { echo "cluster_test.sh: error: $*" >&2; exit 2; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
+    --steps|--envs|--cut|--out|--config) [[ $# -ge 2 ]] || bad "$1 needs a value (see cluster_test.sh --help)" ;;&
     --steps) STEPS=$2; shift 2 ;;
     --envs) ENVS=$2; shift 2 ;;
     --cut) CUT=$2; shift 2 ;;
@@ -41,18 +44,24 @@ while [[ $# -gt 0 ]]; do
     --config) CONFIG=$2; shift 2 ;;
     --ranks-only) RANKS_ONLY=1; shift ;;
     -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;;
-    *) echo "cluster_test: unknown argument '$1'" >&2; exit 2 ;;
+    *) bad "unknown argument '$1' (see cluster_test.sh --help)" ;;
   esac
 done
-for v in "$STEPS" "$ENVS" "$CUT"; do
-  [[ "$v" =~ ^[0-9]+$ ]] || { echo "cluster_test: '$v' is not a non-negative integer" >&2; exit 2; }
-done
+whole() {  # NAME VALUE LEAST
+  [[ "$2" =~ ^[0-9]{1,18}$ ]] && (( 10#$2 >= $3 )) ||
+    bad "$1 must be a whole number $([[ $3 == 0 ]] && echo "0 or more" || echo "at least $3"), got '$2'"
+}
+whole --steps "$STEPS" 1
+whole --envs "$ENVS" 1
+whole --cut "$CUT" 0
+[[ -f "$CONFIG" ]] || bad "config file '$CONFIG' not found"
+[[ -z "$OUT" || ! -e "$OUT" || -d "$OUT" ]] || bad "--out '$OUT' exists and is not a directory"
 if [[ $(id -u) -ne 0 ]] || ! command -v ip >/dev/null; then
   echo "cluster_test: needs root and iproute2 (ip netns); not run" >&2
   exit 77
 fi
 for b in cotrain-learner cotrain-actor cotrain; do
-  [[ -x "$BIN/$b" ]] || { echo "cluster_test: $BIN/$b missing (build first)" >&2; exit 2; }
+  [[ -x "$BIN/$b" ]] || bad "$BIN/$b missing (build first)"
 done
 
 P="ct$$"                 # prefix of every name made here (interface names are <= 15 chars)

@@ -15,11 +15,21 @@ case "${1:-}" in
   --build-only) RUN_STEP=0; shift ;;
   --no-build) BUILD_STEP=0; shift ;;
 esac
+# Bad input: one line on stderr, exit 2, before anything is built.
+bad() { echo "fuzz.sh: error: $*" >&2; exit 2; }
+if [[ $RUN_STEP -eq 0 ]]; then
+  [[ $# -eq 0 ]] || bad "--build-only takes no further argument, got '$1' (see fuzz.sh --help)"
+fi
+[[ $# -le 1 ]] || bad "unexpected argument '$2' (see fuzz.sh --help)"
 SECONDS_EACH=${1:-60}
+case "$SECONDS_EACH" in
+  -*[!0-9]*|--*) bad "unknown option '$SECONDS_EACH' (see fuzz.sh --help)" ;;
+  ''|*[!0-9]*|0|00*) bad "SECONDS must be a whole number at least 1, got '$SECONDS_EACH'" ;;
+esac
+[[ ${#SECONDS_EACH} -le 9 ]] || bad "SECONDS must be at most 999999999, got '$SECONDS_EACH'"
 BUILD=${COTRAIN_FUZZ_BUILD_DIR:-build-fuzz}
 if ! command -v clang++ >/dev/null; then
-  echo "fuzz: clang++ is missing (Debian package clang)" >&2
-  exit 2
+  bad "clang++ is missing (Debian package clang)"
 fi
 targets=(config fragment hello checkpoint)
 if [[ $BUILD_STEP -eq 1 ]]; then

@@ -12,7 +12,8 @@
 set -euo pipefail
 
 usage() { sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; }
-die() { echo "make_certs.sh: $*" >&2; exit 2; }
+# Bad input (and a failed openssl step): one line on stderr, exit 2.
+die() { echo "make_certs.sh: error: $*" >&2; exit 2; }
 
 OUT=""
 HOSTS=""
@@ -24,12 +25,14 @@ while [ $# -gt 0 ]; do
     --ips) [ $# -ge 2 ] || die "--ips needs a value"; IPS=$2; shift 2 ;;
     --days) [ $# -ge 2 ] || die "--days needs a value"; DAYS=$2; shift 2 ;;
     -h|--help) usage; exit 0 ;;
-    -*) usage >&2; die "unknown option '$1'" ;;
+    -*) die "unknown option '$1' (see make_certs.sh --help)" ;;
     *) [ -z "$OUT" ] || die "more than one OUT_DIR ('$OUT' and '$1')"; OUT=$1; shift ;;
   esac
 done
-[ -n "$OUT" ] || { usage >&2; die "OUT_DIR is required"; }
-case "$DAYS" in ''|*[!0-9]*) die "--days must be a positive integer, got '$DAYS'" ;; esac
+[ -n "$OUT" ] || die "OUT_DIR is required (see make_certs.sh --help)"
+[ ! -e "$OUT" ] || [ -d "$OUT" ] || die "OUT_DIR '$OUT' exists and is not a directory"
+case "$DAYS" in ''|*[!0-9]*|0|00*) die "--days must be a positive integer, got '$DAYS'" ;; esac
+[ "${#DAYS}" -le 6 ] || die "--days must be at most 999999, got '$DAYS'"
 command -v openssl >/dev/null || die "openssl not found (apt-get install openssl)"
 
 # Subject alternative names: always localhost and the loopback addresses.

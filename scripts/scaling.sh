@@ -12,17 +12,29 @@ ENVS=64
 STEPS=400000
 CONFIG=configs/default.yaml
 OUT=/tmp/cotrain-scaling
+# Bad input: one line on stderr, exit 2, before anything is made or started.
+bad() { echo "scaling.sh: error: $*" >&2; exit 2; }
+whole() {  # NAME VALUE: a whole number >= 1
+  [[ "$2" =~ ^[0-9]{1,18}$ ]] && (( 10#$2 >= 1 )) || bad "$1 must be a whole number at least 1, got '$2'"
+}
 while [[ $# -gt 0 ]]; do
   case "$1" in
+    --actors|--envs|--steps|--config|--out) [[ $# -ge 2 ]] || bad "$1 needs a value (see scaling.sh --help)" ;;&
     --actors) ACTORS=$2; shift 2 ;;
     --envs) ENVS=$2; shift 2 ;;
     --steps) STEPS=$2; shift 2 ;;
     --config) CONFIG=$2; shift 2 ;;
     --out) OUT=$2; shift 2 ;;
     -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;;
-    *) echo "scaling: unknown argument '$1'" >&2; exit 2 ;;
+    *) bad "unknown argument '$1' (see scaling.sh --help)" ;;
   esac
 done
+[[ -n "${ACTORS// /}" ]] || bad "--actors must list at least one count, got '$ACTORS'"
+for n in $ACTORS; do whole "--actors (each count)" "$n"; done
+whole --envs "$ENVS"
+whole --steps "$STEPS"
+[[ -f "$CONFIG" ]] || bad "config file '$CONFIG' not found"
+[[ ! -e "$OUT" || -d "$OUT" ]] || bad "--out '$OUT' exists and is not a directory"
 mkdir -p "$OUT"
 echo "| actors N | envs per actor | wall s | sampled steps/s | trained steps/s | dropped fragments | learner CPU % | actors CPU % |"
 echo "|---|---|---|---|---|---|---|---|"

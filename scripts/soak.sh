@@ -25,7 +25,9 @@ cd "$(dirname "$0")/.."
 
 usage() { sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; }
 die() { echo "soak: FAIL: $*" >&2; exit 1; }
-[ $# -ge 1 ] || { usage >&2; exit 2; }
+# Bad input: one line on stderr, exit 2, before anything is made or started.
+bad() { echo "soak.sh: error: $*" >&2; exit 2; }
+[ $# -ge 1 ] || bad "MINUTES is required (see soak.sh --help)"
 case "$1" in -h|--help) usage; exit 0 ;; esac
 MINUTES=$1; shift
 OUT=""
@@ -35,20 +37,25 @@ SEED=$RANDOM
 KILL_EVERY_S=30
 while [ $# -gt 0 ]; do
   case "$1" in
+    --out|--actors|--envs|--seed) [ $# -ge 2 ] || bad "$1 needs a value (see soak.sh --help)" ;;&
     --out) OUT=$2; shift 2 ;;
     --actors) ACTORS=$2; shift 2 ;;
     --envs) ENVS=$2; shift 2 ;;
     --seed) SEED=$2; shift 2 ;;
-    *) echo "soak: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
+    -h|--help) usage; exit 0 ;;
+    *) bad "unknown argument '$1' (see soak.sh --help)" ;;
   esac
 done
 /usr/bin/python3 -c "import sys; m = float(sys.argv[1]); sys.exit(0 if 0 < m <= 24 * 60 else 1)" \
-  "$MINUTES" 2>/dev/null || { echo "soak: MINUTES must be a number in (0, 1440], not '$MINUTES'" >&2; exit 2; }
-case "$ACTORS" in ''|*[!0-9]*|0) echo "soak: --actors must be a positive integer" >&2; exit 2 ;; esac
-case "$ENVS" in ''|*[!0-9]*|0) echo "soak: --envs must be a positive integer" >&2; exit 2 ;; esac
+  "$MINUTES" 2>/dev/null || bad "MINUTES must be a number in (0, 1440], got '$MINUTES'"
+case "$ACTORS" in ''|*[!0-9]*|0|00*) bad "--actors must be a positive integer, got '$ACTORS'" ;; esac
+case "$ENVS" in ''|*[!0-9]*|0|00*) bad "--envs must be a positive integer, got '$ENVS'" ;; esac
+case "$SEED" in ''|*[!0-9]*) bad "--seed must be a whole number 0 or more, got '$SEED'" ;; esac
+[ "${#SEED}" -le 9 ] || bad "--seed must be at most 999999999, got '$SEED'"
+[ -z "$OUT" ] || [ ! -e "$OUT" ] || [ -d "$OUT" ] || bad "--out '$OUT' exists and is not a directory"
 BIN=${COTRAIN_BUILD_DIR:-build}/bin
 for b in cotrain-learner cotrain-actor cotrain; do
-  [ -x "$BIN/$b" ] || { echo "soak: $BIN/$b is missing; run ./scripts/build.sh first" >&2; exit 2; }
+  [ -x "$BIN/$b" ] || bad "$BIN/$b is missing; run ./scripts/build.sh first"
 done
 OUT=${OUT:-$(mktemp -d /tmp/cotrain-soak.XXXXXX)}
 mkdir -p "$OUT"

@@ -11,7 +11,15 @@ cd "$(dirname "$0")/.."
 case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 RUNS=${1:-5}
 OUT=${2:-/tmp/cotrain-stress}
-case "$RUNS" in ''|*[!0-9]*|0) echo "stress_suite: RUNS must be a positive integer" >&2; exit 2 ;; esac
+# Bad input: one line on stderr, exit 2, before anything is made or started.
+bad() { echo "stress_suite.sh: error: $*" >&2; exit 2; }
+[ $# -le 2 ] || bad "unexpected argument '$3' (see stress_suite.sh --help)"
+case "$RUNS" in
+  -*[!0-9]*) bad "unknown option '$RUNS' (see stress_suite.sh --help)" ;;
+  ''|*[!0-9]*|0|00*) bad "RUNS must be a whole number at least 1, got '$RUNS'" ;;
+esac
+[ "${#RUNS}" -le 6 ] || bad "RUNS must be at most 999999, got '$RUNS'"
+[ ! -e "$OUT" ] || [ -d "$OUT" ] || bad "OUT_DIR '$OUT' exists and is not a directory"
 mkdir -p "$OUT"
 rm -f "$OUT/summary.txt" "$OUT/done"
 SIDE="$OUT/side-clone"

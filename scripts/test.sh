@@ -7,6 +7,10 @@
 # Further arguments go to ctest (e.g. -R Ekf).
 set -euo pipefail
 case "${1:-}" in -h|--help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
+if [ "${1:-}" = "--sanitize" ] && [ $# -gt 1 ]; then
+  echo "test.sh: error: --sanitize takes no further argument, got '$2' (see test.sh --help)" >&2
+  exit 2
+fi
 cd "$(dirname "$0")/.."
 ./scripts/deps.sh
 if [ "${1:-}" = "--sanitize" ]; then
