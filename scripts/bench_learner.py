@@ -9,7 +9,6 @@ figures, so that the ratio is measured in one sitting.
 """
 import math
 import os
-import sys
 
 import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 import time

@@ -11,7 +11,6 @@ scripts/reproduce.sh use, so that `scripts/sweep.sh` with the same arguments and
 results volume skips the trained runs and writes the tables. A pod that is restarted resumes its
 run from the newest checkpoint; a run already exported is not trained again.
 """
-import sys
 
 import yaml
 
