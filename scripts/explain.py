@@ -53,7 +53,11 @@ class Policy:
     def __init__(self, path, agent=None):
         extra = {"meta.json": ""}
         self.path = path
-        self.module = torch.jit.load(path, map_location="cpu", _extra_files=extra)
+        try:
+            self.module = torch.jit.load(path, map_location="cpu", _extra_files=extra)
+        except (RuntimeError, ValueError) as e:  # not there, not TorchScript, truncated
+            first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+            cli_common.fail("cannot use '%s' as a TorchScript policy: %s" % (path, first))
         self.module.eval()
         text = extra.get("meta.json", "")
         if isinstance(text, bytes):
@@ -101,24 +105,24 @@ class Policy:
             claims["meta.observation_names"] = len(m["observation_names"])
         values = set(claims.values())
         if len(values) > 1:
-            raise SystemExit("error: %s: contradictory observation dimensions %s"
+            cli_common.fail("%s: contradictory observation dimensions %s"
                              % (self.path, claims))
         works = [n for n in (6, 4) if self._probe(n)]
         if values:
             n = values.pop()
             if n not in OBS_DIM.values():
-                raise SystemExit("error: %s: observation dimension %d is neither 6 (observer) nor "
+                cli_common.fail("%s: observation dimension %d is neither 6 (observer) nor "
                                  "4 (target)" % (self.path, n))
             if n not in works:
-                raise SystemExit("error: %s: the module does not accept a [B, %d] observation "
+                cli_common.fail("%s: the module does not accept a [B, %d] observation "
                                  "(stated by %s)" % (self.path, n, ", ".join(claims)))
             return n
         if len(works) == 1:
             return works[0]
         if not works:
-            raise SystemExit("error: %s: the module accepts neither a [B, 6] nor a [B, 4] "
+            cli_common.fail("%s: the module accepts neither a [B, 6] nor a [B, 4] "
                              "observation through distribution() and forward()" % self.path)
-        raise SystemExit("error: %s: no meta.json and the module accepts both 6 and 4 inputs; "
+        cli_common.fail("%s: no meta.json and the module accepts both 6 and 4 inputs; "
                          "pass --agent observer|target" % self.path)
 
     def actions(self, obs):
@@ -240,7 +244,7 @@ def trace_observations(cols, agent, episode=None):
     names = TRACE_OBS_COLUMNS[agent]
     missing = [c for c in names if c not in cols]
     if missing:
-        raise SystemExit("error: trace lacks the columns %s" % missing)
+        cli_common.fail("trace lacks the columns %s" % missing)
     mask = np.ones(len(cols[names[0]]), dtype=bool)
     if episode is not None:
         mask = cols["episode"] == episode
@@ -263,19 +267,19 @@ def cmd_saliency(args):
     cols = read_trace(args.trace)
     episodes = sorted(set(int(e) for e in cols["episode"]))
     if args.episode not in episodes:
-        raise SystemExit("error: episode %d is not in %s (episodes: %s)"
+        cli_common.fail("episode %d is not in %s (episodes: %s)"
                          % (args.episode, args.trace, episodes))
     obs, mask = trace_observations(cols, pol.agent, args.episode)
     if args.steps:
         try:
             a, b = (int(v) if v else None for v in args.steps.split(":"))
         except ValueError:
-            raise SystemExit("error: --steps wants START:END (either may be empty), got %r" % args.steps)
+            cli_common.fail("--steps wants START:END (either may be empty), got %r" % args.steps)
         window = (cols["t"] >= (a if a is not None else -np.inf)) & (cols["t"] < (b if b is not None else np.inf))
         obs = obs[window[mask]]
         mask = mask & window
         if not mask.any():
-            raise SystemExit("error: no step of episode %d in --steps %s" % (args.episode, args.steps))
+            cli_common.fail("no step of episode %d in --steps %s" % (args.episode, args.steps))
     t = cols["t"][mask]
     means, grads = pol.mean_gradients(obs)
     sal = normalise_saliency(grads)

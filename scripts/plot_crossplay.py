@@ -29,7 +29,7 @@ def main(argv=None):
         roles = res["roles"]
         t1, t3 = res["table1"], res["table3"]
     except (OSError, ValueError, KeyError) as e:
-        print("plot_crossplay: %s" % e, file=sys.stderr)
+        print("plot_crossplay.py: error: %s" % e, file=sys.stderr)
         return 1
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), dpi=100)
     for ax, tab, title, cmap, fmt in (
@@ -58,7 +58,7 @@ def main(argv=None):
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(a.out)
-    print("plot_crossplay: wrote %s" % a.out)
+    print("plot_crossplay.py: error: wrote %s" % a.out)
     return 0
 
 

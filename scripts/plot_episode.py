@@ -59,7 +59,7 @@ def main(argv=None):
     try:
         e = read_episode(a.trace, a.episode)
     except (OSError, ValueError) as err:
-        print("plot_episode: %s" % err, file=sys.stderr)
+        print("plot_episode.py: error: %s" % err, file=sys.stderr)
         return 1
     n = len(e["t"])
     fig, ax = plt.subplots(figsize=(6.5, 6.5), dpi=100)
@@ -112,7 +112,7 @@ def main(argv=None):
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(a.out)
-    print("plot_episode: wrote %s (%d steps, %d measured)" % (a.out, n, int(m.sum())))
+    print("plot_episode.py: error: wrote %s (%d steps, %d measured)" % (a.out, n, int(m.sum())))
     return 0
 
 

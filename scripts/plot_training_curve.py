@@ -99,7 +99,7 @@ def main(argv=None):
                 raise ValueError("a metrics file lacks observer_return")
         evals = [eval_series(p, r) for p, r in zip(a.metrics, runs)]
     except (OSError, ValueError) as e:
-        print("plot_training_curve: %s" % e, file=sys.stderr)
+        print("plot_training_curve.py: error: %s" % e, file=sys.stderr)
         return 1
     lo = max(r["env_steps"][0] for r in runs)
     hi = min(r["env_steps"][-1] for r in runs)
@@ -142,7 +142,7 @@ def main(argv=None):
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(a.out)
-    print("plot_training_curve: wrote %s (%d runs, steps %.0f..%.0f)" % (a.out, len(runs), lo, hi))
+    print("plot_training_curve.py: error: wrote %s (%d runs, steps %.0f..%.0f)" % (a.out, len(runs), lo, hi))
     return 0
 
 

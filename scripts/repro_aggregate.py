@@ -156,7 +156,7 @@ def main(argv=None):
         try:
             runs.append((name, load_matrix(path)))
         except (OSError, ValueError) as e:
-            print("repro_aggregate: %s" % e, file=sys.stderr)
+            print("repro_aggregate.py: error: %s" % e, file=sys.stderr)
             return 1
     res = aggregate(runs)
     os.makedirs(a.out, exist_ok=True)
@@ -166,7 +166,7 @@ def main(argv=None):
     with open(os.path.join(a.out, "results.json"), "w") as f:
         json.dump(res, f, indent=2, sort_keys=True)
         f.write("\n")
-    print("repro_aggregate: %d runs, median run %s, %d exception(s) to 'co-trained beats P'"
+    print("repro_aggregate.py: error: %d runs, median run %s, %d exception(s) to 'co-trained beats P'"
           % (len(runs), res["median_run"], len(res["exceptions"])))
     return 0
 

@@ -36,7 +36,7 @@ def main(argv=None):
         with open(a.results) as f:
             r = json.load(f)
     except (OSError, ValueError) as e:
-        print("repro_compare: %s" % e, file=sys.stderr)
+        print("repro_compare.py: error: %s" % e, file=sys.stderr)
         return 1
     out = []
     n = len(r["runs"])

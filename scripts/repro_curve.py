@@ -43,7 +43,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     ck_root = os.path.join(a.run, "checkpoints")
     if not os.path.isdir(ck_root):
-        print("repro_curve: %s has no checkpoints/" % a.run, file=sys.stderr)
+        print("repro_curve.py: error: %s has no checkpoints/" % a.run, file=sys.stderr)
         return 1
     cache = os.path.join(a.run, "eval_curve")
     os.makedirs(cache, exist_ok=True)
@@ -63,7 +63,7 @@ def main(argv=None):
                 cmd += ["--config", a.config]
             p = subprocess.run(cmd, capture_output=True, text=True)
             if p.returncode != 0:
-                print("repro_curve: %s failed: %s" % (" ".join(cmd), p.stderr.strip()), file=sys.stderr)
+                print("repro_curve.py: error: %s failed: %s" % (" ".join(cmd), p.stderr.strip()), file=sys.stderr)
                 return 1
             with open(cached + ".tmp", "w") as f:
                 f.write(p.stdout)
@@ -83,7 +83,7 @@ def main(argv=None):
         w = csv.writer(f)
         w.writerow(["iteration", "env_steps"] + COLS)
         w.writerows(rows)
-    print("repro_curve: %s: %d checkpoints evaluated (%d episodes per cell)" % (a.run, len(rows),
+    print("repro_curve.py: error: %s: %d checkpoints evaluated (%d episodes per cell)" % (a.run, len(rows),
                                                                                a.episodes))
     return 0
 

@@ -73,10 +73,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     labels = args.labels.split(",")
     if len(labels) != 2:
-        print("sweep_compare: --labels needs two names separated by a comma", file=sys.stderr)
+        print("sweep_compare.py: error: --labels needs two names separated by a comma", file=sys.stderr)
         return 2
     if args.resamples < 1:
-        print("sweep_compare: --resamples must be at least 1", file=sys.stderr)
+        print("sweep_compare.py: error: --resamples must be at least 1", file=sys.stderr)
         return 2
     try:
         with open(args.a) as f:
@@ -85,7 +85,7 @@ def main(argv=None):
             res_b = json.load(f)
         print(table(res_a, res_b, labels, args.resamples, args.seed))
     except (OSError, ValueError, KeyError) as e:
-        print("sweep_compare: %s" % e, file=sys.stderr)
+        print("sweep_compare.py: error: %s" % e, file=sys.stderr)
         return 1
     return 0
 

@@ -324,7 +324,7 @@ def main(argv=None):
         try:
             summaries.append((os.path.basename(os.path.normpath(d)), summarize(d)))
         except (OSError, ValueError, KeyError) as e:
-            print("sweep_table: %s: %s" % (d, e), file=sys.stderr)
+            print("sweep_table.py: error: %s: %s" % (d, e), file=sys.stderr)
             return 1
     if a.compare:
         os.makedirs(a.compare, exist_ok=True)
