@@ -48,9 +48,9 @@ while [ $# -gt 0 ]; do
 done
 /usr/bin/python3 -c "import sys; m = float(sys.argv[1]); sys.exit(0 if 0 < m <= 24 * 60 else 1)" \
   "$MINUTES" 2>/dev/null || bad "MINUTES must be a number in (0, 1440], got '$MINUTES'"
-case "$ACTORS" in ''|*[!0-9]*|0*) bad "--actors must be a positive integer,(no leading zeros), got '$ACTORS'" ;; esac
-case "$ENVS" in ''|*[!0-9]*|0*) bad "--envs must be a positive integer,(no leading zeros), got '$ENVS'" ;; esac
-case "$SEED" in ''|*[!0-9]*|0[0-9]*) bad "--seed must be a whole number 0 or more,(no leading zeros), got '$SEED'" ;; esac
+case "$ACTORS" in ''|*[!0-9]*|0*) bad "--actors must be a positive integer (no leading zeros), got '$ACTORS'" ;; esac
+case "$ENVS" in ''|*[!0-9]*|0*) bad "--envs must be a positive integer (no leading zeros), got '$ENVS'" ;; esac
+case "$SEED" in ''|*[!0-9]*|0[0-9]*) bad "--seed must be a whole number 0 or more (no leading zeros), got '$SEED'" ;; esac
 [ "${#SEED}" -le 9 ] || bad "--seed must be at most 999999999, got '$SEED'"
 [ -z "$OUT" ] || [ ! -e "$OUT" ] || [ -d "$OUT" ] || bad "--out '$OUT' exists and is not a directory"
 BIN=${COTRAIN_BUILD_DIR:-build}/bin
