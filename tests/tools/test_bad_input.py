@@ -203,7 +203,7 @@ ROWS = [
      r"--exploit-steps must be a non-negative integer, got '-5'"),
     ("scripts/soak.sh", [], 2, r"MINUTES is required"),
     ("scripts/soak.sh", ["0"], 2, r"MINUTES must be a number in \(0, 1440\], got '0'"),
-    ("scripts/soak.sh", ["1", "--actors", "0"], 2, r"--actors must be a positive integer, got '0'"),
+    ("scripts/soak.sh", ["1", "--actors", "0"], 2, r"--actors must be a positive integer (no leading zeros), got '0'"),
     ("scripts/soak.sh", ["1", "--frob"], 2, r"unknown argument '--frob'"),
     ("scripts/soak.sh", ["1", "--envs"], 2, r"--envs needs a value"),
     ("scripts/scaling.sh", ["--steps", "0", "--out", "{d}/out"], 2,
