@@ -745,4 +745,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    cli_common.run(main)
+    cli_common.run(lambda: main() and 0)  # main() returns what it wrote, not an exit status
