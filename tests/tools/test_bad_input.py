@@ -13,8 +13,8 @@ shell scripts run from the repository root) and checks:
   * nothing was left behind: the directory holds only the row's input files afterwards, and the
     repository root and its runs/ gained nothing;
   * nothing was installed or built: the scripts run with COTRAIN_SKIP_BUILD=1 and with the package
-    and build tools (apt-get, dpkg-query, cmake, make, ctest, the compilers, pip, openssl) shadowed on
-    PATH by stubs that log every call and fail; the log must stay empty;
+    and build tools (apt-get, dpkg-query, cmake, make, ctest, the compilers, pip, openssl)
+    shadowed on PATH by stubs that log every call and fail; the log must stay empty;
   * it returned quickly (nothing was started): within the row's time limit.
 docs/reliability.md ("Bad input: what each invocation gets") lists the same table.
 
@@ -164,10 +164,12 @@ ROWS = [
     # built, started or created (train.sh writes runs/<time>/ of the repository by default)
     ("scripts/train.sh", ["--steps", "-5"], 2,
      r"--steps must be a whole number at least 1, got '-5'"),
-    ("scripts/train.sh", ["--steps", "0"], 2, r"--steps must be a whole number at least 1, got '0'"),
+    ("scripts/train.sh", ["--steps", "0"], 2,
+     r"--steps must be a whole number at least 1, got '0'"),
     ("scripts/train.sh", ["--steps"], 2, r"--steps needs a value"),
     ("scripts/train.sh", ["--frob"], 2, r"unknown argument '--frob' \(see train.sh --help\)$"),
-    ("scripts/train.sh", ["--actors", "0"], 2, r"--actors must be a whole number at least 1, got '0'"),
+    ("scripts/train.sh", ["--actors", "0"], 2,
+     r"--actors must be a whole number at least 1, got '0'"),
     ("scripts/train.sh", ["--learners", "2"], 2,
      r"--actors 1 < --learners 2: every learner rank needs an actor"),
     ("scripts/train.sh", ["--seed", "-1"], 2, r"--seed must be a whole number 0 or more, got '-1'"),
@@ -176,18 +178,23 @@ ROWS = [
      r"dup_key.yaml: duplicate key 'train.total_steps' \(line 4; first on line 2\)$"),
     ("scripts/train.sh", ["--config", "{d}/neg_steps.yaml"], 2,
      r"neg_steps.yaml: key 'train.total_steps' = -5 is out of range"),
-    ("scripts/train.sh", ["--config", "{d}/missing.yaml"], 2, r"config file '.*missing.yaml' not found"),
-    ("scripts/train.sh", ["--resume", "{d}/nowhere"], 2, r"--resume: run dir '.*nowhere' does not exist"),
+    ("scripts/train.sh", ["--config", "{d}/missing.yaml"], 2,
+     r"config file '.*missing.yaml' not found"),
+    ("scripts/train.sh", ["--resume", "{d}/nowhere"], 2,
+     r"--resume: run dir '.*nowhere' does not exist"),
     ("scripts/reproduce.sh", ["--runs", "0"], 2, r"--runs must be a positive integer, got '0'"),
     ("scripts/reproduce.sh", ["--runs"], 2, r"--runs needs a value"),
     ("scripts/reproduce.sh", ["--frob"], 2, r"unknown argument '--frob'"),
-    ("scripts/reproduce.sh", ["--steps", "10"], 2, r"missing the required option\(s\) --runs --out"),
+    ("scripts/reproduce.sh", ["--steps", "10"], 2,
+     r"missing the required option\(s\) --runs --out"),
     ("scripts/reproduce.sh", ["--runs", "1", "--steps", "-5", "--out", "{d}/out"], 2,
      r"--steps must be a positive integer, got '-5'"),
-    ("scripts/reproduce.sh", ["--runs", "1", "--steps", "10", "--out", "{d}/out", "--trainer", "x"], 2,
+    ("scripts/reproduce.sh", ["--runs", "1", "--steps", "10", "--out", "{d}/out",
+                              "--trainer", "x"], 2,
      r"--trainer must be auto, service or local, got 'x'"),
     ("scripts/reproduce.sh", ["--runs", "1", "--steps", "10", "--out", "{d}/out", "--config",
-                              "{d}/dup_key.yaml"], 2, r"dup_key.yaml: duplicate key 'train.total_steps'"),
+                              "{d}/dup_key.yaml"], 2,
+     r"dup_key.yaml: duplicate key 'train.total_steps'"),
     ("scripts/reproduce.sh", ["--runs", "1", "--steps", "10", "--out", "{d}/out",
                               "--exploit-config", "{d}/zero_steps.yaml"], 2,
      r"--exploit-config: .*zero_steps.yaml: key 'train.total_steps' = 0 is out of range"),
@@ -226,30 +233,38 @@ ROWS = [
     ("scripts/stress_suite.sh", ["--frob"], 2, r"unknown option '--frob'"),
     ("scripts/make_certs.sh", [], 2, r"OUT_DIR is required"),
     ("scripts/make_certs.sh", ["{d}/out", "--frob"], 2, r"unknown option '--frob'"),
-    ("scripts/make_certs.sh", ["{d}/out", "--days", "0"], 2, r"--days must be a positive integer, got '0'"),
+    ("scripts/make_certs.sh", ["{d}/out", "--days", "0"], 2,
+     r"--days must be a positive integer, got '0'"),
     ("scripts/make_certs.sh", ["{d}/out", "--ips", "300.1.1.1"], 2,
      r"--ips: '300.1.1.1' is not an IPv4 address"),
     ("scripts/build.sh", ["frob"], 2, r"'frob' is not a cmake option"),
-    ("scripts/test.sh", ["--sanitize", "frob"], 2, r"--sanitize takes no further argument, got 'frob'"),
+    ("scripts/test.sh", ["--sanitize", "frob"], 2,
+     r"--sanitize takes no further argument, got 'frob'"),
     ("scripts/sweep_table.py", [], 2, r"the following arguments are required: dirs"),
     ("scripts/sweep_table.py", ["--frob", "{d}"], 2, r"unrecognized arguments: --frob"),
     ("scripts/sweep_k8s.py", ["--out", "{d}/job.yaml", "--seeds", "0", "--steps", "1",
-                              "--first-seed", "1", "--name", "n", "--claim", "c", "--namespace", "s",
+                              "--first-seed", "1", "--name", "n", "--claim", "c",
+                              "--namespace", "s",
                               "--parallelism", "1", "a={d}/dup_key.yaml"], 2,
      r"argument --seeds: must be a whole number at least 1, got '0'"),
     ("scripts/repro_curve.py", ["--run", "{d}", "--bin", "{d}", "--episodes", "0"], 2,
      r"argument --episodes: must be a whole number at least 1, got '0'"),
-    ("scripts/repro_aggregate.py", ["--out", "{d}/out", "bad"], 2, r"expected NAME=EVAL.json, got 'bad'"),
+    ("scripts/repro_aggregate.py", ["--out", "{d}/out", "bad"], 2,
+     r"expected NAME=EVAL.json, got 'bad'"),
     ("scripts/repro_compare.py", [], 2, r"the following arguments are required: --results"),
-    ("scripts/plot_training_curve.py", ["--out", "{d}/x.png", "--points", "0", "{d}/metrics.csv"], 2,
+    ("scripts/plot_training_curve.py", ["--out", "{d}/x.png", "--points", "0",
+                                        "{d}/metrics.csv"], 2,
      r"argument --points: must be a whole number at least 1, got '0'"),
-    ("scripts/plot_episode.py", ["--trace", "{d}/trace.csv", "--out", "{d}/x.png", "--every", "-1"], 2,
+    ("scripts/plot_episode.py", ["--trace", "{d}/trace.csv", "--out", "{d}/x.png", "--every",
+                                 "-1"], 2,
      r"argument --every: must be a whole number at least 1, got '-1'"),
     ("scripts/plot_crossplay.py", ["--results", "{d}/results.json"], 2,
      r"the following arguments are required: --out"),
-    ("scripts/sweep_compare.py", ["{d}/results.json"], 2, r"the following arguments are required: b"),
+    ("scripts/sweep_compare.py", ["{d}/results.json"], 2,
+     r"the following arguments are required: b"),
     ("scripts/explain.py", ["frob"], 2, r"argument cmd: invalid choice: 'frob'"),
-    ("scripts/explain.py", ["tree", "--policy", "{d}/observer.pt", "--out", "{d}/out", "--grid", "1"], 2,
+    ("scripts/explain.py", ["tree", "--policy", "{d}/observer.pt", "--out", "{d}/out",
+                              "--grid", "1"], 2,
      r"--grid and --grid-angle need at least 2 points"),
     ("scripts/explain.py", ["tree", "--policy", "{d}/text.pt", "--out", "{d}/out"], 2,
      r"cannot use '.*text.pt' as a TorchScript policy: "),
@@ -327,7 +342,8 @@ def repo_state():
 
 
 def command(prog, args, d):
-    """The argv of a row: a binary of BIN, or scripts/NAME of the repository ({d}: the row's dir)."""
+    """The argv of a row: a binary of BIN, or scripts/NAME of the repository ({d}: the row's
+    directory)."""
     args = [a.replace("{d}", d) for a in args]
     if not prog.startswith("scripts/"):
         return [os.path.join(BIN, prog)] + args
