@@ -4,9 +4,10 @@ mean OSPA (Table 3), rows targets, columns observers, each cell annotated mu +- 
 
 Usage: plot_crossplay.py --results results.json --out FILE.png
 """
-import argparse
 import json
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 import matplotlib
 
@@ -18,7 +19,7 @@ LABELS = {"cotrained": "Co-Training", "p": "P-controller", "random": "Random"}
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--results", required=True)
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
@@ -28,7 +29,7 @@ def main(argv=None):
         roles = res["roles"]
         t1, t3 = res["table1"], res["table3"]
     except (OSError, ValueError, KeyError) as e:
-        print("plot_crossplay: %s" % e, file=sys.stderr)
+        print("plot_crossplay.py: error: %s" % e, file=sys.stderr)
         return 1
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), dpi=100)
     for ax, tab, title, cmap, fmt in (
@@ -57,9 +58,9 @@ def main(argv=None):
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(a.out)
-    print("plot_crossplay: wrote %s" % a.out)
+    print("plot_crossplay.py: error: wrote %s" % a.out)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

@@ -11,11 +11,12 @@ range every run covers).
 
 Usage: plot_training_curve.py --out FILE.png METRICS.csv [METRICS.csv ...]
 """
-import argparse
 import csv
 import math
 import os
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 import warnings
 
 import matplotlib
@@ -85,9 +86,9 @@ def band(ax, grid, curves, color, label, lw=2.2):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True)
-    ap.add_argument("--points", type=int, default=200, help="grid points")
+    ap.add_argument("--points", type=cli_common.positive_int, default=200, help="grid points")
     ap.add_argument("--title", default="Observer learning curves")
     ap.add_argument("metrics", nargs="+")
     a = ap.parse_args(argv)
@@ -98,7 +99,7 @@ def main(argv=None):
                 raise ValueError("a metrics file lacks observer_return")
         evals = [eval_series(p, r) for p, r in zip(a.metrics, runs)]
     except (OSError, ValueError) as e:
-        print("plot_training_curve: %s" % e, file=sys.stderr)
+        print("plot_training_curve.py: error: %s" % e, file=sys.stderr)
         return 1
     lo = max(r["env_steps"][0] for r in runs)
     hi = min(r["env_steps"][-1] for r in runs)
@@ -141,9 +142,9 @@ def main(argv=None):
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(a.out)
-    print("plot_training_curve: wrote %s (%d runs, steps %.0f..%.0f)" % (a.out, len(runs), lo, hi))
+    print("plot_training_curve.py: error: wrote %s (%d runs, steps %.0f..%.0f)" % (a.out, len(runs), lo, hi))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

@@ -15,11 +15,12 @@ observers {co-trained, p, random} against targets {co-trained, p, random} (a spe
 Usage: repro_aggregate.py --out DIR RUN_NAME=EVAL.json [RUN_NAME=EVAL.json ...]
 Writes DIR/table1.md, DIR/table2.md, DIR/table3.md and DIR/results.json.
 """
-import argparse
 import json
 import math
 import os
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 ROLES = ["cotrained", "p", "random"]
 LABELS = {"cotrained": "Co-Training", "p": "P-controller", "random": "Random"}
@@ -143,7 +144,7 @@ def table_md(res, which):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("runs", nargs="+", help="NAME=EVAL.json per run")
     a = ap.parse_args(argv)
@@ -155,7 +156,7 @@ def main(argv=None):
         try:
             runs.append((name, load_matrix(path)))
         except (OSError, ValueError) as e:
-            print("repro_aggregate: %s" % e, file=sys.stderr)
+            print("repro_aggregate.py: error: %s" % e, file=sys.stderr)
             return 1
     res = aggregate(runs)
     os.makedirs(a.out, exist_ok=True)
@@ -165,10 +166,10 @@ def main(argv=None):
     with open(os.path.join(a.out, "results.json"), "w") as f:
         json.dump(res, f, indent=2, sort_keys=True)
         f.write("\n")
-    print("repro_aggregate: %d runs, median run %s, %d exception(s) to 'co-trained beats P'"
+    print("repro_aggregate.py: error: %d runs, median run %s, %d exception(s) to 'co-trained beats P'"
           % (len(runs), res["median_run"], len(res["exceptions"])))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)

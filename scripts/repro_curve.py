@@ -9,12 +9,13 @@ eval_random_return, eval_random_ospa. Per-checkpoint results are cached in RUN/e
 
 Usage: repro_curve.py --run RUN_DIR --bin BIN_DIR [--config FILE] [--episodes 10] [--seed 1000003]
 """
-import argparse
 import csv
 import json
 import os
 import subprocess
 import sys
+
+import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
 COLS = ["eval_cotrained_return", "eval_cotrained_ospa", "eval_p_return", "eval_p_ospa",
         "eval_random_return", "eval_random_ospa"]
@@ -33,16 +34,16 @@ def steps_by_iteration(metrics):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli_common.Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--run", required=True)
     ap.add_argument("--bin", required=True)
     ap.add_argument("--config", default=None)
-    ap.add_argument("--episodes", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=1000003)
+    ap.add_argument("--episodes", type=cli_common.positive_int, default=10)
+    ap.add_argument("--seed", type=cli_common.count, default=1000003)
     a = ap.parse_args(argv)
     ck_root = os.path.join(a.run, "checkpoints")
     if not os.path.isdir(ck_root):
-        print("repro_curve: %s has no checkpoints/" % a.run, file=sys.stderr)
+        print("repro_curve.py: error: %s has no checkpoints/" % a.run, file=sys.stderr)
         return 1
     cache = os.path.join(a.run, "eval_curve")
     os.makedirs(cache, exist_ok=True)
@@ -62,7 +63,7 @@ def main(argv=None):
                 cmd += ["--config", a.config]
             p = subprocess.run(cmd, capture_output=True, text=True)
             if p.returncode != 0:
-                print("repro_curve: %s failed: %s" % (" ".join(cmd), p.stderr.strip()), file=sys.stderr)
+                print("repro_curve.py: error: %s failed: %s" % (" ".join(cmd), p.stderr.strip()), file=sys.stderr)
                 return 1
             with open(cached + ".tmp", "w") as f:
                 f.write(p.stdout)
@@ -82,10 +83,10 @@ def main(argv=None):
         w = csv.writer(f)
         w.writerow(["iteration", "env_steps"] + COLS)
         w.writerows(rows)
-    print("repro_curve: %s: %d checkpoints evaluated (%d episodes per cell)" % (a.run, len(rows),
+    print("repro_curve.py: error: %s: %d checkpoints evaluated (%d episodes per cell)" % (a.run, len(rows),
                                                                                a.episodes))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli_common.run(main)
