@@ -39,11 +39,13 @@ add_test(NAME help COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/te
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(help PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin" TIMEOUT 300)
 
-# The bad-input table (issue 35): every bad invocation of the three binaries gets its exit code
-# and one line "PROGRAM: error: ...", no backtrace, nothing left behind, nothing started.
+# The bad-input table (issue 35): every bad invocation of the three binaries and of the scripts
+# gets its exit code and one line "PROGRAM: error: ...", no backtrace, nothing left behind,
+# nothing started. No RESOURCE_LOCK cpu: each row is a process start that is refused at once
+# (its time limit is generous for a loaded machine), so it runs beside the computing tests.
 add_test(NAME bad_input COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_bad_input.py)
 set_tests_properties(bad_input PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
-                     TIMEOUT 600 RESOURCE_LOCK cpu)
+                     TIMEOUT 600)
 
 foreach(dir nn learner actor service explain deploy repro frozen pool metrics)
   add_subdirectory(${dir})
