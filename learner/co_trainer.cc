@@ -343,11 +343,9 @@ Status CoTrainer::Export(const std::string& out_dir) const {
     }
     GaussianPolicy pi = learners_[a]->model()->pi;
     const fs::path file = fs::path(out_dir) / (std::string(AgentName(id)) + ".pt");
-    const fs::path tmp = fs::path(out_dir) / (std::string(".") + AgentName(id) + ".pt.tmp");
+    // ExportPolicy writes atomically (WriteFileAtomically).
     COTRAIN_RETURN_IF_ERROR(
-        ExportPolicy(pi, id, config_, counters_.env_steps, version_, tmp.string()));
-    fs::rename(tmp, file, ec);
-    if (ec) return Internal("cannot rename '" + tmp.string() + "': " + ec.message());
+        ExportPolicy(pi, id, config_, counters_.env_steps, version_, file.string()));
   }
   return OkStatus();
 }

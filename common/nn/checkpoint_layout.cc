@@ -396,33 +396,6 @@ CheckpointWriter::~CheckpointWriter() {
   fs::remove_all(tmp_, ec);
 }
 
-Status WriteFileBytes(const std::string& path, const std::string& bytes) {
-  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return Internal("cannot create '" + path + "': " + std::strerror(errno));
-  // A failed write leaves no partial file behind (a regular file only: never unlink a device).
-  struct stat st {};
-  const bool regular = ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode);
-  const auto fail = [&](const std::string& what, int err) {
-    if (regular) ::unlink(path.c_str());
-    return Internal(what + ": " + std::strerror(err));
-  };
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const int err = n < 0 ? errno : EIO;
-      ::close(fd);
-      return fail("cannot write '" + path + "' (" + std::to_string(done) + " of " +
-                      std::to_string(bytes.size()) + " bytes written)",
-                  err);
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::close(fd) != 0) return fail("cannot write '" + path + "'", errno);
-  return OkStatus();
-}
-
 Status CheckpointWriter::WriteText(const std::string& file, const std::string& text) const {
   return WriteFileBytes((fs::path(tmp_) / file).string(), text);
 }

@@ -21,6 +21,7 @@
 
 #include "common/config/config.h"
 #include "common/core/agents.h"
+#include "common/util/atomic_file.h"  // WriteFileBytes, the one file writer
 #include "common/util/status.h"
 
 namespace cotrain {
@@ -76,10 +77,6 @@ Result<CheckpointState> ParseCheckpointState(const std::string& text);
 // is recorded for people reading the file.
 std::string FormatCheckpointState(const CheckpointState& s,
                                   const int64_t (&num_parameters)[kNumAgents]);
-
-// Writes `bytes` to `path` (created or truncated); an error names the path and the OS error (a
-// full disk: "No space left on device").
-Status WriteFileBytes(const std::string& path, const std::string& bytes);
 
 // Writes one checkpoint so that it is either complete or invisible: its files go into
 // RUN_DIR/checkpoints/.tmp-ckpt-<iteration>-<pid>; Commit() fsyncs them, writes the marker last

@@ -8,6 +8,7 @@
 
 #include "common/env/vector_env.h"
 #include "common/nn/checkpoint_layout.h"
+#include "common/util/atomic_file.h"
 
 namespace cotrain {
 
@@ -110,16 +111,10 @@ Status ExportPolicy(GaussianPolicy& pi, AgentId agent, const Config& config, int
     torch::jit::ExtraFilesMap extra;
     extra["meta.json"] = ExportMetaJson(agent, config, env_steps, version);
     // Serialised in memory (LibTorch's file writer throws from a destructor on a full disk),
-    // then written beside the target and renamed: an export is never half written.
+    // then written atomically: an export is never half written.
     std::ostringstream out;
     m.save(out, extra);
-    const std::string tmp = path + ".tmp";
-    COTRAIN_RETURN_IF_ERROR(WriteFileBytes(tmp, out.str()));
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-      const std::string why = std::strerror(errno);
-      std::remove(tmp.c_str());
-      return Internal("cannot rename '" + tmp + "' to '" + path + "': " + why);
-    }
+    COTRAIN_RETURN_IF_ERROR(WriteFileAtomically(path, out.str()));
   } catch (const std::exception& e) {
     return Internal("exporting the " + std::string(AgentName(agent)) + " to '" + path +
                     "' failed: " + e.what());

@@ -84,7 +84,7 @@ def case(name, mnt, first, resume, env=None):
 
 
 def export_case(d, cfg, cotrain):
-    """`cotrain export` onto a full disk: exit 1 naming the file and why, no <agent>.pt.tmp left."""
+    """`cotrain export` onto a full disk: exit 1 naming the file and why, no .pt.tmp-* left."""
     run = os.path.join(d, "export-run")
     p = subprocess.run([cotrain, "train-local", "--quiet", "--config", cfg, "--steps", "512",
                         "--run-dir", run], capture_output=True, text=True, timeout=600)
@@ -101,9 +101,9 @@ def export_case(d, cfg, cotrain):
         out = p.stdout + p.stderr
         check(p.returncode == 1, f"export: a full disk is exit 1 (got {p.returncode})", out)
         check("No space left on device" in out, "export: the error says why", out)
-        left = [n for n in os.listdir(out_dir) if n.endswith(".tmp")] if os.path.isdir(out_dir) \
+        left = [n for n in os.listdir(out_dir) if ".tmp" in n] if os.path.isdir(out_dir) \
             else []
-        check(left == [], f"export: no partial .pt.tmp left behind: {left}", out)
+        check(left == [], f"export: no partial .pt.tmp-* left behind: {left}", out)
     finally:
         subprocess.run(["umount", mnt], check=False)
 
