@@ -115,7 +115,7 @@ class CoTrainer {
   // partial or corrupt checkpoint (DataLoss) or one whose model config differs from this
   // trainer's (FailedPrecondition); on any error this trainer is unchanged.
   Status LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* extra = nullptr);
-  // out_dir/observer.pt and out_dir/target.pt (SPEC section 10).
+  // out_dir/observer.pt and out_dir/target.pt (docs/model.md, section 12).
   Status Export(const std::string& out_dir) const;
 
   AgentLearner& learner(AgentId a) { return *learners_[static_cast<int>(a)]; }

@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Explain an exported cotrain policy (SPEC 10): saliency along an episode, and a pruned decision tree.
+"""Explain an exported cotrain policy (docs/using-policies.md): saliency along an episode, and a pruned decision tree.
 
   /usr/bin/python3 scripts/explain.py saliency --policy observer.pt --trace t.csv --episode 0 --out DIR
   /usr/bin/python3 scripts/explain.py tree --policy observer.pt --grid 21 --out DIR [--trace t.csv]
@@ -27,14 +27,14 @@ import torch  # noqa: E402
 
 import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
 
-# SPEC 2 defaults; replaced by meta.json "env" values when the archive has them.
+# The model's defaults (docs/model.md, section 2); replaced by meta.json "env" values when the archive has them.
 DEFAULT_ENV = {"kappa_base": 1.05, "d_max": 5000.0, "entropy_max": 50.0,
                "observer_omega_max": 0.25, "target_omega_max": 0.75}
 OBS_DIM = {"observer": 6, "target": 4}
 AGENT_OF_DIM = {6: "observer", 4: "target"}
 TRACE_OBS_COLUMNS = {"observer": ["o_obs%d" % i for i in range(6)],
                      "target": ["o_tgt%d" % i for i in range(4)]}
-# Short, file-friendly names of the raw observation entries (SPEC 5 order).
+# Short, file-friendly names of the raw observation entries (docs/model.md, section 7: the order of the observation).
 OBS_NAMES = {"observer": ["omega_O", "kappa", "d_tilde", "sin_theta_tilde", "cos_theta_tilde", "S"],
              "target": ["omega_T", "d", "sin_theta_O", "cos_theta_O"]}
 # Labels for figures (mathtext).
@@ -229,7 +229,7 @@ def obs_to_phys(features, obs):
 # Trace
 # ----------------------------------------------------------------------------------------------
 def read_trace(path):
-    """SPEC 9 trace -> dict column -> np.array (float, NaN for empty cells)."""
+    """Trace file (docs/model.md, "Trace files") -> dict column -> np.array (float, NaN for empty cells)."""
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
         header = next(reader)
@@ -709,13 +709,13 @@ def main(argv=None):
     p = cli_common.Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--policy", required=True, help="exported TorchScript policy (SPEC 10)")
+    common.add_argument("--policy", required=True, help="exported TorchScript policy (docs/model.md, "export/observer.pt and export/target.pt")")
     common.add_argument("--agent", choices=["observer", "target"],
                         help="needed only if the file has no meta.json and takes both 6 and 4 inputs")
     common.add_argument("--out", required=True, help="output directory")
     common.add_argument("--threads", type=cli_common.positive_int, default=1, help="torch threads (default 1)")
     s = sub.add_parser("saliency", parents=[common], help="gradient of the action mean along an episode")
-    s.add_argument("--trace", required=True, help="SPEC 9 trace CSV (cotrain rollout --trace)")
+    s.add_argument("--trace", required=True, help="trace CSV of cotrain rollout --trace (docs/model.md)")
     s.add_argument("--episode", type=cli_common.count, default=0)
     s.add_argument("--steps", help="only steps START <= t < END of the episode, as START:END (default all)")
     t = sub.add_parser("tree", parents=[common], help="pruned regression tree of the policy on a grid")

@@ -2,7 +2,7 @@
 """Episode figure (the paper's qualitative figure, left half) from a `cotrain rollout --trace` CSV.
 
 Both trajectories (observer blue, target red), the observer's pose and FOV wedge (opening alpha,
-SPEC: a measurement iff |bearing| < alpha / 2) at regular intervals, the track estimate (est_px,
+docs/model.md, section 6: a measurement iff |bearing| < alpha / 2) at regular intervals, the track estimate (est_px,
 est_py) with 2-sigma ellipses of the position block [[p00, p01], [p01, p11]] of P at the same
 instants, and the steps with a measurement marked on the target's trajectory.
 

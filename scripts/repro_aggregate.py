@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Aggregates per-run cross-play matrices into the paper's Tables 1-3 (SPEC section 8).
+"""Aggregates per-run cross-play matrices into the paper's Tables 1-3 (docs/model.md, section 11).
 
 Input: one `cotrain eval --format json` file per training run, each holding the 3 x 3 matrix of
 observers {co-trained, p, random} against targets {co-trained, p, random} (a spec starting with

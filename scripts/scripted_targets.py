@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Hand-written target policies as TorchScript files (SPEC section 10), for `cotrain eval`.
+"""Hand-written target policies as TorchScript files (docs/model.md, "export/"), for `cotrain eval`.
 
 They probe what hurts a tracker (docs/training.md, "What makes a target an adversary"):
 
@@ -20,7 +20,7 @@ import torch
 
 import cli_common  # scripts/: one-line errors, exit 2
 
-D_MAX = 5000.0  # m, SPEC d_max: the target's observation holds d / d_max
+D_MAX = 5000.0  # m, env.d_max: the target's observation holds d / d_max
 
 
 class Constant(torch.nn.Module):

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Distributed co-training on this machine (SPEC section 11): one cotrain-learner (or N learner
+# Distributed co-training on this machine (docs/service.md): one cotrain-learner (or N learner
 # ranks) and M cotrain-actor processes on 127.0.0.1. Builds first when the binaries are missing or
 # older than the sources, shows the learner's progress, stops every process it started on exit or
 # Ctrl-C and returns the learner's exit status.

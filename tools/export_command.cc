@@ -1,5 +1,5 @@
-// `cotrain export --checkpoint DIR --out-dir DIR`: SPEC section 10 TorchScript files from a
-// checkpoint (DIR may also be a run directory: its latest complete checkpoint).
+// `cotrain export --checkpoint DIR --out-dir DIR`: docs/model.md, section 12 TorchScript files from
+// a checkpoint (DIR may also be a run directory: its latest complete checkpoint).
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <memory>

@@ -1,4 +1,4 @@
-// The rollout trace of SPEC section 9 and the cross-play tables of SPEC section 11.
+// The rollout trace of docs/model.md, section 12 and the cross-play tables of docs/service.md.
 #pragma once
 
 #include <cstdint>
@@ -12,7 +12,7 @@
 
 namespace cotrain {
 
-// The trace's header line (no newline), SPEC 9 column order.
+// The trace's header line (no newline), docs/model.md, section 12 column order.
 const std::string& TraceHeader();
 
 // Plays `episodes` episodes (episode i seeded with seed + i, as Evaluate does) and writes one CSV
@@ -26,7 +26,7 @@ struct CrossPlayCell {
   CellResult result;
 };
 
-// SPEC 11 JSON: {"cells":[{...}]}.
+// docs/service.md JSON: {"cells":[{...}]}.
 std::string CrossPlayJson(const std::vector<CrossPlayCell>& cells);
 // Markdown: rows targets, columns observers; each cell "return ± 2σ / OSPA ± 2σ".
 std::string CrossPlayMarkdown(const std::vector<CrossPlayCell>& cells,

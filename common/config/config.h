@@ -19,7 +19,7 @@
 
 namespace cotrain {
 
-// One moving platform's limits (SPEC section 2).
+// One moving platform's limits (docs/model.md, section 2).
 struct PlatformConfig {
   double omega_min = 0.0;  // rad/s, turn rate at action -1
   double omega_max = 0.0;  // rad/s, turn rate at action +1
@@ -33,7 +33,7 @@ void VisitFields(PlatformConfig& c, V& v) {
   v("speed", c.speed, Bounds::Positive(), "constant forward speed, m/s");
 }
 
-// The tracking environment (SPEC sections 1-6, 8).
+// The tracking environment (docs/model.md, sections 1-9 and 11).
 struct EnvConfig {
   double fov = 1.4;                  // alpha, full opening of the radar's field of view, rad
   double sigma_range = 40.0;         // sigma_d, m
@@ -79,7 +79,7 @@ void VisitFields(EnvConfig& c, V& v) {
   v.Section("target", c.target);
 }
 
-// The hand-written baseline policies (SPEC section 7).
+// The hand-written baseline policies (docs/model.md, section 10).
 struct BaselineConfig {
   double k_observer = 1.0;  // K_O
   double k_target = 0.2;    // K_T

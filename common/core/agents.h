@@ -1,13 +1,13 @@
 // The vocabulary of the two agents, shared by every folder: which agent, how many, the size of
-// each one's observation (SPEC section 5) and its name in files and messages. Header only; no
-// dependencies, so that the wire, checkpoints, configs and the learner can name an agent without
-// the environment.
+// each one's observation (docs/model.md, sections 7-8) and its name in files and messages. Header
+// only; no dependencies, so that the wire, checkpoints, configs and the learner can name an agent
+// without the environment.
 #pragma once
 
 namespace cotrain {
 
-inline constexpr int kObserverObsDim = 6;  // SPEC section 5: the observer's observation
-inline constexpr int kTargetObsDim = 4;    // SPEC section 5: the target's observation
+inline constexpr int kObserverObsDim = 6;  // docs/model.md, section 7: the observer's observation
+inline constexpr int kTargetObsDim = 4;    // docs/model.md, section 7: the target's observation
 
 enum class AgentId : int { kObserver = 0, kTarget = 1 };
 inline constexpr int kNumAgents = 2;

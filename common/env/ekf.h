@@ -1,6 +1,6 @@
 // Extended Kalman filter for one ground target with the piecewise-constant white-acceleration model
-// (Bar-Shalom), observed by a range-bearing radar (SPEC section 4). Pure functions on fixed-size
-// Eigen types. State x = (px, py, vx, vy) in the world frame (m, m/s).
+// (Bar-Shalom), observed by a range-bearing radar (docs/model.md, section 6). Pure functions on
+// fixed-size Eigen types. State x = (px, py, vx, vy) in the world frame (m, m/s).
 #pragma once
 
 #include <Eigen/Core>

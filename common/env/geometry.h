@@ -1,4 +1,5 @@
-// Angle and platform geometry (SPEC section 1). Pure functions; angles in radians, positions in m.
+// Angle and platform geometry (docs/model.md, section 1). Pure functions; angles in radians,
+// positions in m.
 #pragma once
 
 #include <cmath>
@@ -51,7 +52,8 @@ inline double ClipAction(double a) {
 }
 
 // Moves a platform by one step of dt seconds with the heading it had at the start of the step
-// (SPEC 3.2), then turns it: p += dt v (cos phi, sin phi); phi = wrap(phi + dt omega).
+// (docs/model.md, section 5), then turns it: p += dt v (cos phi, sin phi); phi = wrap(phi + dt
+// omega).
 inline void MovePlatform(Platform& p, double speed, double omega, double dt) {
   p.x += dt * speed * std::cos(p.phi);
   p.y += dt * speed * std::sin(p.phi);

@@ -47,7 +47,7 @@ void TrackingEnv::Reset(float* obs_observer, float* obs_target) {
   return_ = 0.0;
   ospa_sum_ = 0.0;
   RadarLook();
-  dt_z_ = 0;  // SPEC 4: zero after reset whether or not the first look measured
+  dt_z_ = 0;  // docs/model.md, section 6: zero after reset whether or not the first look measured
   kappa_ = 1.0;
   UpdateDerived();
   WriteObservations(obs_observer, obs_target);

@@ -1,6 +1,7 @@
-// The observer-target tracking environment of SPEC sections 1-6 and 8. Plain code: Reset/Step write
-// into buffers the caller owns; no I/O, no threads, no allocation after construction. Each copy
-// owns its random number generator, seeded by the caller (a vector env seeds copy i with seed + i).
+// The observer-target tracking environment of docs/model.md, sections 1-9 and 8. Plain code:
+// Reset/Step write into buffers the caller owns; no I/O, no threads, no allocation after
+// construction. Each copy owns its random number generator, seeded by the caller (a vector env
+// seeds copy i with seed + i).
 #pragma once
 
 #include <cstdint>
@@ -22,7 +23,7 @@ struct StepResult {
   bool done() const { return terminated || truncated; }
 };
 
-// Statistics of one finished episode (SPEC section 8).
+// Statistics of one finished episode (docs/model.md, section 11).
 struct EpisodeStats {
   double observer_return = 0.0;  // undiscounted sum of r_O over the episode's steps
   int length = 0;                // steps survived, t_end
@@ -37,7 +38,8 @@ class TrackingEnv {
   // Restarts the random stream; the next Reset draws from it.
   void Seed(uint64_t seed) { rng_.Seed(seed); }
 
-  // Starts an episode (SPEC 4 "Reset" and 6) and writes both agents' observations at t = 0.
+  // Starts an episode (docs/model.md, section 6 "Reset" and 6) and writes both agents' observations
+  // at t = 0.
   void Reset(float* obs_observer, float* obs_target);
 
   // Advances t -> t+1 with both agents' actions in [-1, 1] (clipped if outside, NaN taken as 0),
@@ -46,7 +48,7 @@ class TrackingEnv {
   StepResult Step(double action_observer, double action_target, float* obs_observer,
                   float* obs_target);
 
-  // Observations of the current state (SPEC 5), in float or double.
+  // Observations of the current state (docs/model.md, sections 7-8), in float or double.
   template <class T>
   void WriteObservations(T* obs_observer, T* obs_target) const;
 

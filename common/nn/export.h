@@ -1,6 +1,6 @@
-// TorchScript export of a trained policy (SPEC section 10): a torch::jit::Module built in C++ with
-// the policy's parameters registered and its methods define()d, so that the file loads with
-// torch.jit.load / torch::jit::load and needs no code of this project.
+// TorchScript export of a trained policy (docs/model.md, section 12): a torch::jit::Module built in
+// C++ with the policy's parameters registered and its methods define()d, so that the file loads
+// with torch.jit.load / torch::jit::load and needs no code of this project.
 //   forward(obs [B, n] float32) -> clamp(mean, -1, 1) [B, 1]
 //   distribution(obs) -> (mean [B, 1], log_std [B, 1])
 //   extra file meta.json: agent, observation names, action range, env parameters, steps, config.

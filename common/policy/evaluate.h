@@ -1,5 +1,6 @@
 // Plays fixed numbers of episodes of an observer policy against a target policy and aggregates
-// them (SPEC section 8). Episode i is seeded with seed + i, whatever the number of parallel copies.
+// them (docs/model.md, section 11). Episode i is seeded with seed + i, whatever the number of
+// parallel copies.
 #pragma once
 
 #include <cstdint>

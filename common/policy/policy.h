@@ -16,7 +16,7 @@ namespace cotrain {
 // One batched call: `batch` rows of one agent's observations plus what baselines may use.
 struct ActInput {
   int batch = 0;
-  const float* obs = nullptr;            // batch x ObsDim(agent), row-major, SPEC section 5
+  const float* obs = nullptr;  // batch x ObsDim(agent), row-major, docs/model.md, sections 7-8
   const double* true_bearing = nullptr;  // batch; privileged truth, see VectorEnv::true_bearing
   Rng* rngs = nullptr;                   // batch random streams, one per environment copy
 };
@@ -31,7 +31,7 @@ class Policy {
   virtual void Act(const ActInput& in, float* actions) = 0;
 };
 
-// a ~ U(-1, 1) from the row's stream, for either agent (SPEC 7).
+// a ~ U(-1, 1) from the row's stream, for either agent (docs/model.md, section 10).
 class RandomPolicy : public Policy {
  public:
   explicit RandomPolicy(AgentId agent) : agent_(agent) {}
@@ -43,7 +43,8 @@ class RandomPolicy : public Policy {
   AgentId agent_;
 };
 
-// Observer: a = clip(K_O theta_T / pi, -1, 1) with the true bearing theta_T (SPEC 7).
+// Observer: a = clip(K_O theta_T / pi, -1, 1) with the true bearing theta_T (docs/model.md, section
+// 10).
 class PControllerObserver : public Policy {
  public:
   explicit PControllerObserver(double gain) : gain_(gain) {}
@@ -55,7 +56,8 @@ class PControllerObserver : public Policy {
   double gain_;
 };
 
-// Target: a = -sgn(theta_O) K_T (1 - |theta_O| / pi), theta_O = bearing(target, observer) (SPEC 7).
+// Target: a = -sgn(theta_O) K_T (1 - |theta_O| / pi), theta_O = bearing(target, observer)
+// (docs/model.md, section 10).
 class PControllerTarget : public Policy {
  public:
   explicit PControllerTarget(double gain) : gain_(gain) {}

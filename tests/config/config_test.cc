@@ -217,7 +217,8 @@ TEST(Config, EveryShippedConfigLoads) {
   EXPECT_GE(n, 3);
 }
 
-// configs/default.yaml lists every environment key explicitly, with the SPEC default.
+// configs/default.yaml lists every environment key explicitly, with the model's default
+// (docs/model.md, section 2).
 TEST(Config, DefaultYamlListsEveryEnvironmentKeyWithSpecValue) {
   std::ifstream in("configs/default.yaml");
   ASSERT_TRUE(in) << "run from the source root";
@@ -240,7 +241,7 @@ TEST(Config, DefaultYamlListsEveryEnvironmentKeyWithSpecValue) {
   const Config spec;
   EXPECT_EQ(YAML::Dump(YAML::Load(DumpConfig(*r))["env"]),
             YAML::Dump(YAML::Load(DumpConfig(spec))["env"]))
-      << "configs/default.yaml's env values differ from the SPEC defaults";
+      << "configs/default.yaml's env values differ from the model's defaults";
 }
 
 std::string ReadDefaultYaml() {

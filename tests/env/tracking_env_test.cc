@@ -8,7 +8,8 @@
 namespace cotrain {
 namespace {
 
-// Recomputes both observations of SPEC 5 from the environment's state, in double.
+// Recomputes both observations of docs/model.md, sections 7-8 from the environment's state, in
+// double.
 void ExpectObservationsFollowSpec(const TrackingEnv& env, const float* oo, const float* ot) {
   const EnvConfig& c = env.config();
   auto clip = [](double v) { return std::max(-1.0, std::min(1.0, v)); };
