@@ -709,7 +709,7 @@ def main(argv=None):
     p = cli_common.Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--policy", required=True, help="exported TorchScript policy (docs/model.md, "export/observer.pt and export/target.pt")")
+    common.add_argument("--policy", required=True, help="exported TorchScript policy (docs/model.md, export/)")
     common.add_argument("--agent", choices=["observer", "target"],
                         help="needed only if the file has no meta.json and takes both 6 and 4 inputs")
     common.add_argument("--out", required=True, help="output directory")
