@@ -13,7 +13,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <charconv>
 #include <chrono>
 #include <map>
 #include <thread>
@@ -22,6 +21,7 @@
 
 #include "common/nn/torch_policy.h"
 #include "common/util/cpu_affinity.h"
+#include "common/util/host_port.h"
 
 namespace cotrain {
 
@@ -157,10 +157,6 @@ bool WaitUntilListening(const std::string& host, int port, Clock::time_point dea
   }
 }
 
-bool IsLoopback(const std::string& host) {
-  return host == "localhost" || host.rfind("127.", 0) == 0 || host == "::1" || host == "[::1]";
-}
-
 class GlooChannel : public CollectiveChannel {
  public:
   GlooChannel(std::shared_ptr<gloo::rendezvous::Context> context, std::string name,
@@ -275,25 +271,13 @@ std::unique_ptr<BoundSum> GlooChannel::BindFloats(float* data, int64_t n) {
 
 }  // namespace
 
-Status ParseHostPort(const std::string& address, const std::string& what, std::string* host,
-                     int* port) {
-  const size_t colon = address.rfind(':');
-  if (colon == std::string::npos || colon == 0) {
-    return InvalidArgument(what + " '" + address + "' is not HOST:PORT");
+Result<HostPort> ParseRendezvous(const std::string& addr) {
+  Result<HostPort> hp = ParseHostPort(addr, "--rendezvous");
+  if (!hp.ok()) return hp.status();
+  if (hp->host.empty() || hp->port == 0) {
+    return InvalidArgument("--rendezvous '" + addr + "': give rank 0's HOST and a PORT of 1-65535");
   }
-  int p = 0;
-  const char* begin = address.data() + colon + 1;
-  const char* end = address.data() + address.size();
-  const auto [ptr, err] = std::from_chars(begin, end, p);
-  if (err != std::errc() || ptr != end || p < 1 || p > 65535) {
-    return InvalidArgument(what + " '" + address + "': the port must be 1-65535");
-  }
-  *host = address.substr(0, colon);
-  if (host->size() >= 2 && host->front() == '[' && host->back() == ']') {
-    *host = host->substr(1, host->size() - 2);
-  }
-  *port = p;
-  return OkStatus();
+  return hp;
 }
 
 int FreeLoopbackPort() {
@@ -334,12 +318,13 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o)
                              FormatCpuList(allowed) + ")");
     }
   }
-  std::string host;
-  int port = 0;
-  COTRAIN_RETURN_IF_ERROR(ParseHostPort(o.rendezvous, "--rendezvous", &host, &port));
+  Result<HostPort> hp = ParseRendezvous(o.rendezvous);
+  if (!hp.ok()) return hp.status();
+  const std::string host = hp->host;
+  const int port = hp->port;
   std::string own = o.host;
   if (own.empty()) {
-    if (IsLoopback(host)) {
+    if (IsLoopbackHost(host)) {
       own = "127.0.0.1";
     } else {
       char name[256] = {0};

@@ -10,6 +10,7 @@
 #include <memory>
 #include <string>
 
+#include "common/util/host_port.h"
 #include "common/util/status.h"
 #include "learner/collective.h"
 
@@ -39,8 +40,9 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& op
 // report a port it picked itself, so this is the one place that asks the kernel and lets go.
 int FreeLoopbackPort();
 
-// HOST:PORT split with the port checked (1-65535); InvalidArgument naming `what` otherwise.
-Status ParseHostPort(const std::string& address, const std::string& what, std::string* host,
-                     int* port);
+// --rendezvous: HOST:PORT by the one rule of every address flag (common/util/host_port.h), with
+// a host and a port of 1-65535 (rank 0's store cannot serve on "any" or port 0). InvalidArgument
+// naming the flag otherwise.
+Result<HostPort> ParseRendezvous(const std::string& addr);
 
 }  // namespace cotrain

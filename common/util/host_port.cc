@@ -132,4 +132,24 @@ Result<SocketAddress> ResolveForBind(const HostPort& hp, const std::string& addr
   return out;
 }
 
+bool IsLoopbackHost(const std::string& host) {
+  if (host == "unix:") return true;
+  std::string lower = host;
+  std::transform(lower.begin(), lower.end(), lower.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (lower == "localhost") return true;
+  in_addr v4{};
+  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) {
+    return (ntohl(v4.s_addr) >> 24) == 127;
+  }
+  in6_addr v6{};
+  if (inet_pton(AF_INET6, host.c_str(), &v6) == 1) {
+    static const unsigned char kLoop[16] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1};
+    if (std::memcmp(v6.s6_addr, kLoop, 16) == 0) return true;
+    static const unsigned char kMapped[12] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff, 0xff};
+    return std::memcmp(v6.s6_addr, kMapped, 12) == 0 && v6.s6_addr[12] == 127;
+  }
+  return false;  // a host name other than localhost, or an empty host (all interfaces)
+}
+
 }  // namespace cotrain

@@ -33,4 +33,9 @@ struct SocketAddress {
 Result<SocketAddress> ResolveForBind(const HostPort& hp, const std::string& addr,
                                      const std::string& flag);
 
+// True for 127.0.0.0/8, ::1 (also as ::ffff:127.x.y.z), "localhost" (any case) and "unix:" (a
+// unix socket): the one loopback rule of the listen policy, the group's own address and the
+// actor. `host` as HostPort::host has it (an IPv6 literal without brackets).
+bool IsLoopbackHost(const std::string& host);
+
 }  // namespace cotrain

@@ -19,6 +19,7 @@
 #include "common/util/cli.h"
 #include "common/util/host_port.h"
 #include "common/util/main_guard.h"
+#include "learner/gloo_group.h"
 #include "learner/server/learner_run.h"
 
 namespace {
@@ -149,7 +150,8 @@ int Main(int argc, char** argv) {
     if (a.addr.empty() || a.addr.rfind("unix:", 0) == 0 || a.addr.rfind("unix-abstract:", 0) == 0) {
       continue;
     }
-    const cotrain::Result<cotrain::HostPort> hp = cotrain::ParseHostPort(a.addr, a.flag);
+    const cotrain::Result<cotrain::HostPort> hp =
+        a.bind ? cotrain::ParseHostPort(a.addr, a.flag) : cotrain::ParseRendezvous(a.addr);
     if (!hp.ok()) return cotrain::ErrorExit(kProgram, hp.status().message());
     if (!a.bind) continue;
     const cotrain::Result<cotrain::SocketAddress> sa = cotrain::ResolveForBind(*hp, a.addr, a.flag);

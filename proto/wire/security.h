@@ -73,8 +73,7 @@ struct SecurityFlags {
 // The host part of a gRPC listen address: "H:P" -> H, "[V6]:P" -> V6, "unix:..." -> "unix:".
 // Errors for an address without a port or an unbracketed IPv6 address.
 Result<std::string> ListenHost(const std::string& listen);
-// True for 127.0.0.0/8, ::1 (also as ::ffff:127.x.y.z), "localhost" and unix sockets.
-bool IsLoopbackHost(const std::string& host);
+// IsLoopbackHost: common/util/host_port.h.
 // The rule: a non-loopback `listen` needs TLS and a token unless `insecure`. Loopback addresses
 // may use any combination (scripts/train.sh runs on 127.0.0.1 in plaintext).
 Status CheckListenPolicy(const std::string& listen, bool tls, bool token, bool insecure);
