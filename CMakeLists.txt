@@ -38,6 +38,7 @@ find_package(Torch REQUIRED)
 find_package(Gloo CONFIG REQUIRED)  # learner ranks (learner/gloo_group.h); libgloo-dev
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
+find_package(prometheus-cpp CONFIG REQUIRED)  # metrics (common/util/metrics_exporter.h); prometheus-cpp-dev
 
 enable_testing()
 include(GoogleTest)

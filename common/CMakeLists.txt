@@ -1,9 +1,17 @@
 # common/: the environment, configuration, policies. Each sub-folder is one library.
-add_library(cotrain_util STATIC util/status.cc util/metrics_exporter.cc util/atomic_file.cc
+add_library(cotrain_util STATIC util/status.cc util/atomic_file.cc
             util/host_port.cc
             util/cpu_affinity.cc)
 target_include_directories(cotrain_util PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(cotrain_util PUBLIC Threads::Threads PRIVATE cotrain_warnings)
+
+# util/metrics_exporter: Prometheus metrics through Debian's prometheus-cpp (its registry and text
+# exposition; its Exposer, on civetweb, serves them). A library of its own so that only the
+# processes that serve metrics link civetweb.
+add_library(cotrain_metrics STATIC util/metrics_exporter.cc)
+target_link_libraries(cotrain_metrics PUBLIC cotrain_util prometheus-cpp::core
+                      PRIVATE prometheus-cpp::pull civetweb::civetweb-cpp cotrain_warnings)
+target_compile_definitions(cotrain_metrics PRIVATE COTRAIN_VERSION="${PROJECT_VERSION}")
 
 add_library(cotrain_config STATIC config/config.cc config/components.cc config/ppo_config.cc
             config/service_config.cc config/frozen_config.cc)

@@ -73,14 +73,18 @@ void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, Metrics
   }
   // Per fixed member: the observer's mean return in this batch's episodes against it.
   for (const FixedMemberEpisodes& m : report.fixed_members) {
-    std::string spec = FixedMemberSpecs(trainer.config(), m.agent)[static_cast<size_t>(m.index)];
+    const std::string written =
+        FixedMemberSpecs(trainer.config(), m.agent)[static_cast<size_t>(m.index)];
+    std::string spec = written;
     for (char& ch : spec) {
       if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
     }
-    row->extra.emplace_back(
-        std::string("vs_") + AgentName(m.agent) + "_" + std::to_string(m.index) + "_" + spec +
-            "_return",
-        m.episodes > 0 ? m.observer_return_sum / static_cast<double>(m.episodes) : nan);
+    const std::string column = std::string("vs_") + AgentName(m.agent) + "_" +
+                               std::to_string(m.index) + "_" + spec + "_return";
+    const double value =
+        m.episodes > 0 ? m.observer_return_sum / static_cast<double>(m.episodes) : nan;
+    row->extra.emplace_back(column, value);
+    row->fixed_member_returns.push_back({column, AgentName(m.agent), m.index, written, value});
   }
 }
 
@@ -285,47 +289,209 @@ std::string MetricSuffix(const std::string& column) {
   return s;
 }
 
+bool EndsWith(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() &&
+         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+// The extra columns with a metric of their own in LearnerMetrics::Publish, and those exported
+// otherwise: "ranks" by the learner's info metric, the service's figures (sampled_sps, refused,
+// sessions, sessions_lost, queue) at scrape time by learner_run.cc.
+bool HandledColumn(const std::string& c) {
+  static const char* const kColumns[] = {"lr",
+                                         "ranks",
+                                         "allreduce_seconds",
+                                         "wait_seconds",
+                                         "sampled_sps",
+                                         "lag_mean",
+                                         "lag_max",
+                                         "dropped_fragments",
+                                         "dropped_steps",
+                                         "refused",
+                                         "sessions",
+                                         "sessions_lost",
+                                         "queue",
+                                         "checkpoint_failures",
+                                         "pool_episodes",
+                                         "pool_snapshots"};
+  for (const char* k : kColumns) {
+    if (c == k) return true;
+  }
+  return false;
+}
+
 }  // namespace
 
-void PublishRow(const MetricsRow& row, MetricsRegistry* registry) {
-  MetricsRegistry& m = *registry;
-  m.SetCounter("cotrain_learner_iterations_total", "training iterations (PPO updates) so far",
-               static_cast<double>(row.iteration));
-  m.SetCounter("cotrain_learner_env_steps_trained_total", "env steps trained on so far",
-               static_cast<double>(row.env_steps));
-  m.SetCounter("cotrain_learner_episodes_total", "latest-vs-latest episodes finished so far",
-               static_cast<double>(row.episodes));
-  m.SetGauge("cotrain_learner_env_steps_budget", "the run's step budget (train.total_steps)",
-             static_cast<double>(row.total_steps));
-  m.SetGauge("cotrain_learner_trained_steps_per_second",
-             "env steps trained per second since this process started", row.steps_per_s);
-  m.SetGauge("cotrain_learner_update_seconds", "wall time of the last update of both agents, s",
-             row.train_seconds);
-  m.SetGauge("cotrain_learner_policy_version", "version of the weights sent to the actors",
-             static_cast<double>(row.version));
-  m.SetGauge("cotrain_learner_episode_length", "mean length of the recent episodes, steps",
-             row.episode_length);
-  m.SetGauge("cotrain_learner_ospa_meters", "mean OSPA of the recent episodes, m", row.ospa);
+LearnerMetrics::LearnerMetrics(prometheus::Registry* registry) : registry_(registry) {
+  // The metrics every row sets, registered now so that a scrape before the first iteration
+  // already lists them (counters at 0, histograms empty).
+  Counter("cotrain_learner_iterations_total", "Training iterations (PPO updates of both agents).");
+  Counter("cotrain_learner_env_steps_trained_total", "Env steps trained on.");
+  Counter("cotrain_learner_episodes_total", "Latest-vs-latest episodes finished.");
+  Histogram("cotrain_learner_update_seconds", "");
+  Histogram("cotrain_learner_batch_wait_seconds", "");
+}
+
+prometheus::Gauge& LearnerMetrics::Gauge(const std::string& name, const std::string& help,
+                                         const std::map<std::string, std::string>& labels) {
+  return prometheus::BuildGauge().Name(name).Help(help).Register(*registry_).Add(labels);
+}
+
+prometheus::Counter& LearnerMetrics::Counter(const std::string& name, const std::string& help,
+                                             const std::map<std::string, std::string>& labels) {
+  return prometheus::BuildCounter().Name(name).Help(help).Register(*registry_).Add(labels);
+}
+
+prometheus::Histogram& LearnerMetrics::Histogram(const std::string& name, const std::string& help) {
+  static const std::map<std::string, std::string> kHelp = {
+      {"cotrain_learner_update_seconds",
+       "Wall time of one update of both agents (CoTrainer::Train), seconds."},
+      {"cotrain_learner_batch_wait_seconds",
+       "Wall time spent assembling one training batch (waiting for fragments), seconds."},
+      {"cotrain_learner_allreduce_seconds",
+       "Wall time of one iteration inside the learner ranks' collectives, seconds."}};
+  const auto it = kHelp.find(name);
+  return prometheus::BuildHistogram()
+      .Name(name)
+      .Help(it != kHelp.end() ? it->second : help)
+      .Register(*registry_)
+      .Add({}, DurationBucketsSeconds());
+}
+
+void LearnerMetrics::Publish(const MetricsRow& row) {
+  const double nan = std::nan("");
+  const auto column = [&](const char* name) {
+    for (const auto& [k, v] : row.extra) {
+      if (k == name) return v;
+    }
+    return nan;
+  };
+  const auto observe = [](prometheus::Histogram& h, double v) {
+    if (!std::isnan(v)) h.Observe(v);
+  };
+  // Totals of the run (restored on resume).
+  SetCounterTotal(Counter("cotrain_learner_iterations_total", ""),
+                  static_cast<double>(row.iteration));
+  SetCounterTotal(Counter("cotrain_learner_env_steps_trained_total", ""),
+                  static_cast<double>(row.env_steps));
+  SetCounterTotal(Counter("cotrain_learner_episodes_total", ""), static_cast<double>(row.episodes));
+  SetCounterTotal(Counter("cotrain_learner_dropped_fragments_total",
+                          "Fragments dropped for policy lag (older than service.max_policy_lag)."),
+                  column("dropped_fragments"));
+  SetCounterTotal(Counter("cotrain_learner_dropped_env_steps_total",
+                          "Env steps of the fragments dropped for policy lag."),
+                  column("dropped_steps"));
+  SetCounterTotal(Counter("cotrain_learner_checkpoint_failures_total",
+                          "Checkpoints that failed to save (in this process)."),
+                  column("checkpoint_failures"));
+  // Per iteration.
+  observe(Histogram("cotrain_learner_update_seconds", ""), row.train_seconds);
+  observe(Histogram("cotrain_learner_batch_wait_seconds", ""), column("wait_seconds"));
+  if (column("ranks") > 1) {
+    observe(Histogram("cotrain_learner_allreduce_seconds", ""), column("allreduce_seconds"));
+  }
+  // The latest row.
+  Gauge("cotrain_learner_env_steps_budget", "The run's step budget (train.total_steps).")
+      .Set(static_cast<double>(row.total_steps));
+  Gauge("cotrain_learner_policy_version", "Version of the weights sent to the actors.")
+      .Set(static_cast<double>(row.version));
+  Gauge("cotrain_learner_learning_rate", "Learning rate of the last update.").Set(column("lr"));
+  Gauge("cotrain_learner_policy_lag_mean",
+        "Mean policy versions the last batch's fragments were behind.")
+      .Set(column("lag_mean"));
+  Gauge("cotrain_learner_policy_lag_max",
+        "Most policy versions a fragment of the last batch was behind.")
+      .Set(column("lag_max"));
+  Gauge("cotrain_learner_episode_length",
+        "Mean length of the last 100 episodes, steps (NaN before the first).")
+      .Set(row.episode_length);
+  Gauge("cotrain_learner_ospa_meters",
+        "Mean OSPA of the last 100 episodes, meters (NaN before the first).")
+      .Set(row.ospa);
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentTrainStats& s = row.agents[a];
-    const MetricsRegistry::Labels agent = {{"agent", AgentName(static_cast<AgentId>(a))}};
-    m.SetGauge("cotrain_learner_episode_return", "mean return of the recent episodes",
-               a == 0 ? row.observer_return : row.target_return, agent);
-    m.SetGauge("cotrain_learner_explained_variance",
-               "explained variance of the value targets by the critic before the update",
-               s.explained_var, agent);
-    m.SetGauge("cotrain_learner_kl", "mean KL(behaviour || updated policy) of the last update",
-               s.kl, agent);
-    m.SetGauge("cotrain_learner_entropy", "mean policy entropy, nats", s.entropy, agent);
-    m.SetGauge("cotrain_learner_policy_loss", "policy loss of the last update", s.policy_loss,
-               agent);
-    m.SetGauge("cotrain_learner_vf_loss", "value loss of the last update", s.vf_loss, agent);
-    m.SetGauge("cotrain_learner_policy_std", "mean action standard deviation", s.policy_std, agent);
+    const std::map<std::string, std::string> agent = {
+        {"agent", AgentName(static_cast<AgentId>(a))}};
+    Gauge("cotrain_learner_episode_return",
+          "Mean return of the last 100 episodes (NaN before the first).", agent)
+        .Set(a == 0 ? row.observer_return : row.target_return);
+    Gauge("cotrain_learner_explained_variance",
+          "Explained variance of the value targets by the critic before the last update.", agent)
+        .Set(s.explained_var);
+    Gauge("cotrain_learner_kl", "Mean KL(behaviour || updated policy) of the last update.", agent)
+        .Set(s.kl);
+    Gauge("cotrain_learner_kl_coeff", "KL penalty coefficient after the last update.", agent)
+        .Set(s.kl_coeff);
+    Gauge("cotrain_learner_entropy", "Mean policy entropy of the last update, nats.", agent)
+        .Set(s.entropy);
+    Gauge("cotrain_learner_policy_loss", "Policy loss of the last update.", agent)
+        .Set(s.policy_loss);
+    Gauge("cotrain_learner_vf_loss", "Value loss of the last update.", agent).Set(s.vf_loss);
+    Gauge("cotrain_learner_grad_norm", "Gradient norm of the last update (before clipping).", agent)
+        .Set(s.grad_norm);
+    Gauge("cotrain_learner_policy_std", "Mean action standard deviation of the last update.", agent)
+        .Set(s.policy_std);
   }
-  for (const auto& [column, value] : row.extra) {
-    if (std::isnan(value)) continue;
-    m.SetGauge("cotrain_learner_" + MetricSuffix(column),
-               "metrics.csv column " + column + " (docs/training.md)", value);
+  // The opponent pool: only with pool.enabled (its columns are NaN without).
+  if (const double e = column("pool_episodes"); !std::isnan(e)) {
+    SetCounterTotal(Counter("cotrain_learner_pool_episodes_total",
+                            "Opponent-pool episodes scored (across resumes)."),
+                    e);
+    Gauge("cotrain_learner_pool_snapshots", "Snapshots in the opponent pool, both agents.")
+        .Set(column("pool_snapshots"));
+    for (int a = 0; a < kNumAgents; ++a) {
+      const std::string name = AgentName(static_cast<AgentId>(a));
+      const double rows = column((name + "_rows").c_str());
+      if (!std::isnan(rows)) {
+        Counter("cotrain_learner_agent_rows_trained_total",
+                "Rows (own steps) each agent trained on: the batches' env steps less those an "
+                "opponent-pool member played it in.",
+                {{"agent", name}})
+            .Increment(rows);
+      }
+    }
+  }
+  for (const MetricsRow::FixedMemberReturn& m : row.fixed_member_returns) {
+    Gauge("cotrain_learner_fixed_member_return",
+          "The observer's mean return against a fixed pool member in the last batch (NaN: it "
+          "played no episode).",
+          {{"agent", m.agent}, {"member", std::to_string(m.index)}, {"spec", m.spec}})
+        .Set(m.value);
+  }
+  // The rest: the evaluation's eval_<observer>_{return,ospa}, kept until the next evaluation,
+  // and any other column as a gauge of its own.
+  bool evaluated = false;
+  for (const auto& [name, value] : row.extra) {
+    if (HandledColumn(name) || EndsWith(name, "_rows")) continue;
+    bool member = false;
+    for (const auto& m : row.fixed_member_returns) member = member || m.column == name;
+    if (member) continue;
+    if (name.rfind("eval_", 0) == 0 && (EndsWith(name, "_return") || EndsWith(name, "_ospa"))) {
+      if (std::isnan(value)) continue;
+      evaluated = true;
+      const bool ret = EndsWith(name, "_return");
+      const std::string who = name.substr(5, name.size() - 5 - (ret ? 7 : 5));
+      if (ret) {
+        Gauge("cotrain_learner_eval_return",
+              "The observer's mean return in the latest evaluation (eval.every), "
+              "by observer policy: cotrained, p (P-controller), random.",
+              {{"observer", who}})
+            .Set(value);
+      } else {
+        Gauge("cotrain_learner_eval_ospa_meters",
+              "Mean OSPA in the latest evaluation by observer policy, meters.", {{"observer", who}})
+            .Set(value);
+      }
+      continue;
+    }
+    Gauge("cotrain_learner_" + MetricSuffix(name),
+          "metrics.csv column " + name + " of the latest iteration (docs/training.md).")
+        .Set(value);
+  }
+  if (evaluated) {
+    Gauge("cotrain_learner_eval_iteration", "The iteration of the latest evaluation.")
+        .Set(static_cast<double>(row.iteration));
+    Counter("cotrain_learner_evaluations_total", "Evaluations run during training.").Increment();
   }
 }
 

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <deque>
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
@@ -32,6 +33,16 @@ struct MetricsRow {
   double train_seconds = 0.0;    // time of the last update
   AgentTrainStats agents[kNumAgents];
   std::vector<std::pair<std::string, double>> extra;  // optional extra columns, fixed per file
+  // The vs_<agent>_<index>_<spec>_return columns of `extra` (AddPoolColumns) as their parts, for
+  // the metric with labels (LearnerMetrics).
+  struct FixedMemberReturn {
+    std::string column;  // its name in `extra`
+    std::string agent;   // "observer" | "target": the agent the member plays
+    int index = 0;       // in pool.fixed_<agent>
+    std::string spec;    // the member's spec as written in the config
+    double value = 0.0;  // the observer's mean return against it in this batch (NaN: none)
+  };
+  std::vector<FixedMemberReturn> fixed_member_returns;
 };
 
 // Mean return, length and OSPA over the last `capacity` finished episodes.
@@ -104,11 +115,38 @@ class MetricsWriter {
   std::array<std::pair<size_t, size_t>, kNumAgents> layers_{};
 };
 
-// Sets `registry`'s learner metrics from one row (docs/cluster.md, "Metrics"): counters
-// cotrain_learner_{iterations,env_steps_trained,episodes}_total; gauges of throughput, update
-// seconds, policy version, the recent return/length/OSPA, per agent (label agent="observer" |
-// "target") explained variance, KL, entropy, losses and action std; and every extra column as
-// cotrain_learner_<column> (queue, dropped_fragments, allreduce_seconds, ...; NaN ones skipped).
-void PublishRow(const MetricsRow& row, MetricsRegistry* registry);
+// The learner's Prometheus metrics that follow the metrics rows (the names, types and labels are
+// docs/metrics.md's): counters of the run's totals (iterations, env steps trained, episodes,
+// fragments and steps dropped for lag, checkpoint failures, ...), histograms of the update, batch
+// wait and all-reduce times, and gauges of the latest row with the label agent="observer" |
+// "target" where a figure is per agent. What the service counts (fragments received, sessions,
+// the queue) is not here: learner/server/learner_run.cc reads it at scrape time.
+//
+// The NaN rule: a gauge always shows the latest row's value, and a row's NaN (no episode yet, a
+// member that played no episode in the batch) is set as NaN, never skipped, so no gauge keeps an
+// older row's value. The exceptions are defined as such: the evaluation gauges show the latest
+// evaluation (rows without one leave them; cotrain_learner_eval_iteration says which), and a
+// metric whose figure does not apply to the run (the pool's with pool.enabled false) is not
+// exported at all. NaN is never observed into a histogram nor added to a counter.
+class LearnerMetrics {
+ public:
+  // Registers the metrics in `registry` (not owned; outlives this).
+  explicit LearnerMetrics(prometheus::Registry* registry);
+  LearnerMetrics(const LearnerMetrics&) = delete;
+  LearnerMetrics& operator=(const LearnerMetrics&) = delete;
+
+  // Sets the metrics from `row`. Thread-safe with scrapes (prometheus-cpp's metrics are); called
+  // from one thread.
+  void Publish(const MetricsRow& row);
+
+ private:
+  prometheus::Gauge& Gauge(const std::string& name, const std::string& help,
+                           const std::map<std::string, std::string>& labels = {});
+  prometheus::Counter& Counter(const std::string& name, const std::string& help,
+                               const std::map<std::string, std::string>& labels = {});
+  prometheus::Histogram& Histogram(const std::string& name, const std::string& help);
+
+  prometheus::Registry* registry_;
+};
 
 }  // namespace cotrain

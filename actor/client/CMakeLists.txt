@@ -1,6 +1,7 @@
 # actor/client/: the cotrain-actor process: connect, sample with the Sampler, stream, apply weights.
 add_library(cotrain_actor_client STATIC actor_client.cc session_stream.cc)
-target_link_libraries(cotrain_actor_client PUBLIC cotrain_sampler cotrain_wire spdlog::spdlog
+target_link_libraries(cotrain_actor_client PUBLIC cotrain_sampler cotrain_wire cotrain_metrics
+                      spdlog::spdlog
                       PRIVATE cotrain_warnings)
 
 add_executable(cotrain-actor main.cc)

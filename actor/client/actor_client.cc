@@ -152,35 +152,48 @@ class Actor {
 
   void UseAddress(size_t index) {
     if (o_.metrics != nullptr) {
+      auto& in_use = prometheus::BuildGauge()
+                         .Name("cotrain_actor_learner_in_use")
+                         .Help("1 for the learner address this actor feeds now, 0 for the others.")
+                         .Register(*o_.metrics);
       for (size_t i = 0; i < addresses_.size(); ++i) {
-        o_.metrics->SetGauge("cotrain_actor_learner_in_use",
-                             "1 for the learner address this actor feeds now, 0 for the others",
-                             i == index ? 1.0 : 0.0, {{"address", addresses_[i]}});
+        in_use.Add({{"address", addresses_[i]}}).Set(i == index ? 1.0 : 0.0);
       }
     }
     current_ = index;
     stub_ = v1::Learner::NewStub(MakeChannel(o_, Address()));
   }
 
-  // Publishes the running totals (o_.metrics); `connected` whether a session is open.
-  void PublishMetrics(bool connected) {
+  // Publishes the running totals (o_.metrics); `connected` whether a session is open;
+  // `sample_seconds` >= 0: the sampling time of a fragment just sent.
+  void PublishMetrics(bool connected, double sample_seconds = -1) {
     if (o_.metrics == nullptr) return;
-    MetricsRegistry& m = *o_.metrics;
-    m.SetGauge("cotrain_actor_connected", "1 while a session with a learner is open",
-               connected ? 1.0 : 0.0);
-    m.SetGauge("cotrain_actor_envs", "environment copies E", o_.envs);
-    m.SetCounter("cotrain_actor_fragments_sent_total",
-                 "fragments sent to the learner (handed to the stream)",
-                 static_cast<double>(totals_.fragments_sent));
-    m.SetCounter("cotrain_actor_env_steps_sent_total",
-                 "env steps sent to the learner (handed to the stream)",
-                 static_cast<double>(totals_.steps_sent));
-    m.SetCounter("cotrain_actor_weight_updates_total", "weight versions applied",
-                 static_cast<double>(totals_.weight_updates));
-    m.SetCounter("cotrain_actor_sessions_total", "sessions opened with a learner",
-                 static_cast<double>(totals_.sessions));
-    m.SetGauge("cotrain_actor_sample_steps_per_second",
-               "env steps per second of sampling the last fragment", sample_sps_);
+    prometheus::Registry& r = *o_.metrics;
+    const auto gauge = [&](const char* name, const char* help) -> prometheus::Gauge& {
+      return prometheus::BuildGauge().Name(name).Help(help).Register(r).Add({});
+    };
+    const auto counter = [&](const char* name, const char* help, int64_t total) {
+      SetCounterTotal(prometheus::BuildCounter().Name(name).Help(help).Register(r).Add({}),
+                      static_cast<double>(total));
+    };
+    gauge("cotrain_actor_connected", "1 while a session with a learner is open.")
+        .Set(connected ? 1.0 : 0.0);
+    gauge("cotrain_actor_envs", "Environment copies E.").Set(o_.envs);
+    counter("cotrain_actor_fragments_sent_total",
+            "Fragments sent to the learner (handed to the stream).", totals_.fragments_sent);
+    counter("cotrain_actor_env_steps_sent_total",
+            "Env steps sent to the learner (handed to the stream).", totals_.steps_sent);
+    counter("cotrain_actor_weight_updates_total", "Weight versions applied.",
+            totals_.weight_updates);
+    counter("cotrain_actor_sessions_total", "Sessions opened with a learner.", totals_.sessions);
+    auto& sample = prometheus::BuildHistogram()
+                       .Name("cotrain_actor_sample_seconds")
+                       .Help(
+                           "Wall time of sampling one fragment (L steps of E env copies), "
+                           "seconds.")
+                       .Register(r)
+                       .Add({}, DurationBucketsSeconds());
+    if (sample_seconds >= 0) sample.Observe(sample_seconds);
   }
 
   // After failover_s without an answer from the current address, the next one (round robin).
@@ -415,8 +428,7 @@ class Actor {
     // Written, not yet acknowledged: the totals count what left this actor.
     totals_.fragments_sent++;
     totals_.steps_sent += fragment_.env_steps();
-    sample_sps_ = static_cast<double>(fragment_.env_steps()) / std::max(sample_s, 1e-9);
-    PublishMetrics(/*connected=*/true);
+    PublishMetrics(/*connected=*/true, sample_s);
   }
 
   void CountWritten(const SessionStream::Written& written) {
@@ -449,8 +461,7 @@ class Actor {
   std::vector<std::string> addresses_;  // home first, then o_.other_learners
   size_t current_ = 0;                  // index into addresses_ of the stub's learner
   std::unique_ptr<v1::Learner::Stub> stub_;
-  ActorStats totals_;        // for o_.metrics: fragments and steps as written, not as delivered
-  double sample_sps_ = 0.0;  // of the last fragment
+  ActorStats totals_;  // for o_.metrics: fragments and steps as written, not as delivered
   // The longest the next Hello may take, s (what is left of give_up_s; infinity without it).
   double call_cap_s_ = std::numeric_limits<double>::infinity();
   std::unique_ptr<Sampler> sampler_;

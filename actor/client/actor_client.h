@@ -13,9 +13,9 @@
 #include <string>
 #include <vector>
 
-namespace cotrain {
-class MetricsRegistry;
-}  // namespace cotrain
+namespace prometheus {
+class Registry;
+}  // namespace prometheus
 
 namespace cotrain::actor {
 
@@ -39,9 +39,10 @@ struct ActorOptions {
                                   // `learner`
   std::string token;              // shared token sent with every call; "" = none
   const std::atomic<bool>* stop = nullptr;  // set by a signal handler or a test
-  // Where the actor's Prometheus metrics go (cotrain_actor_*: fragments, env steps and weight
-  // updates so far, sessions, connected, sampling steps/s, the learner in use); nullptr = none.
-  MetricsRegistry* metrics = nullptr;
+  // Where the actor's Prometheus metrics go (cotrain_actor_*, docs/metrics.md: fragments, env
+  // steps and weight updates so far, sessions, connected, the sampling time per fragment, the
+  // learner in use); nullptr = none. Not owned; outlives RunActor.
+  prometheus::Registry* metrics = nullptr;
 };
 
 // Process exit codes.

@@ -144,17 +144,22 @@ int Main(int argc, char** argv) {
     }
   }
   cotrain::ConfigureComputeThreads(threads);
-  cotrain::MetricsRegistry metrics;
-  std::unique_ptr<cotrain::MetricsHttpServer> metrics_server;
+  std::shared_ptr<prometheus::Registry> metrics;
+  std::unique_ptr<cotrain::MetricsServer> metrics_server;
   if (!metrics_addr.empty()) {
-    cotrain::Result<std::unique_ptr<cotrain::MetricsHttpServer>> m =
-        cotrain::MetricsHttpServer::Start(metrics_addr, &metrics);
+    metrics = std::make_shared<prometheus::Registry>();
+    cotrain::AddInfoMetric(*metrics, "cotrain_actor_info",
+                           "Always 1; the labels describe this actor process: its name (as the "
+                           "learner logs it) and the cotrain version.",
+                           {{"name", o.name}, {"version", cotrain::CotrainVersion()}});
+    cotrain::Result<std::unique_ptr<cotrain::MetricsServer>> m =
+        cotrain::MetricsServer::Start(metrics_addr, {metrics});
     if (!m.ok()) {
       return cotrain::ErrorExit(kProgram, "--metrics-addr: " + m.status().message(),
                                 m.status().code() == cotrain::StatusCode::kInvalidArgument ? 2 : 1);
     }
     metrics_server = std::move(*m);
-    o.metrics = &metrics;
+    o.metrics = metrics.get();
     spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
                  metrics_addr, metrics_server->port());
   }

@@ -1,462 +1,308 @@
 #include "common/util/metrics_exporter.h"
 
+#include <CivetServer.h>
 #include <arpa/inet.h>
-#include <fcntl.h>
+#include <dlfcn.h>
 #include <netinet/in.h>
-#include <poll.h>
+#include <prometheus/exposer.h>
+#include <prometheus/text_serializer.h>
+#include <pthread.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
-#include <charconv>
+#include <atomic>
+#include <chrono>
 #include <cmath>
-#include <cstring>
-#include <string_view>
-#include <system_error>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
 
-#include "common/util/check.h"
 #include "common/util/host_port.h"
+
+#ifndef COTRAIN_VERSION
+#define COTRAIN_VERSION "unknown"
+#endif
+
+// civetweb (Debian's 1.15) creates its threads with a 100 KiB stack, compiled in (no option), and
+// glibc refuses a thread stack smaller than the process's static TLS: with LibTorch, OpenBLAS and
+// glog loaded that is ~105 KiB, and every pthread_create of civetweb fails with EINVAL ("Cannot
+// create threads"). This definition interposes on glibc's for the whole process (the binaries that
+// link this file): a stack size asked for below kMinThreadStackBytes is raised to it; larger sizes
+// pass unchanged to glibc's.
+namespace {
+constexpr size_t kMinThreadStackBytes = 512 * 1024;
+}  // namespace
+
+extern "C" int pthread_attr_setstacksize(pthread_attr_t* attr, size_t size) noexcept {
+  using Fn = int (*)(pthread_attr_t*, size_t);
+  static const Fn glibc = reinterpret_cast<Fn>(dlsym(RTLD_NEXT, "pthread_attr_setstacksize"));
+  return glibc(attr, std::max(size, kMinThreadStackBytes));
+}
 
 namespace cotrain {
 namespace {
 
-constexpr int kListenBacklog = 16;
-constexpr size_t kReadChunkBytes = 4096;
-// After a response, the unread rest of a request is drained (so close() sends FIN, not a reset
-// that could destroy the response in flight) for at most this long and this many bytes.
-constexpr std::chrono::milliseconds kDrainTimeout{200};
-constexpr size_t kMaxDrainBytes = 64 * 1024;
-constexpr const char* kMetricsContentType = "text/plain; version=0.0.4; charset=utf-8";
+// civetweb says why it could not start only through its log callback: while a server starts
+// (serialised by g_start_mu), its messages are collected here; at other times they are dropped
+// (civetweb's default: no error log file, nothing printed).
+std::mutex g_start_mu;
+std::mutex g_sink_mu;
+std::string* g_sink = nullptr;  // guarded by g_sink_mu
 
-bool IsMetricName(const std::string& s) {
-  if (s.empty()) return false;
-  for (size_t i = 0; i < s.size(); ++i) {
-    const char c = s[i];
-    const bool alpha = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '_' || c == ':';
-    const bool digit = c >= '0' && c <= '9';
-    if (!alpha && !(digit && i > 0)) return false;
+int LogMessage(const mg_connection* /*conn*/, const char* message) {
+  std::lock_guard<std::mutex> lock(g_sink_mu);
+  if (g_sink != nullptr && message != nullptr) {
+    if (!g_sink->empty()) *g_sink += "; ";
+    *g_sink += message;
   }
-  return true;
+  return 1;  // handled: civetweb writes nothing itself
 }
 
-bool IsLabelName(const std::string& s) {
-  if (s.empty()) return false;
-  for (size_t i = 0; i < s.size(); ++i) {
-    const char c = s[i];
-    const bool alpha = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '_';
-    const bool digit = c >= '0' && c <= '9';
-    if (!alpha && !(digit && i > 0)) return false;
-  }
-  return true;
+// The most telling line of civetweb's start-up messages ("cannot bind to ...: 98 (Address
+// already in use)"), or all of them.
+std::string StartError(const std::string& messages, const std::string& fallback) {
+  const size_t bind = messages.find("cannot bind");
+  if (bind != std::string::npos) return messages.substr(bind, messages.find("; ", bind) - bind);
+  return messages.empty() ? fallback : messages;
 }
 
-void AppendEscapedLabelValue(const std::string& v, std::string* out) {
-  for (const char c : v) {
-    if (c == '\\') {
-      *out += "\\\\";
-    } else if (c == '"') {
-      *out += "\\\"";
-    } else if (c == '\n') {
-      *out += "\\n";
-    } else {
-      *out += c;
-    }
-  }
+std::string ReadFile(const char* path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
 }
 
-void AppendEscapedHelp(const std::string& v, std::string* out) {
-  for (const char c : v) {
-    if (c == '\\') {
-      *out += "\\\\";
-    } else if (c == '\n') {
-      *out += "\\n";
-    } else {
-      *out += c;
-    }
-  }
-}
-
-// `{a="x",b="y"}` with the pairs in the given order; empty for no labels.
-std::string LabelsText(const std::vector<const std::pair<std::string, std::string>*>& pairs) {
-  if (pairs.empty()) return "";
-  std::string out = "{";
-  for (size_t i = 0; i < pairs.size(); ++i) {
-    if (i > 0) out += ',';
-    out += pairs[i]->first;
-    out += "=\"";
-    AppendEscapedLabelValue(pairs[i]->second, &out);
-    out += '"';
-  }
-  out += '}';
+// /proc/self/stat fields after the command name (which may contain spaces and parentheses):
+// field 3 (state) is fields[0].
+std::vector<std::string> StatFields() {
+  const std::string stat = ReadFile("/proc/self/stat");
+  const size_t paren = stat.rfind(')');
+  std::vector<std::string> out;
+  if (paren == std::string::npos) return out;
+  std::istringstream in(stat.substr(paren + 1));
+  for (std::string f; in >> f;) out.push_back(f);
   return out;
 }
 
-void AppendValue(double v, std::string* out) {
-  if (std::isnan(v)) {
-    *out += "NaN";
-  } else if (std::isinf(v)) {
-    *out += v > 0 ? "+Inf" : "-Inf";
-  } else {
-    char buf[64];
-    const auto r = std::to_chars(buf, buf + sizeof(buf), v);  // shortest round-trip form
-    out->append(buf, r.ptr);
+// Boot time from /proc/stat ("btime SECONDS"), or -1.
+double BootTimeSeconds() {
+  std::istringstream in(ReadFile("/proc/stat"));
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("btime ", 0) == 0) return std::stod(line.substr(6));
   }
+  return -1;
 }
 
-[[noreturn]] void BadName(const char* what, const std::string& name, const std::string& metric) {
-  ::cotrain::internal::CheckFail(__FILE__, __LINE__,
-                                 std::string(what) + " \"" + name + "\"" +
-                                     (metric.empty() ? "" : " (metric \"" + metric + "\")"));
-}
-
-const char* TypeName(bool counter) { return counter ? "counter" : "gauge"; }
-
-// "call: strerror(errno)", errno read first.
-std::string Errno(const char* call) {
-  const int e = errno;
-  return std::string(call) + ": " + std::strerror(e);
-}
-
-void CloseFd(int fd) {
-  if (fd >= 0) ::close(fd);
-}
-
-// The end of the request header: the index just past its first empty line ("\r\n\r\n" or a bare
-// "\n\n"), or npos while it is incomplete.
-size_t HeaderEnd(const std::string& s) {
-  for (size_t i = s.find('\n'); i != std::string::npos; i = s.find('\n', i + 1)) {
-    if (i + 1 < s.size() && s[i + 1] == '\n') return i + 2;
-    if (i + 2 < s.size() && s[i + 1] == '\r' && s[i + 2] == '\n') return i + 3;
+class ProcessCollector : public prometheus::Collectable {
+ public:
+  std::vector<prometheus::MetricFamily> Collect() const override {
+    using prometheus::MetricType;
+    std::vector<prometheus::MetricFamily> out;
+    const std::vector<std::string> f = StatFields();
+    const double ticks = static_cast<double>(sysconf(_SC_CLK_TCK));
+    const double page = static_cast<double>(sysconf(_SC_PAGESIZE));
+    // proc(5) numbering: utime 14, stime 15, num_threads 20, starttime 22, vsize 23, rss 24;
+    // field k is f[k - 3].
+    const auto field = [&](int k) { return std::stod(f[static_cast<size_t>(k - 3)]); };
+    if (f.size() >= 22 && ticks > 0) {
+      AddSample(&AddFamily(&out, "process_cpu_seconds_total",
+                           "Total user and system CPU time spent in seconds.", MetricType::Counter),
+                (field(14) + field(15)) / ticks);
+      AddSample(&AddFamily(&out, "process_resident_memory_bytes", "Resident memory size in bytes.",
+                           MetricType::Gauge),
+                field(24) * page);
+      AddSample(&AddFamily(&out, "process_virtual_memory_bytes", "Virtual memory size in bytes.",
+                           MetricType::Gauge),
+                field(23));
+      if (const double boot = BootTimeSeconds(); boot > 0) {
+        AddSample(
+            &AddFamily(&out, "process_start_time_seconds",
+                       "Start time of the process since unix epoch in seconds.", MetricType::Gauge),
+            boot + field(22) / ticks);
+      }
+      AddSample(&AddFamily(&out, "process_threads", "Number of OS threads in the process.",
+                           MetricType::Gauge),
+                field(20));
+    }
+    std::error_code ec;
+    double fds = 0;
+    for (std::filesystem::directory_iterator it("/proc/self/fd", ec), end; !ec && it != end;
+         it.increment(ec)) {
+      ++fds;
+    }
+    if (!ec) {
+      AddSample(&AddFamily(&out, "process_open_fds", "Number of open file descriptors.",
+                           MetricType::Gauge),
+                fds);
+    }
+    rlimit lim{};
+    if (getrlimit(RLIMIT_NOFILE, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY) {
+      AddSample(&AddFamily(&out, "process_max_fds", "Maximum number of open file descriptors.",
+                           MetricType::Gauge),
+                static_cast<double>(lim.rlim_cur));
+    }
+    return out;
   }
-  return std::string::npos;
-}
-
-std::string Response(int code, const char* reason, const char* content_type,
-                     const std::string& body, const char* extra_header = "") {
-  std::string out = "HTTP/1.1 " + std::to_string(code) + " " + reason + "\r\n";
-  out += "Content-Type: ";
-  out += content_type;
-  out += "\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
-  out += extra_header;
-  out += "Connection: close\r\n\r\n";
-  out += body;
-  return out;
-}
-
-std::string PlainResponse(int code, const char* reason, const char* extra_header = "") {
-  return Response(code, reason, "text/plain; charset=utf-8", std::string(reason) + "\n",
-                  extra_header);
-}
-
-bool IsTokenChar(char c) { return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || c == '-'; }
-
-// The response to a complete request header `header` (request line first).
-std::string Respond(const std::string& header, const MetricsRegistry& registry) {
-  std::string_view line(header);
-  line = line.substr(0, line.find('\n'));
-  if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-  // METHOD SP request-target SP HTTP-version, single spaces.
-  const size_t sp1 = line.find(' ');
-  const size_t sp2 = sp1 == std::string_view::npos ? sp1 : line.find(' ', sp1 + 1);
-  if (sp2 == std::string_view::npos || line.find(' ', sp2 + 1) != std::string_view::npos) {
-    return PlainResponse(400, "Bad Request");
-  }
-  const std::string_view method = line.substr(0, sp1);
-  const std::string_view target = line.substr(sp1 + 1, sp2 - sp1 - 1);
-  const std::string_view version = line.substr(sp2 + 1);
-  if (method.empty() || !std::all_of(method.begin(), method.end(), IsTokenChar) || target.empty() ||
-      target[0] != '/' || version.substr(0, 7) != "HTTP/1.") {
-    return PlainResponse(400, "Bad Request");
-  }
-  if (method == "HEAD") {  // the same response as to any method but GET, without its body
-    std::string r = PlainResponse(405, "Method Not Allowed", "Allow: GET\r\n");
-    r.resize(r.find("\r\n\r\n") + 4);
-    return r;
-  }
-  if (method != "GET") return PlainResponse(405, "Method Not Allowed", "Allow: GET\r\n");
-  if (target.substr(0, target.find('?')) != "/metrics") return PlainResponse(404, "Not Found");
-  return Response(200, "OK", kMetricsContentType, registry.Render());
-}
-
-// HOST:PORT by the rule of every address flag (common/util/host_port.h): IPv4, [IPv6], a host
-// name (resolved here), or an empty host for all interfaces.
-Result<SocketAddress> ParseAddress(const std::string& addr) {
-  Result<HostPort> hp = ParseHostPort(addr, "metrics address");
-  if (!hp.ok()) return hp.status();
-  return ResolveForBind(*hp, addr, "metrics address");
-}
+};
 
 }  // namespace
 
-// ---------------------------------------------------------------------------------------------
-// MetricsRegistry
+const char* CotrainVersion() { return COTRAIN_VERSION; }
 
-void MetricsRegistry::SetGauge(const std::string& name, const std::string& help, double value,
-                               const Labels& labels) {
-  Set(Type::kGauge, name, help, value, labels);
+void SetCounterTotal(prometheus::Counter& counter, double total) {
+  const double now = counter.Value();
+  if (total > now) counter.Increment(total - now);  // false for NaN
 }
 
-void MetricsRegistry::SetCounter(const std::string& name, const std::string& help, double total,
-                                 const Labels& labels) {
-  Set(Type::kCounter, name, help, total, labels);
+void AddInfoMetric(prometheus::Registry& registry, const std::string& name, const std::string& help,
+                   const std::map<std::string, std::string>& labels) {
+  prometheus::BuildGauge().Name(name).Help(help).Register(registry).Add(labels).Set(1);
 }
 
-void MetricsRegistry::Set(Type type, const std::string& name, const std::string& help, double value,
-                          const Labels& labels) {
-  // The canonical key of the label set: its pairs sorted by name (names are unique).
-  std::vector<const std::pair<std::string, std::string>*> sorted;
-  sorted.reserve(labels.size());
-  for (const auto& l : labels) {
-    if (!IsLabelName(l.first)) BadName("invalid metric label name", l.first, name);
-    sorted.push_back(&l);
-  }
-  std::sort(sorted.begin(), sorted.end(),
-            [](const auto* a, const auto* b) { return a->first < b->first; });
-  for (size_t i = 1; i < sorted.size(); ++i) {
-    if (sorted[i]->first == sorted[i - 1]->first) {
-      BadName("repeated metric label name", sorted[i]->first, name);
-    }
-  }
-  std::string key = LabelsText(sorted);
+const prometheus::Histogram::BucketBoundaries& DurationBucketsSeconds() {
+  static const prometheus::Histogram::BucketBoundaries b = {
+      0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 25, 50, 100};
+  return b;
+}
 
+prometheus::MetricFamily& AddFamily(std::vector<prometheus::MetricFamily>* families,
+                                    const std::string& name, const std::string& help,
+                                    prometheus::MetricType type) {
+  prometheus::MetricFamily f;
+  f.name = name;
+  f.help = help;
+  f.type = type;
+  families->push_back(std::move(f));
+  return families->back();
+}
+
+void AddSample(prometheus::MetricFamily* family, double value,
+               const std::map<std::string, std::string>& labels) {
+  prometheus::ClientMetric m;
+  for (const auto& [k, v] : labels) m.label.push_back({k, v});
+  switch (family->type) {
+    case prometheus::MetricType::Counter:
+      m.counter.value = value;
+      break;
+    case prometheus::MetricType::Gauge:
+      m.gauge.value = value;
+      break;
+    default:
+      m.untyped.value = value;
+      break;
+  }
+  family->metric.push_back(std::move(m));
+}
+
+std::vector<prometheus::MetricFamily> CallbackCollector::Collect() const {
   std::lock_guard<std::mutex> lock(mu_);
-  auto it = by_name_.find(name);
-  if (it == by_name_.end()) {
-    if (!IsMetricName(name)) BadName("invalid metric name", name, "");
-    it = by_name_.emplace(name, families_.size()).first;
-    Family f;
-    f.name = name;
-    f.help = help;
-    f.type = type;
-    families_.push_back(std::move(f));
-  }
-  Family& f = families_[it->second];
-  if (f.type != type) {
-    ::cotrain::internal::CheckFail(__FILE__, __LINE__,
-                                   "metric \"" + name + "\" is a " +
-                                       TypeName(f.type == Type::kCounter) + ", not a " +
-                                       TypeName(type == Type::kCounter));
-  }
-  const auto s = f.by_labels.find(key);
-  if (s == f.by_labels.end()) {
-    std::vector<const std::pair<std::string, std::string>*> given;
-    given.reserve(labels.size());
-    for (const auto& l : labels) given.push_back(&l);
-    f.by_labels.emplace(std::move(key), f.series.size());
-    f.series.push_back({LabelsText(given), value});
-    return;
-  }
-  Series& series = f.series[s->second];
-  if (type == Type::kCounter && value < series.value) return;  // totals never go back
-  series.value = value;
-}
-
-std::string MetricsRegistry::Render() const {
-  std::lock_guard<std::mutex> lock(mu_);
-  std::string out;
-  for (const Family& f : families_) {
-    out += "# HELP ";
-    out += f.name;
-    out += ' ';
-    AppendEscapedHelp(f.help, &out);
-    out += "\n# TYPE ";
-    out += f.name;
-    out += ' ';
-    out += TypeName(f.type == Type::kCounter);
-    out += '\n';
-    for (const Series& s : f.series) {
-      out += f.name;
-      out += s.labels_text;
-      out += ' ';
-      AppendValue(s.value, &out);
-      out += '\n';
-    }
-  }
+  std::vector<prometheus::MetricFamily> out;
+  collect_(&out);
   return out;
 }
 
-// ---------------------------------------------------------------------------------------------
-// MetricsHttpServer
-
-Result<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
-    const std::string& addr, const MetricsRegistry* registry, MetricsHttpServerOptions options) {
-  COTRAIN_CHECK(registry != nullptr);
-  Result<SocketAddress> parsed = ParseAddress(addr);
-  if (!parsed.ok()) return parsed.status();
-  const auto fail = [&](const std::string& what) {
-    return Unavailable("metrics address '" + addr + "': " + what);
-  };
-
-  const int fd =
-      ::socket(parsed->v6 ? AF_INET6 : AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-  if (fd < 0) return fail(Errno("socket"));
-  const int one = 1;
-  if (::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one)) != 0) {
-    const Status st = fail(Errno("setsockopt(SO_REUSEADDR)"));
-    CloseFd(fd);
-    return st;
-  }
-  const int bound =
-      parsed->v6
-          ? ::bind(fd, reinterpret_cast<const sockaddr*>(&parsed->v6addr), sizeof(parsed->v6addr))
-          : ::bind(fd, reinterpret_cast<const sockaddr*>(&parsed->v4), sizeof(parsed->v4));
-  if (bound != 0) {
-    const Status st = fail(Errno("bind"));
-    CloseFd(fd);
-    return st;
-  }
-  if (::listen(fd, kListenBacklog) != 0) {
-    const Status st = fail(Errno("listen"));
-    CloseFd(fd);
-    return st;
-  }
-  sockaddr_storage local{};
-  socklen_t len = sizeof(local);
-  if (::getsockname(fd, reinterpret_cast<sockaddr*>(&local), &len) != 0) {
-    const Status st = fail(Errno("getsockname"));
-    CloseFd(fd);
-    return st;
-  }
-  const int port =
-      ntohs(local.ss_family == AF_INET6 ? reinterpret_cast<const sockaddr_in6*>(&local)->sin6_port
-                                        : reinterpret_cast<const sockaddr_in*>(&local)->sin_port);
-  int wake[2];
-  if (::pipe2(wake, O_CLOEXEC | O_NONBLOCK) != 0) {
-    const Status st = fail(Errno("pipe"));
-    CloseFd(fd);
-    return st;
-  }
-  std::unique_ptr<MetricsHttpServer> server(
-      new MetricsHttpServer(fd, wake[0], wake[1], port, registry, options));
-  server->thread_ = std::thread([s = server.get()] { s->Run(); });
-  return server;
+std::shared_ptr<prometheus::Collectable> MakeProcessCollector() {
+  return std::make_shared<ProcessCollector>();
 }
 
-MetricsHttpServer::MetricsHttpServer(int listen_fd, int wake_read_fd, int wake_write_fd, int port,
-                                     const MetricsRegistry* registry,
-                                     MetricsHttpServerOptions options)
-    : listen_fd_(listen_fd),
-      wake_read_fd_(wake_read_fd),
-      wake_write_fd_(wake_write_fd),
+std::string ExpositionText(
+    const std::vector<std::shared_ptr<prometheus::Collectable>>& collectables) {
+  std::vector<prometheus::MetricFamily> all;
+  for (const auto& c : collectables) {
+    std::vector<prometheus::MetricFamily> f = c->Collect();
+    all.insert(all.end(), std::make_move_iterator(f.begin()), std::make_move_iterator(f.end()));
+  }
+  return prometheus::TextSerializer().Serialize(all);
+}
+
+Result<std::unique_ptr<MetricsServer>> MetricsServer::Start(
+    const std::string& addr, std::vector<std::shared_ptr<prometheus::Collectable>> collectables) {
+  const std::string what = "metrics address";
+  Result<HostPort> hp = ParseHostPort(addr, what);
+  if (!hp.ok()) return hp.status();
+  if (hp->v6) {
+    return InvalidArgument(what + " '" + addr +
+                           "': IPv6 is not supported (Debian's civetweb is built without it); "
+                           "give an IPv4 address or a host name");
+  }
+  Result<SocketAddress> sa = ResolveForBind(*hp, addr, what);
+  if (!sa.ok()) return sa.status();
+  if (sa->v6) {
+    return InvalidArgument(what + " '" + addr + "': host '" + hp->host +
+                           "' has no IPv4 address (the metrics server has no IPv6)");
+  }
+  char ip[INET_ADDRSTRLEN] = {0};
+  inet_ntop(AF_INET, &sa->v4.sin_addr, ip, sizeof(ip));
+  const std::string listen = std::string(ip) + ":" + std::to_string(hp->port);
+
+  CivetCallbacks callbacks;
+  callbacks.log_message = LogMessage;
+  std::unique_ptr<prometheus::Exposer> exposer;
+  std::string messages;
+  {
+    std::lock_guard<std::mutex> start(g_start_mu);
+    {
+      std::lock_guard<std::mutex> lock(g_sink_mu);
+      g_sink = &messages;
+    }
+    std::string failure;
+    try {
+      exposer = std::make_unique<prometheus::Exposer>(
+          std::vector<std::string>{"listening_ports", listen, "num_threads", "2",
+                                   "request_timeout_ms", "5000"},
+          &callbacks);
+    } catch (const std::exception& e) {
+      failure = e.what();
+    }
+    std::lock_guard<std::mutex> lock(g_sink_mu);
+    g_sink = nullptr;
+    if (!exposer) {
+      return Unavailable(what + " '" + addr + "': " + StartError(messages, failure));
+    }
+  }
+  const std::vector<int> ports = exposer->GetListeningPorts();
+  if (ports.empty()) return Unavailable(what + " '" + addr + "': no listening port");
+  collectables.push_back(MakeProcessCollector());
+  for (const auto& c : collectables) exposer->RegisterCollectable(c);
+  const std::string wake_ip = sa->v4.sin_addr.s_addr == htonl(INADDR_ANY) ? "127.0.0.1" : ip;
+  return std::unique_ptr<MetricsServer>(
+      new MetricsServer(std::move(exposer), wake_ip, ports[0], std::move(collectables)));
+}
+
+MetricsServer::MetricsServer(std::unique_ptr<prometheus::Exposer> exposer, std::string wake_ip,
+                             int port,
+                             std::vector<std::shared_ptr<prometheus::Collectable>> collectables)
+    : exposer_(std::move(exposer)),
+      wake_ip_(std::move(wake_ip)),
       port_(port),
-      registry_(registry),
-      options_(options) {}
+      collectables_(std::move(collectables)) {}
 
-MetricsHttpServer::~MetricsHttpServer() {
-  Stop();
-  CloseFd(listen_fd_);
-  CloseFd(wake_read_fd_);
-  CloseFd(wake_write_fd_);
-}
-
-void MetricsHttpServer::Stop() {
-  std::lock_guard<std::mutex> lock(stop_mu_);
-  if (stopped_) return;
-  stopped_ = true;
-  const char byte = 1;
-  // The pipe stays readable from now on: every later wait of the thread returns kStopped.
-  while (::write(wake_write_fd_, &byte, 1) < 0 && errno == EINTR) {
-  }
-  if (thread_.joinable()) thread_.join();
-  // No more connections: refuse them rather than leave them waiting in the backlog.
-  ::shutdown(listen_fd_, SHUT_RDWR);
-}
-
-MetricsHttpServer::Wait MetricsHttpServer::WaitFor(
-    int fd, short events, std::chrono::steady_clock::time_point deadline) const {
-  while (true) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-        deadline - std::chrono::steady_clock::now());
-    if (left.count() <= 0) return Wait::kTimeout;
-    pollfd fds[2] = {{wake_read_fd_, POLLIN, 0}, {fd, events, 0}};
-    // +1 ms: poll rounds down, and the deadline check above decides.
-    const int n = ::poll(fds, 2, static_cast<int>(std::min<int64_t>(left.count() + 1, 1000)));
-    if (n < 0 && errno != EINTR) return Wait::kTimeout;
-    if (n <= 0) continue;
-    if (fds[0].revents != 0) return Wait::kStopped;
-    if (fds[1].revents != 0) return Wait::kReady;  // also POLLERR/POLLHUP: the next call says
-  }
-}
-
-bool MetricsHttpServer::SendAll(int fd, const std::string& data,
-                                std::chrono::steady_clock::time_point deadline) const {
-  size_t sent = 0;
-  while (sent < data.size()) {
-    const ssize_t n = ::send(fd, data.data() + sent, data.size() - sent, MSG_NOSIGNAL);
-    if (n > 0) {
-      sent += static_cast<size_t>(n);
-    } else if (n < 0 && errno == EINTR) {
-      continue;
-    } else if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
-      if (WaitFor(fd, POLLOUT, deadline) != Wait::kReady) return false;
-    } else {
-      return false;  // EPIPE, ECONNRESET, ...
-    }
-  }
-  return true;
-}
-
-void MetricsHttpServer::Run() {
-  while (true) {
-    pollfd fds[2] = {{wake_read_fd_, POLLIN, 0}, {listen_fd_, POLLIN, 0}};
-    const int n = ::poll(fds, 2, 1000);
-    if (n < 0 && errno != EINTR) {
-      // Not expected (EFAULT, ENOMEM): do not spin.
-      ::poll(fds, 1, 100);
-    }
-    if (n <= 0) continue;
-    if (fds[0].revents != 0) return;
-    if (fds[1].revents == 0) continue;
-    const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
-    if (fd < 0) {
-      if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR && errno != ECONNABORTED) {
-        ::poll(fds, 1, 100);  // EMFILE and the like: back off instead of spinning
+MetricsServer::~MetricsServer() {
+  // civetweb's master thread sees its stop flag only between polls of the listening socket, which
+  // wait up to 2 s: while the Exposer stops, connections to the port end each poll at once.
+  std::atomic<bool> stopped{false};
+  std::thread waker([&] {
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<uint16_t>(port_));
+    inet_pton(AF_INET, wake_ip_.c_str(), &a.sin_addr);
+    while (!stopped.load()) {
+      const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+      if (fd >= 0) {
+        ::connect(fd, reinterpret_cast<const sockaddr*>(&a), sizeof(a));
+        ::close(fd);
       }
-      continue;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
-    connections_accepted_.fetch_add(1);
-    Serve(fd);
-    ::close(fd);
-  }
-}
-
-void MetricsHttpServer::Serve(int fd) {
-  const auto header_deadline = std::chrono::steady_clock::now() + options_.header_timeout;
-  std::string request;
-  char buf[kReadChunkBytes];
-  size_t end = std::string::npos;
-  while (true) {
-    end = HeaderEnd(request);
-    if (end != std::string::npos) break;
-    if (request.size() > options_.max_header_bytes) break;
-    if (WaitFor(fd, POLLIN, header_deadline) != Wait::kReady) return;
-    const ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
-    if (n == 0) return;  // the peer closed before a whole header
-    if (n < 0) {
-      if (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK) continue;
-      return;
-    }
-    request.append(buf, static_cast<size_t>(n));
-  }
-  const std::string response = (end == std::string::npos || end > options_.max_header_bytes)
-                                   ? PlainResponse(400, "Bad Request")
-                                   : Respond(request.substr(0, end), *registry_);
-  if (!SendAll(fd, response, std::chrono::steady_clock::now() + options_.write_timeout)) return;
-  // Done writing; read what the client still sends (a body, the rest of an oversize header)
-  // until it closes, so that close() does not reset the connection under the response.
-  ::shutdown(fd, SHUT_WR);
-  const auto drain_deadline = std::chrono::steady_clock::now() + kDrainTimeout;
-  size_t drained = 0;
-  while (drained < kMaxDrainBytes && WaitFor(fd, POLLIN, drain_deadline) == Wait::kReady) {
-    const ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
-    if (n == 0) return;
-    if (n < 0) {
-      if (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK) continue;
-      return;
-    }
-    drained += static_cast<size_t>(n);
-  }
+  });
+  exposer_.reset();
+  stopped = true;
+  waker.join();
 }
 
 }  // namespace cotrain

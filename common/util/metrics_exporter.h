@@ -1,149 +1,123 @@
-// Metrics for a Prometheus scraper without a client library: a registry of gauges and counters
-// rendered in the text exposition format 0.0.4, and a tiny HTTP/1.1 server that serves it on
-// GET /metrics. Standard library and POSIX only.
+// Prometheus metrics through Debian's prometheus-cpp 1.0.1 (core + pull): the metric types,
+// registry and text exposition are prometheus-cpp's; this file adds what every cotrain process
+// needs around them: one HOST:PORT rule for the server (common/util/host_port.h) with one-line
+// errors, the process metrics Prometheus's client libraries export (prometheus-cpp 1.0.1 has no
+// process collector), counters set from running totals, info metrics, metrics computed at scrape
+// time, and the duration buckets of every histogram. The metric reference is docs/metrics.md.
 #pragma once
 
-#include <atomic>
-#include <chrono>
-#include <cstdint>
+#include <prometheus/client_metric.h>
+#include <prometheus/collectable.h>
+#include <prometheus/counter.h>
+#include <prometheus/family.h>
+#include <prometheus/gauge.h>
+#include <prometheus/histogram.h>
+#include <prometheus/metric_family.h>
+#include <prometheus/registry.h>
+
+#include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
-#include <thread>
-#include <unordered_map>
-#include <utility>
 #include <vector>
 
 #include "common/util/status.h"
 
+namespace prometheus {
+class Exposer;
+}  // namespace prometheus
+
 namespace cotrain {
 
-// Metric values set by the owning threads, rendered in the Prometheus text exposition format
-// 0.0.4. Thread-safe (one mutex). Names must match [a-zA-Z_:][a-zA-Z0-9_:]* and label names
-// [a-zA-Z_][a-zA-Z0-9_]*; a bad name, or a label name repeated within one label set, is a
-// programming error: CHECK-fail (common/util/check.h) naming it.
-//
-// A series is identified by its name and its set of label pairs regardless of their order
-// ({a="1",b="2"} and {b="2",a="1"} are the same series); it is rendered with the labels in the
-// order of the call that first set it.
-class MetricsRegistry {
+// The project's version ("0.1.0", CMake's PROJECT_VERSION), the `version` label of the info
+// metrics.
+const char* CotrainVersion();
+
+// Raises `counter` to `total`, a running total kept by the caller (prometheus-cpp counters only
+// count up). A total below the counter's value (or NaN) leaves it as it is: a counter never goes
+// back.
+void SetCounterTotal(prometheus::Counter& counter, double total);
+
+// Registers the gauge `name` (by convention `..._info`) with one series of value 1 whose labels
+// carry the facts (rank, world size, version, ...), the pattern of Prometheus's `*_build_info`.
+void AddInfoMetric(prometheus::Registry& registry, const std::string& name, const std::string& help,
+                   const std::map<std::string, std::string>& labels);
+
+// Bucket upper bounds of every duration histogram, s: 1 ms to 100 s in 1-2.5-5 steps (+Inf is
+// implicit).
+const prometheus::Histogram::BucketBoundaries& DurationBucketsSeconds();
+
+// Building scrape-time metric families (for Collect() implementations).
+prometheus::MetricFamily& AddFamily(std::vector<prometheus::MetricFamily>* families,
+                                    const std::string& name, const std::string& help,
+                                    prometheus::MetricType type);
+// One sample of a gauge or counter family (the value goes to the field of the family's type).
+void AddSample(prometheus::MetricFamily* family, double value,
+               const std::map<std::string, std::string>& labels = {});
+
+// Metrics computed on every scrape by `collect`, which appends families to its argument (with
+// AddFamily/AddSample). `collect` runs on the server's threads, one scrape at a time; what it reads
+// must outlive the MetricsServer it is given to.
+class CallbackCollector : public prometheus::Collectable {
  public:
-  using Labels = std::vector<std::pair<std::string, std::string>>;  // rendered in the given order
-
-  // Sets a gauge. `help` is registered the first time a name is seen (later help text is
-  // ignored); the type of a name never changes (a name first used as a counter and then as a
-  // gauge is a CHECK failure naming it).
-  void SetGauge(const std::string& name, const std::string& help, double value,
-                const Labels& labels = {});
-  // Sets a counter to `total` (a monotonically non-decreasing total kept by the caller); a
-  // decrease is ignored (the previous value stays) — callers pass totals, not increments. A NaN
-  // total compares as no decrease and is stored.
-  void SetCounter(const std::string& name, const std::string& help, double total,
-                  const Labels& labels = {});
-
-  // The whole exposition: per name, "# HELP name help\n# TYPE name gauge|counter\n" then one
-  // line per label set "name{a=\"x\",b=\"y\"} value\n" (no braces without labels). Names in
-  // first-registration order, label sets in first-set order. Label values are escaped (\\, \",
-  // \n) and help is escaped (\\, \n). Values: NaN as "NaN", +-inf as "+Inf"/"-Inf", others in the
-  // shortest form that round-trips (std::to_chars). Empty when nothing was set.
-  std::string Render() const;
+  using Fill = std::function<void(std::vector<prometheus::MetricFamily>*)>;
+  explicit CallbackCollector(Fill collect) : collect_(std::move(collect)) {}
+  std::vector<prometheus::MetricFamily> Collect() const override;
 
  private:
-  enum class Type { kGauge, kCounter };
-  struct Series {
-    std::string labels_text;  // `{a="x",b="y"}` in first-set order, or empty
-    double value = 0.0;
-  };
-  struct Family {
-    std::string name;
-    std::string help;
-    Type type = Type::kGauge;
-    std::vector<Series> series;                         // first-set order
-    std::unordered_map<std::string, size_t> by_labels;  // canonical label key -> series index
-  };
-
-  void Set(Type type, const std::string& name, const std::string& help, double value,
-           const Labels& labels);
-
-  mutable std::mutex mu_;
-  std::vector<Family> families_;                     // first-registration order; guarded by mu_
-  std::unordered_map<std::string, size_t> by_name_;  // name -> index in families_; guarded by mu_
+  mutable std::mutex mu_;  // one scrape at a time
+  Fill collect_;
 };
 
-// Options of MetricsHttpServer::Start.
-struct MetricsHttpServerOptions {
-  // A connection whose request header is not complete this long after it was accepted is
-  // closed without a response, so a silent client holds up the next one at most this long.
-  std::chrono::milliseconds header_timeout{5000};
-  // A response not fully written this long after the header was read is abandoned.
-  std::chrono::milliseconds write_timeout{5000};
-  // A request header (request line, fields and the blank line) longer than this many bytes is
-  // answered with 400.
-  size_t max_header_bytes = 8192;
-};
+// The standard process metrics of Prometheus's client libraries, read from /proc/self on every
+// scrape: process_cpu_seconds_total (user + system CPU time, s; counter),
+// process_resident_memory_bytes, process_virtual_memory_bytes, process_start_time_seconds (Unix
+// time, s), process_open_fds, process_max_fds and process_threads (gauges). A figure that cannot
+// be read is left out.
+std::shared_ptr<prometheus::Collectable> MakeProcessCollector();
 
-// A tiny HTTP/1.1 server on one background thread (POSIX sockets; poll on a wake-up pipe, so
-// Stop() is prompt even while a client is connected):
-//   GET /metrics          -> 200, Content-Type "text/plain; version=0.0.4; charset=utf-8",
-//                            body = registry->Render()
-//   GET of any other path -> 404 (a query string is ignored: GET /metrics?x=1 is a scrape)
-//   other methods         -> 405 with "Allow: GET" (to HEAD without the body)
-//   a malformed request line or a header over max_header_bytes -> 400; no complete header within
-//   header_timeout, or the peer closing early -> the connection closed without a response.
-// Every response has Content-Length and "Connection: close"; one request per connection, one
-// connection at a time (others wait in the listen backlog). A header ends at the first empty line
-// ("\r\n\r\n", or a bare "\n\n"). Writes use MSG_NOSIGNAL: a client going away never raises
-// SIGPIPE.
-class MetricsHttpServer {
+// The exposition text (format 0.0.4) of `collectables`, in order; for tests and diagnostics.
+std::string ExpositionText(
+    const std::vector<std::shared_ptr<prometheus::Collectable>>& collectables);
+
+// prometheus-cpp's Exposer (civetweb) serving GET /metrics: plaintext HTTP, no token, two worker
+// threads, 200 with "Content-Type: text/plain; charset=utf-8" (gzip when asked for), 404 for
+// other paths and methods. The body is every collectable given to Start, the process metrics
+// (MakeProcessCollector) and prometheus-cpp's own exposer_* metrics (scrapes served, bytes,
+// latency). A request not complete within 5 s is dropped.
+class MetricsServer {
  public:
-  // Binds HOST:PORT and starts serving `registry` (not owned; must outlive the server, never
-  // null). The address follows the rule of every address flag (common/util/host_port.h): HOST an
-  // IPv4 literal ("0.0.0.0", "127.0.0.1"), a host name ("localhost", resolved here), empty (all
-  // interfaces) or a bracketed IPv6 literal ("[::]:9100"); PORT is 0..65535, 0 for an ephemeral
-  // port. Errors name the address: InvalidArgument for bad address text, a port out of range or
-  // a name that does not resolve, Unavailable when the socket cannot be created, bound (with
-  // strerror) or listened on.
-  static Result<std::unique_ptr<MetricsHttpServer>> Start(const std::string& addr,
-                                                          const MetricsRegistry* registry,
-                                                          MetricsHttpServerOptions options = {});
+  // Binds HOST:PORT and serves `collectables` (kept alive by the server). The address follows
+  // the rule of every address flag (common/util/host_port.h): HOST an IPv4 literal ("0.0.0.0",
+  // "127.0.0.1"), a host name ("localhost", resolved here to its IPv4 address) or empty (all
+  // interfaces); PORT 0..65535, 0 for a free port (port() says which). Debian's civetweb has no
+  // IPv6: a bracketed IPv6 literal is InvalidArgument. Errors are one line naming the address:
+  // InvalidArgument for bad address text, a port out of range, a name that does not resolve (to
+  // IPv4); Unavailable when the address cannot be bound ("cannot bind to 127.0.0.1:9100: 98
+  // (Address already in use)").
+  static Result<std::unique_ptr<MetricsServer>> Start(
+      const std::string& addr, std::vector<std::shared_ptr<prometheus::Collectable>> collectables);
 
-  MetricsHttpServer(const MetricsHttpServer&) = delete;
-  MetricsHttpServer& operator=(const MetricsHttpServer&) = delete;
-  // Stops and joins the serving thread (Stop()).
-  ~MetricsHttpServer();
+  MetricsServer(const MetricsServer&) = delete;
+  MetricsServer& operator=(const MetricsServer&) = delete;
+  // Stops serving: waits for the scrapes in progress and joins the server's threads. Within
+  // milliseconds when idle (civetweb's accept loop polls for 2 s at a time: connections to the
+  // port wake it); a client in the middle of a request holds it up to 2 s more (civetweb's
+  // workers see the stop between their 2 s polls).
+  ~MetricsServer();
 
-  // The bound port (the ephemeral one when started with port 0).
+  // The bound port (the free one picked for port 0).
   int port() const { return port_; }
-  // Connections accepted so far (served or not); for tests and diagnostics.
-  int64_t connections_accepted() const { return connections_accepted_.load(); }
-  // Stops serving: wakes the thread (also out of a connection in progress, which is closed) and
-  // joins it, then shuts the listening socket down (later connections are refused; the
-  // destructor closes it). Idempotent and thread-safe; returns within milliseconds.
-  void Stop();
 
  private:
-  enum class Wait { kReady, kTimeout, kStopped };
+  MetricsServer(std::unique_ptr<prometheus::Exposer> exposer, std::string wake_ip, int port,
+                std::vector<std::shared_ptr<prometheus::Collectable>> collectables);
 
-  MetricsHttpServer(int listen_fd, int wake_read_fd, int wake_write_fd, int port,
-                    const MetricsRegistry* registry, MetricsHttpServerOptions options);
-  void Run();
-  void Serve(int fd);
-  // Waits until `fd` has one of `events`, the deadline passes, or Stop() is called.
-  Wait WaitFor(int fd, short events, std::chrono::steady_clock::time_point deadline) const;
-  // Sends all of `data`; false when the peer went away, the deadline passed or Stop() was called.
-  bool SendAll(int fd, const std::string& data,
-               std::chrono::steady_clock::time_point deadline) const;
-
-  const int listen_fd_;
-  const int wake_read_fd_;   // readable once Stop() was called
-  const int wake_write_fd_;  // Stop() writes one byte
-  const int port_;
-  const MetricsRegistry* const registry_;
-  const MetricsHttpServerOptions options_;
-  std::atomic<int64_t> connections_accepted_{0};
-  std::mutex stop_mu_;    // serializes Stop()
-  bool stopped_ = false;  // guarded by stop_mu_
-  std::thread thread_;
+  std::unique_ptr<prometheus::Exposer> exposer_;
+  std::string wake_ip_;  // where the destructor connects to wake the accept loop
+  int port_;
+  std::vector<std::shared_ptr<prometheus::Collectable>> collectables_;  // exposer_ holds weak_ptrs
 };
 
 }  // namespace cotrain

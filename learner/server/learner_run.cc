@@ -217,6 +217,46 @@ DriverOptions MakeDriverOptions(const LearnerOptions& o, LearnerGroup* group) {
   return d;
 }
 
+// The service's figures, read when scraped (docs/metrics.md): counters since this process
+// started, and gauges of now.
+void CollectServiceMetrics(const LearnerService& service,
+                           std::vector<prometheus::MetricFamily>* out) {
+  using prometheus::MetricType;
+  const ServiceCounters& c = service.counters();
+  const auto counter = [&](const char* name, const char* help, const std::atomic<int64_t>& v) {
+    AddSample(&AddFamily(out, name, help, MetricType::Counter), static_cast<double>(v.load()));
+  };
+  const auto gauge = [&](const char* name, const char* help, size_t v) {
+    AddSample(&AddFamily(out, name, help, MetricType::Gauge), static_cast<double>(v));
+  };
+  counter("cotrain_learner_env_steps_received_total",
+          "Env steps of the fragments accepted from the actors (rate(): the sampling rate).",
+          c.steps_received);
+  counter("cotrain_learner_fragments_received_total",
+          "Fragments accepted from the actors and queued.", c.fragments_received);
+  counter("cotrain_learner_fragments_refused_total",
+          "Fragments refused by validation (each ended its session).", c.fragments_refused);
+  counter("cotrain_learner_fragments_missing_total",
+          "Fragments missing inside a session (gaps in the sequence numbers).", c.sequence_gaps);
+  counter("cotrain_learner_hellos_total", "Hello calls accepted.", c.hellos);
+  counter("cotrain_learner_hellos_refused_total", "Hello calls refused (protocol, shapes).",
+          c.hellos_refused);
+  counter("cotrain_learner_calls_unauthenticated_total",
+          "Hello and Session calls refused for a missing or wrong token.", c.calls_unauthenticated);
+  counter("cotrain_learner_sessions_opened_total", "Session streams opened by actors.",
+          c.sessions_opened);
+  counter("cotrain_learner_sessions_lost_total",
+          "Session streams cancelled or broken (actor killed, network).", c.sessions_lost);
+  counter("cotrain_learner_backpressure_waits_total",
+          "Times a session stopped reading because the rollout queue was full.",
+          c.backpressure_waits);
+  gauge("cotrain_learner_sessions", "Session streams open now.", service.NumSessions());
+  gauge("cotrain_learner_actors_registered", "Actors registered by Hello in this process.",
+        service.NumRegisteredActors());
+  gauge("cotrain_learner_queue_fragments", "Fragments waiting in the rollout queue now.",
+        service.QueueSize());
+}
+
 // Serves until every actor of this run has had its Stop (or the grace period ends), then shuts
 // the servers down.
 void StopServing(LearnerService* service, grpc::Server* server, grpc::Server* health_server,
@@ -282,31 +322,44 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     return 2;
   }
 
-  // Before the group meets, so that a rank waiting at the rendezvous can be scraped already.
-  MetricsRegistry metrics;
-  std::unique_ptr<MetricsHttpServer> metrics_server;
-  if (!o.metrics_addr.empty()) {
-    Result<std::unique_ptr<MetricsHttpServer>> m =
-        MetricsHttpServer::Start(o.metrics_addr, &metrics);
-    if (!m.ok()) {
-      spdlog::error("--metrics-addr: {}", m.status().message());
-      return m.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
-    }
-    metrics_server = std::move(*m);
-    metrics.SetGauge("cotrain_learner_rank", "this learner's rank (0 keeps the run)", o.group.rank);
-    metrics.SetGauge("cotrain_learner_world_size", "learner ranks training together",
-                     o.group.world_size);
-    spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
-                 o.metrics_addr, metrics_server->port());
-    if (o.on_metrics_listening) o.on_metrics_listening(metrics_server->port());
-  }
-
   ServiceOptions so;
   so.config = cfg;
   so.run_id = MakeRunId();
   so.queue_capacity = static_cast<size_t>(cfg.service.rollout_queue_fragments);
   so.token = o.security.token;
+  // Declared before the metrics server, which reads it on every scrape: destroyed after it.
   LearnerService service(so);
+
+  // Before the group meets, so that a rank waiting at the rendezvous can be scraped already.
+  std::shared_ptr<prometheus::Registry> registry;
+  std::unique_ptr<LearnerMetrics> learner_metrics;
+  std::unique_ptr<MetricsServer> metrics_server;
+  if (!o.metrics_addr.empty()) {
+    registry = std::make_shared<prometheus::Registry>();
+    AddInfoMetric(*registry, "cotrain_learner_info",
+                  "Always 1; the labels describe this learner process: its rank in the group "
+                  "(0 keeps the run's files), the group's size, the cotrain version and the run "
+                  "id of this process.",
+                  {{"rank", std::to_string(o.group.rank)},
+                   {"world_size", std::to_string(o.group.world_size)},
+                   {"version", CotrainVersion()},
+                   {"run_id", so.run_id}});
+    learner_metrics = std::make_unique<LearnerMetrics>(registry.get());
+    Result<std::unique_ptr<MetricsServer>> m = MetricsServer::Start(
+        o.metrics_addr, {registry, std::make_shared<CallbackCollector>(
+                                       [&service](std::vector<prometheus::MetricFamily>* out) {
+                                         CollectServiceMetrics(service, out);
+                                       })});
+    if (!m.ok()) {
+      spdlog::error("--metrics-addr: {}", m.status().message());
+      return m.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
+    }
+    metrics_server = std::move(*m);
+    spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
+                 o.metrics_addr, metrics_server->port());
+    if (o.on_metrics_listening) o.on_metrics_listening(metrics_server->port());
+  }
+
   ServiceBatchSource source(&service, cfg, o.stop, &summary, o.group.rank,
                             // Shorter than the others' wait for this rank in the next
                             // exchange, so that they hear this rank's stop, not a timeout.
@@ -324,8 +377,8 @@ int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
     spdlog::info("learner rank {} of {}: group connected", o.group.rank, o.group.world_size);
   }
   DriverOptions driver_options = MakeDriverOptions(o, group.get());
-  if (metrics_server) {
-    driver_options.on_row = [&metrics](const MetricsRow& row) { PublishRow(row, &metrics); };
+  if (learner_metrics) {
+    driver_options.on_row = [m = learner_metrics.get()](const MetricsRow& row) { m->Publish(row); };
   }
   TrainingDriver driver(cfg, std::move(driver_options));
   if (const Status st = driver.Start(&source); !st.ok()) {

@@ -268,7 +268,22 @@ TEST(LearnerInProcessTest, PrometheusMetricsOfTheLearnerAndTheActorFollowTheRun)
   o.on_metrics_listening = [&](int p) { metrics_port.set_value(p); };
   LearnerThread learner(o);
   const int mport = metrics_port.get_future().get();
-  MetricsRegistry actor_metrics;
+  // Scrapable before the first iteration: the info metric and the process metrics.
+  const std::string early = Scrape(mport);
+  std::string info;  // the line of cotrain_learner_info
+  {
+    std::istringstream in(early);
+    for (std::string line; std::getline(in, line);) {
+      if (line.rfind("cotrain_learner_info{", 0) == 0) info = line;
+    }
+  }
+  EXPECT_NE(info.find("rank=\"0\""), std::string::npos) << early;
+  EXPECT_NE(info.find("world_size=\"1\""), std::string::npos) << info;
+  EXPECT_NE(info.find(std::string("version=\"") + CotrainVersion() + "\""), std::string::npos)
+      << info;
+  EXPECT_EQ(info.substr(info.size() - 2), " 1") << info;
+  EXPECT_GT(Value(early, "process_resident_memory_bytes"), 0) << early;
+  auto actor_metrics = std::make_shared<prometheus::Registry>();
   std::atomic<bool> stop_actor{false};
   std::thread actor([&] {
     actor::ActorOptions a;
@@ -277,7 +292,7 @@ TEST(LearnerInProcessTest, PrometheusMetricsOfTheLearnerAndTheActorFollowTheRun)
     a.seed = 5;
     a.give_up_s = 30;
     a.stop = &stop_actor;
-    a.metrics = &actor_metrics;
+    a.metrics = actor_metrics.get();
     actor::RunActor(a);
   });
   // Scraped while training: the counters move between two scrapes.
@@ -302,12 +317,18 @@ TEST(LearnerInProcessTest, PrometheusMetricsOfTheLearnerAndTheActorFollowTheRun)
   EXPECT_EQ(learner.rc, 0);
   EXPECT_GT(Value(later, "cotrain_learner_env_steps_trained_total"),
             Value(first, "cotrain_learner_env_steps_trained_total"));
-  EXPECT_GT(Value(later, "cotrain_learner_trained_steps_per_second"), 0);
-  EXPECT_GT(Value(later, "cotrain_learner_update_seconds"), 0);
-  EXPECT_EQ(Value(later, "cotrain_learner_world_size"), 1);
-  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_queue")));
-  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_dropped_fragments")));
-  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_allreduce_seconds")));
+  // Read at scrape time from the service: what the actor sent covers what was trained on.
+  EXPECT_GE(Value(later, "cotrain_learner_env_steps_received_total"),
+            Value(later, "cotrain_learner_env_steps_trained_total"));
+  EXPECT_EQ(Value(later, "cotrain_learner_sessions_opened_total"), 1);
+  EXPECT_EQ(Value(later, "cotrain_learner_sessions"), 1);
+  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_queue_fragments")));
+  EXPECT_GE(Value(later, "cotrain_learner_update_seconds_count"), 3);
+  EXPECT_GT(Value(later, "cotrain_learner_update_seconds_sum"), 0);
+  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_dropped_fragments_total")));
+  EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_batch_wait_seconds_count")));
+  EXPECT_TRUE(std::isnan(Value(later, "cotrain_learner_allreduce_seconds_count")))
+      << "one learner: no all-reduce";
   for (const char* agent : {"observer", "target"}) {
     const std::string l = std::string("{agent=\"") + agent + "\"}";
     EXPECT_FALSE(std::isnan(Value(later, "cotrain_learner_explained_variance" + l))) << agent;
@@ -315,14 +336,17 @@ TEST(LearnerInProcessTest, PrometheusMetricsOfTheLearnerAndTheActorFollowTheRun)
   }
   EXPECT_EQ(Value(later, "cotrain_learner_episode_return{agent=\"observer\"}"),
             -Value(later, "cotrain_learner_episode_return{agent=\"target\"}"));
+  EXPECT_GT(Value(later, "process_cpu_seconds_total"), 0);
   // The actor's: what it sent covers what the learner trained on; it ended disconnected.
-  const std::string a = actor_metrics.Render();
+  const std::string a = ExpositionText({actor_metrics});
   EXPECT_GE(Value(a, "cotrain_actor_env_steps_sent_total"),
             Value(later, "cotrain_learner_env_steps_trained_total"));
   EXPECT_GE(Value(a, "cotrain_actor_weight_updates_total"), 2);
   EXPECT_EQ(Value(a, "cotrain_actor_sessions_total"), 1);
   EXPECT_EQ(Value(a, "cotrain_actor_connected"), 0);
-  EXPECT_GT(Value(a, "cotrain_actor_sample_steps_per_second"), 0);
+  EXPECT_EQ(Value(a, "cotrain_actor_sample_seconds_count"),
+            Value(a, "cotrain_actor_fragments_sent_total"));
+  EXPECT_GT(Value(a, "cotrain_actor_sample_seconds_sum"), 0);
   EXPECT_EQ(Value(a, "cotrain_actor_learner_in_use{address=\"127.0.0.1:" +
                          std::to_string(learner.port) + "\"}"),
             1);
