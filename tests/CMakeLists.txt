@@ -64,3 +64,10 @@ set_tests_properties(trace_matches_independent_model PROPERTIES
                      ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin" RESOURCE_LOCK cpu)
 
 add_subdirectory(fuzz)
+
+# Issue 36: the metrics through prometheus-cpp, checked by Debian's own Prometheus server and
+# promtool against a short learner + actor run (skipped, exit 77, without them).
+add_test(NAME prometheus_scrape
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/metrics/test_prometheus_scrape.py)
+set_tests_properties(prometheus_scrape PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
+                     SKIP_RETURN_CODE 77 TIMEOUT 300 RESOURCE_LOCK cpu)
