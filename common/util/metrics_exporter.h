@@ -4,6 +4,10 @@
 // errors, the process metrics Prometheus's client libraries export (prometheus-cpp 1.0.1 has no
 // process collector), counters set from running totals, info metrics, metrics computed at scrape
 // time, and the duration buckets of every histogram. The metric reference is docs/metrics.md.
+//
+// Process-wide effect: a binary that links this file has its pthread_attr_setstacksize raise any
+// thread stack size below 512 KiB to 512 KiB (civetweb's compiled-in 100 KiB stacks are smaller
+// than the static TLS of a process with LibTorch and OpenBLAS; see metrics_exporter.cc).
 #pragma once
 
 #include <prometheus/client_metric.h>
