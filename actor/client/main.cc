@@ -70,7 +70,7 @@ int Main(int argc, char** argv) {
   std::string metrics_addr;
   app.add_option("--metrics-addr", metrics_addr,
                  "serve Prometheus metrics (plaintext HTTP, GET /metrics, read-only) on this "
-                 "HOST:PORT, e.g. 0.0.0.0:9100 (default: off)");
+                 "HOST:PORT, e.g. 0.0.0.0:9100 (default: off; docs/metrics.md)");
   int threads = 1;
   app.add_option("--threads", threads,
                  "compute threads of the policies' inference (LibTorch intra-op; OpenBLAS runs on "

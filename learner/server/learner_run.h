@@ -33,7 +33,7 @@ struct LearnerOptions {
   bool insecure = false;    // allow a non-loopback listen address without TLS and a token
   std::string health_addr;  // HOST:PORT of a plaintext health-only server; "" = none
   // HOST:PORT of a plaintext HTTP server of Prometheus metrics on GET /metrics (read-only
-  // figures of the run; docs/cluster.md, "Metrics"); "" = none. Port 0 picks a free port.
+  // figures of the run; docs/metrics.md); "" = none. Port 0 picks a free port.
   std::string metrics_addr;
   std::function<void(int port)> on_metrics_listening;  // called once the metrics server is up
   bool quiet = false;                                  // no progress lines on stdout (tests)
