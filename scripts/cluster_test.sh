@@ -340,7 +340,7 @@ start_ranks_actor a2 1 3 ranks-actor-a2.log
 C2=${PIDS[-1]}
 rows_at_least() { (( $(rows3) >= $1 )); }
 wait_for 120 rows_at_least 5 || fail "the two ranks did not train 5 iterations (see rank0.log, rank1.log)"
-[[ "$(metric "$M1" cotrain_learner_world_size)" == 2 ]] || fail "rank 1's metrics do not say world size 2"
+scrape "$M1" | grep '^cotrain_learner_info{.*world_size="2"' >/dev/null || fail "rank 1's metrics do not say world size 2"
 it1=$(metric "$M1" cotrain_learner_iterations_total)
 [[ -n "$it1" ]] && (( ${it1%.*} >= 1 )) || fail "rank 1's metrics show no iteration ($it1)"
 sent=$(metric "$NET.3:9101" cotrain_actor_env_steps_sent_total)

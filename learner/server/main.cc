@@ -109,7 +109,7 @@ int Main(int argc, char** argv) {
       ->group("Security");
   app.add_option("--metrics-addr", o.metrics_addr,
                  "serve Prometheus metrics (plaintext HTTP, GET /metrics, read-only) on this "
-                 "HOST:PORT, e.g. 0.0.0.0:9100 (default: off; docs/cluster.md, \"Metrics\")");
+                 "HOST:PORT, e.g. 0.0.0.0:9100 (default: off; docs/metrics.md)");
   app.add_option("--health-addr", o.health_addr,
                  "also serve only grpc.health.v1.Health on this HOST:PORT in plaintext, for probes "
                  "without TLS or token (default: off; on --listen health needs no token)")
