@@ -139,6 +139,42 @@ void MergeInto(YAML::Node base, const YAML::Node& over) {
   }
 }
 
+// Whether `section` of `root` sets `key` (under its own name or its RLlib alias).
+bool Sets(const YAML::Node& root, const char* section, const char* key) {
+  if (!root.IsDefined() || !root.IsMap()) return false;
+  const YAML::Node s = root[section];
+  if (!s.IsDefined() || !s.IsMap()) return false;  // (IsMap of a missing key throws)
+  const char* alias = RllibAliasOf(key);
+  return s[key].IsDefined() || (alias != nullptr && s[alias].IsDefined());
+}
+
+// A key set for both agents in `over` (ppo.lr, model.hidden, ...) is what both agents use: the
+// base's per-agent values of that key (ppo.observer.lr, ...) are reset to "follow the shared
+// value" unless `over` sets them too. Without this, `ppo: {lr: 1e-4}` over configs/default.yaml
+// would change nothing, its per-agent rates taking precedence.
+void FollowSharedKeys(const YAML::Node& over, YAML::Node* merged) {
+  struct Shared {
+    const char* section;
+    const char* key;
+    bool list;  // the per-agent "follow" value: [] for a list, 0 for a number
+  };
+  for (const Shared k : {Shared{"ppo", "lr", false}, Shared{"ppo", "num_sgd_iter", false},
+                         Shared{"ppo", "sgd_minibatch_size", false},
+                         Shared{"model", "hidden", true}, Shared{"model", "vf_hidden", true}}) {
+    if (!Sets(over, k.section, k.key)) continue;
+    for (const char* agent : {"observer", "target"}) {
+      const bool own = Sets(over[k.section], agent, k.key);
+      YAML::Node section = (*merged)[k.section];
+      if (own || !section.IsDefined() || !section.IsMap()) continue;
+      YAML::Node per = section[agent];
+      if (!per.IsDefined() || !per.IsMap()) continue;
+      const char* alias = RllibAliasOf(k.key);
+      if (alias != nullptr) per.remove(std::string(alias));
+      per[k.key] = k.list ? YAML::Node(YAML::NodeType::Sequence) : YAML::Node(0);
+    }
+  }
+}
+
 Result<Config> LoadDocument(const YAML::Node& root, const std::string& origin) {
   Config config;
   if (root.IsNull()) {  // An empty file means all defaults.
@@ -169,7 +205,10 @@ Result<Config> LoadConfigOver(const std::string& base_yaml, const std::string& y
   Result<YAML::Node> over = ParseDocument(yaml, origin);
   if (!over.ok()) return over.status();
   YAML::Node merged = base->IsNull() ? YAML::Node(YAML::NodeType::Map) : YAML::Clone(*base);
-  if (!over->IsNull()) MergeInto(merged, *over);
+  if (!over->IsNull()) {
+    MergeInto(merged, *over);
+    FollowSharedKeys(*over, &merged);
+  }
   return LoadDocument(merged, origin);
 }
 

@@ -314,6 +314,32 @@ TEST(Config, AFileOfAFewKeysIsReadOverTheDefaultFile) {
   EXPECT_THAT(r.status().message(), HasSubstr(bad.string() + ": unknown key 'train.total_stepz'"));
 }
 
+// A key set for both agents (ppo.lr, ppo.num_sgd_iter, ppo.sgd_minibatch_size, model.hidden,
+// model.vf_hidden) is what both agents use: the default file's per-agent values of that key give
+// way, unless the file sets those too.
+TEST(Config, ASharedKeyOverTheDefaultFileIsEachAgentsValue) {
+  const std::filesystem::path f =
+      std::filesystem::temp_directory_path() / "cotrain_config_test_shared.yaml";
+  std::ofstream(f) << "ppo:\n  lr: 1.0e-4\n  num_epochs: 2\n  target:\n    lr: 2.0e-4\n"
+                      "model:\n  hidden: [8]\n";
+  Result<Config> r = LoadConfigOrDefault(f.string());
+  std::filesystem::remove(f);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  Result<Config> def = LoadDefaultConfig();
+  ASSERT_TRUE(def.ok());
+  ASSERT_NE(def->ppo.observer.lr, 0.0) << "the default file no longer sets a per-agent rate";
+  EXPECT_EQ(r->ppo.lr, 1.0e-4);
+  EXPECT_EQ(r->ppo.observer.lr, 0.0);   // follows ppo.lr
+  EXPECT_EQ(r->ppo.target.lr, 2.0e-4);  // set by the file
+  EXPECT_EQ(r->ppo.num_sgd_iter, 2);
+  EXPECT_EQ(r->ppo.observer.num_sgd_iter, 0);
+  EXPECT_EQ(r->ppo.target.num_sgd_iter, 0);
+  // Not named by the file: the default file's per-agent minibatches stay.
+  EXPECT_EQ(r->ppo.observer.sgd_minibatch_size, def->ppo.observer.sgd_minibatch_size);
+  EXPECT_EQ(r->model.hidden, std::vector<int>{8});
+  EXPECT_TRUE(r->model.observer.hidden.empty());
+}
+
 // Every shipped config sets every key that matters: read over the default file it is the same
 // config as read alone, so that its results do not depend on which way a binary reads it.
 TEST(Config, EveryShippedConfigMeansTheSameOverTheDefaultFile) {

@@ -160,39 +160,8 @@ TEST(Checkpoint, AnUncommittedWriterLeavesNothingBehind) {
   fs::remove_all(run);
 }
 
-// Issue 35: a checkpoint of an iteration that is already there (a resumed run saving it again) is
-// replaced whole. Commit swaps the two directories (or moves the old one aside) before it deletes
-// the old one, so that no moment is without a complete checkpoint of that iteration; this checks
-// the outcome: the new contents, complete, and nothing left beside it.
-TEST(Checkpoint, CommitOverAnExistingCheckpointReplacesIt) {
-  const fs::path run = TempDir("replace");
-  const fs::path root = run / "checkpoints";
-  for (const std::string text : {"first", "second"}) {
-    Result<CheckpointWriter> w = CheckpointWriter::Begin(run.string(), 3);
-    ASSERT_TRUE(w.ok()) << w.status().message();
-    // The files the marker requires; their contents do not matter here.
-    std::vector<std::string> files = {kCheckpointState, kCheckpointConfig};
-    for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
-      files.push_back(CheckpointModelFile(a));
-      files.push_back(CheckpointOptimFile(a));
-    }
-    for (const std::string& f : files) ASSERT_TRUE(w->WriteText(f, text).ok()) << f;
-    const Status st = w->Commit();
-    ASSERT_TRUE(st.ok()) << st.message();
-  }
-  const fs::path ckpt = root / CheckpointDirName(3);
-  EXPECT_TRUE(CheckCheckpointComplete(ckpt.string()).ok());
-  std::ifstream in(ckpt / kCheckpointState);
-  std::string got;
-  in >> got;
-  EXPECT_EQ(got, "second");
-  std::vector<std::string> names;
-  for (const auto& e : fs::directory_iterator(root)) names.push_back(e.path().filename().string());
-  EXPECT_EQ(names, std::vector<std::string>{CheckpointDirName(3)});
-  fs::remove_all(run);
-}
-
-// Writes the files a checkpoint of `iteration` needs (contents `text`) and commits them.
+// Writes the files a checkpoint of `iteration` needs (their contents `text`: only the marker
+// looks at them here) and commits them.
 void CommitCheckpointOf(const fs::path& run, int64_t iteration, const std::string& text) {
   Result<CheckpointWriter> w = CheckpointWriter::Begin(run.string(), iteration);
   ASSERT_TRUE(w.ok()) << w.status().message();
@@ -204,6 +173,28 @@ void CommitCheckpointOf(const fs::path& run, int64_t iteration, const std::strin
   for (const std::string& f : files) ASSERT_TRUE(w->WriteText(f, text).ok()) << f;
   const Status st = w->Commit();
   ASSERT_TRUE(st.ok()) << st.message();
+}
+
+// Issue 35: a checkpoint of an iteration that is already there (a resumed run saving it again) is
+// replaced whole. Commit swaps the two directories (or moves the old one aside) before it deletes
+// the old one, so that no moment is without a complete checkpoint of that iteration; this checks
+// the outcome: the new contents, complete, and nothing left beside it.
+TEST(Checkpoint, CommitOverAnExistingCheckpointReplacesIt) {
+  const fs::path run = TempDir("replace");
+  const fs::path root = run / "checkpoints";
+  for (const std::string text : {"first", "second"}) {
+    ASSERT_NO_FATAL_FAILURE(CommitCheckpointOf(run, 3, text));
+  }
+  const fs::path ckpt = root / CheckpointDirName(3);
+  EXPECT_TRUE(CheckCheckpointComplete(ckpt.string()).ok());
+  std::ifstream in(ckpt / kCheckpointState);
+  std::string got;
+  in >> got;
+  EXPECT_EQ(got, "second");
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(root)) names.push_back(e.path().filename().string());
+  EXPECT_EQ(names, std::vector<std::string>{CheckpointDirName(3)});
+  fs::remove_all(run);
 }
 
 const char* g_crash_at = "";

@@ -69,10 +69,16 @@ TEST(LearnerGroup, BadOptionsNameTheFlag) {
   o.rank = 2;
   EXPECT_NE(ConnectLearnerGroup(o).status().message().find("--rank 2"), std::string::npos);
   o.rank = 0;
+  // The one rule of every address flag (common/util/host_port.h), and rank 0's store needs a
+  // host and a port of its own.
   o.rendezvous = "localhost";
-  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("not HOST:PORT"), std::string::npos);
+  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("'localhost': expected HOST:PORT"),
+            std::string::npos);
   o.rendezvous = "localhost:70000";
-  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("1-65535"), std::string::npos);
+  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("the port must be a number"),
+            std::string::npos);
+  o.rendezvous = "localhost:0";
+  EXPECT_NE(ConnectLearnerGroup(o).status().message().find("a PORT of 1-65535"), std::string::npos);
   o.rendezvous = "127.0.0.1:1";
   o.cpu = AllowedCpus().back() + 1;  // a CPU this process may not use
   const Status cpu = ConnectLearnerGroup(o).status();
