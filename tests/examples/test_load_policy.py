@@ -21,25 +21,12 @@ import tempfile
 import unittest
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+sys.path.insert(0, os.path.join(ROOT, "tests", "testing"))
+from tiny_config import tiny_config  # noqa: E402
 BIN = os.path.abspath(os.environ.get("COTRAIN_BIN", os.path.join(ROOT, "build", "bin")))
 PY_EXAMPLE = os.path.join(ROOT, "examples", "load_policy.py")
 
-TINY_CONFIG = """\
-train:
-  num_envs: 8
-  fragment_length: 32
-  num_threads: 1
-  checkpoint_every: 2
-ppo:
-  train_batch_size: 256
-  sgd_minibatch_size: 128
-  num_sgd_iter: 1
-model:
-  hidden: [16, 16]
-  vf_hidden: [16, 16]
-eval:
-  every: 0
-"""
+TINY_CONFIG = tiny_config(checkpoint_every=2)
 
 OBS_COLUMNS = {"observer": ["o_obs%d" % i for i in range(6)],
                "target": ["o_tgt%d" % i for i in range(4)]}

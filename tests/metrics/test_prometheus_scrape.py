@@ -26,26 +26,13 @@ import urllib.parse
 import urllib.request
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.join(ROOT, "tests", "testing"))
+from tiny_config import tiny_config  # noqa: E402
 BIN = os.environ.get("COTRAIN_BIN", os.path.join(ROOT, "build", "bin"))
 SKIP = 77
 DEADLINE_S = 45  # for each condition waited for
 
-CONFIG = """\
-train:
-  num_envs: 8
-  fragment_length: 32
-  num_threads: 1
-  checkpoint_every: 1000
-ppo:
-  train_batch_size: 256
-  sgd_minibatch_size: 128
-  num_sgd_iter: 1
-model:
-  hidden: [16, 16]
-  vf_hidden: [16, 16]
-eval:
-  every: 0
-"""
+CONFIG = tiny_config(checkpoint_every=1000)
 
 PROMETHEUS_CONFIG = """\
 global:

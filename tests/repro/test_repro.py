@@ -15,6 +15,8 @@ import tempfile
 import unittest
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+sys.path.insert(0, os.path.join(ROOT, "tests", "testing"))
+from tiny_config import tiny_config  # noqa: E402
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 import repro_aggregate as agg  # noqa: E402
 
@@ -239,23 +241,7 @@ class PlotTest(unittest.TestCase):
         self.assertIn("no rows", r.stderr)
 
 
-TINY_CONFIG = """\
-train:
-  num_envs: 8
-  fragment_length: 32
-  num_threads: 1
-  checkpoint_every: 2
-ppo:
-  train_batch_size: 256
-  sgd_minibatch_size: 128
-  num_sgd_iter: 1
-model:
-  hidden: [16, 16]
-  vf_hidden: [16, 16]
-eval:
-  every: 2
-  episodes: 2
-"""
+TINY_CONFIG = tiny_config(checkpoint_every=2, eval_every=2, eval_episodes=2)
 
 
 def cotrain_bin():
