@@ -10,18 +10,13 @@
 #include <string>
 
 #include "learner/metrics.h"
+#include "tests/testing/exposition.h"
 
 namespace cotrain {
 namespace {
 
 double Value(const std::string& text, const std::string& name_and_labels) {
-  std::istringstream in(text);
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind(name_and_labels + " ", 0) == 0) {
-      return std::strtod(line.c_str() + name_and_labels.size() + 1, nullptr);
-    }
-  }
-  return std::nan("");
+  return testing::SeriesValue(text, name_and_labels);
 }
 
 bool Present(const std::string& text, const std::string& name) {

@@ -23,6 +23,7 @@
 #include <thread>
 #include <vector>
 
+#include "tests/testing/exposition.h"
 #include "tests/testing/process.h"
 
 namespace cotrain {
@@ -33,16 +34,8 @@ using namespace std::chrono_literals;
 
 constexpr auto kDeadline = 5s;  // generous bound for anything the tests wait for
 
-// The value of the series `name_and_labels` (`x_total`, `x{agent="observer"}`) in an exposition;
-// NaN when absent.
 double Value(const std::string& text, const std::string& name_and_labels) {
-  std::istringstream in(text);
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind(name_and_labels + " ", 0) == 0) {
-      return std::strtod(line.c_str() + name_and_labels.size() + 1, nullptr);
-    }
-  }
-  return std::nan("");
+  return testing::SeriesValue(text, name_and_labels);
 }
 
 std::shared_ptr<prometheus::Registry> NewRegistry() {
