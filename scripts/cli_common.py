@@ -10,7 +10,7 @@ script's file name), and exit status 2, before the script makes anything:
   fail(msg)                print the line and exit 2
   run(main)                call main() and turn an unreadable or malformed input file (OSError,
                            bad JSON, CSV, YAML or UTF-8) into the line instead of a traceback
-Usage: python3 scripts/cli_common.py --help   (prints this text)
+Usage: /usr/bin/python3 scripts/cli_common.py --help   (prints this text)
 """
 
 import argparse

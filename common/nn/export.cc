@@ -1,8 +1,6 @@
 #include "common/nn/export.h"
 
-#include <cerrno>
 #include <cstdio>
-#include <cstring>
 #include <nlohmann/json.hpp>
 #include <sstream>
 

@@ -285,15 +285,24 @@ TEST(Config, TheBuiltInDefaultsAreConfigsDefaultYaml) {
   EXPECT_NE(DumpConfig(*file), DumpConfig(Config{}));
 }
 
+// `yaml` written to a file of this name and read as a binary reads its --config
+// (LoadConfigOrDefault); the file is removed again. *path: where it was.
+Result<Config> LoadFileOverDefault(const std::string& name, const std::string& yaml,
+                                   std::string* path = nullptr) {
+  const std::filesystem::path f = std::filesystem::temp_directory_path() / name;
+  std::ofstream(f) << yaml;
+  Result<Config> r = LoadConfigOrDefault(f.string());
+  std::filesystem::remove(f);
+  if (path != nullptr) *path = f.string();
+  return r;
+}
+
 // A --config file sets what it names; the rest is configs/default.yaml's (not the structs'
 // initial values), and a key under its RLlib alias replaces the default file's spelling.
 TEST(Config, AFileOfAFewKeysIsReadOverTheDefaultFile) {
-  const std::filesystem::path f =
-      std::filesystem::temp_directory_path() / "cotrain_config_test_few_keys.yaml";
-  std::ofstream(f) << "train:\n  total_steps: 12345\nppo:\n  lambda_: 0.5\n"
-                      "  observer:\n    num_epochs: 4\n";
-  Result<Config> few = LoadConfigOrDefault(f.string());
-  std::filesystem::remove(f);
+  Result<Config> few = LoadFileOverDefault(
+      "cotrain_config_test_few_keys.yaml",
+      "train:\n  total_steps: 12345\nppo:\n  lambda_: 0.5\n  observer:\n    num_epochs: 4\n");
   ASSERT_TRUE(few.ok()) << few.status().message();
   Result<Config> def = LoadDefaultConfig();
   ASSERT_TRUE(def.ok());
@@ -305,25 +314,20 @@ TEST(Config, AFileOfAFewKeysIsReadOverTheDefaultFile) {
   EXPECT_THAT(LoadConfigOrDefault("no/such/file.yaml").status().message(),
               HasSubstr("cannot read config file 'no/such/file.yaml'"));
   // Errors still name the user's file and key.
-  const std::filesystem::path bad =
-      std::filesystem::temp_directory_path() / "cotrain_config_test_bad.yaml";
-  std::ofstream(bad) << "train:\n  total_stepz: 1\n";
-  Result<Config> r = LoadConfigOrDefault(bad.string());
-  std::filesystem::remove(bad);
+  std::string bad;
+  Result<Config> r =
+      LoadFileOverDefault("cotrain_config_test_bad.yaml", "train:\n  total_stepz: 1\n", &bad);
   ASSERT_FALSE(r.ok());
-  EXPECT_THAT(r.status().message(), HasSubstr(bad.string() + ": unknown key 'train.total_stepz'"));
+  EXPECT_THAT(r.status().message(), HasSubstr(bad + ": unknown key 'train.total_stepz'"));
 }
 
 // A key set for both agents (ppo.lr, ppo.num_sgd_iter, ppo.sgd_minibatch_size, model.hidden,
 // model.vf_hidden) is what both agents use: the default file's per-agent values of that key give
 // way, unless the file sets those too.
 TEST(Config, ASharedKeyOverTheDefaultFileIsEachAgentsValue) {
-  const std::filesystem::path f =
-      std::filesystem::temp_directory_path() / "cotrain_config_test_shared.yaml";
-  std::ofstream(f) << "ppo:\n  lr: 1.0e-4\n  num_epochs: 2\n  target:\n    lr: 2.0e-4\n"
-                      "model:\n  hidden: [8]\n";
-  Result<Config> r = LoadConfigOrDefault(f.string());
-  std::filesystem::remove(f);
+  Result<Config> r = LoadFileOverDefault(
+      "cotrain_config_test_shared.yaml",
+      "ppo:\n  lr: 1.0e-4\n  num_epochs: 2\n  target:\n    lr: 2.0e-4\nmodel:\n  hidden: [8]\n");
   ASSERT_TRUE(r.ok()) << r.status().message();
   Result<Config> def = LoadDefaultConfig();
   ASSERT_TRUE(def.ok());

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <ctime>
+#include <future>
 #include <map>
 #include <sstream>
 #include <string>
@@ -121,10 +122,8 @@ TEST(ProcessCollectorTest, ExportsTheStandardProcessMetricsFromProc) {
   // Files opened, a thread started and CPU burnt show in the next collection.
   std::vector<int> fds;
   for (int i = 0; i < 5; ++i) fds.push_back(::open("/dev/null", O_RDONLY | O_CLOEXEC));
-  std::atomic<bool> done{false};
-  std::thread t([&] {
-    while (!done) std::this_thread::sleep_for(1ms);
-  });
+  std::promise<void> done;
+  std::thread t([f = done.get_future()] { f.wait(); });  // alive, idle, until done is set
   const double cpu0 = Value(before, "process_cpu_seconds_total");
   volatile double sink = 0;
   ASSERT_TRUE(testproc::WaitUntil(
@@ -136,7 +135,7 @@ TEST(ProcessCollectorTest, ExportsTheStandardProcessMetricsFromProc) {
   const std::string after = ExpositionText({p});
   EXPECT_GE(Value(after, "process_open_fds"), Value(before, "process_open_fds") + 5) << after;
   EXPECT_GE(Value(after, "process_threads"), Value(before, "process_threads") + 1) << after;
-  done = true;
+  done.set_value();
   t.join();
   for (int fd : fds) ::close(fd);
 }
@@ -348,7 +347,9 @@ TEST_F(MetricsServerTest, DestructorIsBoundedWhileAClientIsMidRequest) {
   const int silent = Connect(port);
   ASSERT_GE(silent, 0);
   ASSERT_TRUE(SendRaw(silent, "GET /metr"));  // half a request: a worker waits for the rest
-  std::this_thread::sleep_for(50ms);          // not a wait for a condition: let it be read
+  // The server accepts in order: once a later connection is answered, the half-sent one has been
+  // taken by a worker.
+  ASSERT_EQ(Exchange(port, Get("/metrics")).status, 200);
   // A worker reading a request sees the stop between its polls of the socket, civetweb's 2 s
   // quantum: the destructor waits for that, not for the 5 s request timeout.
   const auto start = Clock::now();
