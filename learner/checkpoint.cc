@@ -78,11 +78,7 @@ Status SaveTrainingCheckpoint(const std::string& run_dir, const CheckpointSource
   const fs::path tmp(w->dir());
   CheckpointState s;
   s.version = source.version;
-  s.env_steps = source.counters.env_steps;
-  s.iterations = source.counters.iterations;
-  s.episodes = source.counters.episodes;
-  s.fragments = source.counters.fragments;
-  s.stale_fragments = source.counters.stale_fragments;
+  s.counters = source.counters;
   s.extra = source.extra;
   int64_t num_parameters[kNumAgents];
   for (int a = 0; a < kNumAgents; ++a) {
@@ -139,11 +135,7 @@ Result<LoadedCheckpoint> LoadTrainingCheckpoint(const std::string& ckpt_dir, con
     const Status st = out.pool->Load(ckpt_dir);
     if (!st.ok() && st.code() != StatusCode::kNotFound) return st;
   }
-  out.counters.env_steps = state->env_steps;
-  out.counters.iterations = state->iterations;
-  out.counters.episodes = state->episodes;
-  out.counters.fragments = state->fragments;
-  out.counters.stale_fragments = state->stale_fragments;
+  out.counters = state->counters;
   out.version = state->version;
   out.extra = state->extra;
   return out;

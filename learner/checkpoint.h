@@ -6,13 +6,13 @@
 #pragma once
 
 #include <cstdint>
-#include <map>
 #include <memory>
 #include <optional>
 #include <string>
 
 #include "common/config/config.h"
 #include "common/core/agents.h"
+#include "common/nn/checkpoint_layout.h"
 #include "common/util/rng.h"
 #include "common/util/status.h"
 #include "learner/opponent_pool.h"
@@ -20,18 +20,8 @@
 
 namespace cotrain {
 
-// Persisted with every checkpoint; resuming continues them.
-struct Counters {
-  int64_t env_steps = 0;        // env steps trained on
-  int64_t iterations = 0;       // train batches
-  int64_t episodes = 0;         // finished episodes seen in trained fragments
-  int64_t fragments = 0;        // fragments trained on
-  int64_t stale_fragments = 0;  // fragments acted by an older version than the current one
-};
-
-// Counters of the trainer's caller (e.g. the learner service's dropped steps) stored in
-// state.json under "extra", so that they are saved and restored atomically with the trainer's.
-using ExtraCounters = std::map<std::string, int64_t>;
+// The trainer's counters (Counters) and its caller's (RunCounters, state.json "extra") are
+// declared with their state.json keys in common/nn/checkpoint_layout.h.
 
 // What a checkpoint holds, as views into the trainer that saves it.
 struct CheckpointSource {
@@ -41,7 +31,7 @@ struct CheckpointSource {
   const OpponentPool* pool = nullptr;                             // saved when config->pool.enabled
   Counters counters;
   int64_t version = 0;
-  ExtraCounters extra;
+  RunCounters extra;
 };
 
 // RUN_DIR/checkpoints/ckpt-<counters.iterations>/, complete or not there at all: a failed save
@@ -55,7 +45,7 @@ struct LoadedCheckpoint {
   std::optional<OpponentPool> pool;  // empty when the config has no pool
   Counters counters;
   int64_t version = 0;
-  ExtraCounters extra;  // empty for a checkpoint without any
+  RunCounters extra;  // zero for a checkpoint without any
 };
 
 // Reads the complete checkpoint in `ckpt_dir` for a run with `config`. DataLoss for a partial,

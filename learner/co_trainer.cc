@@ -247,17 +247,13 @@ Status CoTrainer::SyncFromRankZero() {
     vf->ret_std.fill_(scalars[3]);
     vf->ret_updates.fill_(scalars[4]);
   }
-  double c[6] = {
-      static_cast<double>(counters_.env_steps),       static_cast<double>(counters_.iterations),
-      static_cast<double>(counters_.episodes),        static_cast<double>(counters_.fragments),
-      static_cast<double>(counters_.stale_fragments), static_cast<double>(version_)};
-  COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(c, 6));
-  counters_.env_steps = static_cast<int64_t>(c[0]);
-  counters_.iterations = static_cast<int64_t>(c[1]);
-  counters_.episodes = static_cast<int64_t>(c[2]);
-  counters_.fragments = static_cast<int64_t>(c[3]);
-  counters_.stale_fragments = static_cast<int64_t>(c[4]);
-  version_ = static_cast<int64_t>(c[5]);
+  std::vector<double> c;
+  VisitCounters(counters_, [&](const char*, int64_t v) { c.push_back(static_cast<double>(v)); });
+  c.push_back(static_cast<double>(version_));
+  COTRAIN_RETURN_IF_ERROR(ch.BroadcastDoubles(c.data(), static_cast<int64_t>(c.size())));
+  size_t i = 0;
+  VisitCounters(counters_, [&](const char*, int64_t& v) { v = static_cast<int64_t>(c[i++]); });
+  version_ = static_cast<int64_t>(c[i]);
   return OkStatus();
 }
 
@@ -302,7 +298,7 @@ PolicyWeights CoTrainer::Weights() const {
   return w;
 }
 
-Status CoTrainer::SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra) const {
+Status CoTrainer::SaveCheckpoint(const std::string& run_dir, const RunCounters& extra) const {
   CheckpointSource source;
   source.config = &config_;
   for (int a = 0; a < kNumAgents; ++a) {
@@ -316,7 +312,7 @@ Status CoTrainer::SaveCheckpoint(const std::string& run_dir, const ExtraCounters
   return SaveTrainingCheckpoint(run_dir, source);
 }
 
-Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* extra) {
+Status CoTrainer::LoadCheckpoint(const std::string& ckpt_dir, RunCounters* extra) {
   Result<LoadedCheckpoint> loaded = LoadTrainingCheckpoint(ckpt_dir, config_);
   if (!loaded.ok()) return loaded.status();  // this trainer is unchanged
   for (int a = 0; a < kNumAgents; ++a) {

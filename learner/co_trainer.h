@@ -18,36 +18,9 @@
 #include "learner/collective.h"
 #include "learner/opponent_pool.h"
 #include "learner/ppo.h"
+#include "learner/train_report.h"
 
 namespace cotrain {
-
-// The episodes of one train batch against one fixed opponent-pool member.
-struct FixedMemberEpisodes {
-  AgentId agent = AgentId::kTarget;  // the member's agent (the other one learned)
-  int index = 0;                     // in pool.fixed_observers / pool.fixed_targets
-  int64_t episodes = 0;
-  double observer_return_sum = 0.0;
-};
-
-struct TrainReport {
-  AgentTrainStats agents[kNumAgents];
-  bool trained[kNumAgents] = {false, false};  // the agent was updated (not frozen, batch not empty)
-  int64_t trained_steps = 0;                  // env steps (samples per agent) in this batch
-  int64_t version = 0;                        // version after the update
-  double seconds = 0.0;                       // wall time of the update
-  int64_t pool_episodes = 0;  // opponent-pool episodes in this batch (snapshots and fixed members)
-  // One entry per fixed member of the config (observers' first), with this batch's episodes.
-  std::vector<FixedMemberEpisodes> fixed_members;
-  bool pool_snapshot = false;  // a snapshot of both agents was taken after this update
-  // With learner ranks: a collective failed (the run cannot go on; no update happened unless
-  // it failed mid-update, and then this rank's weights are no longer the group's) ...
-  Status status;
-  // ... or another rank announced that it stops (CoTrainer::AnnounceStop): nothing was trained;
-  // peer_failed: it stops on an error of its own (logged there), not at a stop.
-  bool peer_stopped = false;
-  bool peer_failed = false;
-  int64_t local_steps = 0;  // env steps of this rank's batch (trained_steps: of all ranks')
-};
 
 class CoTrainer {
  public:
@@ -104,17 +77,15 @@ class CoTrainer {
   const Config& config() const { return config_; }
   double CurrentLr() const;
 
-  using ExtraCounters = ::cotrain::ExtraCounters;  // learner/checkpoint.h
-
   // RUN_DIR/checkpoints/ckpt-<iteration>/ (learner/checkpoint.h) written atomically (temporary
   // directory, fsync, marker with the file sizes last, rename).
-  Status SaveCheckpoint(const std::string& run_dir, const ExtraCounters& extra = {}) const;
+  Status SaveCheckpoint(const std::string& run_dir, const RunCounters& extra = {}) const;
   // Restores models, optimizers, KL coefficients, counters, version, RNG state and the opponent
   // pool (a checkpoint without one, e.g. of a run without the pool, leaves it empty); `extra` (if
   // given) receives the saved extra counters (empty for a checkpoint without any). Rejects a
   // partial or corrupt checkpoint (DataLoss) or one whose model config differs from this
   // trainer's (FailedPrecondition); on any error this trainer is unchanged.
-  Status LoadCheckpoint(const std::string& ckpt_dir, ExtraCounters* extra = nullptr);
+  Status LoadCheckpoint(const std::string& ckpt_dir, RunCounters* extra = nullptr);
   // out_dir/observer.pt and out_dir/target.pt (docs/model.md, section 12).
   Status Export(const std::string& out_dir) const;
 

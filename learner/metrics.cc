@@ -54,8 +54,8 @@ Status MetricsWriter::Open(const std::string& run_dir) {
   return OkStatus();
 }
 
-void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, MetricsRow* row) {
-  const OpponentPool& pool = trainer.pool();
+void AddPoolColumns(const OpponentPool& pool, const Config& config, const TrainReport& report,
+                    MetricsRow* row) {
   const bool on = pool.config().enabled;
   const double nan = std::nan("");
   row->extra.emplace_back("pool_episodes",
@@ -73,8 +73,7 @@ void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, Metrics
   }
   // Per fixed member: the observer's mean return in this batch's episodes against it.
   for (const FixedMemberEpisodes& m : report.fixed_members) {
-    const std::string written =
-        FixedMemberSpecs(trainer.config(), m.agent)[static_cast<size_t>(m.index)];
+    const std::string written = FixedMemberSpecs(config, m.agent)[static_cast<size_t>(m.index)];
     std::string spec = written;
     for (char& ch : spec) {
       if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';

@@ -11,10 +11,12 @@
 #include <utility>
 #include <vector>
 
+#include "common/config/config.h"
 #include "common/env/tracking_env.h"
 #include "common/util/metrics_exporter.h"
 #include "common/util/status.h"
-#include "learner/co_trainer.h"
+#include "learner/opponent_pool.h"
+#include "learner/train_report.h"
 
 namespace cotrain {
 
@@ -69,7 +71,8 @@ class EpisodeWindow {
 // batch's env steps less those an opponent-pool member played it in); then per fixed member
 // vs_<agent>_<index>_<spec>_return, the observer's mean return against it in this batch (NaN
 // when it played no episode).
-void AddPoolColumns(const CoTrainer& trainer, const TrainReport& report, MetricsRow* row);
+void AddPoolColumns(const OpponentPool& pool, const Config& config, const TrainReport& report,
+                    MetricsRow* row);
 
 class MetricsWriter {
  public:

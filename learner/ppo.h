@@ -23,30 +23,9 @@
 #include "learner/collective.h"
 #include "learner/fused_ppo.h"
 #include "learner/help_slot.h"
+#include "learner/train_report.h"
 
 namespace cotrain {
-
-struct AgentTrainStats {
-  double policy_loss = 0.0;    // mean over minibatches of -mean(clipped surrogate)
-  double vf_loss = 0.0;        // mean clipped squared value error (before vf_loss_coeff)
-  double kl = 0.0;             // mean KL(behaviour || current) over minibatches
-  double kl_coeff = 0.0;       // coefficient after this batch's update of it
-  double entropy = 0.0;        // mean policy entropy
-  double explained_var = 0.0;  // of the value targets by the pre-update value function
-  double grad_norm = 0.0;      // mean global gradient norm (before clipping)
-  // Learning health, of the pre-update networks on (up to 2048 rows of) the train batch:
-  double policy_std = 0.0;            // mean action std exp(log_std) (after the cap)
-  double std_capped = 0.0;            // share of rows whose log-std is held at model.log_std_max
-  std::vector<double> pi_saturation;  // per policy hidden layer: share of tanh units |h| > 0.99
-  std::vector<double> vf_saturation;  // per value hidden layer: the same
-  // The critic's value-target statistics after this batch (ppo.value_normalization; 0 and 1
-  // when off).
-  double value_mean = 0.0;
-  double value_std = 1.0;
-  // Rows trained on: this agent's trainable steps in the batch, all ranks' (fewer than the
-  // batch's env steps when opponent-pool members played this agent in some episodes).
-  int64_t rows = 0;
-};
 
 // GAE(gamma, lambda) of one fragment. `values` holds V(obs) for the L*E rows (time-major),
 // `truncated_values` V of f.truncated_obs rows (in (t, e) order), `last_values` V(f.last_obs).

@@ -15,18 +15,8 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// Keys of the driver's own counters in state.json "extra".
-constexpr const char* kEpisodesKey = "episodes";
-constexpr const char* kElapsedKey = "elapsed_ms";
-
-int64_t Get(const CoTrainer::ExtraCounters& e, const char* key) {
-  const auto it = e.find(key);
-  return it == e.end() ? 0 : std::max<int64_t>(0, it->second);
-}
-
 // The newest checkpoint of run_dir that is complete and loads into `trainer`.
-Result<std::string> ResumeFrom(const std::string& run_dir, CoTrainer* trainer,
-                               CoTrainer::ExtraCounters* extra,
+Result<std::string> ResumeFrom(const std::string& run_dir, CoTrainer* trainer, RunCounters* extra,
                                const std::function<void(const std::string&)>& warn) {
   const CheckpointScan scan = ScanCheckpoints(run_dir);
   for (const std::string& why : scan.skipped) {
@@ -142,12 +132,12 @@ Status TrainingDriver::Start(BatchSource* source) {
                      " checkpoint(s) that an interrupted save had moved aside to replace them");
   }
   if (o_.resume) {
-    CoTrainer::ExtraCounters extra;
+    RunCounters extra;
     Result<std::string> from = ResumeFrom(o_.run_dir, &trainer_, &extra, o_.warn);
     if (!from.ok()) return from.status();
     resumed_from_ = *from;
-    episodes_ = Get(extra, kEpisodesKey);
-    earlier_elapsed_ms_ = Get(extra, kElapsedKey);
+    episodes_ = extra.episodes;
+    earlier_elapsed_ms_ = extra.elapsed_ms;
     source->RestoreCounters(extra);
     Say(o_.info, "resumed from " + resumed_from_ + " (iteration " +
                      std::to_string(trainer_.counters().iterations) + ", " +
@@ -203,14 +193,15 @@ MetricsRow TrainingDriver::Row(const TrainReport& r, const TrainBatch& batch, Ba
                {"queue", s.queue},
                {"checkpoint_failures", static_cast<double>(checkpoint_failures_)}};
   last_allreduce_seconds_ = allreduce;
-  AddPoolColumns(trainer_, r, &row);
+  AddPoolColumns(trainer_.pool(), trainer_.config(), r, &row);
   return row;
 }
 
 Status TrainingDriver::Checkpoint(BatchSource* source) {
-  CoTrainer::ExtraCounters extra = source->SavedCounters();
-  extra[kEpisodesKey] = episodes_;
-  extra[kElapsedKey] = RunElapsedMs();
+  RunCounters extra;
+  source->SaveCounters(&extra);
+  extra.episodes = episodes_;
+  extra.elapsed_ms = RunElapsedMs();
   return trainer_.SaveCheckpoint(o_.run_dir, extra);
 }
 
@@ -265,7 +256,10 @@ Status TrainingDriver::Run(BatchSource* source) {
     for (const std::string& w : health_.Update(row.iteration, r.agents, r.trained)) {
       Say(o_.warn, w);
     }
-    if (const Status st = evaluator_.Update(row.iteration, trainer_, &row); !st.ok()) {
+    if (const Status st = evaluator_.Update(
+            row.iteration, evaluator_.Due(row.iteration) ? trainer_.Weights() : PolicyWeights{},
+            &row);
+        !st.ok()) {
       Say(o_.warn, "evaluation skipped: " + st.message());
     }
     if (!o_.quiet)

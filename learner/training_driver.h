@@ -63,9 +63,10 @@ class BatchSource {
   virtual SourceStats Stats() = 0;
   // Why Next() returned false when that was not a stop (the stop flag): OK when it was.
   virtual Status Failure() const { return OkStatus(); }
-  // Counters saved with every checkpoint (state.json "extra") and given back on resume.
-  virtual CoTrainer::ExtraCounters SavedCounters() const { return {}; }
-  virtual void RestoreCounters(const CoTrainer::ExtraCounters& /*saved*/) {}
+  // The source's own counters (RunCounters' service fields), saved with every checkpoint
+  // (state.json "extra") and given back on resume; the driver sets its own fields.
+  virtual void SaveCounters(RunCounters* /*counters*/) const {}
+  virtual void RestoreCounters(const RunCounters& /*saved*/) {}
 };
 
 struct DriverOptions {

@@ -226,15 +226,20 @@ Result<CheckpointState> ParseCheckpointState(const std::string& text) {
     CheckpointState s;
     s.version = j.at("version").get<int64_t>();
     const auto& c = j.at("counters");
-    s.env_steps = c.at("env_steps").get<int64_t>();
-    s.iterations = c.at("iterations").get<int64_t>();
-    s.episodes = c.at("episodes").get<int64_t>();
-    s.fragments = c.at("fragments").get<int64_t>();
-    s.stale_fragments = c.at("stale_fragments").get<int64_t>();
-    if (s.version < 0 || s.env_steps < 0 || s.iterations < 0 || s.episodes < 0 || s.fragments < 0 ||
-        s.stale_fragments < 0) {
-      return DataLoss(std::string("a negative counter or version in ") + kCheckpointState);
+    bool negative = s.version < 0;
+    VisitCounters(s.counters, [&](const char* key, int64_t& value) {
+      value = c.at(key).get<int64_t>();
+      negative = negative || value < 0;
+    });
+    if (j.contains("extra")) {
+      const auto& e = j.at("extra");
+      VisitRunCounters(s.extra, [&](const char* key, int64_t& value) {
+        if (e.contains(key)) value = e.at(key).get<int64_t>();
+        negative = negative || value < 0;
+      });
     }
+    if (negative)
+      return DataLoss(std::string("a negative counter or version in ") + kCheckpointState);
     for (int a = 0; a < kNumAgents; ++a) {
       const char* n = AgentName(static_cast<AgentId>(a));
       s.kl_coeff[a] = j.at("kl_coeff").at(n).get<double>();
@@ -243,9 +248,6 @@ Result<CheckpointState> ParseCheckpointState(const std::string& text) {
                         std::to_string(s.kl_coeff[a]));
       }
       s.rng_hex[a] = j.at("rng").at(n).get<std::string>();
-    }
-    if (j.contains("extra")) {
-      for (const auto& [k, v] : j.at("extra").items()) s.extra[k] = v.get<int64_t>();
     }
     return s;
   } catch (const std::exception& e) {
@@ -258,11 +260,8 @@ std::string FormatCheckpointState(const CheckpointState& s,
                                   const int64_t (&num_parameters)[kNumAgents]) {
   nlohmann::json j;
   j["version"] = s.version;
-  j["counters"] = {{"env_steps", s.env_steps},
-                   {"iterations", s.iterations},
-                   {"episodes", s.episodes},
-                   {"fragments", s.fragments},
-                   {"stale_fragments", s.stale_fragments}};
+  j["counters"] = nlohmann::json::object();
+  VisitCounters(s.counters, [&](const char* key, int64_t value) { j["counters"][key] = value; });
   for (int a = 0; a < kNumAgents; ++a) {
     const char* n = AgentName(static_cast<AgentId>(a));
     j["kl_coeff"][n] = s.kl_coeff[a];
@@ -270,7 +269,7 @@ std::string FormatCheckpointState(const CheckpointState& s,
     j["num_parameters"][n] = num_parameters[a];
   }
   j["extra"] = nlohmann::json::object();
-  for (const auto& [k, v] : s.extra) j["extra"][k] = v;
+  VisitRunCounters(s.extra, [&](const char* key, int64_t value) { j["extra"][key] = value; });
   return j.dump(2);
 }
 

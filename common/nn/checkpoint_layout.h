@@ -60,17 +60,58 @@ Result<std::string> ResolveCheckpointDir(const std::string& dir);
 // parameters per network (a damaged file; the config's own bounds limit only each layer's width).
 Result<Config> LoadCheckpointConfig(const std::string& dir);
 
+// The trainer's counters (CoTrainer), state.json "counters"; resuming continues them.
+struct Counters {
+  int64_t env_steps = 0;        // env steps trained on
+  int64_t iterations = 0;       // train batches
+  int64_t episodes = 0;         // finished episodes seen in trained fragments
+  int64_t fragments = 0;        // fragments trained on
+  int64_t stale_fragments = 0;  // fragments acted by an older version than the current one
+};
+
+// Every counter with its state.json key, once: v(key, int64_t& value) (const C: const value).
+template <class C, class V>
+void VisitCounters(C& c, V&& v) {
+  v("env_steps", c.env_steps);
+  v("iterations", c.iterations);
+  v("episodes", c.episodes);
+  v("fragments", c.fragments);
+  v("stale_fragments", c.stale_fragments);
+}
+
+// The run's counters besides the trainer's, state.json "extra": the training loop's
+// (learner/training_driver.h) and the learner service's (learner/server/learner_run.cc), saved
+// and restored atomically with the trainer's. A key that a checkpoint lacks (a train-local run
+// has no service) reads as 0.
+struct RunCounters {
+  int64_t episodes = 0;           // latest-vs-latest episodes finished over the run
+  int64_t elapsed_ms = 0;         // the run's wall time before this process, ms
+  int64_t dropped_steps = 0;      // env steps the service received but could not train on
+  int64_t dropped_fragments = 0;  // their fragments
+  int64_t received_steps = 0;     // env steps the service received
+};
+
+template <class C, class V>
+void VisitRunCounters(C& c, V&& v) {
+  v("episodes", c.episodes);
+  v("elapsed_ms", c.elapsed_ms);
+  v("dropped_steps", c.dropped_steps);
+  v("dropped_fragments", c.dropped_fragments);
+  v("received_steps", c.received_steps);
+}
+
 // The parsed state.json of a checkpoint (what learner/checkpoint.cc saves besides the tensors).
 struct CheckpointState {
   int64_t version = 0;
-  int64_t env_steps = 0, iterations = 0, episodes = 0, fragments = 0, stale_fragments = 0;
+  Counters counters;
   double kl_coeff[kNumAgents] = {0.0, 0.0};  // finite, >= 0
   std::string rng_hex[kNumAgents];           // as saved; decoded by the trainer
-  std::map<std::string, int64_t> extra;      // the caller's counters ("extra"; may be absent)
+  RunCounters extra;                         // "extra" (absent in the oldest checkpoints)
 };
 
-// Parses and checks state.json text: every field present with its type, counters and version
-// >= 0, KL coefficients finite and >= 0. DataLoss naming the first problem; never throws.
+// Parses and checks state.json text: every field present with its type, counters (both kinds)
+// and version >= 0, KL coefficients finite and >= 0; "extra" keys of no RunCounters are ignored.
+// DataLoss naming the first problem; never throws.
 Result<CheckpointState> ParseCheckpointState(const std::string& text);
 
 // The state.json text of `s`, which ParseCheckpointState reads back; num_parameters (per agent)

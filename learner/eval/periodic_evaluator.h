@@ -7,7 +7,8 @@
 //
 // Wiring (train-local and the learner loop), after the MetricsRow is filled and before Append:
 //   PeriodicEvaluator evaluator(cfg);                      // once
-//   Status st = evaluator.Update(row.iteration, trainer, &row);   // every iteration
+//   Status st = evaluator.Update(row.iteration,                   // every iteration
+//       evaluator.Due(row.iteration) ? trainer.Weights() : PolicyWeights{}, &row);
 //   ... FormatProgress(row) + evaluator.ProgressSuffix()
 // Update always appends the six columns of ColumnNames() to row.extra (NaN when no evaluation was
 // due) so metrics.csv stays rectangular.
@@ -22,7 +23,6 @@
 #include "common/rollout/fragment.h"
 #include "common/rollout/weights.h"
 #include "common/util/status.h"
-#include "learner/co_trainer.h"
 #include "learner/metrics.h"
 
 namespace cotrain {
@@ -57,10 +57,6 @@ class PeriodicEvaluator {
   // The columns are appended in either case (also when evaluation is off), so a metrics file keeps
   // one header. On an error nothing is evaluated, NaNs are appended and the Status is returned.
   Status Update(int64_t iteration, const PolicyWeights& weights, MetricsRow* row);
-  Status Update(int64_t iteration, const CoTrainer& trainer, MetricsRow* row) {
-    if (!Due(iteration)) return Update(iteration, PolicyWeights{}, row);
-    return Update(iteration, trainer.Weights(), row);
-  }
 
   // " | eval R co 123.4 p 45.6 rnd 28.1, ospa 301/420/470 (0.8 s)" after an Update that evaluated,
   // "" after one that did not.

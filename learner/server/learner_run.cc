@@ -164,19 +164,15 @@ class ServiceBatchSource : public BatchSource {
     return s;
   }
 
-  CoTrainer::ExtraCounters SavedCounters() const override {
-    return {{"dropped_steps", dropped_steps_},
-            {"dropped_fragments", dropped_fragments_},
-            {"received_steps", received_steps_}};
+  void SaveCounters(RunCounters* c) const override {
+    c->dropped_steps = dropped_steps_;
+    c->dropped_fragments = dropped_fragments_;
+    c->received_steps = received_steps_;
   }
-  void RestoreCounters(const CoTrainer::ExtraCounters& e) override {
-    const auto get = [&](const char* k) {
-      const auto it = e.find(k);
-      return it == e.end() ? int64_t{0} : std::max<int64_t>(0, it->second);
-    };
-    dropped_steps_ = get("dropped_steps");
-    dropped_fragments_ = get("dropped_fragments");
-    received_steps_ = get("received_steps");
+  void RestoreCounters(const RunCounters& c) override {
+    dropped_steps_ = c.dropped_steps;
+    dropped_fragments_ = c.dropped_fragments;
+    received_steps_ = c.received_steps;
   }
   int64_t dropped_steps() const { return dropped_steps_; }
 

@@ -139,10 +139,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!st.ok() && st.status().message().empty()) std::abort();
   if (st.ok()) {
     const cotrain::CheckpointState& s = *st;
-    if (s.version < 0 || s.env_steps < 0 || s.iterations < 0 || s.episodes < 0 || s.fragments < 0 ||
-        s.stale_fragments < 0) {
-      std::abort();
-    }
+    if (s.version < 0) std::abort();
+    cotrain::VisitCounters(s.counters, [](const char*, int64_t v) {
+      if (v < 0) std::abort();
+    });
+    cotrain::VisitRunCounters(s.extra, [](const char*, int64_t v) {
+      if (v < 0) std::abort();
+    });
     for (const double k : s.kl_coeff) {
       if (!std::isfinite(k) || k < 0.0) std::abort();
     }

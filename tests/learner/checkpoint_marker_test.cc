@@ -104,18 +104,50 @@ TEST(CheckpointMarker, ScanIsNewestFirstAndNamesWhatItSkips) {
   fs::remove_all(run);
 }
 
-TEST(CheckpointMarker, ExtraCountersRoundTripAndOldCheckpointsHaveNone) {
+TEST(CheckpointMarker, ExtraCountersRoundTripAndOldCheckpointsReadAsZero) {
   const fs::path run = TempDir("extra");
   CoTrainer t(TinyModelConfig());
   t.counters().env_steps = 4096;
-  const CoTrainer::ExtraCounters extra = {{"dropped_steps", 77}, {"received_steps", 5000}};
+  RunCounters extra;
+  extra.dropped_steps = 77;
+  extra.received_steps = 5000;
+  extra.elapsed_ms = 1234;
   ASSERT_TRUE(t.SaveCheckpoint(run.string(), extra).ok());
   const std::string dir = *LatestCheckpointDir(run.string());
   CoTrainer u(TinyModelConfig());
-  CoTrainer::ExtraCounters got = {{"stale", 1}};
+  RunCounters got;
+  got.episodes = 9;
   ASSERT_TRUE(u.LoadCheckpoint(dir, &got).ok());
-  EXPECT_EQ(got, extra);
+  VisitRunCounters(got, [&](const char* key, int64_t value) {
+    int64_t want = -1;
+    VisitRunCounters(extra, [&](const char* k, int64_t v) {
+      if (std::string(k) == key) want = v;
+    });
+    EXPECT_EQ(value, want) << key;
+  });
   EXPECT_EQ(u.counters().env_steps, 4096);
+  // The state.json of a checkpoint from before "extra" had every key: what it lacks reads as 0,
+  // and a key of no RunCounters is ignored.
+  {
+    std::ifstream in(fs::path(dir) / kCheckpointState);
+    std::string text((std::istreambuf_iterator<char>(in)), {});
+    Result<CheckpointState> parsed = ParseCheckpointState(text);
+    ASSERT_TRUE(parsed.ok()) << parsed.status().message();
+    const size_t at = text.find("\"received_steps\": 5000");
+    ASSERT_NE(at, std::string::npos) << text;
+    text.replace(at, 22, "\"some_old_key\": 3");
+    parsed = ParseCheckpointState(text);
+    ASSERT_TRUE(parsed.ok()) << parsed.status().message();
+    EXPECT_EQ(parsed->extra.received_steps, 0);
+    EXPECT_EQ(parsed->extra.dropped_steps, 77);
+    // A negative one is refused like a negative counter.
+    const size_t d = text.find("\"dropped_steps\": 77");
+    ASSERT_NE(d, std::string::npos) << text;
+    text.replace(d, 19, "\"dropped_steps\": -77");
+    parsed = ParseCheckpointState(text);
+    ASSERT_FALSE(parsed.ok());
+    EXPECT_NE(parsed.status().message().find("negative"), std::string::npos);
+  }
   // A negative counter in state.json is refused (with a name-only marker: no size check).
   std::ifstream in(fs::path(dir) / kCheckpointState);
   std::string text((std::istreambuf_iterator<char>(in)), {});

@@ -267,7 +267,7 @@ TEST(PoolTrainer, FixedMemberEpisodesAreCountedPerMemberNotScoredAsSnapshots) {
   EXPECT_EQ(r.pool_episodes, total);
   EXPECT_EQ(trainer.pool().recorded_episodes(), 0) << "fixed members are not snapshots to score";
   MetricsRow row;
-  AddPoolColumns(trainer, r, &row);
+  AddPoolColumns(trainer.pool(), trainer.config(), r, &row);
   std::vector<std::string> names;
   for (const auto& [k, v] : row.extra) names.push_back(k);
   EXPECT_NE(std::find(names.begin(), names.end(), "vs_target_1_p_return"), names.end());

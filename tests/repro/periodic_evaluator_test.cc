@@ -41,7 +41,7 @@ TEST(PeriodicEvaluator, ColumnsOnEveryRowNanOffIterations) {
   for (int64_t it = 1; it <= 6; ++it) {
     MetricsRow row;
     row.extra = {{"lr", 0.001}};
-    ASSERT_TRUE(ev.Update(it, trainer, &row).ok());
+    ASSERT_TRUE(ev.Update(it, ev.Due(it) ? trainer.Weights() : PolicyWeights{}, &row).ok());
     ASSERT_EQ(row.extra.size(), 7u);
     EXPECT_EQ(row.extra[0].first, "lr");
     for (size_t i = 0; i < 6; ++i) {
