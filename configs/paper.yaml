@@ -1,6 +1,6 @@
 # The RLlib PPO defaults the paper used: train batch 4000, minibatch 128, 30 epochs,
 # lr 5e-5, lambda 1.0, clip 0.3, vf clip 10, kl_coeff 0.2, kl_target 0.01, [256, 256] tanh.
-# Two keys depart from RLlib, so that the target learns at all (docs/training.md, "configs/paper.yaml"):
+# Four keys depart from RLlib's run, so that the target learns at all (docs/training.md, "configs/paper.yaml"):
 #   ppo.value_normalization: true  the critics predict in units of their running value statistics;
 #                                  raw, the target's returns (tens to a hundred below zero) saturate
 #                                  its tanh critic and the vf clip of 10 passes no gradient
@@ -8,6 +8,11 @@
 #                                  target's return depends on the observer's track, which the
 #                                  target's own 4 entries do not show (with normalisation alone its
 #                                  critic explained ~0.0 over the last iterations of 800k steps)
+#   train.num_envs: 100            the same 4000-step batch as 100 copies x 40 steps rather than
+#   train.fragment_length: 40      40 x 100: more episodes per batch, so that the target's value
+#                                  targets vary within every batch (with 40 x 100, two of the last
+#                                  20 batches of a run held almost none, and its critic's mean
+#                                  explained variance fell to -0.20)
 # The policies see only their own observations either way, as in the paper.
 seed: 0
 env:
@@ -76,8 +81,8 @@ ppo:
     sgd_minibatch_size: 0
 train:
   total_steps: 800000
-  num_envs: 40
-  fragment_length: 100
+  num_envs: 100
+  fragment_length: 40
   num_threads: 2
   checkpoint_every: 10
   checkpoint_max_failures: 3

@@ -1,5 +1,5 @@
 # learner/: the PPO learning library (this folder) and the cotrain-learner process (server/).
-add_library(cotrain_learner STATIC ppo.cc co_trainer.cc checkpoint.cc metrics.cc
+add_library(cotrain_learner STATIC ppo.cc co_trainer.cc agent_updates.cc checkpoint.cc metrics.cc
             opponent_pool.cc learning_health.cc fused_ppo.cc)
 target_link_libraries(cotrain_learner PUBLIC cotrain_nn cotrain_metrics PRIVATE nlohmann_json::nlohmann_json
                       cotrain_warnings)

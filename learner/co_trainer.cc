@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
-#include <mutex>
-#include <thread>
 
 #include "common/nn/checkpoint_layout.h"
 #include "common/nn/export.h"
@@ -36,30 +34,28 @@ double CoTrainer::CurrentLr() const {
   return config_.ppo.lr * std::max(frac, 0.0) + 1e-12;
 }
 
-TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
-  const auto start = std::chrono::steady_clock::now();
-  TrainReport r;
+void CoTrainer::TallyBatch(const std::vector<Fragment>& batch,
+                           std::vector<const AgentFragment*> (*frags)[kNumAgents], TrainReport* r) {
   for (AgentId a : {AgentId::kObserver, AgentId::kTarget}) {
     for (size_t k = 0; k < FixedMemberSpecs(config_, a).size(); ++k) {
-      r.fixed_members.push_back({a, static_cast<int>(k), 0, 0.0});
+      r->fixed_members.push_back({a, static_cast<int>(k), 0, 0.0});
     }
   }
   const size_t first_target_member = FixedMemberSpecs(config_, AgentId::kObserver).size();
-  std::vector<const AgentFragment*> frags[kNumAgents];
   for (const Fragment& f : batch) {
-    for (int a = 0; a < kNumAgents; ++a) frags[a].push_back(&f.agents[a]);
-    r.trained_steps += f.env_steps();
+    for (int a = 0; a < kNumAgents; ++a) (*frags)[a].push_back(&f.agents[a]);
+    r->trained_steps += f.env_steps();
     counters_.episodes += static_cast<int64_t>(f.episodes.size());
     if (f.policy_version < version_) ++counters_.stale_fragments;
     for (const PoolEpisode& pe : f.pool_episodes) {
-      ++r.pool_episodes;
+      ++r->pool_episodes;
       if (pe.fixed >= 0) {  // a fixed member: not a snapshot to score
         const AgentId member = OtherAgent(pe.learner);
         const size_t i = (member == AgentId::kObserver ? 0 : first_target_member) +
                          static_cast<size_t>(pe.fixed);
-        if (i < r.fixed_members.size() && r.fixed_members[i].agent == member) {
-          ++r.fixed_members[i].episodes;
-          r.fixed_members[i].observer_return_sum += pe.stats.observer_return;
+        if (i < r->fixed_members.size() && r->fixed_members[i].agent == member) {
+          ++r->fixed_members[i].episodes;
+          r->fixed_members[i].observer_return_sum += pe.stats.observer_return;
         }
         continue;
       }
@@ -69,6 +65,13 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
       pool_.Record(pe.learner, pe.snapshot_id, pe.learner == AgentId::kObserver ? r_o : 1.0 - r_o);
     }
   }
+}
+
+TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
+  const auto start = std::chrono::steady_clock::now();
+  TrainReport r;
+  std::vector<const AgentFragment*> frags[kNumAgents];
+  TallyBatch(batch, &frags, &r);
   r.local_steps = r.trained_steps;
   int64_t fragments = static_cast<int64_t>(batch.size());
   if (group_ != nullptr) {
@@ -92,64 +95,13 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
                                   !IsFrozen(config_, AgentId::kTarget)};
   for (int a = 0; a < kNumAgents; ++a) r.trained[a] = train[a] && r.trained_steps > 0;
   if (r.trained_steps > 0) {
-    // Two agent threads when the budget has two, and with learner ranks whatever the budget:
-    // each agent has its own channel, so while one agent's thread waits (blocked, not spinning)
-    // for its gradients' all-reduce the other agent's thread computes. (Measured with one thread
-    // per rank, configs/paper.yaml, 2 ranks on 2 vCPUs: 0.70 of the wall time of the agents in
-    // turn; against one rank 0.81, where a token letting only one of the two compute at a time
-    // gave 0.93; docs/cluster.md.) With a budget of two threads, the thread whose agent is done
-    // first computes half of each of the other agent's minibatches from then on
-    // (AgentLearner::help_slot); with one agent to train, the second thread only helps. A rank
-    // given one thread does not help: its second agent thread is there to wait, not to compute.
-    const bool help = config_.train.num_threads >= 2;
-    // Ranks on one host (group->cpu): once one agent is done, the other's thread moves to the
-    // rank's own CPU. Left to the scheduler, the ranks' threads of that agent, which wake each
-    // other through their sockets at every minibatch, often shared one CPU while the other
-    // idled (docs/cluster.md, "Ranks on one host").
-    const int cpu = pinned_cpu();
-    std::mutex pin_mu;
-    pthread_t threads[kNumAgents] = {pthread_self(), pthread_self()};  // guarded by pin_mu
-    bool done[kNumAgents] = {false, false};                            // guarded by pin_mu
-    bool moved_caller = false;  // agent 0's thread, this one, was moved; guarded by pin_mu
-    // A frozen agent's thread goes straight to helping (Serve of a closed slot returns at once).
-    const auto train_then_help = [&](int a) {
-      if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
-      if (cpu >= 0) {
-        std::lock_guard<std::mutex> lock(pin_mu);
-        done[a] = true;
-        if (!done[1 - a]) {
-          const Status st = SetThreadCpus(threads[1 - a], {cpu});
-          if (st.ok()) {
-            ++pinned_updates_;
-            moved_caller = a == 1;
-          } else if (pin_error_.ok()) {
-            pin_error_ = st;
-          }
-        }
-      }
-      learners_[a]->help_slot().Close();
-      if (help) learners_[1 - a]->help_slot().Serve();
-    };
-    if (help ? (train[0] || train[1]) : (group_ != nullptr && train[0] && train[1])) {
-      if (help) {
-        for (auto& l : learners_) l->help_slot().Open();
-      }
-      std::unique_lock<std::mutex> starting(pin_mu);
-      std::thread other([&] { train_then_help(1); });
-      threads[1] = other.native_handle();
-      starting.unlock();
-      train_then_help(0);
-      other.join();
-      if (moved_caller) {  // it goes on with the driver's work, on the CPUs it had
-        if (const Status st = SetThreadCpus(pthread_self(), cpus_); !st.ok() && pin_error_.ok()) {
-          pin_error_ = st;
-        }
-      }
-    } else {
-      for (int a = 0; a < kNumAgents; ++a) {
-        if (train[a]) r.agents[a] = learners_[a]->Train(frags[a], lr, rngs_[a], frags[1 - a]);
-      }
-    }
+    AgentUpdatePlan plan;
+    for (int a = 0; a < kNumAgents; ++a) plan.train[a] = train[a];
+    plan.help = config_.train.num_threads >= 2;
+    plan.with_group = group_ != nullptr;
+    plan.cpu = pinned_cpu();
+    AgentLearner* learners[kNumAgents] = {learners_[0].get(), learners_[1].get()};
+    RunAgentUpdates(plan, learners, rngs_, frags, lr, cpus_, r.agents, &pinning_);
   }
   for (int a = 0; a < kNumAgents; ++a) {
     if (r.status.ok() && r.trained[a]) r.status = learners_[a]->group_error();

@@ -14,6 +14,7 @@
 #include "common/rollout/weights.h"
 #include "common/util/rng.h"
 #include "common/util/status.h"
+#include "learner/agent_updates.h"
 #include "learner/checkpoint.h"
 #include "learner/collective.h"
 #include "learner/opponent_pool.h"
@@ -53,8 +54,8 @@ class CoTrainer {
   }
   // Updates in which the last agent's thread was moved to pinned_cpu(), and the first failure to
   // move it (the update goes on where the thread was).
-  int64_t pinned_updates() const { return pinned_updates_; }
-  const Status& pin_error() const { return pin_error_; }
+  int64_t pinned_updates() const { return pinning_.pinned_updates; }
+  const Status& pin_error() const { return pinning_.first_error; }
   // Makes every rank's trainer rank 0's: checks that the configs agree (FailedPrecondition
   // naming the ranks that differ), then copies rank 0's weights, Adam state, KL coefficients,
   // value statistics, counters and version to the others. Every rank calls it once, after rank 0
@@ -95,6 +96,11 @@ class CoTrainer {
  private:
   // Weights() without the pool: what a snapshot keeps.
   PolicyWeights LatestWeights() const;
+  // Train's first step: each agent's fragments of `batch`, the batch's steps, episodes, stale
+  // fragments and fixed-member episodes counted into r and the counters, its pool episodes
+  // scored.
+  void TallyBatch(const std::vector<Fragment>& batch,
+                  std::vector<const AgentFragment*> (*frags)[kNumAgents], TrainReport* r);
 
   Config config_;
   std::unique_ptr<AgentLearner> learners_[kNumAgents];
@@ -104,8 +110,7 @@ class CoTrainer {
   OpponentPool pool_;
   LearnerGroup* group_ = nullptr;
   std::vector<int> cpus_;  // the calling thread's CPUs at SetGroup
-  int64_t pinned_updates_ = 0;
-  Status pin_error_;
+  ThreadPinning pinning_;
   // The per-iteration exchange, summed over the ranks: env steps and fragments of each rank's
   // batch, and how many ranks stop (AnnounceStop).
   enum ExchangeSlot {
