@@ -289,229 +289,290 @@ void LogSummary(const LearnerSummary& s, const ServiceCounters& c, const std::st
       s.fragments_refused + c.hellos_refused.load(), s.sessions_ended_early, s.sessions_lost);
 }
 
-}  // namespace
+// One learner process's run in four steps: Start, Serve (each returns 0 or the exit code to stop
+// with), Train, then StopServing and Summarize. Members are declared in the order they are built:
+// the metrics server (which reads the service on every scrape) after the service, the driver (whose
+// trainer uses the group) after the group, so that each is destroyed before what it uses.
+class LearnerRun {
+ public:
+  explicit LearnerRun(const LearnerOptions& o) : o_(o), cfg_(o.config), start_(Clock::now()) {}
 
-int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
-  LearnerSummary summary;
-  const Config& cfg = o.config;
-  const auto start = Clock::now();
-  if (const Status st = wire::CheckListenPolicy(o.listen, o.security.tls(),
-                                                !o.security.token.empty(), o.insecure);
-      !st.ok()) {
-    spdlog::error("{}", st.message());
-    return 1;
-  }
-  std::error_code ec;
-  fs::create_directories(o.run_dir, ec);
-  if (ec) {
-    spdlog::error("cannot create run dir {}: {}", o.run_dir, ec.message());
-    return 1;
-  }
-  // A marker left by an earlier run in this directory (raised budget, --resume) is not this run's.
-  fs::remove(fs::path(o.run_dir) / kBudgetMarker, ec);
-  if (ec) {
-    spdlog::error("cannot remove {}/{}: {}", o.run_dir, kBudgetMarker, ec.message());
-    return 1;
-  }
-  if (const Status st = CheckFrozenAgents(cfg); !st.ok()) {  // the actors load them too
-    spdlog::error("bad config: {}", st.message());
-    return 2;
+  int Run(LearnerSummary* summary_out) {
+    int code = Start();
+    if (code == 0) code = Serve();
+    if (code == 0) {
+      code = Train() ? 0 : 1;
+      StopServing(service_.get(), server_.get(), health_server_.get(), o_.stop_grace_s);
+      Summarize();
+    }
+    if (summary_out) *summary_out = summary_;
+    return code;
   }
 
-  ServiceOptions so;
-  so.config = cfg;
-  so.run_id = MakeRunId();
-  so.queue_capacity = static_cast<size_t>(cfg.service.rollout_queue_fragments);
-  so.token = o.security.token;
-  // Declared before the metrics server, which reads it on every scrape: destroyed after it.
-  LearnerService service(so);
+ private:
+  // Checks the listen rule, prepares the run dir, starts the metrics server, meets the other
+  // ranks and starts (or resumes) the training driver.
+  int Start() {
+    if (const Status st = wire::CheckListenPolicy(o_.listen, o_.security.tls(),
+                                                  !o_.security.token.empty(), o_.insecure);
+        !st.ok()) {
+      spdlog::error("{}", st.message());
+      return 1;
+    }
+    std::error_code ec;
+    fs::create_directories(o_.run_dir, ec);
+    if (ec) {
+      spdlog::error("cannot create run dir {}: {}", o_.run_dir, ec.message());
+      return 1;
+    }
+    // A marker left by an earlier run in this directory (raised budget, --resume) is not this
+    // run's.
+    fs::remove(fs::path(o_.run_dir) / kBudgetMarker, ec);
+    if (ec) {
+      spdlog::error("cannot remove {}/{}: {}", o_.run_dir, kBudgetMarker, ec.message());
+      return 1;
+    }
+    if (const Status st = CheckFrozenAgents(cfg_); !st.ok()) {  // the actors load them too
+      spdlog::error("bad config: {}", st.message());
+      return 2;
+    }
+    ServiceOptions so;
+    so.config = cfg_;
+    so.run_id = run_id_ = MakeRunId();
+    so.queue_capacity = static_cast<size_t>(cfg_.service.rollout_queue_fragments);
+    so.token = o_.security.token;
+    service_ = std::make_unique<LearnerService>(so);
+    // Before the group meets, so that a rank waiting at the rendezvous can be scraped already.
+    if (const int code = StartMetrics(so.run_id); code != 0) return code;
+    source_ = std::make_unique<ServiceBatchSource>(
+        service_.get(), cfg_, o_.stop, &summary_, o_.group.rank,
+        // Shorter than the others' wait for this rank in the next exchange, so that they hear
+        // this rank's stop, not a timeout.
+        o_.group.world_size > 1 ? 0.75 * o_.group.timeout_s : 0.0);
+    if (o_.group.world_size > 1) {
+      spdlog::info("learner rank {} of {}: meeting the other ranks at {}", o_.group.rank,
+                   o_.group.world_size, o_.group.rendezvous);
+      Result<std::unique_ptr<LearnerGroup>> g = ConnectLearnerGroup(o_.group);
+      if (!g.ok()) {
+        spdlog::error("{}", g.status().message());
+        return g.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
+      }
+      group_ = std::move(*g);
+      spdlog::info("learner rank {} of {}: group connected", o_.group.rank, o_.group.world_size);
+    }
+    DriverOptions driver_options = MakeDriverOptions(o_, group_.get());
+    if (learner_metrics_) {
+      driver_options.on_row = [m = learner_metrics_.get()](const MetricsRow& row) {
+        m->Publish(row);
+      };
+    }
+    driver_ = std::make_unique<TrainingDriver>(cfg_, std::move(driver_options));
+    if (const Status st = driver_->Start(source_.get()); !st.ok()) {
+      spdlog::error("cannot {}: {}", o_.resume ? "resume" : "start", st.message());
+      return 1;
+    }
+    if (o_.resume) {
+      spdlog::info("{} env steps dropped for lag so far", source_->dropped_steps());
+    }
+    LogPinning();
+    return 0;
+  }
 
-  // Before the group meets, so that a rank waiting at the rendezvous can be scraped already.
-  std::shared_ptr<prometheus::Registry> registry;
-  std::unique_ptr<LearnerMetrics> learner_metrics;
-  std::unique_ptr<MetricsServer> metrics_server;
-  if (!o.metrics_addr.empty()) {
-    registry = std::make_shared<prometheus::Registry>();
-    AddInfoMetric(*registry, "cotrain_learner_info",
+  // --metrics-addr: the registry, this process's info metric, the learner's metrics and the
+  // exposition server.
+  int StartMetrics(const std::string& run_id) {
+    if (o_.metrics_addr.empty()) return 0;
+    registry_ = std::make_shared<prometheus::Registry>();
+    AddInfoMetric(*registry_, "cotrain_learner_info",
                   "Always 1; the labels describe this learner process: its rank in the group "
                   "(0 keeps the run's files), the group's size, the cotrain version and the run "
                   "id of this process.",
-                  {{"rank", std::to_string(o.group.rank)},
-                   {"world_size", std::to_string(o.group.world_size)},
+                  {{"rank", std::to_string(o_.group.rank)},
+                   {"world_size", std::to_string(o_.group.world_size)},
                    {"version", CotrainVersion()},
-                   {"run_id", so.run_id}});
-    learner_metrics = std::make_unique<LearnerMetrics>(registry.get());
+                   {"run_id", run_id}});
+    learner_metrics_ = std::make_unique<LearnerMetrics>(registry_.get());
+    const LearnerService* service = service_.get();
     Result<std::unique_ptr<MetricsServer>> m = MetricsServer::Start(
-        o.metrics_addr, {registry, std::make_shared<CallbackCollector>(
-                                       [&service](std::vector<prometheus::MetricFamily>* out) {
-                                         CollectServiceMetrics(service, out);
-                                       })});
+        o_.metrics_addr, {registry_, std::make_shared<CallbackCollector>(
+                                         [service](std::vector<prometheus::MetricFamily>* out) {
+                                           CollectServiceMetrics(*service, out);
+                                         })});
     if (!m.ok()) {
       spdlog::error("--metrics-addr: {}", m.status().message());
       return m.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
     }
-    metrics_server = std::move(*m);
+    metrics_server_ = std::move(*m);
     spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
-                 o.metrics_addr, metrics_server->port());
-    if (o.on_metrics_listening) o.on_metrics_listening(metrics_server->port());
+                 o_.metrics_addr, metrics_server_->port());
+    if (o_.on_metrics_listening) o_.on_metrics_listening(metrics_server_->port());
+    return 0;
   }
 
-  ServiceBatchSource source(&service, cfg, o.stop, &summary, o.group.rank,
-                            // Shorter than the others' wait for this rank in the next
-                            // exchange, so that they hear this rank's stop, not a timeout.
-                            o.group.world_size > 1 ? 0.75 * o.group.timeout_s : 0.0);
-  std::unique_ptr<LearnerGroup> group;
-  if (o.group.world_size > 1) {
-    spdlog::info("learner rank {} of {}: meeting the other ranks at {}", o.group.rank,
-                 o.group.world_size, o.group.rendezvous);
-    Result<std::unique_ptr<LearnerGroup>> g = ConnectLearnerGroup(o.group);
-    if (!g.ok()) {
-      spdlog::error("{}", g.status().message());
-      return g.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
-    }
-    group = std::move(*g);
-    spdlog::info("learner rank {} of {}: group connected", o.group.rank, o.group.world_size);
-  }
-  DriverOptions driver_options = MakeDriverOptions(o, group.get());
-  if (learner_metrics) {
-    driver_options.on_row = [m = learner_metrics.get()](const MetricsRow& row) { m->Publish(row); };
-  }
-  TrainingDriver driver(cfg, std::move(driver_options));
-  if (const Status st = driver.Start(&source); !st.ok()) {
-    spdlog::error("cannot {}: {}", o.resume ? "resume" : "start", st.message());
-    return 1;
-  }
-  if (o.resume) {
-    spdlog::info("{} env steps dropped for lag so far", source.dropped_steps());
-  }
-  if (const int cpu = driver.trainer().pinned_cpu(); cpu >= 0) {
-    spdlog::info(
-        "learner rank {} of {}: in each update, the thread of the agent still training runs on "
-        "CPU {} once the other agent is done (--rank-cpu)",
-        o.group.rank, o.group.world_size, cpu);
-  } else if (group && o.group.cpu >= 0) {
-    spdlog::warn(
-        "learner rank {} of {}: --rank-cpu {} does nothing with train.num_threads {}: the thread "
-        "whose agent is done first computes half of the other agent's minibatches",
-        o.group.rank, o.group.world_size, o.group.cpu, cfg.train.num_threads);
-  }
-  int port = 0;
-  std::unique_ptr<grpc::Server> server =
-      StartServer(&service, o.listen, cfg.service.max_message_mb, &port, &o.security);
-  if (!server || port == 0) {
-    spdlog::error("cannot listen on {}", o.listen);
-    return 1;
-  }
-  spdlog::info("transport: {}, {}", o.security.tls() ? "TLS" : "plaintext",
-               o.security.token.empty() ? "no token" : "token required");
-  std::unique_ptr<grpc::Server> health_server;
-  if (!o.health_addr.empty()) {
-    int health_port = 0;
-    health_server = StartHealthServer(o.health_addr, &health_port);
-    if (!health_server || health_port == 0) {
-      spdlog::error("cannot serve health on --health-addr {}", o.health_addr);
-      server->Shutdown();
-      server->Wait();
-      return 1;
-    }
-    spdlog::info("health service (plaintext, no token) on {} (port {})", o.health_addr,
-                 health_port);
-  }
-  spdlog::info("learner {} listening on {} (port {}), budget {} env steps, batch {}, {} mode",
-               so.run_id, o.listen, port, cfg.train.total_steps, cfg.ppo.train_batch_size,
-               cfg.service.sync
-                   ? "sync (on-policy)"
-                   : "async, max policy lag " + std::to_string(cfg.service.max_policy_lag));
-  if (o.on_listening) o.on_listening(port);
-  if (!o.port_file.empty()) {
-    if (const Status st = WriteFileAtomically(o.port_file, std::to_string(port) + "\n"); !st.ok()) {
-      spdlog::error("cannot write --port-file {}: {}", o.port_file, st.message());
-      service.BeginStop("error");
-      StopServing(&service, server.get(), health_server.get(), 0.0);
-      return 1;
-    }
-  }
-  if (o.wait_for_actors > 0) {
-    spdlog::info("waiting for {} actors to register before training", o.wait_for_actors);
-    while (service.NumRegisteredActors() < static_cast<size_t>(o.wait_for_actors) &&
-           !(o.stop != nullptr && o.stop->load())) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  void LogPinning() const {
+    if (const int cpu = driver_->trainer().pinned_cpu(); cpu >= 0) {
+      spdlog::info(
+          "learner rank {} of {}: in each update, the thread of the agent still training runs on "
+          "CPU {} once the other agent is done (--rank-cpu)",
+          o_.group.rank, o_.group.world_size, cpu);
+    } else if (group_ && o_.group.cpu >= 0) {
+      spdlog::warn(
+          "learner rank {} of {}: --rank-cpu {} does nothing with train.num_threads {}: the "
+          "thread whose agent is done first computes half of the other agent's minibatches",
+          o_.group.rank, o_.group.world_size, o_.group.cpu, cfg_.train.num_threads);
     }
   }
 
-  bool ok = true;
-  if (const Status st = driver.Run(&source); !st.ok()) {
-    spdlog::error("training stopped: {}", st.message());
-    ok = false;
+  // Opens the gRPC port (and the health port), writes --port-file and waits for
+  // --wait-for-actors. On a failure it stops what it started.
+  int Serve() {
+    server_ =
+        StartServer(service_.get(), o_.listen, cfg_.service.max_message_mb, &port_, &o_.security);
+    if (!server_ || port_ == 0) {
+      spdlog::error("cannot listen on {}", o_.listen);
+      return 1;
+    }
+    spdlog::info("transport: {}, {}", o_.security.tls() ? "TLS" : "plaintext",
+                 o_.security.token.empty() ? "no token" : "token required");
+    if (!o_.health_addr.empty()) {
+      int health_port = 0;
+      health_server_ = StartHealthServer(o_.health_addr, &health_port);
+      if (!health_server_ || health_port == 0) {
+        spdlog::error("cannot serve health on --health-addr {}", o_.health_addr);
+        server_->Shutdown();
+        server_->Wait();
+        return 1;
+      }
+      spdlog::info("health service (plaintext, no token) on {} (port {})", o_.health_addr,
+                   health_port);
+    }
+    spdlog::info("learner {} listening on {} (port {}), budget {} env steps, batch {}, {} mode",
+                 run_id_, o_.listen, port_, cfg_.train.total_steps, cfg_.ppo.train_batch_size,
+                 cfg_.service.sync
+                     ? "sync (on-policy)"
+                     : "async, max policy lag " + std::to_string(cfg_.service.max_policy_lag));
+    if (o_.on_listening) o_.on_listening(port_);
+    if (!o_.port_file.empty()) {
+      if (const Status st = WriteFileAtomically(o_.port_file, std::to_string(port_) + "\n");
+          !st.ok()) {
+        spdlog::error("cannot write --port-file {}: {}", o_.port_file, st.message());
+        service_->BeginStop("error");
+        StopServing(service_.get(), server_.get(), health_server_.get(), 0.0);
+        return 1;
+      }
+    }
+    if (o_.wait_for_actors > 0) {
+      spdlog::info("waiting for {} actors to register before training", o_.wait_for_actors);
+      while (service_->NumRegisteredActors() < static_cast<size_t>(o_.wait_for_actors) &&
+             !(o_.stop != nullptr && o_.stop->load())) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+    }
+    return 0;
   }
-  summary.budget_reached = driver.budget_reached();
-  const std::string reason = !ok                        ? "error"
-                             : driver.budget_reached()  ? "step budget reached"
-                             : driver.stopped_by_peer() ? "another learner rank stopped"
-                                                        : "learner interrupted";
-  service.BeginStop(reason);
-  if (const Status st = driver.Finish(&source); !st.ok()) {
-    spdlog::error("{}", st.message());
-    ok = false;
-  } else if (driver.exported()) {
-    // A frozen agent is not exported (CoTrainer::Export).
-    spdlog::info("exported {}/{}", driver.export_dir(), ExportedPolicyFiles(cfg));
-  }
-  summary.exported = driver.exported();
-  if (ok && driver.budget_reached()) {
-    const int rank = group ? o.group.rank : 0, world = group ? o.group.world_size : 1;
-    if (const Status st =
-            WriteBudgetMarker(o.run_dir, rank, world, driver.trainer().counters().iterations,
-                              driver.trainer().counters().env_steps);
-        !st.ok()) {
-      spdlog::error("step budget reached, but {} (docker/learner-entrypoint.sh would retrain)",
-                    st.message());
+
+  // Trains to the budget, a stop or an error; then checkpoints, exports and writes the budget
+  // marker. False on any error (logged).
+  bool Train() {
+    bool ok = true;
+    if (const Status st = driver_->Run(source_.get()); !st.ok()) {
+      spdlog::error("training stopped: {}", st.message());
       ok = false;
     }
+    summary_.budget_reached = driver_->budget_reached();
+    reason_ = !ok                          ? "error"
+              : driver_->budget_reached()  ? "step budget reached"
+              : driver_->stopped_by_peer() ? "another learner rank stopped"
+                                           : "learner interrupted";
+    service_->BeginStop(reason_);
+    if (const Status st = driver_->Finish(source_.get()); !st.ok()) {
+      spdlog::error("{}", st.message());
+      ok = false;
+    } else if (driver_->exported()) {
+      // A frozen agent is not exported (CoTrainer::Export).
+      spdlog::info("exported {}/{}", driver_->export_dir(), ExportedPolicyFiles(cfg_));
+    }
+    summary_.exported = driver_->exported();
+    if (ok && driver_->budget_reached()) {
+      const int rank = group_ ? o_.group.rank : 0, world = group_ ? o_.group.world_size : 1;
+      if (const Status st =
+              WriteBudgetMarker(o_.run_dir, rank, world, driver_->trainer().counters().iterations,
+                                driver_->trainer().counters().env_steps);
+          !st.ok()) {
+        spdlog::error("step budget reached, but {} (docker/learner-entrypoint.sh would retrain)",
+                      st.message());
+        ok = false;
+      }
+    }
+    return ok;
   }
-  StopServing(&service, server.get(), health_server.get(), o.stop_grace_s);
 
-  const ServiceCounters& c = service.counters();
-  summary.iterations = driver.iterations_run();
-  summary.version = driver.trainer().version();
-  summary.fragments_refused = c.fragments_refused.load();
-  summary.fragments_queued = c.fragments_received.load();
-  summary.fragments_discarded = c.fragments_discarded.load();
-  summary.sessions_lost = c.sessions_lost.load();
-  summary.sessions_ended_early = c.sessions_ended_early.load();
-  summary.total_trained_steps = driver.trainer().counters().env_steps;
-  summary.calls_unauthenticated = c.calls_unauthenticated.load();
-  summary.hellos_after_stop = c.hellos_after_stop.load();
-  LogSummary(summary, c, reason, std::chrono::duration<double>(Clock::now() - start).count());
-  int64_t helped[kNumAgents], halves[kNumAgents];
-  for (int a = 0; a < kNumAgents; ++a) {
-    const HelpSlot& h = driver.trainer().learner(static_cast<AgentId>(a)).help_slot();
-    helped[a] = h.run_by_helper();
-    halves[a] = helped[a] + h.run_by_owner();
-  }
-  if (cfg.train.num_threads >= 2 && halves[0] + halves[1] > 0) {  // none: minibatches < 256 rows
-    spdlog::info(
-        "minibatch halves computed by the other agent's thread: observer {} of {}, target {} of {}",
-        helped[0], halves[0], helped[1], halves[1]);
-  }
-  if (group) {
+  // The summary of a run that served: LearnerSummary and the closing log lines.
+  void Summarize() {
+    const ServiceCounters& c = service_->counters();
+    const CoTrainer& t = driver_->trainer();
+    summary_.iterations = driver_->iterations_run();
+    summary_.version = t.version();
+    summary_.fragments_refused = c.fragments_refused.load();
+    summary_.fragments_queued = c.fragments_received.load();
+    summary_.fragments_discarded = c.fragments_discarded.load();
+    summary_.sessions_lost = c.sessions_lost.load();
+    summary_.sessions_ended_early = c.sessions_ended_early.load();
+    summary_.total_trained_steps = t.counters().env_steps;
+    summary_.calls_unauthenticated = c.calls_unauthenticated.load();
+    summary_.hellos_after_stop = c.hellos_after_stop.load();
+    LogSummary(summary_, c, reason_, std::chrono::duration<double>(Clock::now() - start_).count());
+    int64_t helped[kNumAgents], halves[kNumAgents];
+    for (int a = 0; a < kNumAgents; ++a) {
+      const HelpSlot& h = t.learner(static_cast<AgentId>(a)).help_slot();
+      helped[a] = h.run_by_helper();
+      halves[a] = helped[a] + h.run_by_owner();
+    }
+    if (cfg_.train.num_threads >= 2 && halves[0] + halves[1] > 0) {  // none: minibatches < 256
+      spdlog::info(
+          "minibatch halves computed by the other agent's thread: observer {} of {}, target {} "
+          "of {}",
+          helped[0], halves[0], helped[1], halves[1]);
+    }
+    if (!group_) return;
     spdlog::info("learner rank {} of {}: {:.2f} s in the group's collectives, {:.2f} s training",
-                 o.group.rank, o.group.world_size, driver.allreduce_seconds(),
-                 driver.train_seconds());
-    const CoTrainer& t = driver.trainer();
+                 o_.group.rank, o_.group.world_size, driver_->allreduce_seconds(),
+                 driver_->train_seconds());
     if (t.pinned_cpu() >= 0) {
       spdlog::info(
-          "learner rank {} of {}: {} of {} updates moved their last agent's thread to "
-          "CPU {}",
-          o.group.rank, o.group.world_size, t.pinned_updates(), summary.iterations, t.pinned_cpu());
+          "learner rank {} of {}: {} of {} updates moved their last agent's thread to CPU {}",
+          o_.group.rank, o_.group.world_size, t.pinned_updates(), summary_.iterations,
+          t.pinned_cpu());
     }
     if (!t.pin_error().ok()) {
       spdlog::warn("learner rank {} of {}: --rank-cpu {}: {} (the updates ran where they were)",
-                   o.group.rank, o.group.world_size, o.group.cpu, t.pin_error().message());
+                   o_.group.rank, o_.group.world_size, o_.group.cpu, t.pin_error().message());
     }
   }
-  if (summary_out) *summary_out = summary;
-  return ok ? 0 : 1;
+
+  const LearnerOptions& o_;
+  const Config& cfg_;
+  const Clock::time_point start_;
+  LearnerSummary summary_;
+  std::unique_ptr<LearnerService> service_;
+  std::shared_ptr<prometheus::Registry> registry_;
+  std::unique_ptr<LearnerMetrics> learner_metrics_;
+  std::unique_ptr<MetricsServer> metrics_server_;
+  std::unique_ptr<ServiceBatchSource> source_;
+  std::unique_ptr<LearnerGroup> group_;
+  std::unique_ptr<TrainingDriver> driver_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<grpc::Server> health_server_;
+  int port_ = 0;
+  std::string run_id_;
+  std::string reason_;  // why the service stops, set by Train()
+};
+
+}  // namespace
+
+int RunLearner(const LearnerOptions& o, LearnerSummary* summary_out) {
+  LearnerRun run(o);
+  return run.Run(summary_out);
 }
 
 }  // namespace cotrain::server
