@@ -72,11 +72,12 @@ PpoLossTerms PpoLoss(const torch::Tensor& actions, const torch::Tensor& old_logp
 }
 
 AgentLearner::AgentLearner(AgentId agent, const Config& config)
-    : agent_(agent), config_(config), obs_dim_(ObsDim(agent)), kl_coeff_(config.ppo.kl_coeff) {
-  // From here on config_.ppo holds this agent's own step sizes (ppo.observer / ppo.target).
-  config_.ppo = WithAgentUpdate(
-      config.ppo, agent == AgentId::kObserver ? config.ppo.observer : config.ppo.target);
-  lr_scale_ = config_.ppo.lr / config.ppo.lr;
+    : agent_(agent),
+      config_(config),
+      obs_dim_(ObsDim(agent)),
+      steps_(ResolveStepSizes(
+          config.ppo, agent == AgentId::kObserver ? config.ppo.observer : config.ppo.target)),
+      kl_coeff_(config.ppo.kl_coeff) {
   cols_.obs_dim = obs_dim_;
   cols_.critic_dim = config.model.central_critic ? kObserverObsDim + kTargetObsDim : 0;
   model_ =
@@ -414,12 +415,12 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
 AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fragments, double lr,
                                     Rng& rng, const std::vector<const AgentFragment*>& others) {
   AgentTrainStats s;
-  lr *= lr_scale_;
+  lr *= steps_.lr_scale;
   const torch::Tensor packed = PackBatch(fragments, &s, others);
   MeasureHealth(packed, &s);
   const int64_t n = packed.size(0);
   s.kl_coeff = kl_coeff_;
-  const int64_t mb = std::min<int64_t>(config_.ppo.sgd_minibatch_size, std::max<int64_t>(n, 1));
+  const int64_t mb = std::min<int64_t>(steps_.sgd_minibatch_size, std::max<int64_t>(n, 1));
   int64_t num_mb = n == 0 ? 0 : std::max<int64_t>(1, n / mb);
   if (channel_ != nullptr) {  // every rank runs as many minibatches as the one with the fewest
     std::vector<double> counts(static_cast<size_t>(channel_->world_size()), 0.0);
@@ -439,7 +440,7 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
   float* dst = rows_.data_ptr<float>();
   double sum_surr = 0, sum_kl = 0, sum_vf = 0, sum_ent = 0, sum_gn = 0;
   int64_t count = 0;
-  for (int epoch = 0; epoch < config_.ppo.num_sgd_iter; ++epoch) {
+  for (int epoch = 0; epoch < steps_.num_sgd_iter; ++epoch) {
     for (int64_t i = n - 1; i > 0; --i) {  // Fisher-Yates with the trainer's stream
       const int64_t j = static_cast<int64_t>(rng.NextU64() % static_cast<uint64_t>(i + 1));
       std::swap(pp[i], pp[j]);

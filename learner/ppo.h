@@ -134,13 +134,13 @@ class AgentLearner {
   AgentId agent_;
   Config config_;
   int obs_dim_;
+  AgentStepSizes steps_;  // this agent's rate, epochs and minibatch (ppo.observer / ppo.target)
   PackedColumns cols_;
   ActorCritic model_{nullptr};
   std::vector<torch::Tensor> params_;
   torch::Tensor flat_, flat_grad_;
   FlatAdamState adam_;
   double kl_coeff_;
-  double lr_scale_ = 1.0;  // this agent's rate over ppo.lr
   std::vector<int64_t> perm_;
   torch::Tensor rows_;                       // one minibatch, gathered from the packed batch
   std::unique_ptr<FusedPpoGradient> fused_;  // made on first use (ppo.fused_update)

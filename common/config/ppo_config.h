@@ -128,12 +128,23 @@ struct PpoConfig {
   AgentUpdateConfig target;
 };
 
-// `ppo` with one agent's non-zero AgentUpdateConfig values in place of the shared ones.
-inline PpoConfig WithAgentUpdate(PpoConfig ppo, const AgentUpdateConfig& u) {
-  if (u.lr > 0.0) ppo.lr = u.lr;
-  if (u.num_sgd_iter > 0) ppo.num_sgd_iter = u.num_sgd_iter;
-  if (u.sgd_minibatch_size > 0) ppo.sgd_minibatch_size = u.sgd_minibatch_size;
-  return ppo;
+// One agent's step sizes, resolved once: its non-zero AgentUpdateConfig values, else the shared
+// ppo ones. lr_scale is the agent's rate over ppo.lr: the trainer anneals one schedule at ppo.lr
+// and each agent scales it.
+struct AgentStepSizes {
+  double lr = 0.0;
+  double lr_scale = 1.0;
+  int num_sgd_iter = 0;
+  int sgd_minibatch_size = 0;
+};
+
+inline AgentStepSizes ResolveStepSizes(const PpoConfig& ppo, const AgentUpdateConfig& u) {
+  AgentStepSizes s;
+  s.lr = u.lr > 0.0 ? u.lr : ppo.lr;
+  s.lr_scale = s.lr / ppo.lr;
+  s.num_sgd_iter = u.num_sgd_iter > 0 ? u.num_sgd_iter : ppo.num_sgd_iter;
+  s.sgd_minibatch_size = u.sgd_minibatch_size > 0 ? u.sgd_minibatch_size : ppo.sgd_minibatch_size;
+  return s;
 }
 
 template <class V>

@@ -143,11 +143,13 @@ TEST(Config, PerAgentStepSizes) {
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_EQ(r->ppo.observer.lr, 0.0);
   EXPECT_EQ(r->ppo.target.lr, 0.003);
-  const PpoConfig obs = WithAgentUpdate(r->ppo, r->ppo.observer);
-  const PpoConfig tgt = WithAgentUpdate(r->ppo, r->ppo.target);
+  const AgentStepSizes obs = ResolveStepSizes(r->ppo, r->ppo.observer);
+  const AgentStepSizes tgt = ResolveStepSizes(r->ppo, r->ppo.target);
   EXPECT_EQ(obs.lr, 0.001);
   EXPECT_EQ(obs.sgd_minibatch_size, r->ppo.sgd_minibatch_size);
+  EXPECT_EQ(obs.lr_scale, 1.0);
   EXPECT_EQ(tgt.lr, 0.003);
+  EXPECT_EQ(tgt.lr_scale, 0.003 / 0.001);
   EXPECT_EQ(tgt.num_sgd_iter, 6);
   EXPECT_EQ(tgt.sgd_minibatch_size, 256);
   EXPECT_THAT(ErrorOf("ppo:\n  target:\n    lr: -1\n"), HasSubstr("ppo.target.lr"));
