@@ -357,17 +357,31 @@ prometheus::Histogram& LearnerMetrics::Histogram(const std::string& name, const 
       .Add({}, DurationBucketsSeconds());
 }
 
+namespace {
+
+// The value of metrics.csv column `name` in row.extra; NaN when the row has no such column.
+double Column(const MetricsRow& row, const char* name) {
+  for (const auto& [k, v] : row.extra) {
+    if (k == name) return v;
+  }
+  return std::nan("");
+}
+
+void Observe(prometheus::Histogram& h, double v) {
+  if (!std::isnan(v)) h.Observe(v);
+}
+
+}  // namespace
+
 void LearnerMetrics::Publish(const MetricsRow& row) {
-  const double nan = std::nan("");
-  const auto column = [&](const char* name) {
-    for (const auto& [k, v] : row.extra) {
-      if (k == name) return v;
-    }
-    return nan;
-  };
-  const auto observe = [](prometheus::Histogram& h, double v) {
-    if (!std::isnan(v)) h.Observe(v);
-  };
+  PublishRun(row);
+  PublishAgents(row);
+  PublishPool(row);
+  PublishOtherColumns(row);
+}
+
+void LearnerMetrics::PublishRun(const MetricsRow& row) {
+  const auto column = [&](const char* name) { return Column(row, name); };
   // Totals of the run (restored on resume).
   SetCounterTotal(Counter("cotrain_learner_iterations_total", ""),
                   static_cast<double>(row.iteration));
@@ -384,10 +398,10 @@ void LearnerMetrics::Publish(const MetricsRow& row) {
                           "Checkpoints that failed to save (in this process)."),
                   column("checkpoint_failures"));
   // Per iteration.
-  observe(Histogram("cotrain_learner_update_seconds", ""), row.train_seconds);
-  observe(Histogram("cotrain_learner_batch_wait_seconds", ""), column("wait_seconds"));
+  Observe(Histogram("cotrain_learner_update_seconds", ""), row.train_seconds);
+  Observe(Histogram("cotrain_learner_batch_wait_seconds", ""), column("wait_seconds"));
   if (column("ranks") > 1) {
-    observe(Histogram("cotrain_learner_allreduce_seconds", ""), column("allreduce_seconds"));
+    Observe(Histogram("cotrain_learner_allreduce_seconds", ""), column("allreduce_seconds"));
   }
   // The latest row.
   Gauge("cotrain_learner_env_steps_budget", "The run's step budget (train.total_steps).")
@@ -407,6 +421,9 @@ void LearnerMetrics::Publish(const MetricsRow& row) {
   Gauge("cotrain_learner_ospa_meters",
         "Mean OSPA of the last 100 episodes, meters (NaN before the first).")
       .Set(row.ospa);
+}
+
+void LearnerMetrics::PublishAgents(const MetricsRow& row) {
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentTrainStats& s = row.agents[a];
     const std::map<std::string, std::string> agent = {
@@ -431,6 +448,10 @@ void LearnerMetrics::Publish(const MetricsRow& row) {
     Gauge("cotrain_learner_policy_std", "Mean action standard deviation of the last update.", agent)
         .Set(s.policy_std);
   }
+}
+
+void LearnerMetrics::PublishPool(const MetricsRow& row) {
+  const auto column = [&](const char* name) { return Column(row, name); };
   // The opponent pool: only with pool.enabled (its columns are NaN without).
   if (const double e = column("pool_episodes"); !std::isnan(e)) {
     SetCounterTotal(Counter("cotrain_learner_pool_episodes_total",
@@ -457,6 +478,9 @@ void LearnerMetrics::Publish(const MetricsRow& row) {
           {{"agent", m.agent}, {"member", std::to_string(m.index)}, {"spec", m.spec}})
         .Set(m.value);
   }
+}
+
+void LearnerMetrics::PublishOtherColumns(const MetricsRow& row) {
   // The rest: the evaluation's eval_<observer>_{return,ospa}, kept until the next evaluation,
   // and any other column as a gauge of its own.
   bool evaluated = false;

@@ -143,6 +143,12 @@ class LearnerMetrics {
   void Publish(const MetricsRow& row);
 
  private:
+  // Publish's parts: the run's totals, histograms and latest-row gauges; each agent's gauges; the
+  // opponent pool's; the evaluation's and every other column of row.extra.
+  void PublishRun(const MetricsRow& row);
+  void PublishAgents(const MetricsRow& row);
+  void PublishPool(const MetricsRow& row);
+  void PublishOtherColumns(const MetricsRow& row);
   prometheus::Gauge& Gauge(const std::string& name, const std::string& help,
                            const std::map<std::string, std::string>& labels = {});
   prometheus::Counter& Counter(const std::string& name, const std::string& help,
