@@ -1,13 +1,14 @@
 #include "tools/commands.h"
 
 #include <chrono>
-#include <fstream>
 #include <iostream>
 #include <memory>
+#include <sstream>
 
 #include "common/env/vector_env.h"
 #include "common/policy/evaluate.h"
 #include "common/policy/policy.h"
+#include "common/util/atomic_file.h"
 #include "common/util/cli.h"
 #include "tools/trace.h"
 
@@ -100,11 +101,12 @@ int RunRollout(const RolloutOptions& o) {
   if (!obs.ok()) return CommandError("rollout", obs.status().message());
   auto tgt = MakePolicy(o.target, AgentId::kTarget, *cfg);
   if (!tgt.ok()) return CommandError("rollout", tgt.status().message());
-  std::ofstream out(o.trace);
-  if (!out) return CommandError("rollout", "cannot write trace file '" + o.trace + "'");
+  // Through the one file writer: a failed rollout leaves no partial trace behind.
+  std::ostringstream out;
   const auto stats = WriteRolloutTrace(**obs, **tgt, cfg->env, o.episodes, o.seed, out);
-  out.close();
-  if (!out) return CommandError("rollout", "writing trace file '" + o.trace + "' failed");
+  if (const Status st = WriteFileAtomically(o.trace, out.str()); !st.ok()) {
+    return CommandError("rollout", "trace file: " + st.message());
+  }
   for (size_t i = 0; i < stats.size(); ++i) {
     std::printf("episode %zu: return %.3f, length %d, ospa %.1f m, %s\n", i,
                 stats[i].observer_return, stats[i].length, stats[i].ospa,
