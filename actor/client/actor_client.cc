@@ -54,13 +54,9 @@ std::shared_ptr<grpc::Channel> MakeChannel(const ActorOptions& o, const std::str
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, static_cast<int>(o.max_backoff_s * 1000));
-  if (o.tls_ca_pem.empty()) {
-    return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
-  }
-  grpc::SslCredentialsOptions ssl;
-  ssl.pem_root_certs = o.tls_ca_pem;
-  if (!o.tls_server_name.empty()) args.SetSslTargetNameOverride(o.tls_server_name);
-  return grpc::CreateCustomChannel(target, grpc::SslCredentials(ssl), args);
+  std::shared_ptr<grpc::ChannelCredentials> creds =
+      wire::ChannelCredentialsFor(o.tls_ca_pem, o.tls_server_name, &args);
+  return grpc::CreateCustomChannel(target, creds, args);
 }
 
 // "host:port" -> "host", "[v6]:port" -> "v6" (the name TLS checks by default).
@@ -79,7 +75,7 @@ std::string HostOf(const std::string& target) {
 // The metadata every call carries: the token, if any.
 SessionStream::Metadata CallMetadata(const ActorOptions& o) {
   if (o.token.empty()) return {};
-  return {{wire::kAuthMetadataKey, wire::kBearerPrefix + o.token}};
+  return {wire::BearerMetadata(o.token)};
 }
 
 // A failed TLS handshake because the learner's certificate does not verify against our CA or does

@@ -220,30 +220,20 @@ grpc::Status LearnerService::CheckToken(grpc::CallbackServerContext* ctx, const 
   if (options_.token.empty()) return grpc::Status::OK;
   const auto& md = ctx->client_metadata();
   const auto it = md.find(wire::kAuthMetadataKey);
-  bool present = false;
-  std::string_view given;
-  if (it != md.end()) {
-    const std::string_view v(it->second.data(), it->second.size());
-    const std::string_view prefix(wire::kBearerPrefix);
-    if (v.substr(0, prefix.size()) == prefix) {
-      present = true;
-      given = v.substr(prefix.size());
-    }
-  }
-  if (present && wire::ConstantTimeEquals(given, options_.token)) return grpc::Status::OK;
+  std::optional<std::string_view> authorization;
+  if (it != md.end()) authorization.emplace(it->second.data(), it->second.size());
+  const wire::TokenCheck check = wire::CheckBearerToken(authorization, options_.token);
+  if (check == wire::TokenCheck::kAccepted) return grpc::Status::OK;
   hub_.counters().calls_unauthenticated++;
   int64_t suppressed = 0;
   if (auth_log_limiter_.Allow(LogLimiter::Clock::now(), &suppressed)) {
     spdlog::warn("refused {} from {}: {} (UNAUTHENTICATED){}", rpc, ctx->peer(),
-                 present ? "wrong token" : "no token",
+                 check == wire::TokenCheck::kWrong ? "wrong token" : "no token",
                  suppressed > 0
                      ? " [" + std::to_string(suppressed) + " more refused calls were not logged]"
                      : std::string());
   }
-  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
-                      present ? "wrong token: the actor's token differs from the learner's"
-                              : "this learner requires a token (metadata 'authorization: Bearer "
-                                "TOKEN'); give the actor --token-file FILE or COTRAIN_TOKEN");
+  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, wire::TokenRefusalMessage(check));
 }
 
 grpc::ServerUnaryReactor* LearnerService::Hello(grpc::CallbackServerContext* ctx,
@@ -317,13 +307,7 @@ std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::st
                                           const wire::ServerSecurity* security) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder b;
-  std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();
-  if (security != nullptr && security->tls()) {
-    grpc::SslServerCredentialsOptions opts(GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
-    opts.pem_key_cert_pairs.push_back({security->tls_key_pem, security->tls_cert_pem});
-    creds = grpc::SslServerCredentials(opts);
-  }
-  b.AddListeningPort(listen, creds, bound_port);
+  b.AddListeningPort(listen, wire::ServerCredentialsFor(security), bound_port);
   b.RegisterService(service);
   const int bytes = max_message_mb * (1 << 20);
   b.SetMaxReceiveMessageSize(bytes);
@@ -349,7 +333,7 @@ namespace cotrain::server {
 std::unique_ptr<grpc::Server> StartHealthServer(const std::string& addr, int* bound_port) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder b;
-  b.AddListeningPort(addr, grpc::InsecureServerCredentials(), bound_port);
+  b.AddListeningPort(addr, wire::ServerCredentialsFor(nullptr), bound_port);  // plaintext
   b.SetMaxReceiveMessageSize(64 << 10);  // health requests are a service name
   // The base Learner service answers every method with UNIMPLEMENTED; registering it makes this a
   // callback server (gRPC refuses a server without services and without a polled completion

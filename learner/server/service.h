@@ -86,7 +86,7 @@ class LearnerService final : public cotrain::v1::Learner::CallbackService {
 // Starts a server on `listen` (HOST:PORT; port 0 picks a free one) with the limits of the config:
 // max message sizes, keepalive, the health service. `*bound_port` receives the port. With
 // `security` and security->tls(), the port speaks TLS with that certificate (no client
-// certificates); the token is LearnerService's (ServiceOptions::token).
+// certificates; wire::ServerCredentialsFor); the token is LearnerService's (ServiceOptions::token).
 std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::string& listen,
                                           int max_message_mb, int* bound_port,
                                           const wire::ServerSecurity* security = nullptr);

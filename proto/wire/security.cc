@@ -1,6 +1,7 @@
 #include "proto/wire/security.h"
 
 #include <arpa/inet.h>
+#include <grpc/grpc_security_constants.h>
 #include <openssl/bio.h>
 #include <openssl/err.h>
 #include <openssl/evp.h>
@@ -63,6 +64,27 @@ BioPtr MemBio(const std::string& s) {
 int NoPassword(char*, int, int, void*) { return -1; }
 
 }  // namespace
+
+std::pair<std::string, std::string> BearerMetadata(const std::string& token) {
+  return {kAuthMetadataKey, kBearerPrefix + token};
+}
+
+TokenCheck CheckBearerToken(std::optional<std::string_view> authorization, std::string_view token) {
+  if (token.empty()) return TokenCheck::kAccepted;
+  const std::string_view prefix(kBearerPrefix);
+  if (!authorization || authorization->substr(0, prefix.size()) != prefix) {
+    return TokenCheck::kMissing;
+  }
+  return ConstantTimeEquals(authorization->substr(prefix.size()), token) ? TokenCheck::kAccepted
+                                                                         : TokenCheck::kWrong;
+}
+
+std::string TokenRefusalMessage(TokenCheck check) {
+  return check == TokenCheck::kWrong
+             ? "wrong token: the actor's token differs from the learner's"
+             : "this learner requires a token (metadata 'authorization: Bearer TOKEN'); give the "
+               "actor --token-file FILE or COTRAIN_TOKEN";
+}
 
 Status ValidateToken(std::string_view token, const std::string& source) {
   if (token.size() < kMinTokenChars) {
@@ -234,6 +256,23 @@ Result<ServerSecurity> LoadServerSecurity(const SecurityFlags& f) {
   s.token = std::move(*token);
   COTRAIN_RETURN_IF_ERROR(CheckListenPolicy(f.listen, s.tls(), !s.token.empty(), f.insecure));
   return s;
+}
+
+std::shared_ptr<grpc::ServerCredentials> ServerCredentialsFor(const ServerSecurity* security) {
+  if (security == nullptr || !security->tls()) return grpc::InsecureServerCredentials();
+  grpc::SslServerCredentialsOptions opts(GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
+  opts.pem_key_cert_pairs.push_back({security->tls_key_pem, security->tls_cert_pem});
+  return grpc::SslServerCredentials(opts);
+}
+
+std::shared_ptr<grpc::ChannelCredentials> ChannelCredentialsFor(const std::string& tls_ca_pem,
+                                                                const std::string& tls_server_name,
+                                                                grpc::ChannelArguments* args) {
+  if (tls_ca_pem.empty()) return grpc::InsecureChannelCredentials();
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = tls_ca_pem;
+  if (!tls_server_name.empty()) args->SetSslTargetNameOverride(tls_server_name);
+  return grpc::SslCredentials(ssl);
 }
 
 }  // namespace cotrain::wire

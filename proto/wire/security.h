@@ -1,12 +1,21 @@
 // Transport security, all of it (docs/service.md, "Security"): the shared token and how it travels
-// (call metadata), loading TLS certificate/key files with errors that name the file, the
-// learner's credentials and the rule that a non-loopback address needs TLS and a token (or an
-// explicit --insecure). Used by both processes; torch-free; no gRPC types.
+// (call metadata: made here for the actor, checked here for the learner), loading TLS
+// certificate/key files with errors that name the file, the learner's credentials, the gRPC
+// channel and server credentials of both processes, the refusal of a token on the command line,
+// and the rule that a non-loopback address needs TLS and a token (or an explicit --insecure).
+// Used by both processes; torch-free; the only gRPC types are the credentials'.
 #pragma once
 
+#include <grpcpp/security/credentials.h>
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/support/channel_arguments.h>
+
 #include <cstddef>
+#include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 
 #include "common/util/status.h"
 
@@ -16,6 +25,7 @@ namespace cotrain::wire {
 // lower case).
 inline constexpr char kAuthMetadataKey[] = "authorization";
 inline constexpr char kBearerPrefix[] = "Bearer ";
+
 // Call metadata of a Session: the actor_id that Hello returned.
 inline constexpr char kActorIdMetadataKey[] = "cotrain-actor-id";
 // The environment variable a token may come from (never a command-line argument: those show up
@@ -29,6 +39,21 @@ inline constexpr size_t kMaxTokenChars = 4096;
 
 // Checks a token against the rules above; `source` names where it came from, for the message.
 Status ValidateToken(std::string_view token, const std::string& source);
+
+// The metadata entry an actor's call carries for `token`: {"authorization", "Bearer <token>"}.
+std::pair<std::string, std::string> BearerMetadata(const std::string& token);
+
+// What the learner makes of a call's "authorization" metadata.
+enum class TokenCheck {
+  kAccepted,  // the learner needs no token, or the value is "Bearer <its token>"
+  kMissing,   // no "authorization" entry, or one that does not start with "Bearer "
+  kWrong,     // "Bearer " followed by another token
+};
+// Checks `authorization` (the call's value, nullopt when it has none) against `token`, the
+// learner's ("" = none required, everything is accepted). The comparison is ConstantTimeEquals.
+TokenCheck CheckBearerToken(std::optional<std::string_view> authorization, std::string_view token);
+// The message of the UNAUTHENTICATED status that refuses a kMissing or kWrong call.
+std::string TokenRefusalMessage(TokenCheck check);
 
 // The token from `token_file` when it is non-empty, else from `env_value` (the value of
 // COTRAIN_TOKEN, nullptr when unset), else "" (no token). A file readable by group or others is
@@ -81,5 +106,17 @@ Status CheckListenPolicy(const std::string& listen, bool tls, bool token, bool i
 // Reads and checks the files (certificate and key must both be given, parse, and match), loads
 // the token (file, else COTRAIN_TOKEN) and applies CheckListenPolicy. Errors name the file or flag.
 Result<ServerSecurity> LoadServerSecurity(const SecurityFlags& flags);
+
+// The learner's listening-port credentials: TLS with the certificate and key of `security` (no
+// client certificates; the token is checked per call, CheckBearerToken), or plaintext when
+// `security` is nullptr or has no certificate (the plaintext health port passes nullptr).
+std::shared_ptr<grpc::ServerCredentials> ServerCredentialsFor(const ServerSecurity* security);
+
+// The actor's channel credentials: plaintext when `tls_ca_pem` is "", else TLS verifying the
+// learner's certificate against these PEM CA certificates and, when `tls_server_name` is not "",
+// for that name instead of the target's host (set as an SSL target name override on `args`).
+std::shared_ptr<grpc::ChannelCredentials> ChannelCredentialsFor(const std::string& tls_ca_pem,
+                                                                const std::string& tls_server_name,
+                                                                grpc::ChannelArguments* args);
 
 }  // namespace cotrain::wire

@@ -108,6 +108,26 @@ TEST(TokenTest, ConstantTimeEqualsIsEquality) {
   EXPECT_FALSE(wire::ConstantTimeEquals(std::string_view("abc\0ef", 6), "abc"));
 }
 
+TEST(TokenTest, BearerMetadataIsWhatTheLearnerAccepts) {
+  const std::string token = "0123456789abcdef-token";
+  const auto [key, value] = wire::BearerMetadata(token);
+  EXPECT_EQ(key, "authorization");
+  EXPECT_EQ(value, "Bearer " + token);
+  using wire::TokenCheck;
+  EXPECT_EQ(wire::CheckBearerToken(value, token), TokenCheck::kAccepted);
+  EXPECT_EQ(wire::CheckBearerToken("Bearer " + token + "x", token), TokenCheck::kWrong);
+  EXPECT_EQ(wire::CheckBearerToken("Bearer ", token), TokenCheck::kWrong);
+  EXPECT_EQ(wire::CheckBearerToken(std::nullopt, token), TokenCheck::kMissing);
+  EXPECT_EQ(wire::CheckBearerToken(token, token), TokenCheck::kMissing);  // no "Bearer "
+  EXPECT_EQ(wire::CheckBearerToken("bearer " + token, token), TokenCheck::kMissing);
+  EXPECT_EQ(wire::CheckBearerToken("Bearer", token), TokenCheck::kMissing);
+  // A learner without a token accepts every call, with or without metadata.
+  EXPECT_EQ(wire::CheckBearerToken(std::nullopt, ""), TokenCheck::kAccepted);
+  EXPECT_EQ(wire::CheckBearerToken("Bearer x", ""), TokenCheck::kAccepted);
+  EXPECT_TRUE(Contains(wire::TokenRefusalMessage(TokenCheck::kWrong), "wrong token"));
+  EXPECT_TRUE(Contains(wire::TokenRefusalMessage(TokenCheck::kMissing), "requires a token"));
+}
+
 TEST(LogLimiterTest, AllowsABurstPerWindowAndCountsTheRest) {
   LogLimiter lim(3, std::chrono::seconds(60));
   const auto t0 = LogLimiter::Clock::time_point{} + std::chrono::hours(1);
