@@ -118,13 +118,9 @@ int Main(int argc, char** argv) {
   addresses = cotrain::actor::LearnerOrder(addresses, learner_start, o.name);
   o.learner = addresses[0];
   o.other_learners.assign(addresses.begin() + 1, addresses.end());
-  if (!token_on_cli.empty() || app.count("--token") > 0) {
-    return cotrain::ErrorExit(
-        kProgram,
-        "--token is not accepted: a token on the command line is visible to every user "
-        "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in "
-        "the environment variable COTRAIN_TOKEN");
-  }
+  const cotrain::Status token_refused =
+      cotrain::wire::RefuseTokenOnCommandLine(!token_on_cli.empty() || app.count("--token") > 0);
+  if (!token_refused.ok()) return cotrain::ErrorExit(kProgram, token_refused.message());
   if (!o.tls_server_name.empty() && ca_file.empty()) {
     return cotrain::ErrorExit(kProgram, "--tls-server-name needs --tls-ca");
   }

@@ -21,6 +21,7 @@
 #include "common/util/main_guard.h"
 #include "learner/gloo_group.h"
 #include "learner/server/learner_run.h"
+#include "proto/wire/security.h"
 
 namespace {
 
@@ -158,13 +159,9 @@ int Main(int argc, char** argv) {
     if (!sa.ok()) return cotrain::ErrorExit(kProgram, sa.status().message());
   }
   if (debug_throw) throw std::runtime_error("--debug-throw: an exception no code catches");
-  if (!token_on_cli.empty() || app.count("--token") > 0) {
-    return cotrain::ErrorExit(
-        kProgram,
-        "--token is not accepted: a token on the command line is visible to every user "
-        "(ps, /proc, shell history); put it in a file (--token-file, mode 0600) or in the "
-        "environment variable COTRAIN_TOKEN");
-  }
+  const cotrain::Status token_refused =
+      cotrain::wire::RefuseTokenOnCommandLine(!token_on_cli.empty() || app.count("--token") > 0);
+  if (!token_refused.ok()) return cotrain::ErrorExit(kProgram, token_refused.message());
   sec.listen = o.listen;
   sec.env_token = std::getenv("COTRAIN_TOKEN");
   cotrain::Result<cotrain::wire::ServerSecurity> security = cotrain::wire::LoadServerSecurity(sec);

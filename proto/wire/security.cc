@@ -86,6 +86,14 @@ std::string TokenRefusalMessage(TokenCheck check) {
                "actor --token-file FILE or COTRAIN_TOKEN";
 }
 
+Status RefuseTokenOnCommandLine(bool given) {
+  if (!given) return OkStatus();
+  return InvalidArgument(
+      "--token is not accepted: a token on the command line is visible to every user (ps, /proc, "
+      "shell history); put it in a file (--token-file, mode 0600) or in the environment variable "
+      "COTRAIN_TOKEN");
+}
+
 Status ValidateToken(std::string_view token, const std::string& source) {
   if (token.size() < kMinTokenChars) {
     return InvalidArgument("the token from " + source + " has " + std::to_string(token.size()) +

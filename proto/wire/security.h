@@ -55,6 +55,11 @@ TokenCheck CheckBearerToken(std::optional<std::string_view> authorization, std::
 // The message of the UNAUTHENTICATED status that refuses a kMissing or kWrong call.
 std::string TokenRefusalMessage(TokenCheck check);
 
+// Both binaries' answer to a token on the command line (a hidden --token flag that exists only to
+// explain it): when `given` (the flag was on the command line, even empty), the error that names
+// the safe ways, --token-file and COTRAIN_TOKEN; else OK.
+Status RefuseTokenOnCommandLine(bool given);
+
 // The token from `token_file` when it is non-empty, else from `env_value` (the value of
 // COTRAIN_TOKEN, nullptr when unset), else "" (no token). A file readable by group or others is
 // accepted with a warning. Errors name the file or the variable.

@@ -128,6 +128,15 @@ TEST(TokenTest, BearerMetadataIsWhatTheLearnerAccepts) {
   EXPECT_TRUE(Contains(wire::TokenRefusalMessage(TokenCheck::kMissing), "requires a token"));
 }
 
+TEST(TokenTest, ATokenOnTheCommandLineIsRefusedWithTheSafeWays) {
+  EXPECT_TRUE(wire::RefuseTokenOnCommandLine(false).ok());
+  const Status refused = wire::RefuseTokenOnCommandLine(true);
+  EXPECT_EQ(refused.code(), StatusCode::kInvalidArgument);
+  EXPECT_TRUE(Contains(refused.message(), "--token is not accepted")) << refused.message();
+  EXPECT_TRUE(Contains(refused.message(), "--token-file")) << refused.message();
+  EXPECT_TRUE(Contains(refused.message(), "COTRAIN_TOKEN")) << refused.message();
+}
+
 TEST(LogLimiterTest, AllowsABurstPerWindowAndCountsTheRest) {
   LogLimiter lim(3, std::chrono::seconds(60));
   const auto t0 = LogLimiter::Clock::time_point{} + std::chrono::hours(1);
