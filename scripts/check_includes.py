@@ -1,9 +1,11 @@
 #!/usr/bin/python3
-"""Checks the include rules of docs/architecture.md ("File map").
+"""Checks the include rules of docs/architecture.md ("File map") and the homes of its "One home per
+concept" that a name can pin down.
 
 Every `#include "..."` of a project header in common/, proto/, learner/, actor/ and tools/ must be
-one that its folder may include, and the torch-free folders include no LibTorch header. Prints one
-line per violation (file:line, the include, the rule) and exits 1 when there is any.
+one that its folder may include, the torch-free folders include no LibTorch header, and a name in
+HOMES appears (outside comments) only in its home. Prints one line per violation (file:line, what,
+the rule) and exits 1 when there is any. tests/ is not checked.
 
 Usage:
   check_includes.py [ROOT]      check the tree at ROOT (default: this script's checkout)
@@ -43,6 +45,15 @@ TORCH_FREE = ["common/core", "common/util", "common/config", "common/env", "comm
               "learner/server/log_limiter", "learner/server/rollout_queue",
               "learner/server/session_hub", "learner/help_slot", "learner/collective"]
 
+# Names only their home may mention: (pattern, the home's path prefix, the concept and its header).
+HOMES = [
+    (re.compile(r"\b(SslCredentials|SslCredentialsOptions|SslServerCredentials|"
+                r"SslServerCredentialsOptions|InsecureChannelCredentials|InsecureServerCredentials|"
+                r"SetSslTargetNameOverride|kBearerPrefix)\b"),
+     "proto/wire/", "transport security (gRPC credentials, the bearer token) lives in "
+     "proto/wire/security.h"),
+]
+
 SOURCE_DIRS = ["common", "proto", "learner", "actor", "tools"]
 INCLUDE = re.compile(r'^\s*#\s*include\s+([<"])([^>"]+)[>"]')
 TORCH_HEADER = re.compile(r"^(torch|ATen|c10)/")
@@ -76,6 +87,12 @@ def check(root):
                 torch_free = any(rel.startswith(p) for p in TORCH_FREE)
                 with open(full, encoding="utf-8", errors="replace") as f:
                     for lineno, line in enumerate(f, 1):
+                        code = line.split("//", 1)[0]
+                        for pattern, home, rule in HOMES:
+                            hit = pattern.search(code)
+                            if hit and not rel.startswith(home):
+                                problems.append(f"{rel}:{lineno}: {hit.group(0)}: {rule} "
+                                                f"(docs/architecture.md)")
                         m = INCLUDE.match(line)
                         if not m:
                             continue
@@ -107,12 +124,16 @@ def self_test():
         "proto/wire/e.cc": '#include "common/nn/models.h"\n',       # wire -> nn
         "common/env/f.cc": "#include <torch/torch.h>\n",            # torch in a torch-free file
         "learner/server/validate.cc": "#include <ATen/ATen.h>\n",
+        "learner/server/h.cc": "auto c = grpc::InsecureServerCredentials();\n",  # not its home
+        "actor/client/i.cc": 'std::string v = wire::kBearerPrefix + token;\n',
     }
     clean = {
         "common/nn/ok.cc": '#include "common/env/vector_env.h"\n#include <torch/torch.h>\n',
         "learner/server/learner_run.cc": '#include "learner/co_trainer.h"\n',
         "tools/ok.cc": '#include "actor/sampler.h"\n#include "learner/ppo.h"\n',
         "actor/ok.cc": '#include "proto/wire/convert.h"\n#include "cotrain/v1/learner.pb.h"\n',
+        "proto/wire/ok.cc": "auto c = grpc::SslServerCredentials(o);\n",  # in its home
+        "actor/client/ok.cc": "// grpc::SslCredentials is made by wire::ChannelCredentials\n",
     }
     failures = 0
     with tempfile.TemporaryDirectory() as root:
