@@ -158,7 +158,7 @@ void Sampler::DrawChoice(int e) {
     PoolChoice& c = choice_[e];
     c.both_latest = false;
     c.learner = OtherAgent(static_cast<AgentId>(opponent));
-    c.fixed = std::min(n - 1, static_cast<int>(pool_rng_.Uniform() * n));
+    c.fixed_member = 1 + std::min(n - 1, static_cast<int>(pool_rng_.Uniform() * n));
     return;
   }
   choice_[e] = DrawPoolChoice(pool_, pool_rng_.Uniform());
@@ -183,7 +183,7 @@ void Sampler::ForwardFixed(int a) {
     for (int e = 0; e < E; ++e) {
       const PoolChoice& c = choice_[e];
       if (!c.both_latest && static_cast<int>(OtherAgent(c.learner)) == a && c.snapshot_id < 0 &&
-          c.fixed == static_cast<int>(k)) {
+          c.fixed_member == static_cast<int>(k) + 1) {
         copies.push_back(e);
         fixed_obs_.insert(fixed_obs_.end(), obs + static_cast<size_t>(e) * d,
                           obs + static_cast<size_t>(e + 1) * d);
@@ -368,7 +368,7 @@ void Sampler::Sample(Fragment* out) {
       if (c.both_latest) {
         out->episodes.push_back(fe.stats);
       } else {
-        out->pool_episodes.push_back({c.learner, c.snapshot_id, fe.stats, c.fixed});
+        out->pool_episodes.push_back({c.learner, c.snapshot_id, fe.stats, c.fixed_member});
       }
       DrawChoice(fe.env_index);
     }

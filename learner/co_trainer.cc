@@ -53,10 +53,10 @@ TrainReport CoTrainer::Train(const std::vector<Fragment>& batch) {
     if (f.policy_version < version_) ++counters_.stale_fragments;
     for (const PoolEpisode& pe : f.pool_episodes) {
       ++r.pool_episodes;
-      if (pe.fixed >= 0) {  // a fixed member: not a snapshot to score
+      if (pe.fixed_member > 0) {  // a fixed member: not a snapshot to score
         const AgentId member = OtherAgent(pe.learner);
         const size_t i = (member == AgentId::kObserver ? 0 : first_target_member) +
-                         static_cast<size_t>(pe.fixed);
+                         static_cast<size_t>(pe.fixed_member - 1);
         if (i < r.fixed_members.size() && r.fixed_members[i].agent == member) {
           ++r.fixed_members[i].episodes;
           r.fixed_members[i].observer_return_sum += pe.stats.observer_return;

@@ -42,7 +42,10 @@ struct PoolEpisode {
   AgentId learner = AgentId::kObserver;
   int64_t snapshot_id = 0;  // -1 when the other agent played a fixed member
   EpisodeStats stats;
-  int fixed = -1;  // index into the other agent's pool.fixed_* list, or -1 (a snapshot)
+  // 0: the other agent played snapshot `snapshot_id`. k >= 1: it played the k-th (1-based) entry
+  // of its fixed member list (pool.fixed_observers / pool.fixed_targets). As on the wire
+  // (cotrain.v1.PoolEpisode.fixed_member).
+  int fixed_member = 0;
 };
 
 struct Fragment {

@@ -41,7 +41,9 @@ struct PoolChoice {
   bool both_latest = true;
   AgentId learner = AgentId::kObserver;  // when !both_latest: the agent that learns
   int64_t snapshot_id = -1;              // when !both_latest: snapshot of the other agent, or -1
-  int fixed = -1;  // when !both_latest and snapshot_id < 0: the other agent's fixed member
+  // When !both_latest and snapshot_id < 0: the other agent's fixed member, 1-based as in
+  // PoolEpisode::fixed_member (0: none).
+  int fixed_member = 0;
 };
 
 // Draws an episode's choice from `pool` with u uniform in [0, 1): entry i with its probability,

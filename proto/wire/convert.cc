@@ -91,7 +91,7 @@ void ToProto(const Fragment& f, const std::string& actor_id, uint64_t sequence,
     cotrain::v1::PoolEpisode* m = out->add_pool_episodes();
     m->set_learner(static_cast<cotrain::v1::Agent>(pe.learner));
     m->set_snapshot_id(pe.snapshot_id);
-    m->set_fixed_member(pe.fixed + 1);
+    m->set_fixed_member(pe.fixed_member);
     StatsToProto(pe.stats, m->mutable_stats());
   }
 }
@@ -124,7 +124,7 @@ Fragment FromProto(const cotrain::v1::RolloutFragment& m) {
     PoolEpisode p;
     p.learner = static_cast<AgentId>(pe.learner());
     p.snapshot_id = pe.snapshot_id();
-    p.fixed = pe.fixed_member() - 1;
+    p.fixed_member = pe.fixed_member();
     p.stats = StatsFromProto(pe.stats());
     f.pool_episodes.push_back(p);
   }

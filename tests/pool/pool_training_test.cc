@@ -212,7 +212,7 @@ TEST(PoolSampler, FixedMembersActAsTheirPolicyAreMaskedAndReported) {
     for (const PoolEpisode& pe : f.pool_episodes) {
       EXPECT_EQ(pe.learner, AgentId::kObserver);
       EXPECT_EQ(pe.snapshot_id, -1);
-      EXPECT_EQ(pe.fixed, 0);
+      EXPECT_EQ(pe.fixed_member, 1);
       ++reported;
     }
   }
@@ -234,8 +234,8 @@ TEST(PoolTrainer, FixedMemberEpisodesAreCountedPerMemberNotScoredAsSnapshots) {
   int64_t fixed_played[3] = {0, 0, 0};  // observer p, target random, target p
   for (const Fragment& f : batch) {
     for (const PoolEpisode& pe : f.pool_episodes) {
-      ASSERT_GE(pe.fixed, 0);
-      ++fixed_played[pe.learner == AgentId::kTarget ? 0 : 1 + pe.fixed];
+      ASSERT_GE(pe.fixed_member, 1);
+      ++fixed_played[pe.learner == AgentId::kTarget ? 0 : pe.fixed_member];
     }
   }
   // Each agent trains on its own steps only: the rows it reports are its trainable steps.

@@ -174,7 +174,7 @@ TEST(ValidateTest, PoolFieldsRoundTripAndAreChecked) {
   }
   {
     // With two fixed targets the observer's episode against the second one is accepted and
-    // arrives as index 1; a third is refused.
+    // arrives as member 2, as on the wire; a third is refused.
     Config with = c;
     with.pool.enabled = true;
     with.pool.fixed_targets = {"p", "random"};
@@ -184,7 +184,7 @@ TEST(ValidateTest, PoolFieldsRoundTripAndAreChecked) {
     ok.mutable_pool_episodes(0)->set_snapshot_id(-1);
     ok.mutable_pool_episodes(0)->set_fixed_member(2);
     ASSERT_TRUE(ValidateFragment(ok, &sf, 0, 1 << 20).ok());
-    EXPECT_EQ(wire::FromProto(ok).pool_episodes[0].fixed, 1);
+    EXPECT_EQ(wire::FromProto(ok).pool_episodes[0].fixed_member, 2);
     ok.mutable_pool_episodes(0)->set_fixed_member(3);
     EXPECT_EQ(ValidateFragment(ok, &sf, 0, 1 << 20).code(), StatusCode::kInvalidArgument);
     ok.mutable_pool_episodes(0)->set_fixed_member(1);
