@@ -4,11 +4,15 @@
 
 #include <cmath>
 #include <sstream>
+#include <type_traits>
 
 #include "common/env/vector_env.h"
+#include "proto/wire/convert.h"
 
 namespace cotrain::server {
 namespace {
+
+using google::protobuf::RepeatedField;
 
 std::string Where(const cotrain::v1::RolloutFragment& m) {
   std::ostringstream o;
@@ -25,7 +29,7 @@ Status CheckCount(const std::string& where, const char* agent, const char* field
 }
 
 Status CheckFinite(const std::string& where, const char* agent, const char* field,
-                   const google::protobuf::RepeatedField<float>& v) {
+                   const RepeatedField<float>& v) {
   for (int i = 0; i < v.size(); ++i) {
     if (!std::isfinite(v.Get(i))) {
       std::ostringstream o;
@@ -52,13 +56,15 @@ ExpectedShapes ShapesFor(const Config& config, int num_envs) {
 }
 
 size_t FragmentBytesEstimate(const ExpectedShapes& s) {
-  const size_t steps = static_cast<size_t>(s.num_envs) * s.fragment_length;
   size_t bytes = 1024;
   for (int a = 0; a < 2; ++a) {
-    // obs + truncated_obs (worst case every step) + 5 per-step floats, 3 flag bytes (terminated,
-    // truncated, trainable), last_obs.
-    bytes +=
-        4 * (2 * steps * s.obs_dim[a] + 5 * steps + s.num_envs * s.obs_dim[a]) + 3 * steps + 64;
+    // Every array at its largest (truncated_obs with every step truncated, trainable sent), 4
+    // bytes a float and 1 a flag, plus the framing of the agent's message.
+    const ArrayDims d{s.num_envs, s.fragment_length, s.obs_dim[a],
+                      static_cast<size_t>(s.num_envs) * s.fragment_length};
+    VisitArrays(AgentFragment{}, [&](const char*, const auto& values, const ArrayShape& shape,
+                                     const char*) { bytes += sizeof(values[0]) * shape.Count(d); });
+    bytes += 64;
   }
   return bytes;
 }
@@ -134,18 +140,18 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
       o << where << ": " << name << ".obs_dim is " << g.obs_dim() << ", expected " << s.obs_dim[a];
       return InvalidArgument(o.str());
     }
-    const size_t od = static_cast<size_t>(s.obs_dim[a]);
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "obs", g.obs_size(), steps * od));
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "actions", g.actions_size(), steps));
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "logp", g.logp_size(), steps));
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "mean", g.mean_size(), steps));
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "log_std", g.log_std_size(), steps));
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "rewards", g.rewards_size(), steps));
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "terminated", g.terminated().size(), steps));
-    COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "truncated", g.truncated().size(), steps));
-    COTRAIN_RETURN_IF_ERROR(
-        CheckCount(where, name, "last_obs", g.last_obs_size(), s.num_envs * od));
-    size_t num_truncated = 0;
+    // Every array's size, as VisitArrays gives it (so terminated, truncated and a non-empty
+    // trainable have `steps` bytes below). The truncated steps are counted in the flags before
+    // these are checked for 0/1.
+    ArrayDims dims{s.num_envs, s.fragment_length, s.obs_dim[a], 0};
+    for (char t : g.truncated()) dims.truncated_steps += t != 0;
+    Status sizes = OkStatus();
+    wire::VisitWireArrays(g, [&](const char* field, const ArrayShape& shape, const auto* values) {
+      const size_t got = values != nullptr ? static_cast<size_t>(values->size()) : 0;
+      if (!sizes.ok() || (shape.optional && got == 0)) return;
+      sizes = CheckCount(where, name, field, got, shape.Count(dims));
+    });
+    COTRAIN_RETURN_IF_ERROR(sizes);
     for (size_t i = 0; i < steps; ++i) {
       const unsigned char te = static_cast<unsigned char>(g.terminated()[i]);
       const unsigned char tr = static_cast<unsigned char>(g.truncated()[i]);
@@ -155,24 +161,19 @@ Status ValidateFragment(const cotrain::v1::RolloutFragment& m, const ExpectedSha
           << " truncated=" << int(tr) << "; each must be 0 or 1 and not both";
         return InvalidArgument(o.str());
       }
-      num_truncated += tr;
     }
-    COTRAIN_RETURN_IF_ERROR(
-        CheckCount(where, name, "truncated_obs", g.truncated_obs_size(), num_truncated * od));
     if (a == 1 &&
         (g.terminated() != m.agents(0).terminated() || g.truncated() != m.agents(0).truncated())) {
       return InvalidArgument(where + ": observer and target episode flags differ");
     }
-    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "obs", g.obs()));
-    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "actions", g.actions()));
-    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "logp", g.logp()));
-    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "mean", g.mean()));
-    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "log_std", g.log_std()));
-    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "rewards", g.rewards()));
-    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "truncated_obs", g.truncated_obs()));
-    COTRAIN_RETURN_IF_ERROR(CheckFinite(where, name, "last_obs", g.last_obs()));
+    Status finite = OkStatus();
+    wire::VisitWireArrays(g, [&](const char* field, const ArrayShape&, const auto* values) {
+      if constexpr (std::is_same_v<std::decay_t<decltype(*values)>, RepeatedField<float>>) {
+        if (finite.ok() && values != nullptr) finite = CheckFinite(where, name, field, *values);
+      }
+    });
+    COTRAIN_RETURN_IF_ERROR(finite);
     if (!g.trainable().empty()) {
-      COTRAIN_RETURN_IF_ERROR(CheckCount(where, name, "trainable", g.trainable().size(), steps));
       for (size_t i = 0; i < steps; ++i) {
         const unsigned char t = static_cast<unsigned char>(g.trainable()[i]);
         if (t > 1) {

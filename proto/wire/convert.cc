@@ -1,7 +1,49 @@
 #include "proto/wire/convert.h"
 
+#include <cstring>
+
 namespace cotrain::wire {
 namespace {
+
+using google::protobuf::RepeatedField;
+
+// The wire field of each array that VisitArrays names, by that name: the one place that maps an
+// AgentFragment array to its cotrain.v1.AgentArrays field.
+struct FloatField {
+  const char* name;
+  RepeatedField<float>* (*mutable_field)(cotrain::v1::AgentArrays&);
+  const RepeatedField<float>& (*field)(const cotrain::v1::AgentArrays&);
+};
+struct BytesField {
+  const char* name;
+  std::string* (*mutable_field)(cotrain::v1::AgentArrays&);
+  const std::string& (*field)(const cotrain::v1::AgentArrays&);
+};
+// The field named f: its name and its accessors, written once.
+// clang-format off
+#define COTRAIN_WIRE_FIELD(f)                                                \
+  {#f, [](cotrain::v1::AgentArrays& m) { return m.mutable_##f(); },          \
+   [](const cotrain::v1::AgentArrays& m) -> const auto& { return m.f(); }}
+// clang-format on
+const FloatField kFloatFields[] = {
+    COTRAIN_WIRE_FIELD(obs),           COTRAIN_WIRE_FIELD(actions),  COTRAIN_WIRE_FIELD(logp),
+    COTRAIN_WIRE_FIELD(mean),          COTRAIN_WIRE_FIELD(log_std),  COTRAIN_WIRE_FIELD(rewards),
+    COTRAIN_WIRE_FIELD(truncated_obs), COTRAIN_WIRE_FIELD(last_obs),
+};
+const BytesField kBytesFields[] = {
+    COTRAIN_WIRE_FIELD(terminated),
+    COTRAIN_WIRE_FIELD(truncated),
+    COTRAIN_WIRE_FIELD(trainable),
+};
+#undef COTRAIN_WIRE_FIELD
+
+template <class Table>
+const auto* Find(const Table& table, const char* name) {
+  for (const auto& f : table) {
+    if (std::strcmp(f.name, name) == 0) return &f;
+  }
+  return static_cast<decltype(&table[0])>(nullptr);
+}
 
 template <class T>
 void Put(const std::vector<T>& v, google::protobuf::RepeatedField<T>* out) {
@@ -14,9 +56,24 @@ std::vector<T> Get(const google::protobuf::RepeatedField<T>& r) {
   return std::vector<T>(r.begin(), r.end());
 }
 
-std::string Bytes(const std::vector<uint8_t>& v) { return std::string(v.begin(), v.end()); }
 std::vector<uint8_t> Bytes(const std::string& s) {
   return std::vector<uint8_t>(s.begin(), s.end());
+}
+
+// One array of VisitArrays into / out of its wire field (none: the array is not sent).
+void PutArray(const char* name, const std::vector<float>& v, cotrain::v1::AgentArrays* m) {
+  if (const FloatField* f = Find(kFloatFields, name)) Put(v, f->mutable_field(*m));
+}
+void PutArray(const char* name, const std::vector<uint8_t>& v, cotrain::v1::AgentArrays* m) {
+  if (const BytesField* f = Find(kBytesFields, name)) {
+    f->mutable_field(*m)->assign(v.begin(), v.end());
+  }
+}
+void GetArray(const cotrain::v1::AgentArrays& m, const char* name, std::vector<float>* v) {
+  if (const FloatField* f = Find(kFloatFields, name)) *v = Get(f->field(m));
+}
+void GetArray(const cotrain::v1::AgentArrays& m, const char* name, std::vector<uint8_t>* v) {
+  if (const BytesField* f = Find(kBytesFields, name)) *v = Bytes(f->field(m));
 }
 
 void StatsToProto(const EpisodeStats& e, cotrain::v1::EpisodeStats* m) {
@@ -61,6 +118,16 @@ std::vector<NamedTensor> TensorsFromProto(
 
 }  // namespace
 
+const RepeatedField<float>* WireFloats(const cotrain::v1::AgentArrays& m, const char* name) {
+  const FloatField* f = Find(kFloatFields, name);
+  return f != nullptr ? &f->field(m) : nullptr;
+}
+
+const std::string* WireBytes(const cotrain::v1::AgentArrays& m, const char* name) {
+  const BytesField* f = Find(kBytesFields, name);
+  return f != nullptr ? &f->field(m) : nullptr;
+}
+
 void ToProto(const Fragment& f, const std::string& actor_id, uint64_t sequence,
              cotrain::v1::RolloutFragment* out) {
   out->Clear();
@@ -74,17 +141,9 @@ void ToProto(const Fragment& f, const std::string& actor_id, uint64_t sequence,
     cotrain::v1::AgentArrays* m = out->add_agents();
     m->set_agent(static_cast<cotrain::v1::Agent>(a));
     m->set_obs_dim(af.obs_dim);
-    Put(af.obs, m->mutable_obs());
-    Put(af.actions, m->mutable_actions());
-    Put(af.logp, m->mutable_logp());
-    Put(af.mean, m->mutable_mean());
-    Put(af.log_std, m->mutable_log_std());
-    Put(af.rewards, m->mutable_rewards());
-    m->set_terminated(Bytes(af.terminated));
-    m->set_truncated(Bytes(af.truncated));
-    Put(af.truncated_obs, m->mutable_truncated_obs());
-    Put(af.last_obs, m->mutable_last_obs());
-    if (!af.trainable.empty()) m->set_trainable(Bytes(af.trainable));
+    VisitArrays(af, [&](const char* name, const auto& values, const ArrayShape&, const char*) {
+      PutArray(name, values, m);
+    });
   }
   for (const EpisodeStats& e : f.episodes) StatsToProto(e, out->add_episodes());
   for (const PoolEpisode& pe : f.pool_episodes) {
@@ -106,17 +165,9 @@ Fragment FromProto(const cotrain::v1::RolloutFragment& m) {
     af.num_envs = m.num_envs();
     af.length = m.length();
     af.obs_dim = p.obs_dim();
-    af.obs = Get(p.obs());
-    af.actions = Get(p.actions());
-    af.logp = Get(p.logp());
-    af.mean = Get(p.mean());
-    af.log_std = Get(p.log_std());
-    af.rewards = Get(p.rewards());
-    af.terminated = Bytes(p.terminated());
-    af.truncated = Bytes(p.truncated());
-    af.truncated_obs = Get(p.truncated_obs());
-    af.last_obs = Get(p.last_obs());
-    af.trainable = Bytes(p.trainable());
+    VisitArrays(af, [&](const char* name, auto& values, const ArrayShape&, const char*) {
+      GetArray(p, name, &values);
+    });
   }
   f.episodes.reserve(m.episodes_size());
   for (const auto& e : m.episodes()) f.episodes.push_back(StatsFromProto(e));

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <type_traits>
 
 #include "common/config/config.h"
 #include "learner/server/validate.h"
@@ -40,22 +41,22 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const cotrain::Fragment f = cotrain::wire::FromProto(m);
   for (int a = 0; a < cotrain::kNumAgents; ++a) {
     const cotrain::AgentFragment& g = f.agents[a];
-    const size_t n = static_cast<size_t>(shapes.num_envs) * shapes.fragment_length;
-    if (g.num_envs != shapes.num_envs || g.length != shapes.fragment_length) std::abort();
-    if (g.obs.size() != n * shapes.obs_dim[a] || g.actions.size() != n || g.rewards.size() != n ||
-        g.logp.size() != n || g.mean.size() != n || g.log_std.size() != n ||
-        g.terminated.size() != n || g.truncated.size() != n ||
-        g.last_obs.size() != static_cast<size_t>(shapes.num_envs) * shapes.obs_dim[a]) {
+    if (g.num_envs != shapes.num_envs || g.length != shapes.fragment_length ||
+        g.obs_dim != shapes.obs_dim[a]) {
       std::abort();
     }
     size_t truncated = 0;
     for (uint8_t t : g.truncated) truncated += t;
-    if (g.truncated_obs.size() != truncated * shapes.obs_dim[a]) std::abort();
-    CheckFinite(g.obs);
-    CheckFinite(g.actions);
-    CheckFinite(g.rewards);
-    CheckFinite(g.logp);
-    CheckFinite(g.last_obs);
+    const cotrain::ArrayDims dims{shapes.num_envs, shapes.fragment_length, shapes.obs_dim[a],
+                                  truncated};
+    // Every array at its size (an optional one may be empty), every float finite.
+    cotrain::VisitArrays(
+        g, [&](const char*, const auto& values, const cotrain::ArrayShape& shape, const char*) {
+          if (values.size() != shape.Count(dims) && !(shape.optional && values.empty()))
+            std::abort();
+          using T = typename std::decay_t<decltype(values)>::value_type;
+          if constexpr (std::is_same_v<T, float>) CheckFinite(values);
+        });
   }
   return 0;
 }

@@ -5,7 +5,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
+#include <sstream>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "cotrain/v1/learner.grpc.pb.h"
 #include "learner/server/service.h"
@@ -219,6 +223,115 @@ TEST(ValidateTest, PoolFieldsRoundTripAndAreChecked) {
   ASSERT_EQ(wb.pool[0].weights.size(), 1u);
   EXPECT_EQ(wb.pool[0].weights[0].data, std::vector<float>{-1.0f});
   EXPECT_EQ(wb.agents[0][0].data, (std::vector<float>{1.0f, 2.0f}));
+}
+
+// Every array of VisitArrays, by name, as a float vector (flags widened), for both agents.
+std::map<std::string, std::vector<float>> ArraysByName(const Fragment& f) {
+  std::map<std::string, std::vector<float>> out;
+  for (int a = 0; a < kNumAgents; ++a) {
+    VisitArrays(f.agents[a],
+                [&](const char* name, const auto& values, const ArrayShape&, const char*) {
+                  out[std::string(AgentName(static_cast<AgentId>(a))) + "." + name].assign(
+                      values.begin(), values.end());
+                });
+  }
+  return out;
+}
+
+// The conversion follows VisitArrays: an array added there but not given a wire field in
+// convert.cc (or given another array's field) comes back empty or changed, and is named here.
+TEST(ConvertTest, EveryVisitedArrayRoundTripsThroughTheWire) {
+  Fragment f = testing::DistinctFragment(3, 5);
+  f.episodes.push_back({1.5, 4, 50.0, true});
+  f.pool_episodes.push_back({AgentId::kTarget, 9, {-2.5, 3, 70.0, false}});
+  f.pool_episodes.push_back({AgentId::kObserver, -1, {0.5, 2, 80.0, true}, /*fixed_member=*/2});
+  v1::RolloutFragment m;
+  wire::ToProto(f, "a", 4, &m);
+  const Fragment back = wire::FromProto(m);
+  const auto want = ArraysByName(f);
+  const auto got = ArraysByName(back);
+  ASSERT_FALSE(want.empty());
+  for (const auto& [name, values] : want) {
+    ASSERT_FALSE(values.empty()) << name;
+    EXPECT_EQ(got.at(name), values) << name << " changed in the round trip through the wire";
+  }
+  for (int a = 0; a < kNumAgents; ++a) {
+    EXPECT_EQ(back.agents[a].agent, f.agents[a].agent);
+    EXPECT_EQ(back.agents[a].num_envs, 3);
+    EXPECT_EQ(back.agents[a].length, 5);
+    EXPECT_EQ(back.agents[a].obs_dim, f.agents[a].obs_dim);
+  }
+  EXPECT_EQ(back.policy_version, f.policy_version);
+  ASSERT_EQ(back.episodes.size(), 1u);
+  EXPECT_EQ(back.episodes[0].length, 4);
+  ASSERT_EQ(back.pool_episodes.size(), 2u);
+  EXPECT_EQ(back.pool_episodes[0].learner, AgentId::kTarget);
+  EXPECT_EQ(back.pool_episodes[0].snapshot_id, 9);
+  EXPECT_EQ(back.pool_episodes[0].fixed_member, 0);
+  EXPECT_EQ(back.pool_episodes[1].snapshot_id, -1);
+  EXPECT_EQ(back.pool_episodes[1].fixed_member, 2);
+  EXPECT_EQ(m.pool_episodes(1).fixed_member(), 2);  // one encoding: the wire's
+  EXPECT_DOUBLE_EQ(back.pool_episodes[1].stats.ospa, 80.0);
+}
+
+// ValidateFragment checks the size of every array of VisitArrays and names it.
+TEST(ValidateTest, EveryVisitedArrayIsSizeCheckedByName) {
+  const Config c = SmallConfig();
+  const ExpectedShapes s = ShapesFor(c, 4);
+  Fragment good = MakeFragment(4, 8, 0);
+  for (AgentFragment& g : good.agents) g.trainable.assign(32, 1);
+  {
+    v1::RolloutFragment m;
+    wire::ToProto(good, "a", 0, &m);
+    ASSERT_TRUE(ValidateFragment(m, &s, 0, 1 << 20).ok());
+  }
+  int checked = 0;
+  for (int a = 0; a < kNumAgents; ++a) {
+    std::vector<std::string> names;
+    VisitArrays(good.agents[a], [&](const char* name, const auto&, const ArrayShape&, const char*) {
+      names.push_back(name);
+    });
+    for (size_t k = 0; k < names.size(); ++k) {
+      Fragment bad = good;
+      size_t want = 0;
+      size_t j = 0;
+      VisitArrays(bad.agents[a], [&](const char*, auto& values, const ArrayShape&, const char*) {
+        if (j++ != k) return;
+        want = values.size();
+        values.pop_back();
+      });
+      v1::RolloutFragment m;
+      wire::ToProto(bad, "a", 0, &m);
+      const Status st = ValidateFragment(m, &s, 0, 1 << 20);
+      std::ostringstream what;
+      what << AgentName(static_cast<AgentId>(a)) << "." << names[k] << " has " << want - 1
+           << " values, expected " << want;
+      EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << what.str();
+      EXPECT_NE(st.message().find(what.str()), std::string::npos) << st.message();
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, static_cast<int>(ArraysByName(good).size()));
+}
+
+// FragmentBytesEstimate bounds the largest fragment of a shape (every step truncated, trainable
+// sent) from above, within its fixed allowance for framing.
+TEST(ValidateTest, BytesEstimateBoundsTheLargestFragment) {
+  const Config c = SmallConfig();
+  const ExpectedShapes s = ShapesFor(c, 4);
+  Fragment f = testing::UniformFragment(4, c.train.fragment_length, 0);
+  for (AgentFragment& g : f.agents) {
+    g.truncated.assign(g.truncated.size(), 1);
+    g.truncated_obs.assign(g.truncated.size() * g.obs_dim, 0.3f);
+    g.trainable.assign(g.truncated.size(), 1);
+  }
+  v1::RolloutFragment m;
+  wire::ToProto(f, "actor-with-a-name", 123456, &m);
+  m.set_sample_seconds(1.5);
+  ASSERT_TRUE(ValidateFragment(m, &s, 0, 1 << 20).ok());
+  const size_t estimate = FragmentBytesEstimate(s);
+  EXPECT_LE(m.ByteSizeLong(), estimate);
+  EXPECT_GT(m.ByteSizeLong() + 1024 + 2 * 64, estimate);
 }
 
 TEST(ValidateTest, HelloChecksProtocolVersionAndSize) {
