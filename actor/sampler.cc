@@ -266,12 +266,18 @@ void Sampler::Forward(int a) {
   }
 }
 
-void Sampler::Sample(Fragment* out) {
-  torch::NoGradGuard ng;
+namespace {
+
+constexpr double kHalfLog2PiD = 0.91893853320467274178;
+
+}  // namespace
+
+void Sampler::ShapeFragment(Fragment* out) const {
   const int E = env_.size(), L = length_;
   const size_t LE = static_cast<size_t>(L) * E;
   out->policy_version = version_;
   out->episodes.clear();
+  out->pool_episodes.clear();
   for (int a = 0; a < kNumAgents; ++a) {
     AgentFragment& f = out->agents[a];
     const int d = ObsDim(static_cast<AgentId>(a));
@@ -295,90 +301,109 @@ void Sampler::Sample(Fragment* out) {
       f.trainable.clear();
     }
   }
-  out->pool_episodes.clear();
-  constexpr double kHalfLog2PiD = 0.91893853320467274178;
+}
+
+void Sampler::ActFrozen(int a, size_t base, AgentFragment* f) {
+  const AgentId id = static_cast<AgentId>(a);
+  const int E = env_.size();
+  ActInput in;
+  in.batch = E;
+  in.obs = env_.obs(id);
+  in.true_bearing = env_.true_bearing(id);
+  in.rngs = env_.policy_rngs(id);
+  float* act = &f->actions[base];
+  frozen_[a]->Act(in, act);
+  for (int e = 0; e < E; ++e) {
+    f->mean[base + e] = act[e];
+    f->log_std[base + e] = 0.0f;
+    f->logp[base + e] = static_cast<float>(-kHalfLog2PiD);
+  }
+}
+
+void Sampler::ActLearned(int a, size_t base, AgentFragment* f) {
+  const AgentId id = static_cast<AgentId>(a);
+  const int E = env_.size();
+  Forward(a);
+  ForwardSnapshots(a);
+  ForwardFixed(a);
+  const float* o = act_[a].back().data_ptr<float>();
+  const int stride = pi_[a]->free_log_std ? 1 : 2;
+  const float cap = static_cast<float>(std::min(pi_[a]->log_std_max, 1e30));
+  const float free_ls =
+      std::min(pi_[a]->free_log_std ? log_std_free_[a].data_ptr<float>()[0] : 0.0f, cap);
+  Rng* rngs = env_.policy_rngs(id);
+  for (int e = 0; e < E; ++e) {
+    const bool snapshot = played_by_snapshot_[e] != 0;
+    const float mean = snapshot ? snap_mean_[e] : o[e * stride];
+    const float ls = snapshot ? snap_log_std_[e]
+                              : (pi_[a]->free_log_std ? free_ls : std::min(o[e * stride + 1], cap));
+    if (!f->trainable.empty()) f->trainable[base + e] = snapshot ? 0 : 1;
+    // A fixed member acts deterministically: its action is the mean, logp that of log_std 0.
+    const double eps = played_by_snapshot_[e] == 2 ? 0.0 : rngs[e].Normal();
+    const float action = static_cast<float>(mean + std::exp(ls) * eps);
+    // logp of the float action actually stored, so that training recomputes the same value.
+    const double z = (static_cast<double>(action) - mean) * std::exp(-static_cast<double>(ls));
+    f->actions[base + e] = action;
+    f->mean[base + e] = mean;
+    f->log_std[base + e] = ls;
+    f->logp[base + e] = static_cast<float>(-0.5 * z * z - ls - kHalfLog2PiD);
+  }
+}
+
+void Sampler::RecordStep(size_t base, Fragment* out) {
+  const int E = env_.size();
+  const uint8_t* term = env_.terminated();
+  const uint8_t* trunc = env_.truncated();
+  for (int a = 0; a < kNumAgents; ++a) {
+    const AgentId id = static_cast<AgentId>(a);
+    AgentFragment& f = out->agents[a];
+    const int d = f.obs_dim;
+    std::memcpy(&f.rewards[base], env_.reward(id), sizeof(float) * E);
+    std::memcpy(&f.terminated[base], term, E);
+    std::memcpy(&f.truncated[base], trunc, E);
+    for (int e = 0; e < E; ++e) {
+      if (trunc[e] && !term[e]) {
+        const float* fo = env_.final_obs(id) + static_cast<size_t>(e) * d;
+        f.truncated_obs.insert(f.truncated_obs.end(), fo, fo + d);
+      }
+    }
+  }
+  for (const auto& fe : env_.finished()) {
+    const PoolChoice& c = choice_[fe.env_index];
+    if (c.both_latest) {
+      out->episodes.push_back(fe.stats);
+    } else {
+      out->pool_episodes.push_back({c.learner, c.snapshot_id, fe.stats, c.fixed_member});
+    }
+    DrawChoice(fe.env_index);
+  }
+}
+
+void Sampler::Sample(Fragment* out) {
+  torch::NoGradGuard ng;
+  const int E = env_.size(), L = length_;
+  ShapeFragment(out);
   for (int t = 0; t < L; ++t) {
     const size_t base = static_cast<size_t>(t) * E;
     for (int a = 0; a < kNumAgents; ++a) {
-      const AgentId id = static_cast<AgentId>(a);
       AgentFragment& f = out->agents[a];
-      const int d = f.obs_dim;
-      std::memcpy(&f.obs[base * d], env_.obs(id), sizeof(float) * E * d);
+      std::memcpy(&f.obs[base * f.obs_dim], env_.obs(static_cast<AgentId>(a)),
+                  sizeof(float) * E * f.obs_dim);
       if (frozen_[a]) {
-        ActInput in;
-        in.batch = E;
-        in.obs = env_.obs(id);
-        in.true_bearing = env_.true_bearing(id);
-        in.rngs = env_.policy_rngs(id);
-        float* act = &f.actions[base];
-        frozen_[a]->Act(in, act);
-        for (int e = 0; e < E; ++e) {
-          f.mean[base + e] = act[e];
-          f.log_std[base + e] = 0.0f;
-          f.logp[base + e] = static_cast<float>(-kHalfLog2PiD);
-        }
-        continue;
-      }
-      Forward(a);
-      ForwardSnapshots(a);
-      ForwardFixed(a);
-      const float* o = act_[a].back().data_ptr<float>();
-      const int stride = pi_[a]->free_log_std ? 1 : 2;
-      const float cap = static_cast<float>(std::min(pi_[a]->log_std_max, 1e30));
-      const float free_ls =
-          std::min(pi_[a]->free_log_std ? log_std_free_[a].data_ptr<float>()[0] : 0.0f, cap);
-      Rng* rngs = env_.policy_rngs(id);
-      for (int e = 0; e < E; ++e) {
-        const bool snapshot = played_by_snapshot_[e] != 0;
-        const float mean = snapshot ? snap_mean_[e] : o[e * stride];
-        const float ls = snapshot
-                             ? snap_log_std_[e]
-                             : (pi_[a]->free_log_std ? free_ls : std::min(o[e * stride + 1], cap));
-        if (!f.trainable.empty()) f.trainable[base + e] = snapshot ? 0 : 1;
-        // A fixed member acts deterministically: its action is the mean, logp that of log_std 0.
-        const double eps = played_by_snapshot_[e] == 2 ? 0.0 : rngs[e].Normal();
-        const float action = static_cast<float>(mean + std::exp(ls) * eps);
-        // logp of the float action actually stored, so that training recomputes the same value.
-        const double z = (static_cast<double>(action) - mean) * std::exp(-static_cast<double>(ls));
-        f.actions[base + e] = action;
-        f.mean[base + e] = mean;
-        f.log_std[base + e] = ls;
-        f.logp[base + e] = static_cast<float>(-0.5 * z * z - ls - kHalfLog2PiD);
+        ActFrozen(a, base, &f);
+      } else {
+        ActLearned(a, base, &f);
       }
     }
     env_.Step(&out->agents[0].actions[base], &out->agents[1].actions[base]);
-    const uint8_t* term = env_.terminated();
-    const uint8_t* trunc = env_.truncated();
-    for (int a = 0; a < kNumAgents; ++a) {
-      const AgentId id = static_cast<AgentId>(a);
-      AgentFragment& f = out->agents[a];
-      const int d = f.obs_dim;
-      std::memcpy(&f.rewards[base], env_.reward(id), sizeof(float) * E);
-      std::memcpy(&f.terminated[base], term, E);
-      std::memcpy(&f.truncated[base], trunc, E);
-      for (int e = 0; e < E; ++e) {
-        if (trunc[e] && !term[e]) {
-          const float* fo = env_.final_obs(id) + static_cast<size_t>(e) * d;
-          f.truncated_obs.insert(f.truncated_obs.end(), fo, fo + d);
-        }
-      }
-    }
-    for (const auto& fe : env_.finished()) {
-      const PoolChoice& c = choice_[fe.env_index];
-      if (c.both_latest) {
-        out->episodes.push_back(fe.stats);
-      } else {
-        out->pool_episodes.push_back({c.learner, c.snapshot_id, fe.stats, c.fixed_member});
-      }
-      DrawChoice(fe.env_index);
-    }
+    RecordStep(base, out);
   }
   for (int a = 0; a < kNumAgents; ++a) {
     AgentFragment& f = out->agents[a];
     std::memcpy(f.last_obs.data(), env_.obs(static_cast<AgentId>(a)),
                 sizeof(float) * E * f.obs_dim);
   }
-  env_steps_ += static_cast<int64_t>(LE);
+  env_steps_ += static_cast<int64_t>(L) * E;
 }
 
 }  // namespace cotrain

@@ -76,6 +76,15 @@ class Sampler {
   void ForwardSnapshots(int agent);
   void ForwardFixed(int agent);
   void DrawChoice(int e);
+  // Sample's parts: sizes every array of *out for this sampler's E copies and L steps and clears
+  // its episodes; writes step `base / E`'s actions, means, log-stds and logps of a frozen agent
+  // (its policy's actions, log_std 0) or a learned one (sampled, snapshots and fixed members
+  // where they play); after env_.Step, copies the step's rewards and flags and the truncated
+  // copies' final observations, and records and redraws the finished episodes.
+  void ShapeFragment(Fragment* out) const;
+  void ActFrozen(int agent, size_t base, AgentFragment* f);
+  void ActLearned(int agent, size_t base, AgentFragment* f);
+  void RecordStep(size_t base, Fragment* out);
 
   Config config_;
   int length_;
