@@ -542,5 +542,34 @@ TEST(EndToEndTest, SigtermCheckpointsStopsActorsAndExitsZero) {
   fs::remove_all(r.dir);
 }
 
+// An actor with a token and no --tls-ca warns once for each learner address that is not loopback
+// (by common/util/host_port.h's rule: localhost and [::1] are, a name beginning with "127." is
+// not), and for no other.
+TEST(ActorTokenWarning, NamesExactlyTheAddressesTheTokenLeavesTheHostFor) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("cotrain_token_warning_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path token = dir / "token";
+  std::ofstream(token) << "s3cret-token-for-the-test\n";
+  fs::permissions(token, fs::perms::owner_read | fs::perms::owner_write);
+  const fs::path log = dir / "actor.log";
+  // Nothing listens on port 9 of these: the actor gives up (exit 3) after 0.2 s.
+  const pid_t pid =
+      testproc::Spawn({Bin("cotrain-actor"), "--learner",
+                       "127.0.0.2:9,localhost:9,[::1]:9,192.0.2.1:9,127.example.invalid:9",
+                       "--token-file", token.string(), "--give-up-after", "0.2", "--seed", "1"},
+                      log);
+  ASSERT_GT(pid, 0);
+  EXPECT_EQ(testproc::WaitFor(pid, 60), 3) << testproc::Slurp(log);
+  const std::string text = testproc::Slurp(log);
+  EXPECT_EQ(testproc::Count(text, "in plaintext (no --tls-ca)"), 2u) << text;
+  EXPECT_EQ(testproc::Count(text, "the token goes to 192.0.2.1:9 in plaintext"), 1u) << text;
+  // A host name that merely begins with "127." is not loopback.
+  EXPECT_EQ(testproc::Count(text, "the token goes to 127.example.invalid:9 in plaintext"), 1u)
+      << text;
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace cotrain
