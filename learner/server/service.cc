@@ -8,6 +8,7 @@
 #include <string_view>
 
 #include "proto/wire/convert.h"
+#include "proto/wire/protocol.h"
 #include "proto/wire/security.h"
 
 namespace cotrain::server {
@@ -312,12 +313,13 @@ std::unique_ptr<grpc::Server> StartServer(LearnerService* service, const std::st
   const int bytes = max_message_mb * (1 << 20);
   b.SetMaxReceiveMessageSize(bytes);
   b.SetMaxSendMessageSize(bytes);
-  // Keepalive: ping idle streams every 10 s, drop a peer that does not answer in 5 s; let actors
-  // ping every 5 s or more often without being refused.
-  b.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
-  b.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
+  // Keepalive (proto/wire/protocol.h): ping idle streams, drop a peer that does not answer, let
+  // actors ping as often as they do without being refused.
+  b.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, wire::kLearnerPingMs);
+  b.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, wire::kPingTimeoutMs);
   b.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
-  b.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 4000);
+  b.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+                       wire::kMinPingIntervalMs);
   b.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
   std::unique_ptr<grpc::Server> server = b.BuildAndStart();
   if (server) {
