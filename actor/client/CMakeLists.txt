@@ -1,5 +1,5 @@
 # actor/client/: the cotrain-actor process: connect, sample with the Sampler, stream, apply weights.
-add_library(cotrain_actor_client STATIC actor_client.cc session_stream.cc)
+add_library(cotrain_actor_client STATIC actor_client.cc learner_connection.cc session_stream.cc)
 target_link_libraries(cotrain_actor_client PUBLIC cotrain_sampler cotrain_wire cotrain_metrics
                       spdlog::spdlog
                       PRIVATE cotrain_warnings)
