@@ -10,7 +10,7 @@ target_link_libraries(cotrain_util PUBLIC Threads::Threads PRIVATE cotrain_warni
 # processes that serve metrics link civetweb.
 add_library(cotrain_metrics STATIC util/metrics_exporter.cc)
 target_link_libraries(cotrain_metrics PUBLIC cotrain_util prometheus-cpp::core
-                      PRIVATE prometheus-cpp::pull civetweb::civetweb-cpp cotrain_warnings)
+                      PRIVATE prometheus-cpp::pull civetweb::civetweb-cpp spdlog::spdlog cotrain_warnings)
 target_compile_definitions(cotrain_metrics PRIVATE COTRAIN_VERSION="${PROJECT_VERSION}")
 
 # configs/default.yaml compiled in: the defaults of every binary run without --config

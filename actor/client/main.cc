@@ -162,27 +162,21 @@ int LoadSecurity(const CLI::App& app, const ActorFlags& f,
   return -1;
 }
 
-// --metrics-addr: the registry, this process's info metric and the exposition server. -1 or the
-// exit code.
+// --metrics-addr: the registry with this process's info metric, served. -1 or the exit code.
 int StartMetrics(const ActorFlags& f, cotrain::actor::ActorOptions* o,
-                 std::shared_ptr<prometheus::Registry>* registry,
-                 std::unique_ptr<cotrain::MetricsServer>* server) {
+                 cotrain::ProcessMetrics* metrics) {
   if (f.metrics_addr.empty()) return -1;
-  *registry = std::make_shared<prometheus::Registry>();
-  cotrain::AddInfoMetric(**registry, "cotrain_actor_info",
-                         "Always 1; the labels describe this actor process: its name (as the "
-                         "learner logs it) and the cotrain version.",
-                         {{"name", o->name}, {"version", cotrain::CotrainVersion()}});
-  cotrain::Result<std::unique_ptr<cotrain::MetricsServer>> m =
-      cotrain::MetricsServer::Start(f.metrics_addr, {*registry});
+  cotrain::Result<cotrain::ProcessMetrics> m = cotrain::ServeProcessMetrics(
+      f.metrics_addr, "cotrain_actor_info",
+      "Always 1; the labels describe this actor process: its name (as the learner logs it) and "
+      "the cotrain version.",
+      {{"name", o->name}, {"version", cotrain::CotrainVersion()}});
   if (!m.ok()) {
-    return cotrain::ErrorExit(kProgram, "--metrics-addr: " + m.status().message(),
+    return cotrain::ErrorExit(kProgram, m.status().message(),
                               m.status().code() == cotrain::StatusCode::kInvalidArgument ? 2 : 1);
   }
-  *server = std::move(*m);
-  o->metrics = registry->get();
-  spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
-               f.metrics_addr, (*server)->port());
+  *metrics = std::move(*m);
+  o->metrics = metrics->registry.get();
   return -1;
 }
 
@@ -196,9 +190,8 @@ int Main(int argc, char** argv) {
   if (const int rc = ResolveLearners(f, &o, &learners); rc >= 0) return rc;
   if (const int rc = LoadSecurity(app, f, learners, &o); rc >= 0) return rc;
   cotrain::ConfigureComputeThreads(f.threads);
-  std::shared_ptr<prometheus::Registry> metrics;
-  std::unique_ptr<cotrain::MetricsServer> metrics_server;
-  if (const int rc = StartMetrics(f, &o, &metrics, &metrics_server); rc >= 0) return rc;
+  cotrain::ProcessMetrics metrics;
+  if (const int rc = StartMetrics(f, &o, &metrics); rc >= 0) return rc;
   if (f.seed_opt->count() == 0) {
     // Actors started by hand without --seed must not all sample the same episodes.
     o.seed = cotrain::actor::DistinctSeed();

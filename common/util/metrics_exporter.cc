@@ -7,6 +7,7 @@
 #include <prometheus/exposer.h>
 #include <prometheus/text_serializer.h>
 #include <pthread.h>
+#include <spdlog/spdlog.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -303,6 +304,24 @@ MetricsServer::~MetricsServer() {
   exposer_.reset();
   stopped = true;
   waker.join();
+}
+
+Result<ProcessMetrics> ServeProcessMetrics(
+    const std::string& addr, const std::string& info_name, const std::string& info_help,
+    const std::map<std::string, std::string>& labels,
+    std::vector<std::shared_ptr<prometheus::Collectable>> extra) {
+  ProcessMetrics m;
+  m.registry = std::make_shared<prometheus::Registry>();
+  AddInfoMetric(*m.registry, info_name, info_help, labels);
+  extra.insert(extra.begin(), m.registry);
+  Result<std::unique_ptr<MetricsServer>> server = MetricsServer::Start(addr, std::move(extra));
+  if (!server.ok()) {
+    return Status(server.status().code(), "--metrics-addr: " + server.status().message());
+  }
+  m.server = std::move(*server);
+  spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})", addr,
+               m.server->port());
+  return m;
 }
 
 }  // namespace cotrain

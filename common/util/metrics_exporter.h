@@ -124,4 +124,18 @@ class MetricsServer {
   std::vector<std::shared_ptr<prometheus::Collectable>> collectables_;  // exposer_ holds weak_ptrs
 };
 
+// A process's --metrics-addr, started one way in every binary: a new registry holding the info
+// metric `info_name` (AddInfoMetric with `labels`), served with `extra` (collectables read at
+// scrape time) by a MetricsServer on `addr`; logs the URL. The caller registers its own metrics in
+// `registry`, which the server keeps alive. Errors are MetricsServer::Start's, with the message
+// prefixed "--metrics-addr: " (InvalidArgument for a bad address: exit 2 at the edge).
+struct ProcessMetrics {
+  std::shared_ptr<prometheus::Registry> registry;
+  std::unique_ptr<MetricsServer> server;
+};
+Result<ProcessMetrics> ServeProcessMetrics(
+    const std::string& addr, const std::string& info_name, const std::string& info_help,
+    const std::map<std::string, std::string>& labels,
+    std::vector<std::shared_ptr<prometheus::Collectable>> extra = {});
+
 }  // namespace cotrain

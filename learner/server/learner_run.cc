@@ -378,34 +378,29 @@ class LearnerRun {
     return 0;
   }
 
-  // --metrics-addr: the registry, this process's info metric, the learner's metrics and the
-  // exposition server.
+  // --metrics-addr: the registry with this process's info metric and the learner's metrics,
+  // served with the service's figures (read on every scrape).
   int StartMetrics(const std::string& run_id) {
     if (o_.metrics_addr.empty()) return 0;
-    registry_ = std::make_shared<prometheus::Registry>();
-    AddInfoMetric(*registry_, "cotrain_learner_info",
-                  "Always 1; the labels describe this learner process: its rank in the group "
-                  "(0 keeps the run's files), the group's size, the cotrain version and the run "
-                  "id of this process.",
-                  {{"rank", std::to_string(o_.group.rank)},
-                   {"world_size", std::to_string(o_.group.world_size)},
-                   {"version", CotrainVersion()},
-                   {"run_id", run_id}});
-    learner_metrics_ = std::make_unique<LearnerMetrics>(registry_.get());
     const LearnerService* service = service_.get();
-    Result<std::unique_ptr<MetricsServer>> m = MetricsServer::Start(
-        o_.metrics_addr, {registry_, std::make_shared<CallbackCollector>(
-                                         [service](std::vector<prometheus::MetricFamily>* out) {
-                                           CollectServiceMetrics(*service, out);
-                                         })});
+    Result<ProcessMetrics> m = ServeProcessMetrics(
+        o_.metrics_addr, "cotrain_learner_info",
+        "Always 1; the labels describe this learner process: its rank in the group (0 keeps the "
+        "run's files), the group's size, the cotrain version and the run id of this process.",
+        {{"rank", std::to_string(o_.group.rank)},
+         {"world_size", std::to_string(o_.group.world_size)},
+         {"version", CotrainVersion()},
+         {"run_id", run_id}},
+        {std::make_shared<CallbackCollector>([service](std::vector<prometheus::MetricFamily>* out) {
+          CollectServiceMetrics(*service, out);
+        })});
     if (!m.ok()) {
-      spdlog::error("--metrics-addr: {}", m.status().message());
+      spdlog::error("{}", m.status().message());
       return m.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
     }
-    metrics_server_ = std::move(*m);
-    spdlog::info("Prometheus metrics (plaintext, no token) on http://{}/metrics (port {})",
-                 o_.metrics_addr, metrics_server_->port());
-    if (o_.on_metrics_listening) o_.on_metrics_listening(metrics_server_->port());
+    metrics_ = std::move(*m);
+    learner_metrics_ = std::make_unique<LearnerMetrics>(metrics_.registry.get());
+    if (o_.on_metrics_listening) o_.on_metrics_listening(metrics_.server->port());
     return 0;
   }
 
@@ -555,9 +550,8 @@ class LearnerRun {
   const Clock::time_point start_;
   LearnerSummary summary_;
   std::unique_ptr<LearnerService> service_;
-  std::shared_ptr<prometheus::Registry> registry_;
-  std::unique_ptr<LearnerMetrics> learner_metrics_;
-  std::unique_ptr<MetricsServer> metrics_server_;
+  ProcessMetrics metrics_;                           // the server reads service_ on every scrape
+  std::unique_ptr<LearnerMetrics> learner_metrics_;  // in metrics_.registry
   std::unique_ptr<ServiceBatchSource> source_;
   std::unique_ptr<LearnerGroup> group_;
   std::unique_ptr<TrainingDriver> driver_;
