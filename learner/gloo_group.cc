@@ -296,7 +296,11 @@ int FreeLoopbackPort() {
   return port;
 }
 
-Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o) {
+namespace {
+
+// The options' ranges (each error names its flag); the rendezvous address is checked by
+// ParseRendezvous.
+Status CheckGroupOptions(const GroupOptions& o) {
   if (o.world_size < 2) {
     return InvalidArgument("--world-size " + std::to_string(o.world_size) +
                            ": a learner group has at least 2 ranks");
@@ -318,22 +322,49 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o)
                              FormatCpuList(allowed) + ")");
     }
   }
+  return OkStatus();
+}
+
+// The address the other ranks reach this one at: --group-host, else 127.0.0.1 for a loopback
+// rendezvous, else this host's name.
+Result<std::string> OwnGroupHost(const GroupOptions& o, const std::string& rendezvous_host) {
+  if (!o.host.empty()) return o.host;
+  if (IsLoopbackHost(rendezvous_host)) return std::string("127.0.0.1");
+  char name[256] = {0};
+  if (gethostname(name, sizeof(name) - 1) != 0) {
+    return Internal("gethostname failed; give --group-host");
+  }
+  return std::string(name);
+}
+
+// One channel of the group: a full mesh of Gloo pairs named `name` in the store, each pair read
+// by the calling thread. Throws what Gloo throws.
+std::unique_ptr<GlooChannel> ConnectChannel(const GroupOptions& o, const std::string& name,
+                                            StoreAdapter& store,
+                                            std::shared_ptr<gloo::transport::Device> device,
+                                            std::chrono::milliseconds timeout) {
+  gloo::rendezvous::PrefixStore prefixed(name, store);
+  auto context = std::make_shared<gloo::rendezvous::Context>(o.rank, o.world_size);
+  context->setTimeout(timeout);
+  context->connectFullMesh(prefixed, device);
+  // The calling thread reads its own socket (no busy polling): a few syscalls per message
+  // instead of hand-offs between Gloo's event loop and the caller.
+  for (int i = 0; i < o.world_size; ++i) {
+    if (i != o.rank) context->getPair(i)->setSync(true, false);
+  }
+  return std::make_unique<GlooChannel>(context, name, o.timeout_s);
+}
+
+}  // namespace
+
+Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o) {
+  if (const Status st = CheckGroupOptions(o); !st.ok()) return st;
   Result<HostPort> hp = ParseRendezvous(o.rendezvous);
   if (!hp.ok()) return hp.status();
   const std::string host = hp->host;
   const int port = hp->port;
-  std::string own = o.host;
-  if (own.empty()) {
-    if (IsLoopbackHost(host)) {
-      own = "127.0.0.1";
-    } else {
-      char name[256] = {0};
-      if (gethostname(name, sizeof(name) - 1) != 0) {
-        return Internal("gethostname failed; give --group-host");
-      }
-      own = name;
-    }
-  }
+  Result<std::string> own = OwnGroupHost(o, host);
+  if (!own.ok()) return own.status();
   const auto timeout = std::chrono::milliseconds(static_cast<int64_t>(o.timeout_s * 1000.0));
   auto group = std::make_unique<LearnerGroup>();
   const auto rendezvous_failed = [&](const std::string& why) {
@@ -360,24 +391,13 @@ Result<std::unique_ptr<LearnerGroup>> ConnectLearnerGroup(const GroupOptions& o)
     auto store = c10::make_intrusive<c10d::TCPStore>(host, so);
     StoreAdapter adapter(store);
     gloo::transport::tcp::attr attr;
-    attr.hostname = own;
+    attr.hostname = *own;
     std::shared_ptr<gloo::transport::Device> device = gloo::transport::tcp::CreateDevice(attr);
-    const auto connect = [&](const std::string& name) {
-      gloo::rendezvous::PrefixStore prefixed(name, adapter);
-      auto context = std::make_shared<gloo::rendezvous::Context>(o.rank, o.world_size);
-      context->setTimeout(timeout);
-      context->connectFullMesh(prefixed, device);
-      // The calling thread reads its own socket (no busy polling): a few syscalls per message
-      // instead of hand-offs between Gloo's event loop and the caller.
-      for (int i = 0; i < o.world_size; ++i) {
-        if (i != o.rank) context->getPair(i)->setSync(true, false);
-      }
-      return std::make_unique<GlooChannel>(context, name, o.timeout_s);
-    };
     for (int a = 0; a < kNumAgents; ++a) {
-      group->agents[a] = connect(AgentName(static_cast<AgentId>(a)));
+      group->agents[a] =
+          ConnectChannel(o, AgentName(static_cast<AgentId>(a)), adapter, device, timeout);
     }
-    group->control = connect("control");
+    group->control = ConnectChannel(o, "control", adapter, device, timeout);
     group->cpu = o.cpu;
   } catch (const std::exception& e) {
     return rendezvous_failed(FirstLineOf(e));
