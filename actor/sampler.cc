@@ -12,7 +12,8 @@
 namespace cotrain {
 
 Sampler::Sampler(const Config& config, int num_envs, uint64_t seed)
-    : config_(config),
+    : model_(config.model),
+      pool_config_(config.pool),
       length_(config.train.fragment_length),
       env_(config.env, num_envs, seed),
       choice_(static_cast<size_t>(num_envs)),
@@ -89,7 +90,7 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
   for (int a = 0; a < kNumAgents; ++a) {
     COTRAIN_RETURN_IF_ERROR(CheckAgentWeights(a, w.agents[a], AgentName(static_cast<AgentId>(a))));
   }
-  if (!w.pool.empty() && !config_.pool.enabled) {
+  if (!w.pool.empty() && !pool_config_.enabled) {
     return InvalidArgument("the weights carry " + std::to_string(w.pool.size()) +
                            " opponent-pool snapshots but this run's pool.enabled is false");
   }
@@ -114,14 +115,14 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
         NamedTensorsToModule(w.agents[a], *pi_[a], AgentName(static_cast<AgentId>(a))));
   }
   version_ = w.version;
-  if (!config_.pool.enabled) return OkStatus();
+  if (!pool_config_.enabled) return OkStatus();
   // The pool: new snapshots get a network (snapshots are immutable: a known id is not reloaded),
   // those gone from the pool are dropped unless a copy still plays them.
   pool_.clear();
   for (const PoolEntry& e : w.pool) {
     const std::pair<int, int64_t> key{static_cast<int>(e.agent), e.id};
     if (!snapshot_nets_.count(key)) {
-      GaussianPolicy net(ObsDim(e.agent), AgentModel(config_.model, e.agent));
+      GaussianPolicy net(ObsDim(e.agent), AgentModel(model_, e.agent));
       net->eval();
       COTRAIN_RETURN_IF_ERROR(NamedTensorsToModule(e.weights, *net, "pool snapshot"));
       snapshot_nets_.emplace(key, net);
@@ -145,14 +146,14 @@ Status Sampler::SetWeights(const PolicyWeights& w) {
 
 void Sampler::DrawChoice(int e) {
   choice_[e] = PoolChoice{};
-  if (!config_.pool.enabled) return;
-  if (config_.pool.fixed_probability > 0.0 &&
-      pool_rng_.Uniform() < config_.pool.fixed_probability) {
+  if (!pool_config_.enabled) return;
+  if (pool_config_.fixed_probability > 0.0 &&
+      pool_rng_.Uniform() < pool_config_.fixed_probability) {
     // A learner whose opponent has fixed members (the target with probability
     // fixed_target_share when both have), then one of its members uniformly.
     const bool has[kNumAgents] = {!fixed_[0].empty(), !fixed_[1].empty()};
     const int opponent = has[0] && has[1]
-                             ? (pool_rng_.Uniform() < config_.pool.fixed_target_share ? 0 : 1)
+                             ? (pool_rng_.Uniform() < pool_config_.fixed_target_share ? 0 : 1)
                              : (has[0] ? 0 : 1);
     const int n = static_cast<int>(fixed_[opponent].size());
     PoolChoice& c = choice_[e];
@@ -210,7 +211,7 @@ void Sampler::ForwardFixed(int a) {
 }
 
 void Sampler::ForwardSnapshots(int a) {
-  if (!config_.pool.enabled) return;  // played_by_snapshot_ stays all 0
+  if (!pool_config_.enabled) return;  // played_by_snapshot_ stays all 0
   const int E = env_.size();
   std::fill(played_by_snapshot_.begin(), played_by_snapshot_.end(), 0);
   const int d = ObsDim(static_cast<AgentId>(a));
@@ -295,7 +296,7 @@ void Sampler::ShapeFragment(Fragment* out) const {
     f.truncated.resize(LE);
     f.truncated_obs.clear();
     f.last_obs.resize(static_cast<size_t>(E) * d);
-    if (config_.pool.enabled) {
+    if (pool_config_.enabled) {
       f.trainable.resize(LE);
     } else {
       f.trainable.clear();

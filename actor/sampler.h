@@ -86,7 +86,10 @@ class Sampler {
   void ActLearned(int agent, size_t base, AgentFragment* f);
   void RecordStep(size_t base, Fragment* out);
 
-  Config config_;
+  // What sampling reads of the run's config after construction (the env, fragment length and
+  // frozen agents are taken at construction).
+  ModelConfig model_;
+  PoolConfig pool_config_;
   int length_;
   VectorEnv env_;
   GaussianPolicy pi_[kNumAgents]{GaussianPolicy{nullptr}, GaussianPolicy{nullptr}};

@@ -73,7 +73,8 @@ PpoLossTerms PpoLoss(const torch::Tensor& actions, const torch::Tensor& old_logp
 
 AgentLearner::AgentLearner(AgentId agent, const Config& config)
     : agent_(agent),
-      config_(config),
+      ppo_(config.ppo),
+      learn_log_std_(config.model.learn_log_std),
       obs_dim_(ObsDim(agent)),
       steps_(ResolveStepSizes(
           config.ppo, agent == AgentId::kObserver ? config.ppo.observer : config.ppo.target)),
@@ -176,8 +177,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     const float* vp = v.data_ptr<float>();
     adv_.resize(m);
     vt_.resize(m);
-    ComputeGae(*f, vp, vp + m, vp + m + nt, config_.ppo.gamma, config_.ppo.lambda, adv_.data(),
-               vt_.data());
+    ComputeGae(*f, vp, vp + m, vp + m + nt, ppo_.gamma, ppo_.lambda, adv_.data(), vt_.data());
     for (int64_t i = 0; i < m; ++i) {
       if (!f->Trainable(static_cast<size_t>(i))) continue;
       values_.push_back(vp[i]);
@@ -223,7 +223,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
   const double var_t = sum[kT2] / total - (sum[kT] / total) * (sum[kT] / total);
   const double var_e = sum[kE2] / total - (sum[kE] / total) * (sum[kE] / total);
   st->explained_var = var_t > 1e-12 ? 1.0 - var_e / var_t : 0.0;
-  if (config_.ppo.value_normalization) {
+  if (ppo_.value_normalization) {
     UpdateValueStats(sum[kT] / total, sum[kT2] / total);
     const double mu = model_->vf->ret_mean_value(), inv = 1.0 / model_->vf->ret_std_value();
     for (int64_t i = 0; i < n; ++i) {
@@ -233,7 +233,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     st->value_mean = mu;
     st->value_std = 1.0 / inv;
   }
-  if (config_.ppo.standardize_advantages) {
+  if (ppo_.standardize_advantages) {
     const double mean_a = sum[kA] / total;
     const double std_a = std::sqrt(std::max(0.0, sum[kA2] / total - mean_a * mean_a));
     const double inv = 1.0 / std::max(std_a, 1e-4);
@@ -257,7 +257,7 @@ void AgentLearner::UpdateValueStats(double batch_mean, double batch_mean_square)
   constexpr double kMinStd = 1e-2;
   ValueNet& vf = model_->vf;
   const bool first = vf->ret_updates.item<double>() == 0.0;
-  const double beta = first ? 1.0 : config_.ppo.value_norm_decay;
+  const double beta = first ? 1.0 : ppo_.value_norm_decay;
   const double mean = vf->ret_mean_value(), std = vf->ret_std_value();
   const double new_mean = (1.0 - beta) * mean + beta * batch_mean;
   const double new_square = (1.0 - beta) * (std * std + mean * mean) + beta * batch_mean_square;
@@ -310,23 +310,23 @@ void AgentLearner::MeasureHealth(const torch::Tensor& packed, AgentTrainStats* s
 }
 
 PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
-  if (config_.ppo.fused_update) {
+  if (ppo_.fused_update) {
     if (!fused_) {
-      fused_ = std::make_unique<FusedPpoGradient>(model_, cols_, config_.model.learn_log_std);
-      fused_half_ = std::make_unique<FusedPpoGradient>(model_, cols_, config_.model.learn_log_std);
+      fused_ = std::make_unique<FusedPpoGradient>(model_, cols_, learn_log_std_);
+      fused_half_ = std::make_unique<FusedPpoGradient>(model_, cols_, learn_log_std_);
     }
     const int64_t rows_all = rows.size(0), rows_first = rows_all / 2;
-    if (rows_first < kMinHalfRows) return fused_->Compute(rows, config_.ppo, kl_coeff_);
+    if (rows_first < kMinHalfRows) return fused_->Compute(rows, ppo_, kl_coeff_);
     COTRAIN_CHECK(rows.is_contiguous());
     const float* first = rows.data_ptr<float>();
     const float* second = first + rows_first * cols_.count();
     const FlatGradient into{flat_.data_ptr<float>(), half_grad_};
     PpoLossValues v_second;
     const std::function<void()> second_half = [&] {
-      v_second = fused_half_->Compute(second, rows_all - rows_first, config_.ppo, kl_coeff_, &into);
+      v_second = fused_half_->Compute(second, rows_all - rows_first, ppo_, kl_coeff_, &into);
     };
     help_.Offer(&second_half);
-    const PpoLossValues v_first = fused_->Compute(first, rows_first, config_.ppo, kl_coeff_);
+    const PpoLossValues v_first = fused_->Compute(first, rows_first, ppo_, kl_coeff_);
     help_.Finish();
     // Both halves' losses are means over their rows: weight them by their rows.
     const double d1 = static_cast<double>(rows_first) / static_cast<double>(rows_all);
@@ -348,10 +348,10 @@ PpoLossValues AgentLearner::ComputeGradients(const torch::Tensor& rows) {
   const auto col = [&](int i) { return rows.narrow(1, i, 1); };
   PpoLossTerms t =
       PpoLoss(col(c.action()), col(c.logp()), col(c.mean()), col(c.log_std()), col(c.advantage()),
-              col(c.value_target()), mean, log_std, value, config_.ppo, kl_coeff_);
+              col(c.value_target()), mean, log_std, value, ppo_, kl_coeff_);
   flat_grad_.zero_();
   t.total.backward();
-  if (model_->pi->free_log_std && !config_.model.learn_log_std) {
+  if (model_->pi->free_log_std && !learn_log_std_) {
     torch::NoGradGuard ng;
     model_->pi->log_std.grad().zero_();
   }
@@ -368,7 +368,7 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   torch::NoGradGuard ng;
   const int64_t n = flat_.numel();
   float* g = flat_grad_.data_ptr<float>();
-  const bool clip = config_.ppo.grad_clip > 0.0;
+  const bool clip = ppo_.grad_clip > 0.0;
   double gnorm = -1.0;  // < 0: taken in Adam's pass below, as nothing needs it before
   // The factor that makes the ranks' summed gradients their mean, applied where the gradient is
   // next read: in the clipping pass, or else in Adam's.
@@ -385,8 +385,8 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   } else if (clip) {
     gnorm = std::sqrt(SquaredNorm(g, n));
   }
-  if (clip && gnorm > config_.ppo.grad_clip) {
-    Eigen::Map<Eigen::ArrayXf>(g, n) *= static_cast<float>(config_.ppo.grad_clip / (gnorm + 1e-6));
+  if (clip && gnorm > ppo_.grad_clip) {
+    Eigen::Map<Eigen::ArrayXf>(g, n) *= static_cast<float>(ppo_.grad_clip / (gnorm + 1e-6));
   }
   // Adam, as torch::optim::Adam (betas 0.9, 0.999, bias-corrected, no weight decay), over the
   // flat buffer in one pass.
@@ -396,7 +396,7 @@ double AgentLearner::UpdateMinibatch(const torch::Tensor& rows, double lr, PpoLo
   const double bc2 = 1.0 - std::pow(0.999, static_cast<double>(adam_.step));
   const float inv_sqrt_bc2 = static_cast<float>(1.0 / std::sqrt(bc2));
   const float step = static_cast<float>(lr / bc1);
-  const float eps = static_cast<float>(config_.ppo.adam_eps);
+  const float eps = static_cast<float>(ppo_.adam_eps);
   float* p = flat_.data_ptr<float>();
   float* m = adam_.exp_avg.data_ptr<float>();
   float* sq = adam_.exp_avg_sq.data_ptr<float>();
@@ -467,7 +467,7 @@ AgentTrainStats AgentLearner::Train(const std::vector<const AgentFragment*>& fra
   s.vf_loss = losses[2] / per;
   s.entropy = losses[3] / per;
   s.grad_norm = sum_gn / count;
-  kl_coeff_ = UpdateKlCoeff(kl_coeff_, s.kl, config_.ppo.kl_target);
+  kl_coeff_ = UpdateKlCoeff(kl_coeff_, s.kl, ppo_.kl_target);
   s.kl_coeff = kl_coeff_;
   return s;
 }

@@ -132,7 +132,8 @@ class AgentLearner {
 
  private:
   AgentId agent_;
-  Config config_;
+  PpoConfig ppo_;       // the shared PPO keys (this agent's step sizes are steps_)
+  bool learn_log_std_;  // model.learn_log_std
   int obs_dim_;
   AgentStepSizes steps_;  // this agent's rate, epochs and minibatch (ppo.observer / ppo.target)
   PackedColumns cols_;

@@ -74,7 +74,7 @@ Result<int> TrimMetrics(const std::string& file, int64_t iteration) {
 }
 
 TrainingDriver::TrainingDriver(const Config& config, DriverOptions options)
-    : config_(config),
+    : train_(config.train),
       o_(std::move(options)),
       trainer_(config),
       evaluator_(config),
@@ -105,7 +105,8 @@ Status TrainingDriver::StopHere(bool failed) {
 }
 
 Status TrainingDriver::Start(BatchSource* source) {
-  if (const std::string w = LearningHealth::FrozenLogStdWarning(config_.model); !w.empty()) {
+  if (const std::string w = LearningHealth::FrozenLogStdWarning(trainer_.config().model);
+      !w.empty()) {
     Say(o_.warn, w);
   }
   if (o_.group != nullptr) {
@@ -167,7 +168,7 @@ MetricsRow TrainingDriver::Row(const TrainReport& r, const TrainBatch& batch, Ba
   MetricsRow row;
   row.iteration = c.iterations;
   row.env_steps = c.env_steps;
-  row.total_steps = config_.train.total_steps;
+  row.total_steps = train_.total_steps;
   row.elapsed_s = static_cast<double>(RunElapsedMs()) / 1000.0;
   const double here = std::chrono::duration<double>(Clock::now() - start_).count();
   row.steps_per_s = static_cast<double>(c.env_steps - start_steps_) / std::max(here, 1e-9);
@@ -206,7 +207,7 @@ Status TrainingDriver::Checkpoint(BatchSource* source) {
 }
 
 Status TrainingDriver::Run(BatchSource* source) {
-  const int64_t budget = config_.train.total_steps;
+  const int64_t budget = train_.total_steps;
   TrainBatch batch;
   while (true) {
     if (o_.stop != nullptr && o_.stop->load()) return StopHere();
@@ -267,7 +268,7 @@ Status TrainingDriver::Run(BatchSource* source) {
     if (const Status st = metrics_.Append(row); !st.ok()) Say(o_.warn, "metrics: " + st.message());
     if (std::string n = metrics_.TakeNotice(); !n.empty()) Say(o_.warn, "metrics: " + n);
     if (o_.on_row) o_.on_row(row);
-    if (row.iteration % config_.train.checkpoint_every == 0) {
+    if (row.iteration % train_.checkpoint_every == 0) {
       COTRAIN_RETURN_IF_ERROR(CheckpointOrCount(source));
     }
   }
@@ -277,15 +278,14 @@ Status TrainingDriver::CheckpointOrCount(BatchSource* source) {
   const Status st = Checkpoint(source);
   if (st.ok()) {
     consecutive_checkpoint_failures_ = 0;
-    PruneCheckpoints(o_.run_dir, config_.train.checkpoint_keep,
-                     config_.train.checkpoint_keep_every);
+    PruneCheckpoints(o_.run_dir, train_.checkpoint_keep, train_.checkpoint_keep_every);
     return st;
   }
   ++checkpoint_failures_;
   ++consecutive_checkpoint_failures_;
   Say(o_.error, "checkpoint of iteration " + std::to_string(trainer_.counters().iterations) +
                     " failed: " + st.message());
-  if (consecutive_checkpoint_failures_ < config_.train.checkpoint_max_failures) return OkStatus();
+  if (consecutive_checkpoint_failures_ < train_.checkpoint_max_failures) return OkStatus();
   Result<std::string> latest = LatestCheckpointDir(o_.run_dir);
   return Internal(std::to_string(consecutive_checkpoint_failures_) +
                   " checkpoints in a row failed (train.checkpoint_max_failures); the last: " +
@@ -300,7 +300,7 @@ Status TrainingDriver::Finish(BatchSource* source) {
     return Internal("final checkpoint failed: " + st.message() + "; --resume would continue from " +
                     (latest.ok() ? *latest : std::string("nothing (no complete checkpoint)")));
   }
-  PruneCheckpoints(o_.run_dir, config_.train.checkpoint_keep, config_.train.checkpoint_keep_every);
+  PruneCheckpoints(o_.run_dir, train_.checkpoint_keep, train_.checkpoint_keep_every);
   if (!budget_reached_) return OkStatus();
   COTRAIN_RETURN_IF_ERROR(trainer_.Export(export_dir()));
   exported_ = true;

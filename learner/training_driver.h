@@ -124,7 +124,7 @@ class TrainingDriver {
   int64_t RunElapsedMs() const;
   MetricsRow Row(const TrainReport& report, const TrainBatch& batch, BatchSource* source);
 
-  Config config_;
+  TrainConfig train_;  // the budget and the checkpoint cadence; the rest is trainer_.config()
   DriverOptions o_;
   CoTrainer trainer_;
   MetricsWriter metrics_;

@@ -13,7 +13,11 @@
 namespace cotrain {
 
 PeriodicEvaluator::PeriodicEvaluator(const Config& config)
-    : config_(config), every_(config.eval.every) {}
+    : env_(config.env),
+      baselines_(config.baselines),
+      model_(config.model),
+      eval_(config.eval),
+      every_(config.eval.every) {}
 
 const std::vector<std::string>& PeriodicEvaluator::ColumnNames() {
   static const std::vector<std::string> names = {"eval_cotrained_return", "eval_cotrained_ospa",
@@ -26,8 +30,8 @@ Result<PeriodicEvalResult> PeriodicEvaluator::Run(const PolicyWeights& weights, 
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   GaussianPolicy pi[kNumAgents] = {
-      GaussianPolicy(ObsDim(AgentId::kObserver), AgentModel(config_.model, AgentId::kObserver)),
-      GaussianPolicy(ObsDim(AgentId::kTarget), AgentModel(config_.model, AgentId::kTarget))};
+      GaussianPolicy(ObsDim(AgentId::kObserver), AgentModel(model_, AgentId::kObserver)),
+      GaussianPolicy(ObsDim(AgentId::kTarget), AgentModel(model_, AgentId::kTarget))};
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentId id = static_cast<AgentId>(a);
     Status st = NamedTensorsToModule(weights.agents[a], *pi[a],
@@ -37,15 +41,15 @@ Result<PeriodicEvalResult> PeriodicEvaluator::Run(const PolicyWeights& weights, 
   }
   ModulePolicy observer(pi[0], AgentId::kObserver, "cotrained");
   ModulePolicy target(pi[1], AgentId::kTarget, "cotrained");
-  PControllerObserver p(config_.baselines.k_observer);
+  PControllerObserver p(baselines_.k_observer);
   RandomPolicy random(AgentId::kObserver);
-  const EvalConfig& e = config_.eval;
+  const EvalConfig& e = eval_;
   PeriodicEvalResult r;
   r.iteration = iteration;
   r.version = weights.version;
   // One batched inference of the target per step for all three pairings.
-  std::vector<CellResult> cells = EvaluateObservers({&observer, &p, &random}, target, config_.env,
-                                                    e.episodes, e.seed, e.num_envs);
+  std::vector<CellResult> cells =
+      EvaluateObservers({&observer, &p, &random}, target, env_, e.episodes, e.seed, e.num_envs);
   r.cotrained = std::move(cells[0]);
   r.p = std::move(cells[1]);
   r.random = std::move(cells[2]);

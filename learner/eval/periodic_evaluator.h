@@ -67,7 +67,11 @@ class PeriodicEvaluator {
   double total_seconds() const { return total_seconds_; }
 
  private:
-  Config config_;
+  // What it reads of the run's config.
+  EnvConfig env_;
+  BaselineConfig baselines_;
+  ModelConfig model_;
+  EvalConfig eval_;
   int every_;
   bool evaluated_now_ = false;
   PeriodicEvalResult last_;
