@@ -58,7 +58,7 @@ def main(argv=None):
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(a.out)
-    print("plot_crossplay.py: error: wrote %s" % a.out)
+    print("plot_crossplay.py: wrote %s" % a.out)
     return 0
 
 

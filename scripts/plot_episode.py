@@ -112,7 +112,7 @@ def main(argv=None):
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(a.out)
-    print("plot_episode.py: error: wrote %s (%d steps, %d measured)" % (a.out, n, int(m.sum())))
+    print("plot_episode.py: wrote %s (%d steps, %d measured)" % (a.out, n, int(m.sum())))
     return 0
 
 

@@ -142,7 +142,7 @@ def main(argv=None):
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(a.out)
-    print("plot_training_curve.py: error: wrote %s (%d runs, steps %.0f..%.0f)" % (a.out, len(runs), lo, hi))
+    print("plot_training_curve.py: wrote %s (%d runs, steps %.0f..%.0f)" % (a.out, len(runs), lo, hi))
     return 0
 
 

@@ -166,7 +166,7 @@ def main(argv=None):
     with open(os.path.join(a.out, "results.json"), "w") as f:
         json.dump(res, f, indent=2, sort_keys=True)
         f.write("\n")
-    print("repro_aggregate.py: error: %d runs, median run %s, %d exception(s) to 'co-trained beats P'"
+    print("repro_aggregate.py: %d runs, median run %s, %d exception(s) to 'co-trained beats P'"
           % (len(runs), res["median_run"], len(res["exceptions"])))
     return 0
 

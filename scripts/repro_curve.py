@@ -83,7 +83,7 @@ def main(argv=None):
         w = csv.writer(f)
         w.writerow(["iteration", "env_steps"] + COLS)
         w.writerows(rows)
-    print("repro_curve.py: error: %s: %d checkpoints evaluated (%d episodes per cell)" % (a.run, len(rows),
+    print("repro_curve.py: %s: %d checkpoints evaluated (%d episodes per cell)" % (a.run, len(rows),
                                                                                a.episodes))
     return 0
 
