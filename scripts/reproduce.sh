@@ -55,6 +55,8 @@ EOF
 
 # Bad input (and a failed step): one line on stderr, exit 2.
 die() { echo "reproduce.sh: error: $*" >&2; exit 2; }
+# shellcheck source=scripts/cli_common.sh
+source "$ROOT/scripts/cli_common.sh"
 
 RUNS="" STEPS="" OUT="" CONFIG="$ROOT/configs/default.yaml" EPISODES=50 JOBS="" TRAINER=auto
 CROSS_EPISODES=""
@@ -88,36 +90,28 @@ while [[ $# -gt 0 ]]; do
     *) die "unknown argument '$1' (see reproduce.sh --help)" ;;
   esac
 done
-isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
-[[ -z "$RUNS" ]] || { isint "$RUNS" && (( RUNS >= 1 )); } || die "--runs must be a positive integer, got '$RUNS'"
-[[ -z "$STEPS" ]] || { isint "$STEPS" && (( STEPS >= 1 )); } || die "--steps must be a positive integer, got '$STEPS'"
-missing=()
-[[ -n "$RUNS" ]] || missing+=(--runs)
-[[ -n "$STEPS" ]] || missing+=(--steps)
-[[ -n "$OUT" ]] || missing+=(--out)
-(( ${#missing[@]} == 0 )) || die "missing the required option(s) ${missing[*]} (see reproduce.sh --help)"
-isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive integer, got '$EPISODES'"
+[[ -z "$RUNS" ]] || check_count --runs "$RUNS" 1
+[[ -z "$STEPS" ]] || check_count --steps "$STEPS" 1
+check_required reproduce.sh --runs "$RUNS" --steps "$STEPS" --out "$OUT"
+check_count --episodes "$EPISODES" 1
 CROSS_EPISODES="${CROSS_EPISODES:-$EPISODES}"
-isint "$CROSS_EPISODES" || die "--cross-episodes must be a non-negative integer, got '$CROSS_EPISODES'"
-isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVAL_SEED'"
-isint "$SEED_BASE" || die "--seed-base must be a non-negative integer, got '$SEED_BASE'"
-isint "$CURVE_EPISODES" || die "--curve-episodes must be a non-negative integer, got '$CURVE_EPISODES'"
-[[ -z "$JOBS" ]] || { isint "$JOBS" && (( JOBS >= 1 )); } || die "--jobs must be a positive integer, got '$JOBS'"
-isint "$EXPLOIT_STEPS" || die "--exploit-steps must be a non-negative integer, got '$EXPLOIT_STEPS'"
-isint "$EXPLOIT_SEEDS" && (( EXPLOIT_SEEDS >= 1 )) || die "--exploit-seeds must be a positive integer, got '$EXPLOIT_SEEDS'"
-isint "$EXPLOIT_SEED" || die "--exploit-seed must be a non-negative integer, got '$EXPLOIT_SEED'"
+check_count --cross-episodes "$CROSS_EPISODES" 0
+check_count --eval-seed "$EVAL_SEED" 0
+check_count --seed-base "$SEED_BASE" 0
+check_count --curve-episodes "$CURVE_EPISODES" 0
+[[ -z "$JOBS" ]] || check_count --jobs "$JOBS" 1
+check_exploit_option --exploit-steps "$EXPLOIT_STEPS"
+check_exploit_option --exploit-seeds "$EXPLOIT_SEEDS"
+check_exploit_option --exploit-seed "$EXPLOIT_SEED"
 case "$TRAINER" in
   auto|service|local) ;;
   *) die "--trainer must be auto, service or local, got '$TRAINER'" ;;
 esac
 [[ ! -e "$OUT" || -d "$OUT" ]] || die "--out '$OUT' exists and is not a directory"
-case "$EXPLOIT_SIDES" in
-  observer|target|observer,target|target,observer) ;;
-  *) die "--exploit-sides must be observer, target or observer,target, got '$EXPLOIT_SIDES'" ;;
-esac
+check_exploit_option --exploit-sides "$EXPLOIT_SIDES"
 [[ -f "$CONFIG" ]] || die "config file '$CONFIG' not found"
 if (( EXPLOIT_STEPS > 0 )); then
-  [[ -f "$EXPLOIT_CONFIG" ]] || die "--exploit-config: file '$EXPLOIT_CONFIG' not found"
+  check_exploit_option --exploit-config "$EXPLOIT_CONFIG"
   EXPLOIT_CONFIG="$(cd "$(dirname "$EXPLOIT_CONFIG")" && pwd)/$(basename "$EXPLOIT_CONFIG")"
 fi
 CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"

@@ -48,6 +48,8 @@ EOF
 }
 # Bad input (and a failed step): one line on stderr, exit 2.
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
+# shellcheck source=scripts/cli_common.sh
+source "$ROOT/scripts/cli_common.sh"
 
 CONFIGS="" SEEDS="" STEPS="" OUT="" FIRST_SEED=1 TRAINER=local JOBS="" EPISODES=100
 CROSS_EPISODES=50 EVAL_SEED=1000003
@@ -82,37 +84,23 @@ while [[ $# -gt 0 ]]; do
     *) die "unknown argument '$1' (see sweep.sh --help)" ;;
   esac
 done
-isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
-[[ -z "$SEEDS" ]] || { isint "$SEEDS" && (( SEEDS >= 1 )); } || die "--seeds must be a positive integer, got '$SEEDS'"
-[[ -z "$STEPS" ]] || { isint "$STEPS" && (( STEPS >= 1 )); } || die "--steps must be a positive integer, got '$STEPS'"
-missing=()
-[[ -n "$CONFIGS" ]] || missing+=(--configs)
-[[ -n "$SEEDS" ]] || missing+=(--seeds)
-[[ -n "$STEPS" ]] || missing+=(--steps)
-[[ -n "$OUT" ]] || missing+=(--out)
-(( ${#missing[@]} == 0 )) || die "missing the required option(s) ${missing[*]} (see sweep.sh --help)"
-isint "$FIRST_SEED" && (( FIRST_SEED >= 1 )) || die "--first-seed must be a positive integer, got '$FIRST_SEED'"
-isint "$EPISODES" && (( EPISODES >= 1 )) || die "--episodes must be a positive integer, got '$EPISODES'"
-isint "$CROSS_EPISODES" || die "--cross-episodes must be a non-negative integer, got '$CROSS_EPISODES'"
-isint "$EVAL_SEED" || die "--eval-seed must be a non-negative integer, got '$EVAL_SEED'"
+[[ -z "$SEEDS" ]] || check_count --seeds "$SEEDS" 1
+[[ -z "$STEPS" ]] || check_count --steps "$STEPS" 1
+check_required sweep.sh --configs "$CONFIGS" --seeds "$SEEDS" --steps "$STEPS" --out "$OUT"
+check_count --first-seed "$FIRST_SEED" 1
+check_count --episodes "$EPISODES" 1
+check_count --cross-episodes "$CROSS_EPISODES" 0
+check_count --eval-seed "$EVAL_SEED" 0
 case "$TRAINER" in local|service) ;; *) die "--trainer must be local or service, got '$TRAINER'" ;; esac
 # The best-response options go to scripts/reproduce.sh per config: checked here, before the first
 # config trains.
 for (( i = 0; i < ${#EXPLOIT_ARGS[@]}; i += 2 )); do
-  opt="${EXPLOIT_ARGS[$i]}" val="${EXPLOIT_ARGS[$((i + 1))]}"
-  case "$opt" in
-    --exploit-steps|--exploit-seed) isint "$val" || die "$opt must be a non-negative integer, got '$val'" ;;
-    --exploit-seeds) isint "$val" && (( val >= 1 )) || die "$opt must be a positive integer, got '$val'" ;;
-    --exploit-config) [[ -f "$val" ]] || die "--exploit-config: file '$val' not found" ;;
-    --exploit-sides)
-      case "$val" in observer|target|observer,target|target,observer) ;;
-        *) die "--exploit-sides must be observer, target or observer,target, got '$val'" ;; esac ;;
-  esac
+  check_exploit_option "${EXPLOIT_ARGS[$i]}" "${EXPLOIT_ARGS[$((i + 1))]}"
 done
 [[ ! -e "$OUT" || -d "$OUT" ]] || die "--out '$OUT' exists and is not a directory"
 if [[ -n "$K8S_JOB" ]]; then
   [[ "$TRAINER" == local ]] || die "--k8s-job runs cotrain train-local in each pod: drop --trainer $TRAINER"
-  isint "$K8S_PAR" && (( K8S_PAR >= 1 )) || die "--k8s-parallelism must be a positive integer, got '$K8S_PAR'"
+  check_count --k8s-parallelism "$K8S_PAR" 1
   dns='^[a-z0-9]([-a-z0-9]*[a-z0-9])?$'
   [[ "$K8S_NAME" =~ $dns && ${#K8S_NAME} -le 52 ]] ||
     die "--k8s-name must be a DNS label of at most 52 characters (lower case, digits, '-'), got '$K8S_NAME'"
@@ -122,7 +110,7 @@ fi
 if [[ -z "$JOBS" ]]; then
   if [[ "$TRAINER" == local ]]; then JOBS=$(nproc); else JOBS=1; fi
 fi
-isint "$JOBS" && (( JOBS >= 1 )) || die "--jobs must be a positive integer, got '$JOBS'"
+check_count --jobs "$JOBS" 1
 [[ -x "$BIN/cotrain" ]] || die "$BIN/cotrain not found (build first: scripts/build.sh, or set COTRAIN_BIN)"
 
 IFS=',' read -r -a FILES <<< "$CONFIGS"

@@ -15,8 +15,8 @@ data:
     # policy), with one addition for the observer: in 20% of the episodes it learns against the scripted
     # P-controller or random target. Chosen for the observer's worst case, its return against best
     # responses trained against it (docs/training.md, "The default: chosen for the observer's worst
-    # case"; candidate files in configs/candidates/, this one is coplain_ft2.yaml). model/ppo/train were
-    # chosen earlier by scripts/sweep.sh (docs/training.md, "Choosing the defaults: the sweep").
+    # case"; candidate files in configs/candidates/, this one is coplain_ft2.yaml, trained for 1.6M steps).
+    # model/ppo/train were chosen earlier by scripts/sweep.sh (docs/training.md, "Choosing the defaults: the sweep").
     seed: 0
     env:
       fov: 1.4                 # rad
@@ -91,7 +91,8 @@ data:
         num_sgd_iter: 15       # case (scripts/reproduce.sh --exploit-config)
         sgd_minibatch_size: 256
     train:
-      total_steps: 800000
+      total_steps: 1600000     # env steps (both agents step together); the observer's worst case was
+                               # >= 150 in 19 of 20 runs at 1.6M, 16 of 20 at 800k (docs/training.md)
       num_envs: 128            # 128 copies x 32 steps: twice the episodes per batch of 4096, so that the
       fragment_length: 32      # observer's few long episodes still vary (its critic; docs/training.md)
       num_threads: 2

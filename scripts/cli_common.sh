@@ -1,0 +1,37 @@
+# cli_common.sh: the command-line checks the shell scripts of scripts/ share (the shell side of
+# cli_common.py). Not a command: reproduce.sh and sweep.sh source it after defining die(), which
+# prints their one-line error and exits 2.
+
+# True for a whole number (digits only).
+isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
+
+# check_count FLAG VALUE LEAST: VALUE is a whole number >= LEAST (0 or 1), else die naming FLAG.
+check_count() {
+  if isint "$2" && (( $2 >= $3 )); then return 0; fi
+  if (( $3 >= 1 )); then die "$1 must be a positive integer, got '$2'"; fi
+  die "$1 must be a non-negative integer, got '$2'"
+}
+
+# check_required SCRIPT FLAG VALUE [FLAG VALUE ...]: die listing every FLAG whose VALUE is empty.
+check_required() {
+  local script="$1" missing=()
+  shift
+  while (( $# >= 2 )); do
+    [[ -n "$2" ]] || missing+=("$1")
+    shift 2
+  done
+  (( ${#missing[@]} == 0 )) || die "missing the required option(s) ${missing[*]} (see $script --help)"
+}
+
+# check_exploit_option OPT VALUE: the best-response options (reproduce.sh's, which sweep.sh passes
+# on): --exploit-steps, --exploit-seeds, --exploit-seed, --exploit-config, --exploit-sides.
+check_exploit_option() {
+  case "$1" in
+    --exploit-steps|--exploit-seed) check_count "$1" "$2" 0 ;;
+    --exploit-seeds) check_count "$1" "$2" 1 ;;
+    --exploit-config) [[ -f "$2" ]] || die "--exploit-config: file '$2' not found" ;;
+    --exploit-sides)
+      case "$2" in observer|target|observer,target|target,observer) ;;
+        *) die "--exploit-sides must be observer, target or observer,target, got '$2'" ;; esac ;;
+  esac
+}
