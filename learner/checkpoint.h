@@ -20,15 +20,14 @@
 
 namespace cotrain {
 
-// The trainer's counters (Counters) and its caller's (RunCounters, state.json "extra") are
-// declared with their state.json keys in common/nn/checkpoint_layout.h.
-
 // What a checkpoint holds, as views into the trainer that saves it.
 struct CheckpointSource {
   const Config* config = nullptr;                                 // written as config.yaml
   const AgentLearner* learners[kNumAgents] = {nullptr, nullptr};  // model, Adam, KL coefficient
   const Rng* rngs[kNumAgents] = {nullptr, nullptr};               // the minibatch streams
   const OpponentPool* pool = nullptr;                             // saved when config->pool.enabled
+  // The trainer's counters and its caller's (state.json "extra"), each declared with its
+  // state.json keys in common/nn/checkpoint_layout.h.
   Counters counters;
   int64_t version = 0;
   RunCounters extra;
