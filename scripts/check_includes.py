@@ -52,6 +52,13 @@ HOMES = [
                 r"SetSslTargetNameOverride|kBearerPrefix)\b"),
      "proto/wire/", "transport security (gRPC credentials, the bearer token) lives in "
      "proto/wire/security.h"),
+    (re.compile(r"\bMetricsServer::Start\b"), "common/util/metrics_exporter",
+     "a process starts --metrics-addr through ServeProcessMetrics "
+     "(common/util/metrics_exporter.h)"),
+    (re.compile(r"\bGRPC_ARG_(?:KEEPALIVE_TIME_MS|KEEPALIVE_TIMEOUT_MS|"
+                r"HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS)\s*,\s*\d+"),
+     "proto/wire/protocol.h", "the keepalive numbers both ends agree on live in "
+     "proto/wire/protocol.h"),
 ]
 
 SOURCE_DIRS = ["common", "proto", "learner", "actor", "tools"]
@@ -126,6 +133,8 @@ def self_test():
         "learner/server/validate.cc": "#include <ATen/ATen.h>\n",
         "learner/server/h.cc": "auto c = grpc::InsecureServerCredentials();\n",  # not its home
         "actor/client/i.cc": 'std::string v = wire::kBearerPrefix + token;\n',
+        "learner/server/j.cc": "auto m = MetricsServer::Start(addr, {registry});\n",
+        "actor/client/k.cc": "args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 5000);\n",
     }
     clean = {
         "common/nn/ok.cc": '#include "common/env/vector_env.h"\n#include <torch/torch.h>\n',
@@ -134,6 +143,8 @@ def self_test():
         "actor/ok.cc": '#include "proto/wire/convert.h"\n#include "cotrain/v1/learner.pb.h"\n',
         "proto/wire/ok.cc": "auto c = grpc::SslServerCredentials(o);\n",  # in its home
         "actor/client/ok.cc": "// grpc::SslCredentials is made by wire::ChannelCredentials\n",
+        "actor/client/ok2.cc": "args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, wire::kActorPingMs);\n",
+        "common/util/metrics_exporter.cc": "auto s = MetricsServer::Start(addr, {r});\n",
     }
     failures = 0
     with tempfile.TemporaryDirectory() as root:
