@@ -16,16 +16,29 @@ import os
 import re
 import time
 
-import numpy as np
+import cli_common  # scripts/: one-line errors, exit 2
 
-os.environ.setdefault("MPLBACKEND", "Agg")
-import matplotlib  # noqa: E402
+np = matplotlib = plt = torch = None  # numpy, matplotlib, its pyplot, torch: _import_numeric()
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
 
-import cli_common  # noqa: E402  (scripts/: one-line errors, exit 2)
+def _import_numeric():
+    """Imports numpy, matplotlib (headless) and torch into this module. They take seconds to load,
+    so the command line imports them only after its arguments parsed (a bad one is reported at
+    once); a program that imports this module gets them at import."""
+    global np, matplotlib, plt, torch
+    import numpy
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib as mpl
+    mpl.use("Agg")
+    import matplotlib.cm  # noqa: F401  (matplotlib.cm and .colors are used as attributes)
+    import matplotlib.colors  # noqa: F401
+    import matplotlib.pyplot
+    import torch as torch_module
+    np, matplotlib, plt, torch = numpy, mpl, matplotlib.pyplot, torch_module
+
+
+if __name__ != "__main__":
+    _import_numeric()
 
 # The model's defaults (docs/model.md, section 2); replaced by meta.json "env" values when the archive has them.
 DEFAULT_ENV = {"kappa_base": 1.05, "d_max": 5000.0, "entropy_max": 50.0,
@@ -736,11 +749,13 @@ def main(argv=None):
     t.add_argument("--plot-depth", type=cli_common.positive_int, default=3, help="levels drawn in tree.png (default 3)")
     t.add_argument("--seed", type=cli_common.count, default=0)
     args = p.parse_args(argv)
+    if args.cmd == "tree" and (args.grid < 2 or (args.grid_angle is not None and args.grid_angle < 2)):
+        p.error("--grid and --grid-angle need at least 2 points")
+    if torch is None:
+        _import_numeric()
     torch.set_num_threads(max(1, args.threads))
     if args.cmd == "saliency":
         return cmd_saliency(args)
-    if args.grid < 2 or (args.grid_angle is not None and args.grid_angle < 2):
-        p.error("--grid and --grid-angle need at least 2 points")
     return cmd_tree(args)
 
 
