@@ -35,3 +35,33 @@ check_exploit_option() {
         *) die "--exploit-sides must be observer, target or observer,target, got '$2'" ;; esac ;;
   esac
 }
+
+# parse_options SCRIPT 'FLAG VAR' ... -- ARG ...: each FLAG takes the next ARG as its value, which
+# goes into the variable VAR (VAR written @NAME: FLAG and value are appended to the array NAME, to
+# be passed on). -h/--help calls usage() and exits 0. A FLAG without a value, or an argument that
+# is no FLAG, dies naming it.
+parse_options() {
+  local script="$1" spec target
+  shift
+  local -A var_of=()
+  while [[ $# -gt 0 && "$1" != -- ]]; do
+    spec="$1"
+    var_of["${spec%% *}"]="${spec#* }"
+    shift
+  done
+  shift  # the --
+  while [[ $# -gt 0 ]]; do
+    case "$1" in -h|--help) usage; exit 0 ;; esac
+    target="${var_of[$1]:-}"
+    [[ -n "$target" ]] || die "unknown argument '$1' (see $script --help)"
+    [[ $# -ge 2 ]] || die "$1 needs a value (see $script --help)"
+    if [[ "$target" == @* ]]; then
+      local -n list="${target#@}"
+      list+=("$1" "$2")
+      unset -n list
+    else
+      printf -v "$target" '%s' "$2"
+    fi
+    shift 2
+  done
+}

@@ -63,33 +63,11 @@ CROSS_EPISODES=""
 EVAL_SEED=1000003 SEED_BASE=0 CURVE_EPISODES=10
 EXPLOIT_STEPS=4000000 EXPLOIT_SEEDS=2 EXPLOIT_SEED=101 EXPLOIT_CONFIG="$ROOT/configs/best_response.yaml"
 EXPLOIT_SIDES=observer,target
-while [[ $# -gt 0 ]]; do
-  case "$1" in
-    --runs|--steps|--out|--config|--episodes|--cross-episodes|--jobs|--trainer|--eval-seed|--seed-base|\
-    --curve-episodes|--exploit-steps|--exploit-seeds|--exploit-seed|--exploit-config|--exploit-sides)
-      [[ $# -ge 2 ]] || die "$1 needs a value (see reproduce.sh --help)" ;;
-  esac
-  case "$1" in
-    --runs) RUNS="${2:-}"; shift 2 ;;
-    --steps) STEPS="${2:-}"; shift 2 ;;
-    --out) OUT="${2:-}"; shift 2 ;;
-    --config) CONFIG="${2:-}"; shift 2 ;;
-    --episodes) EPISODES="${2:-}"; shift 2 ;;
-    --cross-episodes) CROSS_EPISODES="${2:-}"; shift 2 ;;
-    --jobs) JOBS="${2:-}"; shift 2 ;;
-    --trainer) TRAINER="${2:-}"; shift 2 ;;
-    --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
-    --seed-base) SEED_BASE="${2:-}"; shift 2 ;;
-    --curve-episodes) CURVE_EPISODES="${2:-}"; shift 2 ;;
-    --exploit-steps) EXPLOIT_STEPS="${2:-}"; shift 2 ;;
-    --exploit-seeds) EXPLOIT_SEEDS="${2:-}"; shift 2 ;;
-    --exploit-seed) EXPLOIT_SEED="${2:-}"; shift 2 ;;
-    --exploit-config) EXPLOIT_CONFIG="${2:-}"; shift 2 ;;
-    --exploit-sides) EXPLOIT_SIDES="${2:-}"; shift 2 ;;
-    -h|--help) usage; exit 0 ;;
-    *) die "unknown argument '$1' (see reproduce.sh --help)" ;;
-  esac
-done
+parse_options reproduce.sh '--runs RUNS' '--steps STEPS' '--out OUT' '--config CONFIG' \
+  '--episodes EPISODES' '--cross-episodes CROSS_EPISODES' '--jobs JOBS' '--trainer TRAINER' \
+  '--eval-seed EVAL_SEED' '--seed-base SEED_BASE' '--curve-episodes CURVE_EPISODES' \
+  '--exploit-steps EXPLOIT_STEPS' '--exploit-seeds EXPLOIT_SEEDS' '--exploit-seed EXPLOIT_SEED' \
+  '--exploit-config EXPLOIT_CONFIG' '--exploit-sides EXPLOIT_SIDES' -- "$@"
 [[ -z "$RUNS" ]] || check_count --runs "$RUNS" 1
 [[ -z "$STEPS" ]] || check_count --steps "$STEPS" 1
 check_required reproduce.sh --runs "$RUNS" --steps "$STEPS" --out "$OUT"

@@ -55,35 +55,12 @@ CONFIGS="" SEEDS="" STEPS="" OUT="" FIRST_SEED=1 TRAINER=local JOBS="" EPISODES=
 CROSS_EPISODES=50 EVAL_SEED=1000003
 EXPLOIT_ARGS=()
 K8S_JOB="" K8S_NAME=cotrain-sweep K8S_CLAIM=cotrain-sweep-results K8S_NS=cotrain K8S_PAR=16
-while [[ $# -gt 0 ]]; do
-  case "$1" in
-    --configs|--seeds|--steps|--out|--first-seed|--trainer|--jobs|--episodes|--cross-episodes|\
-    --eval-seed|--k8s-job|--k8s-name|--k8s-claim|--k8s-namespace|--k8s-parallelism)
-      [[ $# -ge 2 ]] || die "$1 needs a value (see sweep.sh --help)" ;;
-  esac
-  case "$1" in
-    --configs) CONFIGS="${2:-}"; shift 2 ;;
-    --seeds) SEEDS="${2:-}"; shift 2 ;;
-    --steps) STEPS="${2:-}"; shift 2 ;;
-    --out) OUT="${2:-}"; shift 2 ;;
-    --first-seed) FIRST_SEED="${2:-}"; shift 2 ;;
-    --trainer) TRAINER="${2:-}"; shift 2 ;;
-    --jobs) JOBS="${2:-}"; shift 2 ;;
-    --episodes) EPISODES="${2:-}"; shift 2 ;;
-    --cross-episodes) CROSS_EPISODES="${2:-}"; shift 2 ;;
-    --eval-seed) EVAL_SEED="${2:-}"; shift 2 ;;
-    --exploit-steps|--exploit-seeds|--exploit-seed|--exploit-config|--exploit-sides)
-      [[ $# -ge 2 ]] || die "$1 needs a value (see sweep.sh --help)"
-      EXPLOIT_ARGS+=("$1" "$2"); shift 2 ;;
-    --k8s-job) K8S_JOB="${2:-}"; shift 2 ;;
-    --k8s-name) K8S_NAME="${2:-}"; shift 2 ;;
-    --k8s-claim) K8S_CLAIM="${2:-}"; shift 2 ;;
-    --k8s-namespace) K8S_NS="${2:-}"; shift 2 ;;
-    --k8s-parallelism) K8S_PAR="${2:-}"; shift 2 ;;
-    -h|--help) usage; exit 0 ;;
-    *) die "unknown argument '$1' (see sweep.sh --help)" ;;
-  esac
-done
+parse_options sweep.sh '--configs CONFIGS' '--seeds SEEDS' '--steps STEPS' '--out OUT' \
+  '--first-seed FIRST_SEED' '--trainer TRAINER' '--jobs JOBS' '--episodes EPISODES' \
+  '--cross-episodes CROSS_EPISODES' '--eval-seed EVAL_SEED' '--exploit-steps @EXPLOIT_ARGS' \
+  '--exploit-seeds @EXPLOIT_ARGS' '--exploit-seed @EXPLOIT_ARGS' '--exploit-config @EXPLOIT_ARGS' \
+  '--exploit-sides @EXPLOIT_ARGS' '--k8s-job K8S_JOB' '--k8s-name K8S_NAME' \
+  '--k8s-claim K8S_CLAIM' '--k8s-namespace K8S_NS' '--k8s-parallelism K8S_PAR' -- "$@"
 [[ -z "$SEEDS" ]] || check_count --seeds "$SEEDS" 1
 [[ -z "$STEPS" ]] || check_count --steps "$STEPS" 1
 check_required sweep.sh --configs "$CONFIGS" --seeds "$SEEDS" --steps "$STEPS" --out "$OUT"
