@@ -1,6 +1,12 @@
 # cli_common.sh: the command-line checks the shell scripts of scripts/ share (the shell side of
 # cli_common.py). Not a command: reproduce.sh and sweep.sh source it after defining die(), which
-# prints their one-line error and exits 2.
+# prints their one-line error and exits 2, and usage(), their --help text.
+#   isint V                          true for a whole number
+#   check_count FLAG V LEAST         V a whole number >= LEAST, else die naming FLAG
+#   check_required SCRIPT FLAG V ... die listing every FLAG with an empty V
+#   check_exploit_option OPT V       the best-response options' rules
+#   parse_options SCRIPT 'FLAG VAR'... -- ARGS   the flag table of a script
+# Usage: bash scripts/cli_common.sh --help   (prints this text)
 
 # True for a whole number (digits only).
 isint() { [[ "$1" =~ ^[0-9]+$ ]]; }
@@ -65,3 +71,12 @@ parse_options() {
     shift 2
   done
 }
+
+# Run rather than sourced: --help prints the comment above; anything else is an error.
+if [[ "${BASH_SOURCE[0]}" == "$0" ]]; then
+  case "${1:-}" in
+    -h|--help) sed -n '1,/^# Usage:/s/^# \{0,1\}//p' "$0"; exit 0 ;;
+    *) echo "cli_common.sh: error: not a command: scripts source it (see cli_common.sh --help)" >&2
+       exit 2 ;;
+  esac
+fi
