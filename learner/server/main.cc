@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "common/config/default_config.h"
+#include "common/config/run_flags.h"
 #include "common/nn/compute_threads.h"
 #include "common/util/cli.h"
 #include "common/util/host_port.h"
@@ -30,11 +31,8 @@ constexpr const char* kProgram = "cotrain-learner";
 // The flags that are not LearnerOptions fields, and the options whose presence matters.
 struct LearnerFlags {
   std::string config_path;
-  long long steps = 0;
-  CLI::Option* steps_opt = nullptr;
+  cotrain::RunOverrides run;  // --steps, --seed
   int threads = 0;
-  unsigned long long seed = 0;
-  CLI::Option* seed_opt = nullptr;
   bool debug_throw = false;  // hidden, for tests: an exception that nothing below catches
   cotrain::wire::SecurityFlags sec;
   std::string token_on_cli;  // hidden: only to explain the refusal
@@ -54,14 +52,10 @@ void AddFlags(CLI::App* app, cotrain::server::LearnerOptions* o, LearnerFlags* f
   app->add_option("--run-dir", o->run_dir, "checkpoints, metrics.csv, export/")->required();
   app->add_flag("--resume", o->resume,
                 "continue from the newest loadable checkpoint in --run-dir (error if none)");
-  f->steps_opt =
-      app->add_option("--steps", f->steps, "environment step budget (overrides train.total_steps)")
-          ->check(cotrain::AtLeast(1));
+  cotrain::AddRunOverrideFlags(app, &f->run);
   app->add_option("--threads", f->threads,
                   "update threads (overrides train.num_threads; 1: the agents one after the other)")
       ->check(CLI::Range(1, 256));
-  f->seed_opt = app->add_option("--seed", f->seed, "base seed of the run (overrides seed)")
-                    ->check(cotrain::WholeNumber());
   // Hidden, for tests only (tests/service/bounded_test.cc): a deliberately slow learner.
   app->add_option("--debug-train-delay-ms", o->debug_train_delay_ms,
                   "testing: sleep this long after every training iteration, ms")
@@ -210,8 +204,7 @@ int Main(int argc, char** argv) {
   cotrain::Result<cotrain::Config> cfg = cotrain::LoadConfigOrDefault(f.config_path);
   if (!cfg.ok()) return cotrain::ErrorExit(kProgram, cfg.status().message());
   o.config = *cfg;
-  if (f.steps_opt->count() > 0) o.config.train.total_steps = f.steps;
-  if (f.seed_opt->count() > 0) o.config.seed = f.seed;
+  cotrain::ApplyRunOverrides(f.run, &o.config);
   if (f.threads > 0) o.config.train.num_threads = f.threads;
   cotrain::ConfigureComputeThreads(cotrain::LearnerIntraOpThreads(o.config.train.num_threads));
   std::signal(SIGPIPE, SIG_IGN);
