@@ -172,8 +172,7 @@ int StartMetrics(const ActorFlags& f, cotrain::actor::ActorOptions* o,
       "the cotrain version.",
       {{"name", o->name}, {"version", cotrain::CotrainVersion()}});
   if (!m.ok()) {
-    return cotrain::ErrorExit(kProgram, m.status().message(),
-                              m.status().code() == cotrain::StatusCode::kInvalidArgument ? 2 : 1);
+    return cotrain::ErrorExit(kProgram, m.status().message(), cotrain::ExitCodeFor(m.status()));
   }
   *metrics = std::move(*m);
   o->metrics = metrics->registry.get();

@@ -17,6 +17,8 @@
 #include <mutex>
 #include <string>
 
+#include "common/util/status.h"
+
 namespace cotrain {
 
 // Prints "program: error: message" on one line of stderr (line breaks become "; "); returns
@@ -27,6 +29,12 @@ inline int ErrorExit(const std::string& program, const std::string& message, int
   std::fprintf(stderr, "%s: error: %s\n", program.c_str(), line.c_str());
   std::fflush(stderr);
   return code;
+}
+
+// The exit code of a failed Status at a process's edge (README, "Exit codes"): 2 for bad input
+// (InvalidArgument), 1 for a failure while working.
+inline int ExitCodeFor(const Status& st) {
+  return st.code() == StatusCode::kInvalidArgument ? 2 : 1;
 }
 
 // The default logger of a binary: info and warnings on stdout as "[time] [level] ...", errors

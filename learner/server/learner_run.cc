@@ -12,6 +12,7 @@
 
 #include "common/nn/frozen_policy.h"
 #include "common/util/atomic_file.h"
+#include "common/util/main_guard.h"
 #include "common/util/metrics_exporter.h"
 #include "learner/metrics.h"
 #include "learner/server/service.h"
@@ -355,7 +356,7 @@ class LearnerRun {
       Result<std::unique_ptr<LearnerGroup>> g = ConnectLearnerGroup(o_.group);
       if (!g.ok()) {
         spdlog::error("{}", g.status().message());
-        return g.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
+        return ExitCodeFor(g.status());
       }
       group_ = std::move(*g);
       spdlog::info("learner rank {} of {}: group connected", o_.group.rank, o_.group.world_size);
@@ -396,7 +397,7 @@ class LearnerRun {
         })});
     if (!m.ok()) {
       spdlog::error("{}", m.status().message());
-      return m.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
+      return ExitCodeFor(m.status());
     }
     metrics_ = std::move(*m);
     learner_metrics_ = std::make_unique<LearnerMetrics>(metrics_.registry.get());
