@@ -7,6 +7,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <type_traits>
 
 #include "common/nn/checkpoint_layout.h"
 #include "common/util/rng_hex.h"
@@ -17,8 +18,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr const char* kPoolFile = "opponent_pool.json";
-constexpr const char* kPoolTensors = "opponent_pool.bin";
 constexpr uint32_t kMagic = 0x4c4f4f50;  // "POOL"
 
 template <class T>
@@ -171,57 +170,56 @@ void OpponentPool::Record(AgentId learner, int64_t snapshot_id, double score) {
 }
 
 Status OpponentPool::Save(const std::string& ckpt_dir) const {
-  const fs::path tensors = fs::path(ckpt_dir) / kPoolTensors;
+  const fs::path tensors = fs::path(ckpt_dir) / kCheckpointPoolTensors;
   // Serialised in memory and written by WriteFileBytes: an error names the OS reason
   // (strerror) and leaves no partial file.
   std::ostringstream bin(std::ios::binary);
   nlohmann::json j;
   j["rng"] = RngToHex(rng_);
-  j["pool_episodes"] = pool_episodes_;
-  j["chosen_episodes"] = chosen_episodes_;
-  j["recorded_episodes"] = recorded_episodes_;
+  VisitCounters(*this, [&](const char* key, const int64_t& value, bool) { j[key] = value; });
   for (int a = 0; a < kNumAgents; ++a) {
     const AgentId id = static_cast<AgentId>(a);
     const char* n = AgentName(id);
     j["next_id"][n] = next_id_[a];
     j["snapshots"][n] = nlohmann::json::array();
     for (const PoolSnapshot& s : snapshots_[a]) {
-      j["snapshots"][n].push_back(
-          {{"id", s.id}, {"iteration", s.iteration}, {"score", s.score}, {"episodes", s.episodes}});
+      nlohmann::json e;
+      VisitSnapshotFields(s, [&](const char* key, const auto& value) { e[key] = value; });
+      j["snapshots"][n].push_back(std::move(e));
       WriteTensors(bin, s.weights);
     }
   }
   COTRAIN_RETURN_IF_ERROR(WriteFileBytes(tensors.string(), bin.str()));
-  return WriteFileBytes((fs::path(ckpt_dir) / kPoolFile).string(), j.dump(2) + "\n");
+  return WriteFileBytes((fs::path(ckpt_dir) / kCheckpointPoolState).string(), j.dump(2) + "\n");
 }
 
 Status OpponentPool::Load(const std::string& ckpt_dir) {
-  const fs::path file = fs::path(ckpt_dir) / kPoolFile;
+  const fs::path file = fs::path(ckpt_dir) / kCheckpointPoolState;
   std::ifstream in(file);
-  if (!in) return NotFound("checkpoint '" + ckpt_dir + "' has no " + kPoolFile);
-  const fs::path tensors = fs::path(ckpt_dir) / kPoolTensors;
+  if (!in) return NotFound("checkpoint '" + ckpt_dir + "' has no " + kCheckpointPoolState);
+  const fs::path tensors = fs::path(ckpt_dir) / kCheckpointPoolTensors;
   std::ifstream bin(tensors, std::ios::binary);
   if (!bin)
-    return DataLoss("checkpoint '" + ckpt_dir + "' has " + kPoolFile + " but no " + kPoolTensors);
+    return DataLoss("checkpoint '" + ckpt_dir + "' has " + kCheckpointPoolState + " but no " +
+                    kCheckpointPoolTensors);
   OpponentPool fresh(config_, 0);
   try {
     const nlohmann::json j = nlohmann::json::parse(in);
     if (!RngFromHex(j.at("rng").get<std::string>(), &fresh.rng_)) {
       return DataLoss("'" + file.string() + "': bad RNG state");
     }
-    fresh.pool_episodes_ = j.at("pool_episodes").get<int64_t>();
-    fresh.chosen_episodes_ = j.at("chosen_episodes").get<int64_t>();
-    fresh.recorded_episodes_ = j.value("recorded_episodes", int64_t{0});
+    VisitCounters(fresh, [&](const char* key, int64_t& value, bool required) {
+      value = required ? j.at(key).get<int64_t>() : j.value(key, int64_t{0});
+    });
     for (int a = 0; a < kNumAgents; ++a) {
       const AgentId id = static_cast<AgentId>(a);
       const char* n = AgentName(id);
       fresh.next_id_[a] = j.at("next_id").at(n).get<int64_t>();
       for (const auto& s : j.at("snapshots").at(n)) {
         PoolSnapshot snap;
-        snap.id = s.at("id").get<int64_t>();
-        snap.iteration = s.at("iteration").get<int64_t>();
-        snap.score = s.at("score").get<double>();
-        snap.episodes = s.at("episodes").get<int64_t>();
+        VisitSnapshotFields(snap, [&](const char* key, auto& value) {
+          value = s.at(key).template get<std::decay_t<decltype(value)>>();
+        });
         if (snap.id < 0 || snap.id >= fresh.next_id_[a] ||
             !(snap.score >= 0.0 && snap.score <= 1.0)) {
           return DataLoss("'" + file.string() + "': bad snapshot " + std::to_string(snap.id) +

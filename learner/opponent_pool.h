@@ -33,6 +33,16 @@ struct PoolSnapshot {
   int64_t episodes = 0;              // episodes recorded against it
 };
 
+// A snapshot's fields in opponent_pool.json with their keys, once: v(key, value) (the weights go
+// to opponent_pool.bin). Save writes them, Load reads them back.
+template <class S, class V>
+void VisitSnapshotFields(S& s, V&& v) {
+  v("id", s.id);
+  v("iteration", s.iteration);
+  v("score", s.score);
+  v("episodes", s.episodes);
+}
+
 class OpponentPool {
  public:
   OpponentPool(const PoolConfig& config, uint64_t seed);
@@ -78,6 +88,14 @@ class OpponentPool {
  private:
   std::vector<double> Weights(AgentId opponent) const;
   std::vector<PoolEntry> Entries(bool with_weights) const;
+  // The pool's counters in opponent_pool.json with their keys, once: v(key, value, required);
+  // a key that is not required reads as 0 when absent (older checkpoints lack it).
+  template <class P, class V>
+  static void VisitCounters(P& pool, V&& v) {
+    v("pool_episodes", pool.pool_episodes_, true);
+    v("chosen_episodes", pool.chosen_episodes_, true);
+    v("recorded_episodes", pool.recorded_episodes_, false);
+  }
 
   PoolConfig config_;
   Rng rng_;

@@ -46,7 +46,7 @@ std::vector<std::string> CheckpointFiles() {
 
 // Files a checkpoint has only with some features (the opponent pool): listed in the
 // marker, and so checked, when present at save time.
-constexpr const char* kOptionalCheckpointFiles[] = {"opponent_pool.json", "opponent_pool.bin"};
+constexpr const char* kOptionalCheckpointFiles[] = {kCheckpointPoolState, kCheckpointPoolTensors};
 
 // Limits of a model a checkpoint may describe (LoadCheckpointConfig).
 constexpr size_t kMaxCheckpointLayers = 32;

@@ -30,6 +30,9 @@ inline constexpr const char* kCheckpointMarker = "COMPLETE";
 inline constexpr const char* kCheckpointState = "state.json";
 inline constexpr const char* kCheckpointConfig = "config.yaml";
 inline constexpr const char* kCheckpointPrefix = "ckpt-";
+// The opponent pool's two files (only with pool.enabled; their contents: learner/opponent_pool.h).
+inline constexpr const char* kCheckpointPoolState = "opponent_pool.json";
+inline constexpr const char* kCheckpointPoolTensors = "opponent_pool.bin";
 
 std::string CheckpointModelFile(AgentId agent);    // "observer_model.pt"
 std::string CheckpointOptimFile(AgentId agent);    // "observer_optim.pt"
