@@ -76,6 +76,7 @@ AgentLearner::AgentLearner(AgentId agent, const Config& config)
       ppo_(config.ppo),
       learn_log_std_(config.model.learn_log_std),
       obs_dim_(ObsDim(agent)),
+      policy_ignores_(AgentModel(config.model, agent).policy_ignores),
       steps_(ResolveStepSizes(
           config.ppo, agent == AgentId::kObserver ? config.ppo.observer : config.ppo.target)),
       kl_coeff_(config.ppo.kl_coeff) {
@@ -184,6 +185,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
       float* r = out + row * cols;
       ++row;
       std::memcpy(r, f->obs.data() + i * d, sizeof(float) * d);
+      for (const int k : policy_ignores_) r[k] = 0.0f;  // no gradient reaches their weights
       if (central) std::memcpy(r + d, ip + i * dv, sizeof(float) * dv);
       r[c.action()] = f->actions[i];
       r[c.logp()] = f->logp[i];

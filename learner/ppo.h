@@ -135,6 +135,10 @@ class AgentLearner {
   PpoConfig ppo_;       // the shared PPO keys (this agent's step sizes are steps_)
   bool learn_log_std_;  // model.learn_log_std
   int obs_dim_;
+  // Observation entries the policy does not see (model.<agent>.policy_ignores): PackBatch writes
+  // them as 0 into the policy's input columns, so their first-layer weights, zero from the
+  // start, get no gradient.
+  std::vector<int> policy_ignores_;
   AgentStepSizes steps_;  // this agent's rate, epochs and minibatch (ppo.observer / ppo.target)
   PackedColumns cols_;
   ActorCritic model_{nullptr};

@@ -5,6 +5,7 @@
 
 #include "common/config/config.h"
 #include "common/config/visitors.h"
+#include "common/core/agents.h"
 
 namespace cotrain {
 
@@ -25,6 +26,19 @@ Status ValidatePpoConfig(const Config& c) {
     return InvalidArgument(
         "model.learn_log_std = false needs model.free_log_std = true (a "
         "state-dependent log-std is an output of the policy MLP)");
+  }
+  const std::pair<const char*, int> dims[] = {{"model.observer.policy_ignores", kObserverObsDim},
+                                              {"model.target.policy_ignores", kTargetObsDim}};
+  const std::vector<int>* ignores[] = {&c.model.observer.policy_ignores,
+                                       &c.model.target.policy_ignores};
+  for (int a = 0; a < 2; ++a) {
+    for (const int k : *ignores[a]) {
+      if (k >= dims[a].second) {
+        return InvalidArgument(std::string(dims[a].first) + " entry " + std::to_string(k) +
+                               " is not an observation entry (0.." +
+                               std::to_string(dims[a].second - 1) + ")");
+      }
+    }
   }
   if (c.model.vf_hidden.empty()) {
     return InvalidArgument("model.vf_hidden must list at least one layer");

@@ -16,6 +16,10 @@ namespace cotrain {
 struct AgentModelConfig {
   std::vector<int> hidden;     // policy MLP hidden sizes; empty: model.hidden
   std::vector<int> vf_hidden;  // value MLP hidden sizes; empty: model.vf_hidden
+  // Entries of this agent's observation (0-based, docs/model.md) its policy does not see: their
+  // first-layer weights are zero from initialisation on and are never trained, so the policy,
+  // and its export, is a function of the other entries only. The critic still sees every entry.
+  std::vector<int> policy_ignores;
 };
 
 template <class V>
@@ -24,6 +28,8 @@ void VisitFields(AgentModelConfig& c, V& v) {
     "this agent's policy hidden layer sizes, [] = model.hidden");
   v("vf_hidden", c.vf_hidden, Bounds::Closed(1, 4096),
     "this agent's value hidden layer sizes, [] = model.vf_hidden");
+  v("policy_ignores", c.policy_ignores, Bounds::Closed(0, 5),
+    "observation entries (0-based) this agent's policy does not see, [] = none");
 }
 
 struct ModelConfig {
@@ -51,6 +57,8 @@ struct ModelConfig {
   // Per-agent widths (model.observer.*, model.target.*); see AgentModelConfig.
   AgentModelConfig observer;
   AgentModelConfig target;
+  // Resolved by WithAgentModel from the agent's policy_ignores (not a key of its own).
+  std::vector<int> policy_ignores;
 };
 
 // `model` with one agent's non-empty AgentModelConfig lists in place of the shared ones (use
@@ -58,6 +66,7 @@ struct ModelConfig {
 inline ModelConfig WithAgentModel(ModelConfig model, const AgentModelConfig& u) {
   if (!u.hidden.empty()) model.hidden = u.hidden;
   if (!u.vf_hidden.empty()) model.vf_hidden = u.vf_hidden;
+  model.policy_ignores = u.policy_ignores;
   return model;
 }
 

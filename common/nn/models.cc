@@ -70,6 +70,8 @@ GaussianPolicyImpl::GaussianPolicyImpl(int obs_dim_, const ModelConfig& config)
     torch::NoGradGuard ng;
     net->layers.back()->bias[1].fill_(config.init_log_std);
   }
+  torch::NoGradGuard ng;
+  for (const int k : config.policy_ignores) net->layers.front()->weight.narrow(1, k, 1).zero_();
 }
 
 std::pair<torch::Tensor, torch::Tensor> GaussianPolicyImpl::forward(torch::Tensor obs) {

@@ -57,9 +57,11 @@ data:
       observer:                # this agent's own widths, [] = the shared lists above
         hidden: []
         vf_hidden: []
+        policy_ignores: []     # observation entries (docs/model.md, section 7) its policy does not see
       target:
         hidden: []
         vf_hidden: []
+        policy_ignores: []
     ppo:
       gamma: 0.99
       lambda: 0.95

@@ -95,6 +95,12 @@ TEST(Config, ImpossibleValuesNameKeyAndValue) {
   EXPECT_THAT(ErrorOf("ppo:\n  sgd_minibatch_size: 9000\n"), HasSubstr("ppo.sgd_minibatch_size"));
   EXPECT_THAT(ErrorOf("model:\n  learn_log_std: false\n"), HasSubstr("model.free_log_std"));
   EXPECT_THAT(ErrorOf("ppo:\n  value_norm_decay: 0\n"), HasSubstr("ppo.value_norm_decay"));
+  EXPECT_THAT(ErrorOf("model:\n  target:\n    policy_ignores: [4]\n"),
+              HasSubstr("model.target.policy_ignores entry 4 is not an observation entry (0..3)"));
+  EXPECT_THAT(ErrorOf("model:\n  observer:\n    policy_ignores: [6]\n"),
+              HasSubstr("model.observer.policy_ignores"));
+  EXPECT_THAT(ErrorOf("model:\n  observer:\n    policy_ignores: [-1]\n"),
+              HasSubstr("model.observer.policy_ignores"));
 }
 
 // Issue 35: a negative count was "not in the type's range"; every range is said in words.

@@ -160,6 +160,40 @@ TEST(AgentLearner, TrainReportsStatsAndAppliesKlRule) {
   }
 }
 
+// model.observer.policy_ignores: the ignored entries' first-layer weights are zero from the start
+// and stay zero through training (fused and autograd gradients alike), so the policy's output does
+// not depend on them; the other entries' weights learn.
+TEST(AgentLearner, IgnoredObservationEntriesNeverReachThePolicy) {
+  for (const bool fused : {true, false}) {
+    SCOPED_TRACE(fused ? "fused" : "autograd");
+    Config cfg;
+    cfg.train.fragment_length = 32;
+    cfg.ppo.num_sgd_iter = 2;
+    cfg.ppo.sgd_minibatch_size = 256;
+    cfg.ppo.fused_update = fused;
+    cfg.model.central_critic = true;
+    cfg.model.observer.policy_ignores = {0, 5};
+    Sampler sampler(cfg, 16, 1);
+    Fragment frag;
+    sampler.Sample(&frag);
+    AgentLearner learner(AgentId::kObserver, cfg);
+    const torch::Tensor w = learner.model()->pi->net->layers.front()->weight;
+    const torch::Tensor before = w.clone();
+    Rng rng(5);
+    learner.Train({&frag.agents[0]}, cfg.ppo.lr, rng, {&frag.agents[1]});
+    EXPECT_EQ(w.select(1, 0).abs().max().item<float>(), 0.0f);
+    EXPECT_EQ(w.select(1, 5).abs().max().item<float>(), 0.0f);
+    EXPECT_FALSE(torch::equal(before.select(1, 1), w.select(1, 1)));  // the rest learns
+    torch::NoGradGuard ng;
+    torch::Tensor obs = torch::rand({4, kObserverObsDim});
+    torch::Tensor other = obs.clone();
+    other.select(1, 0).fill_(0.9f);
+    other.select(1, 5).fill_(-0.7f);
+    EXPECT_TRUE(torch::equal(learner.model()->pi->forward(obs).first,
+                             learner.model()->pi->forward(other).first));
+  }
+}
+
 // ppo.target.* (and ppo.observer.*) give one agent its own epochs, minibatch and rate, and leave
 // the other agent on the shared values.
 TEST(AgentLearner, PerAgentStepSizesOverrideTheSharedOnes) {
