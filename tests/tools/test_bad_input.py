@@ -288,6 +288,12 @@ ROWS = [
     ("scripts/robustness_table.py", [], 2, r"expected one argument, ROOT"),
     ("scripts/robustness_table.py", ["{d}/nowhere"], 2, r"'.*nowhere' is not a directory"),
     ("scripts/scripted_targets.py", [], 2, r"expected one argument, the output directory"),
+    ("scripts/exploit_transfer.py", ["{d}"], 2, r"needs at least two RUN_DIRs"),
+    ("scripts/exploit_transfer.py", ["{d}/nowhere", "{d}"], 2, r"'.*nowhere' is not a directory"),
+    ("scripts/exploit_transfer.py", ["{d}", "{d}"], 2,
+     r"is not a run attacked by cotrain exploit: no .*exploit.json"),
+    ("scripts/exploit_transfer.py", ["--episodes", "0", "{d}", "{d}"], 2,
+     r"argument --episodes: must be a whole number at least 1, got '0'"),
     ("scripts/check_manifests.py", ["--frob"], 2, r"unrecognized arguments: --frob"),
 ]
 
