@@ -3,7 +3,7 @@
 # policy), with one addition for the observer: in 20% of the episodes it learns against the scripted
 # P-controller or random target. Chosen for the observer's worst case, its return against best
 # responses trained against it (docs/training.md, "The default: chosen for the observer's worst
-# case"; candidate files in configs/candidates/, this one is coplain_ft2.yaml, trained for 1.6M steps).
+# case"; candidate files in configs/candidates/, this one is coplain_ft2_sd2.yaml: a fixed std of 0.82).
 # model/ppo/train were chosen earlier by scripts/sweep.sh (docs/training.md, "Choosing the defaults: the sweep").
 seed: 0
 env:
@@ -38,8 +38,9 @@ model:
   vf_hidden: [32, 32]      # both agents' value MLP
   free_log_std: true       # state-independent log-std parameter (docs/training.md, "Choosing the defaults")
   orthogonal_init: true
-  init_log_std: -0.5       # a fixed exploration std exp(-0.5) = 0.61 (docs/training.md, "A fixed std")
-  log_std_max: -0.5        # cap of the action log-std (std <= 0.61), should it be learned
+  init_log_std: -0.2       # a fixed exploration std exp(-0.2) = 0.82 (docs/training.md, "A fixed std";
+                           # 0.61 left more observers exploitable, "The default: chosen for ...")
+  log_std_max: -0.2        # cap of the action log-std (std <= 0.82), should it be learned
   central_critic: true     # value MLP sees both agents' observations (docs/training.md)
   learn_log_std: false     # the free log-std stays at init_log_std
   observer:                # this agent's own widths, [] = the shared lists above
@@ -81,8 +82,8 @@ ppo:
     num_sgd_iter: 15       # case (scripts/reproduce.sh --exploit-config)
     sgd_minibatch_size: 256
 train:
-  total_steps: 1600000     # env steps (both agents step together); the observer's worst case was
-                           # >= 150 in 27 of 30 runs at 1.6M, 22 of 30 at 800k (docs/training.md)
+  total_steps: 800000      # env steps (both agents step together); with std 0.82 the observer's worst
+                           # case was >= 150 in 35 of 40 runs at 800k (docs/training.md)
   num_envs: 128            # 128 copies x 32 steps: twice the episodes per batch of 4096, so that the
   fragment_length: 32      # observer's few long episodes still vary (its critic; docs/training.md)
   num_threads: 2

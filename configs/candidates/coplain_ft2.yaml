@@ -1,4 +1,4 @@
-# Candidate coplain_ft2: plain co-training, and in 20% of the episodes the observer learns against the P-controller or random target (the default).
+# Candidate coplain_ft2: plain co-training, and in 20% of the episodes the observer learns against the P-controller or random target (the default of 2026-12-22 and, for 1.6M steps, of 2026-12-23).
 # docs/training.md, "The default: chosen for the observer's worst case".
 seed: 0
 env:
