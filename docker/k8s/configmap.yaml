@@ -95,7 +95,7 @@ data:
         sgd_minibatch_size: 256
     train:
       total_steps: 800000      # env steps (both agents step together); with std 0.82 the observer's worst
-                               # case was >= 150 in 35 of 40 runs at 800k (docs/training.md)
+                               # case was >= 150 in 41 of 50 runs at 800k (0.61: 32; docs/training.md)
       num_envs: 128            # 128 copies x 32 steps: twice the episodes per batch of 4096, so that the
       fragment_length: 32      # observer's few long episodes still vary (its critic; docs/training.md)
       num_threads: 2
