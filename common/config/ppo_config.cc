@@ -27,16 +27,19 @@ Status ValidatePpoConfig(const Config& c) {
         "model.learn_log_std = false needs model.free_log_std = true (a "
         "state-dependent log-std is an output of the policy MLP)");
   }
-  const std::pair<const char*, int> dims[] = {{"model.observer.policy_ignores", kObserverObsDim},
-                                              {"model.target.policy_ignores", kTargetObsDim}};
-  const std::vector<int>* ignores[] = {&c.model.observer.policy_ignores,
-                                       &c.model.target.policy_ignores};
-  for (int a = 0; a < 2; ++a) {
-    for (const int k : *ignores[a]) {
-      if (k >= dims[a].second) {
-        return InvalidArgument(std::string(dims[a].first) + " entry " + std::to_string(k) +
-                               " is not an observation entry (0.." +
-                               std::to_string(dims[a].second - 1) + ")");
+  const struct {
+    const char* key;
+    const std::vector<int>& entries;
+    int obs_dim;
+  } ignores[] = {
+      {"model.observer.policy_ignores", c.model.observer.policy_ignores, kObserverObsDim},
+      {"model.target.policy_ignores", c.model.target.policy_ignores, kTargetObsDim}};
+  for (const auto& [key, entries, obs_dim] : ignores) {
+    for (const int k : entries) {
+      if (k >= obs_dim) {
+        return InvalidArgument(std::string(key) + " entry " + std::to_string(k) +
+                               " is not an observation entry (0.." + std::to_string(obs_dim - 1) +
+                               ")");
       }
     }
   }
