@@ -5,8 +5,12 @@
 # COMPUTE: the binary runs LibTorch; its main sets the compute threads as every main() does.
 add_library(cotrain_test_compute_main STATIC testing/compute_main.cc)
 target_link_libraries(cotrain_test_compute_main PUBLIC cotrain_nn GTest::gtest)
+# HOST_PORTS: the binary connects Gloo ranks (learner/gloo_group.h). A Gloo pair takes the first
+# connection that reaches its port, and scripts/container_test.sh polls loopback ports it has only
+# reserved (the containers' metrics) until their servers listen: run beside it, a pair that had
+# drawn such a port would be taken by a scrape. The host_ports lock keeps the two apart.
 function(cotrain_test name)
-  cmake_parse_arguments(T "COMPUTE" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "COMPUTE;HOST_PORTS" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   if(T_COMPUTE)
     set(main cotrain_test_compute_main)
@@ -18,6 +22,14 @@ function(cotrain_test name)
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60
                        PROPERTIES ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin"
                                   RESOURCE_LOCK cpu)
+  if(T_HOST_PORTS)
+    # Both locks; a list does not survive gtest_discover_tests' PROPERTIES, so a file that CTest
+    # reads after the discovered tests sets them on ${name}_TESTS (the tests it found).
+    set(locks_file ${CMAKE_CURRENT_BINARY_DIR}/${name}_locks.cmake)
+    file(WRITE ${locks_file}
+         "set_tests_properties(\${${name}_TESTS} PROPERTIES RESOURCE_LOCK \"cpu;host_ports\")\n")
+    set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${locks_file})
+  endif()
 endfunction()
 
 cotrain_test(config_test SOURCES config/config_test.cc LIBS cotrain_config)
@@ -85,7 +97,7 @@ add_test(NAME container COMMAND ${PROJECT_SOURCE_DIR}/scripts/container_test.sh
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(container PROPERTIES
                      ENVIRONMENT "COTRAIN_BIN=${CMAKE_BINARY_DIR}/bin;COTRAIN_CONTAINER_CACHE=${CMAKE_BINARY_DIR}/container"
-                     LABELS deploy SKIP_RETURN_CODE 77 TIMEOUT 420)
+                     LABELS deploy SKIP_RETURN_CODE 77 TIMEOUT 420 RESOURCE_LOCK host_ports)
 
 # Issue 36: the metrics through prometheus-cpp, checked by Debian's own Prometheus server and
 # promtool against a short learner + actor run (skipped, exit 77, without them).

@@ -23,7 +23,7 @@ namespace cotrain {
 namespace {
 
 // `world` ranks of one group, connected from one thread each (the rendezvous blocks until all
-// have come); `highest_first`: the threads start from the highest rank down, so that the others
+// have come); empty, with the ranks' errors reported, if any rank failed; `highest_first`: the threads start from the highest rank down, so that the others
 // usually look for rank 0's store before it listens.
 std::vector<std::unique_ptr<LearnerGroup>> LocalGroup(int world, double timeout_s = 60.0,
                                                       bool highest_first = false) {
@@ -48,9 +48,14 @@ std::vector<std::unique_ptr<LearnerGroup>> LocalGroup(int world, double timeout_
     });
   }
   for (auto& t : threads) t.join();
+  bool all_connected = true;
   for (int r = 0; r < world; ++r) {
     EXPECT_TRUE(errors[static_cast<size_t>(r)].ok()) << errors[static_cast<size_t>(r)].message();
+    all_connected = all_connected && errors[static_cast<size_t>(r)].ok();
   }
+  // No group at all when a rank failed, so that the caller's ASSERT on the size stops the test
+  // instead of a null rank crashing it.
+  if (!all_connected) groups.clear();
   return groups;
 }
 
@@ -233,6 +238,7 @@ TEST(LearnerGroup, BoundSumsAreTheCopyingSumsInPlace) {
     }
   }
   auto silent = LocalGroup(2, 2.0);
+  ASSERT_EQ(silent.size(), 2u);
   std::vector<float> v(100, 1.0f);
   std::unique_ptr<BoundSum> alone = silent[0]->agents[0]->BindFloats(v.data(), 100);
   const Status s = alone->Run();
@@ -330,6 +336,7 @@ TEST(LearnerGroup, MinibatchStepEqualsTheStepOnTheRanksRowsTogether) {
   const Config cfg = SmallConfig();
   for (AgentId agent : {AgentId::kObserver, AgentId::kTarget}) {
     auto groups = LocalGroup(2);
+    ASSERT_EQ(groups.size(), 2u);
     std::unique_ptr<AgentLearner> ranks[2], alone;
     for (auto* l : {&ranks[0], &ranks[1], &alone}) {
       const ScopedTorchSeed seed(5);
@@ -516,6 +523,7 @@ TEST(CoTrainerGroup, TheDefaultConfigTrainsIdenticallyOnTwoRanks) {
   cfg.pool.snapshot_every = 2;  // snapshots too (the default plays none of them: probability 0)
   constexpr int kIterations = 4;
   auto groups = LocalGroup(2);
+  ASSERT_EQ(groups.size(), 2u);
   std::vector<std::unique_ptr<CoTrainer>> t(2);
   for (int r = 0; r < 2; ++r) {
     t[r] = std::make_unique<CoTrainer>(cfg);
@@ -595,6 +603,7 @@ TEST(CoTrainerGroup, AnotherConfigIsRefusedByName) {
   Config a = SmallConfig(), b = SmallConfig();
   b.ppo.lr = a.ppo.lr * 0.5;
   auto groups = LocalGroup(2);
+  ASSERT_EQ(groups.size(), 2u);
   CoTrainer t0(a), t1(b);
   t0.SetGroup(groups[0].get());
   t1.SetGroup(groups[1].get());
@@ -610,6 +619,7 @@ TEST(CoTrainerGroup, AnotherConfigIsRefusedByName) {
 TEST(CoTrainerGroup, ARankThatStopsStopsTheOthersWithoutAnUpdate) {
   const Config cfg = SmallConfig();
   auto groups = LocalGroup(2);
+  ASSERT_EQ(groups.size(), 2u);
   CoTrainer t0(cfg), t1(cfg);
   t0.SetGroup(groups[0].get());
   t1.SetGroup(groups[1].get());
@@ -636,6 +646,7 @@ TEST(LearnerGroup, ADeadOrSilentPeerIsAnErrorNamingItWithinTheTimeout) {
   // A silent peer: rank 1 never joins the sum; rank 0 gives up after the 2 s timeout.
   {
     auto groups = LocalGroup(2, 2.0);
+    ASSERT_EQ(groups.size(), 2u);
     std::vector<float> v(100, 1.0f);
     const auto start = std::chrono::steady_clock::now();
     const Status s = groups[0]->agents[0]->SumFloats(v.data(), 100);
@@ -651,6 +662,7 @@ TEST(LearnerGroup, ADeadOrSilentPeerIsAnErrorNamingItWithinTheTimeout) {
   // A dead peer: rank 1's group is gone (its sockets closed) while rank 0 waits.
   {
     auto groups = LocalGroup(2, 60.0);
+    ASSERT_EQ(groups.size(), 2u);
     std::vector<float> v(100, 1.0f);
     Status s;
     std::thread waiter([&] { s = groups[0]->agents[1]->SumFloats(v.data(), 100); });

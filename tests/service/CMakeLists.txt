@@ -18,7 +18,7 @@ if(TARGET cotrain-learner AND TARGET cotrain-actor)
   target_include_directories(service_resume_test PRIVATE ${PROJECT_SOURCE_DIR})
   target_include_directories(service_bounded_test PRIVATE ${PROJECT_SOURCE_DIR})
   # Two learner ranks (--world-size 2) with an actor each; one killed mid-run, then --resume.
-  cotrain_test(service_ranks_test SOURCES ranks_test.cc LIBS cotrain_config cotrain_learner_group)
+  cotrain_test(service_ranks_test HOST_PORTS SOURCES ranks_test.cc LIBS cotrain_config cotrain_learner_group)
   add_dependencies(service_ranks_test cotrain-learner cotrain-actor)
   target_include_directories(service_ranks_test PRIVATE ${PROJECT_SOURCE_DIR})
 endif()
