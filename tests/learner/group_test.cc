@@ -23,8 +23,9 @@ namespace cotrain {
 namespace {
 
 // `world` ranks of one group, connected from one thread each (the rendezvous blocks until all
-// have come); empty, with the ranks' errors reported, if any rank failed; `highest_first`: the threads start from the highest rank down, so that the others
-// usually look for rank 0's store before it listens.
+// have come); empty, with the ranks' errors reported, if any rank failed; `highest_first`: the
+// threads start from the highest rank down, so that the others usually look for rank 0's store
+// before it listens.
 std::vector<std::unique_ptr<LearnerGroup>> LocalGroup(int world, double timeout_s = 60.0,
                                                       bool highest_first = false) {
   const std::string rendezvous = "127.0.0.1:" + std::to_string(FreeLoopbackPort());
