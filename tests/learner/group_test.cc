@@ -2,13 +2,21 @@
 // collectives themselves, one minibatch step against the step on the ranks' rows together, whole
 // CoTrainer updates that keep the ranks identical, and the errors: another config, weights that
 // differ, a peer that stops, dies or hangs.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <array>
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <functional>
+#include <set>
+#include <sstream>
 #include <thread>
 #include <vector>
 
@@ -18,6 +26,7 @@
 #include "learner/co_trainer.h"
 #include "learner/gloo_group.h"
 #include "learner/ppo.h"
+#include "tests/testing/process.h"
 
 namespace cotrain {
 namespace {
@@ -641,6 +650,124 @@ TEST(CoTrainerGroup, ARankThatStopsStopsTheOthersWithoutAnUpdate) {
   EXPECT_EQ(t0.version(), 0);
   EXPECT_EQ(t0.counters().env_steps, 0);
   EXPECT_TRUE(torch::equal(before, t0.learner(AgentId::kObserver).flat_params()));
+}
+
+// The TCP ports this process listens on (its own sockets' inodes in /proc/self/net/tcp).
+std::set<int> OwnListeningPorts() {
+  std::set<std::string> inodes;
+  for (const auto& e : std::filesystem::directory_iterator("/proc/self/fd")) {
+    std::error_code ec;
+    const std::string target = std::filesystem::read_symlink(e.path(), ec).string();
+    if (!ec && target.rfind("socket:[", 0) == 0) {
+      inodes.insert(target.substr(8, target.size() - 9));
+    }
+  }
+  std::set<int> ports;
+  std::ifstream tcp("/proc/self/net/tcp");
+  std::string line;
+  std::getline(tcp, line);  // the header
+  while (std::getline(tcp, line)) {
+    std::istringstream in(line);
+    std::string sl, local, remote, state, queues, timer, retransmits, uid, timeout, inode;
+    in >> sl >> local >> remote >> state >> queues >> timer >> retransmits >> uid >> timeout >>
+        inode;
+    if (state == "0A" && inodes.count(inode) > 0) {  // 0A: LISTEN
+      ports.insert(std::stoi(local.substr(local.find(':') + 1), nullptr, 16));
+    }
+  }
+  return ports;
+}
+
+// A connection to 127.0.0.1:port that sends what a metrics scraper sends; its fd, or -1.
+int StrayConnection(int port) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (fd < 0 || connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0) {
+    if (fd >= 0) close(fd);
+    return -1;
+  }
+  const char kGet[] = "GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n";
+  if (send(fd, kGet, sizeof(kGet) - 1, MSG_NOSIGNAL) < 0) {
+    close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+// A Gloo pair takes the first connection that reaches its port (docs/cluster.md). A stranger
+// that connects to a rank's pair while the ranks meet must leave every rank with an error within
+// the timeout: at the rendezvous, or at the first collective of a rank whose pair it took. No
+// crash, no hang, no group that sums with it. Rank 0 comes first; the stranger connects to its
+// listening pairs before rank 1 comes. Whether rank 0's pair listens or connects depends on the
+// two ports, so the meeting is repeated until the stranger took a pair.
+TEST(LearnerGroup, AStrayConnectionWhileTheRanksMeetIsAnErrorNotACrashOrAHang) {
+  constexpr double kTimeout = 3.0;
+  int taken = 0;
+  for (int attempt = 0; attempt < 16 && taken == 0; ++attempt) {
+    const int store_port = FreeLoopbackPort();
+    GroupOptions o;
+    o.world_size = 2;
+    o.rendezvous = "127.0.0.1:" + std::to_string(store_port);
+    o.timeout_s = kTimeout;
+    std::array<Result<std::unique_ptr<LearnerGroup>>, 2> g = {Unavailable("not run"),
+                                                              Unavailable("not run")};
+    const auto connect = [&](int rank) {
+      GroupOptions r = o;
+      r.rank = rank;
+      g[static_cast<size_t>(rank)] = ConnectLearnerGroup(r);
+    };
+    const auto start = std::chrono::steady_clock::now();
+    std::thread rank0(connect, 0);
+    std::vector<int> strays;
+    ASSERT_TRUE(testproc::WaitUntil(
+        [&] {
+          for (int port : OwnListeningPorts()) {
+            if (port == store_port) continue;
+            if (const int fd = StrayConnection(port); fd >= 0) strays.push_back(fd);
+          }
+          return !strays.empty();
+        },
+        10.0));
+    std::thread rank1(connect, 1);
+    rank0.join();
+    rank1.join();
+    if (g[0].ok() && g[1].ok()) {  // rank 0's pair connected out: the stranger took nothing
+      std::array<Status, 2> st;
+      std::array<std::vector<double>, 2> v = {std::vector<double>{1.0}, {2.0}};
+      OnEveryRank(2, [&](int r) {
+        st[r] = (*g[static_cast<size_t>(r)])->control->SumDoubles(v[r].data(), 1);
+      });
+      EXPECT_TRUE(st[0].ok() && st[1].ok()) << st[0].message() << " / " << st[1].message();
+      EXPECT_EQ(v[0][0], 3.0);
+      for (int fd : strays) close(fd);
+      continue;
+    }
+    ++taken;
+    for (int r = 0; r < 2; ++r) {
+      if (!g[static_cast<size_t>(r)].ok()) {
+        const std::string& m = g[static_cast<size_t>(r)].status().message();
+        EXPECT_NE(m.find("learner rank " + std::to_string(r) + " of 2: rendezvous at " +
+                         o.rendezvous + " failed ("),
+                  std::string::npos)
+            << m;
+        continue;
+      }
+      // The rank whose pair the stranger took thinks it has a group; its first collective
+      // must fail, not sum with the stranger.
+      std::vector<double> v = {1.0};
+      const Status s = (*g[static_cast<size_t>(r)])->control->SumDoubles(v.data(), 1);
+      EXPECT_FALSE(s.ok()) << "rank " << r << " summed with a stranger: " << v[0];
+      EXPECT_EQ(v[0], 1.0);
+    }
+    const double took =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_LT(took, 4 * kTimeout + 5.0);  // every rank gave up within its timeouts
+    for (int fd : strays) close(fd);
+  }
+  EXPECT_EQ(taken, 1) << "in 16 meetings the stranger never took a pair";
 }
 
 TEST(LearnerGroup, ADeadOrSilentPeerIsAnErrorNamingItWithinTheTimeout) {
