@@ -43,6 +43,22 @@ Status ValidatePpoConfig(const Config& c) {
       }
     }
   }
+  const std::pair<const char*, double> stds[] = {
+      {"model.observer.init_log_std", c.model.observer.init_log_std},
+      {"model.target.init_log_std", c.model.target.init_log_std}};
+  for (const auto& [key, log_std] : stds) {
+    if (log_std == AgentModelConfig::kSharedLogStd) continue;
+    if (log_std > 2.0) {
+      return InvalidArgument(std::string(key) + " " + FormatNumber(log_std) +
+                             " is above 2 (1e9 = model.init_log_std)");
+    }
+    if (log_std > c.model.log_std_max) {
+      return InvalidArgument(std::string(key) + " " + FormatNumber(log_std) +
+                             " is above model.log_std_max " + FormatNumber(c.model.log_std_max) +
+                             ", which would hold this agent's std at exp(" +
+                             FormatNumber(c.model.log_std_max) + ")");
+    }
+  }
   if (c.model.vf_hidden.empty()) {
     return InvalidArgument("model.vf_hidden must list at least one layer");
   }

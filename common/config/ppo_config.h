@@ -20,6 +20,11 @@ struct AgentModelConfig {
   // first-layer weights are zero from initialisation on and are never trained, so the policy,
   // and its export, is a function of the other entries only. The critic still sees every entry.
   std::vector<int> policy_ignores;
+  // This agent's initial action log-std (with model.learn_log_std false, its fixed exploration
+  // std is exp of it) in place of model.init_log_std; kSharedLogStd: the shared value. At most
+  // model.log_std_max (ValidatePpoConfig), which stays shared.
+  static constexpr double kSharedLogStd = 1e9;
+  double init_log_std = kSharedLogStd;
 };
 
 template <class V>
@@ -30,6 +35,9 @@ void VisitFields(AgentModelConfig& c, V& v) {
     "this agent's value hidden layer sizes, [] = model.vf_hidden");
   v("policy_ignores", c.policy_ignores, Bounds::Closed(0, 5),
     "observation entries (0-based) this agent's policy does not see, [] = none");
+  v("init_log_std", c.init_log_std, Bounds::Closed(-10.0, AgentModelConfig::kSharedLogStd),
+    "this agent's initial (fixed: model.learn_log_std false) action log-std, "
+    "1e9 = model.init_log_std");
 }
 
 struct ModelConfig {
@@ -67,6 +75,7 @@ inline ModelConfig WithAgentModel(ModelConfig model, const AgentModelConfig& u) 
   if (!u.hidden.empty()) model.hidden = u.hidden;
   if (!u.vf_hidden.empty()) model.vf_hidden = u.vf_hidden;
   model.policy_ignores = u.policy_ignores;
+  if (u.init_log_std != AgentModelConfig::kSharedLogStd) model.init_log_std = u.init_log_std;
   return model;
 }
 

@@ -59,10 +59,12 @@ data:
         hidden: []
         vf_hidden: []
         policy_ignores: []     # observation entries (docs/model.md, section 7) its policy does not see
+        init_log_std: 1e9      # this agent's own init_log_std (at most log_std_max), 1e9 = the shared one
       target:
         hidden: []
         vf_hidden: []
         policy_ignores: []
+        init_log_std: 1e9
     ppo:
       gamma: 0.99
       lambda: 0.95

@@ -165,6 +165,26 @@ TEST(Config, PerAgentStepSizes) {
               HasSubstr("ppo.target.sgd_minibatch_size (9000) must not exceed"));
 }
 
+// model.<agent>.init_log_std: one agent's own exploration std under the shared cap.
+TEST(Config, PerAgentInitLogStd) {
+  Result<Config> r = LoadConfigFromString(
+      "model:\n  init_log_std: -0.2\n  log_std_max: -0.2\n  target:\n    init_log_std: -0.5\n");
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(WithAgentModel(r->model, r->model.observer).init_log_std, -0.2);  // the shared one
+  EXPECT_EQ(WithAgentModel(r->model, r->model.target).init_log_std, -0.5);
+  EXPECT_EQ(WithAgentModel(r->model, r->model.target).log_std_max, -0.2);  // the cap is shared
+  EXPECT_THAT(ErrorOf("model:\n  log_std_max: -0.2\n  observer:\n    init_log_std: 0\n"),
+              HasSubstr("model.observer.init_log_std 0 is above model.log_std_max -0.2"));
+  EXPECT_THAT(ErrorOf("model:\n  target:\n    init_log_std: 3\n"),
+              HasSubstr("model.target.init_log_std 3 is above 2"));
+  EXPECT_THAT(ErrorOf("model:\n  target:\n    init_log_std: -11\n"),
+              HasSubstr("model.target.init_log_std"));
+  Result<Config> back = LoadConfigFromString(DumpConfig(*r));
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(back->model.target.init_log_std, -0.5);
+  EXPECT_EQ(back->model.observer.init_log_std, AgentModelConfig::kSharedLogStd);
+}
+
 // model.observer.* / model.target.*: an empty list keeps the shared widths.
 TEST(Config, PerAgentWidths) {
   Result<Config> r = LoadConfigFromString(

@@ -399,6 +399,27 @@ TEST(Policies, TsAndCkptSchemes) {
 
 // Per-agent widths survive the checkpoint, the ckpt: loader and the TorchScript export: the
 // narrower target acts the same from all three.
+// model.target.init_log_std: the target's fixed std is its own, in training and in its export;
+// the observer keeps the shared one.
+TEST(Policies, PerAgentStdThroughTheLearnerAndTheExport) {
+  Config cfg;
+  cfg.model.free_log_std = true;
+  cfg.model.learn_log_std = false;
+  cfg.model.init_log_std = -0.2;
+  cfg.model.log_std_max = -0.2;
+  cfg.model.target.init_log_std = -0.5;
+  CoTrainer trainer(cfg);
+  EXPECT_FLOAT_EQ(trainer.learner(AgentId::kTarget).model()->pi->log_std.item<float>(), -0.5f);
+  EXPECT_FLOAT_EQ(trainer.learner(AgentId::kObserver).model()->pi->log_std.item<float>(), -0.2f);
+  const fs::path dir = TempDir("per_agent_std");
+  ASSERT_TRUE(trainer.Export((dir / "export").string()).ok());
+  const torch::Tensor obs = torch::randn({3, ObsDim(AgentId::kTarget)});
+  torch::jit::Module m = torch::jit::load((dir / "export" / "target.pt").string());
+  auto out = m.get_method("distribution")({obs}).toTuple();
+  EXPECT_TRUE(torch::allclose(out->elements()[1].toTensor(), torch::full({3, 1}, -0.5)));
+  fs::remove_all(dir);
+}
+
 TEST(Policies, PerAgentWidthsThroughCheckpointAndExport) {
   RegisterTorchPolicies();
   Config cfg;
