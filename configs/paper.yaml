@@ -51,6 +51,8 @@ model:
   log_std_max: 1.0e+9      # no cap on the action log-std (RLlib has none)
   central_critic: true     # departs from RLlib (above): the value MLP sees both agents' observations
   learn_log_std: true      # false: the free log-std stays at init_log_std
+  target:
+    init_log_std: 1.0e+9   # the shared model.init_log_std
 ppo:
   gamma: 0.99
   lambda: 1.0

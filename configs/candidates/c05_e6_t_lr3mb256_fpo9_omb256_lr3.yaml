@@ -29,6 +29,8 @@ model:
   log_std_max: -0.5
   learn_log_std: false
   central_critic: true
+  target:
+    init_log_std: 1.0e+9
 ppo:
   gamma: 0.99
   lambda: 0.95

@@ -44,6 +44,7 @@ model:
   target:
     hidden: []
     vf_hidden: []
+    init_log_std: 1.0e+9
 ppo:
   gamma: 0.99
   lambda: 0.95

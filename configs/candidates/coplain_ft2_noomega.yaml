@@ -43,6 +43,8 @@ model:
   learn_log_std: false
   observer:
     policy_ignores: [0]
+  target:
+    init_log_std: 1.0e+9
 ppo:
   gamma: 0.99
   lambda: 0.95

@@ -48,6 +48,8 @@ model:
     vf_hidden:
     - 64
     - 64
+  target:
+    init_log_std: 1.0e+9
 ppo:
   gamma: 0.99
   lambda: 0.95

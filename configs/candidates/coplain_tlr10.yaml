@@ -41,6 +41,8 @@ model:
   log_std_max: -0.5
   central_critic: true
   learn_log_std: false
+  target:
+    init_log_std: 1.0e+9
 ppo:
   gamma: 0.99
   lambda: 0.95

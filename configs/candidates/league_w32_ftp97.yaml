@@ -37,6 +37,8 @@ model:
   log_std_max: -0.5        # cap of the action log-std (std <= 0.61), should it be learned
   central_critic: true     # value MLP sees both agents' observations (docs/training.md)
   learn_log_std: false     # the free log-std stays at init_log_std
+  target:
+    init_log_std: 1.0e+9
 ppo:
   gamma: 0.99
   lambda: 0.95

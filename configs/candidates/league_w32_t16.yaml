@@ -34,6 +34,7 @@ model:
   target:
     hidden: [16, 16]
     vf_hidden: [16, 16]
+    init_log_std: 1.0e+9
   free_log_std: true       # state-independent log-std parameter (docs/training.md, "Choosing the defaults")
   orthogonal_init: true
   init_log_std: -0.5       # a fixed exploration std exp(-0.5) = 0.61 (docs/training.md, "A fixed std")
