@@ -1,4 +1,4 @@
-# Candidate coplain_ft2_sd2: coplain_ft2 with a larger fixed exploration std for both agents, exp(-0.2) = 0.82 (model.init_log_std and model.log_std_max -0.2; coplain_ft2 has exp(-0.5) = 0.61). The default since 2026-12-24.
+# Candidate coplain_ft2_sd2: coplain_ft2 with a larger fixed exploration std for both agents, exp(-0.2) = 0.82 (model.init_log_std and model.log_std_max -0.2; coplain_ft2 has exp(-0.5) = 0.61). The default of the morning of 2026-12-24.
 # docs/training.md, "The default: chosen for the observer's worst case".
 seed: 0
 env:
@@ -41,6 +41,8 @@ model:
   log_std_max: -0.2
   central_critic: true
   learn_log_std: false
+  target:
+    init_log_std: 1.0e+9
 ppo:
   gamma: 0.99
   lambda: 0.95

@@ -50,8 +50,8 @@ data:
       vf_hidden: [32, 32]      # both agents' value MLP
       free_log_std: true       # state-independent log-std parameter (docs/training.md, "Choosing the defaults")
       orthogonal_init: true
-      init_log_std: -0.2       # a fixed exploration std exp(-0.2) = 0.82 (docs/training.md, "A fixed std";
-                               # 0.61 left more observers exploitable, "The default: chosen for ...")
+      init_log_std: -0.2       # a fixed exploration std exp(-0.2) = 0.82, the observer's (docs/training.md,
+                               # "A fixed std"; 0.61 left more observers exploitable, "The default: ...")
       log_std_max: -0.2        # cap of the action log-std (std <= 0.82), should it be learned
       central_critic: true     # value MLP sees both agents' observations (docs/training.md)
       learn_log_std: false     # the free log-std stays at init_log_std
@@ -59,12 +59,13 @@ data:
         hidden: []
         vf_hidden: []
         policy_ignores: []     # observation entries (docs/model.md, section 7) its policy does not see
-        init_log_std: 1e9      # this agent's own init_log_std (at most log_std_max), 1e9 = the shared one
+        init_log_std: 1.0e+9   # this agent's own init_log_std (at most log_std_max), 1e9 = the shared one
       target:
         hidden: []
         vf_hidden: []
         policy_ignores: []
-        init_log_std: 1e9
+        init_log_std: -0.5     # the target's own fixed std, exp(-0.5) = 0.61: with 0.82 its critic explained
+                               # < 0.2 in more runs (its returns pinned near -370), docs/training.md
     ppo:
       gamma: 0.99
       lambda: 0.95
@@ -96,8 +97,8 @@ data:
         num_sgd_iter: 15       # case (scripts/reproduce.sh --exploit-config)
         sgd_minibatch_size: 256
     train:
-      total_steps: 800000      # env steps (both agents step together); with std 0.82 the observer's worst
-                               # case was >= 150 in 41 of 50 runs at 800k (0.61: 32; docs/training.md)
+      total_steps: 1600000     # env steps (both agents step together): the observer's worst case was >= 150
+                               # in 28 of 30 runs (at 800k with std 0.82 for both: 49 of 60; docs/training.md)
       num_envs: 128            # 128 copies x 32 steps: twice the episodes per batch of 4096, so that the
       fragment_length: 32      # observer's few long episodes still vary (its critic; docs/training.md)
       num_threads: 2
