@@ -98,7 +98,7 @@ data:
         sgd_minibatch_size: 256
     train:
       total_steps: 1600000     # env steps (both agents step together): the observer's worst case was >= 150
-                               # in 28 of 30 runs (at 800k with std 0.82 for both: 49 of 60; docs/training.md)
+                               # in 46 of 50 runs (at 800k with std 0.82 for both: 49 of 60; docs/training.md)
       num_envs: 128            # 128 copies x 32 steps: twice the episodes per batch of 4096, so that the
       fragment_length: 32      # observer's few long episodes still vary (its critic; docs/training.md)
       num_threads: 2
