@@ -27,36 +27,29 @@ Status ValidatePpoConfig(const Config& c) {
         "model.learn_log_std = false needs model.free_log_std = true (a "
         "state-dependent log-std is an output of the policy MLP)");
   }
+  // Each agent's own model keys, checked against its observation and the shared log-std cap.
   const struct {
-    const char* key;
-    const std::vector<int>& entries;
+    const char* name;
+    const AgentModelConfig& model;
     int obs_dim;
-  } ignores[] = {
-      {"model.observer.policy_ignores", c.model.observer.policy_ignores, kObserverObsDim},
-      {"model.target.policy_ignores", c.model.target.policy_ignores, kTargetObsDim}};
-  for (const auto& [key, entries, obs_dim] : ignores) {
-    for (const int k : entries) {
+  } agents[] = {{"model.observer", c.model.observer, kObserverObsDim},
+                {"model.target", c.model.target, kTargetObsDim}};
+  for (const auto& [name, model, obs_dim] : agents) {
+    for (const int k : model.policy_ignores) {
       if (k >= obs_dim) {
-        return InvalidArgument(std::string(key) + " entry " + std::to_string(k) +
+        return InvalidArgument(std::string(name) + ".policy_ignores entry " + std::to_string(k) +
                                " is not an observation entry (0.." + std::to_string(obs_dim - 1) +
                                ")");
       }
     }
-  }
-  const std::pair<const char*, double> stds[] = {
-      {"model.observer.init_log_std", c.model.observer.init_log_std},
-      {"model.target.init_log_std", c.model.target.init_log_std}};
-  for (const auto& [key, log_std] : stds) {
+    const double log_std = model.init_log_std;
     if (log_std == AgentModelConfig::kSharedLogStd) continue;
-    if (log_std > 2.0) {
-      return InvalidArgument(std::string(key) + " " + FormatNumber(log_std) +
-                             " is above 2 (1e9 = model.init_log_std)");
-    }
+    const std::string key = std::string(name) + ".init_log_std " + FormatNumber(log_std);
+    if (log_std > 2.0) return InvalidArgument(key + " is above 2 (1e9 = model.init_log_std)");
     if (log_std > c.model.log_std_max) {
-      return InvalidArgument(std::string(key) + " " + FormatNumber(log_std) +
-                             " is above model.log_std_max " + FormatNumber(c.model.log_std_max) +
-                             ", which would hold this agent's std at exp(" +
-                             FormatNumber(c.model.log_std_max) + ")");
+      return InvalidArgument(
+          key + " is above model.log_std_max " + FormatNumber(c.model.log_std_max) +
+          ", which would hold this agent's std at exp(" + FormatNumber(c.model.log_std_max) + ")");
     }
   }
   if (c.model.vf_hidden.empty()) {
