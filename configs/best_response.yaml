@@ -94,18 +94,14 @@ service:
   sync: false
   rollout_queue_fragments: 64
   max_message_mb: 64
-pool:                    # opponent pool: snapshots (prioritised fictitious self-play, docs/robustness.md)
-  enabled: true          # and fixed members; the default uses fixed targets only (docs/training.md)
-  snapshot_every: 10     # iterations between snapshots of both agents
-  capacity: 8            # snapshots kept per agent (oldest evicted)
-  probability: 0.0       # chance that an episode plays a pool snapshot (none: snapshots lowered the
-                         # observer's worst case, docs/training.md)
-  priority_power: 2.0    # snapshot weight (1 - learner's score against it)^power
-  score_decay: 0.9       # EMA factor of a snapshot's score per recorded episode
-  fixed_targets: [p, random] # scripted targets the observer also learns against: p, random, ts:, ckpt:
-  fixed_observers: []    # none: the target learns only against the co-trained observer (training it
-                         # against the P observer made it a P-controller specialist, docs/training.md)
-  fixed_probability: 0.2 # chance that an episode plays a fixed member (per episode, drawn when one
-                         # ends): 80% of the episodes both latest policies, 20% the observer learns
-                         # against the P-controller or the random target (10% each)
-  fixed_target_share: 0.5 # used only when both fixed lists are set
+pool:                    # the pool of the default of 2026-12-22; `cotrain exploit` drops the whole
+  enabled: true          # section (a best response learns against one frozen policy)
+  snapshot_every: 10
+  capacity: 8
+  probability: 0.0
+  priority_power: 2.0
+  score_decay: 0.9
+  fixed_targets: [p, random]
+  fixed_observers: []
+  fixed_probability: 0.2
+  fixed_target_share: 0.5

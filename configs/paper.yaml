@@ -105,3 +105,5 @@ pool:                      # plain co-training: each agent against the other's l
   probability: 0.5
   fixed_targets: []
   fixed_probability: 0.0
+  fixed_observers: []
+  fixed_target_share: 0.5

@@ -66,3 +66,4 @@ pool:
   fixed_targets: []
   fixed_observers: [p]
   fixed_probability: 0.9
+  fixed_target_share: 0.5

@@ -66,3 +66,4 @@ pool:
   fixed_targets: []
   fixed_observers: []
   fixed_probability: 0.0
+  fixed_target_share: 0.5

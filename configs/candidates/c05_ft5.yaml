@@ -66,3 +66,4 @@ pool:
   fixed_targets: [random, p]
   fixed_observers: []
   fixed_probability: 0.5
+  fixed_target_share: 0.5

@@ -64,3 +64,5 @@ pool:
   score_decay: 0.9
   fixed_targets: []
   fixed_probability: 0
+  fixed_observers: []
+  fixed_target_share: 0.5
