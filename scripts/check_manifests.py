@@ -1020,8 +1020,8 @@ def regex_sub(rel, pattern, new):
 
 K = "docker/k8s/"
 MUTATIONS = [
-    ("ConfigMap trains another config", sub(K + "configmap.yaml", "fixed_probability: 0.2",
-                                            "fixed_probability: 0.3"), "differs from configs/default.yaml"),
+    ("ConfigMap trains another config", sub(K + "configmap.yaml", "fixed_probability: 0.25",
+                                            "fixed_probability: 0.35"), "differs from configs/default.yaml"),
     ("runtime stage not Debian 12", sub("docker/Dockerfile", "FROM debian:12-slim AS runtime",
                                         "FROM ubuntu:22.04 AS runtime"), "debian:12"),
     ("single stage", regex_sub("docker/Dockerfile", r"^FROM debian:12-slim AS runtime\n", ""),

@@ -1,4 +1,4 @@
-# Candidate coplain_ft2_sd2t5: coplain_ft2_sd2 with the target's fixed std back at exp(-0.5) = 0.61 (model.target.init_log_std -0.5); the observer keeps 0.82. The default since the evening of 2026-12-24 (with train.total_steps 1600000).
+# Candidate coplain_ft2_sd2t5: coplain_ft2_sd2 with the target's fixed std back at exp(-0.5) = 0.61 (model.target.init_log_std -0.5); the observer keeps 0.82. The default of 2026-12-24 before coplain_ft2_sd2t5_fpo05 (with train.total_steps 1600000).
 # docs/training.md, "The default: chosen for the observer's worst case".
 seed: 0
 env:

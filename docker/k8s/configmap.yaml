@@ -12,10 +12,12 @@ data:
   cotrain.yaml: |
     # cotrain default configuration: every key of every section. env/baselines are the model's values (docs/model.md).
     # Training is the paper's method, plain co-training (each agent learns against the other's latest
-    # policy), with one addition for the observer: in 20% of the episodes it learns against the scripted
-    # P-controller or random target. Chosen for the observer's worst case, its return against best
-    # responses trained against it (docs/training.md, "The default: chosen for the observer's worst
-    # case"; candidate files in configs/candidates/, this one is coplain_ft2_sd2.yaml: a fixed std of 0.82).
+    # policy), with two additions: in 20% of the episodes the observer learns against the scripted
+    # P-controller or random target, and in 5% the target learns against the P-controller observer.
+    # Chosen for the observer's worst case, its return against best responses trained against it
+    # (docs/training.md, "The default: chosen for the observer's worst case"; candidate files in
+    # configs/candidates/, this one is coplain_ft2_sd2t5_fpo05.yaml: 1.6M steps, a fixed std of 0.82
+    # for the observer and 0.61 for the target).
     # model/ppo/train were chosen earlier by scripts/sweep.sh (docs/training.md, "Choosing the defaults: the sweep").
     seed: 0
     env:
@@ -98,7 +100,8 @@ data:
         sgd_minibatch_size: 256
     train:
       total_steps: 1600000     # env steps (both agents step together): the observer's worst case was >= 150
-                               # in 46 of 50 runs (at 800k with std 0.82 for both: 49 of 60; docs/training.md)
+                               # in 48 of 50 runs (with std 0.82 for both: 56 of 60, at 800k 49 of 60;
+                               # docs/training.md)
       num_envs: 128            # 128 copies x 32 steps: twice the episodes per batch of 4096, so that the
       fragment_length: 32      # observer's few long episodes still vary (its critic; docs/training.md)
       num_threads: 2
@@ -118,7 +121,7 @@ data:
       max_unacked_fragments: 1 # per actor: fragments sent but not yet queued by the learner
       max_message_mb: 64
     pool:                    # opponent pool: snapshots (prioritised fictitious self-play, docs/robustness.md)
-      enabled: true          # and fixed members; the default uses fixed targets only (docs/training.md)
+      enabled: true          # and fixed members; the default uses fixed members only (docs/training.md)
       snapshot_every: 10     # iterations between snapshots of both agents
       capacity: 8            # snapshots kept per agent (oldest evicted)
       probability: 0.0       # chance that an episode plays a pool snapshot (none: snapshots lowered the
@@ -126,12 +129,14 @@ data:
       priority_power: 2.0    # snapshot weight (1 - learner's score against it)^power
       score_decay: 0.9       # EMA factor of a snapshot's score per recorded episode
       fixed_targets: [p, random] # scripted targets the observer also learns against: p, random, ts:, ckpt:
-      fixed_observers: []    # none: the target learns only against the co-trained observer (training it
-                             # against the P observer made it a P-controller specialist, docs/training.md)
-      fixed_probability: 0.2 # chance that an episode plays a fixed member (per episode, drawn when one
-                             # ends): 80% of the episodes both latest policies, 20% the observer learns
-                             # against the P-controller or the random target (10% each)
-      fixed_target_share: 0.5 # used only when both fixed lists are set
+      fixed_observers: [p]   # the target also learns against the P-controller observer, so that its value
+                             # targets still vary once the co-trained observer wins nearly every step
+                             # (docs/training.md, "The default: chosen for the observer's worst case")
+      fixed_probability: 0.25 # chance that an episode plays a fixed member (per episode, drawn when one
+                             # ends): 75% of the episodes both latest policies, 20% the observer learns
+                             # against the P-controller or the random target (10% each), 5% the target
+                             # learns against the P-controller observer
+      fixed_target_share: 0.2 # share of the fixed-member episodes in which the target learns
     frozen:                  # agents that act but never train (docs/robustness.md); "" = trains
       observer: ""
       target: ""
