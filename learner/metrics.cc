@@ -54,6 +54,10 @@ Status MetricsWriter::Open(const std::string& run_dir) {
   return OkStatus();
 }
 
+namespace {
+constexpr char kLatestEvSuffix[] = "_explained_var_latest";
+}  // namespace
+
 void AddPoolColumns(const OpponentPool& pool, const Config& config, const TrainReport& report,
                     MetricsRow* row) {
   const bool on = pool.config().enabled;
@@ -70,6 +74,12 @@ void AddPoolColumns(const OpponentPool& pool, const Config& config, const TrainR
   for (int a = 0; a < kNumAgents; ++a) {
     row->extra.emplace_back(std::string(AgentName(static_cast<AgentId>(a))) + "_rows",
                             on ? static_cast<double>(report.agents[a].rows) : nan);
+  }
+  // Each critic's explained variance over its rows of latest-vs-latest episodes only: with pool
+  // members in the batch, <agent>_explained_var also explains the difference between opponents.
+  for (int a = 0; a < kNumAgents; ++a) {
+    row->extra.emplace_back(std::string(AgentName(static_cast<AgentId>(a))) + kLatestEvSuffix,
+                            on ? report.agents[a].explained_var_latest : nan);
   }
   // Per fixed member: the observer's mean return in this batch's episodes against it.
   for (const FixedMemberEpisodes& m : report.fixed_members) {
@@ -471,6 +481,17 @@ void LearnerMetrics::PublishPool(const MetricsRow& row) {
       }
     }
   }
+  for (int a = 0; a < kNumAgents; ++a) {
+    const std::string name = AgentName(static_cast<AgentId>(a));
+    const double ev = column((name + kLatestEvSuffix).c_str());
+    if (!std::isnan(ev)) {
+      Gauge("cotrain_learner_explained_variance_latest",
+            "Explained variance of the value targets by the critic before the last update, over "
+            "the rows of latest-vs-latest episodes only (no pool member on the other side).",
+            {{"agent", name}})
+          .Set(ev);
+    }
+  }
   for (const MetricsRow::FixedMemberReturn& m : row.fixed_member_returns) {
     Gauge("cotrain_learner_fixed_member_return",
           "The observer's mean return against a fixed pool member in the last batch (NaN: it "
@@ -485,7 +506,9 @@ void LearnerMetrics::PublishOtherColumns(const MetricsRow& row) {
   // and any other column as a gauge of its own.
   bool evaluated = false;
   for (const auto& [name, value] : row.extra) {
-    if (HandledColumn(name) || EndsWith(name, "_rows")) continue;
+    if (HandledColumn(name) || EndsWith(name, "_rows") || EndsWith(name, kLatestEvSuffix)) {
+      continue;
+    }
     bool member = false;
     for (const auto& m : row.fixed_member_returns) member = member || m.column == name;
     if (member) continue;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <functional>
+#include <limits>
 
 #include "common/nn/fast_math.h"
 #include "common/util/check.h"
@@ -145,13 +146,16 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
   const PackedColumns& c = cols_;
   const int cols = c.count();
   const bool central = c.critic_dim > 0;
-  if (central) COTRAIN_CHECK_EQ(others.size(), fragments.size());
+  if (central || !others.empty()) COTRAIN_CHECK_EQ(others.size(), fragments.size());
   torch::Tensor packed = torch::empty({n, cols}, torch::kFloat32);
   float* out = packed.data_ptr<float>();
   int64_t row = 0;
   for (size_t k = 0; k < fragments.size(); ++k) {
     const AgentFragment* f = fragments[k];
     COTRAIN_CHECK_EQ(f->obs_dim, d);
+    const AgentFragment* other = others.empty() ? nullptr : others[k];
+    if (other != nullptr)
+      COTRAIN_CHECK_EQ(other->length * other->num_envs, f->length * f->num_envs);
     const int64_t m = static_cast<int64_t>(f->length) * f->num_envs;
     const int64_t nt = static_cast<int64_t>(f->truncated_obs.size()) / d;
     const int64_t total = m + nt + f->num_envs;
@@ -182,6 +186,7 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     for (int64_t i = 0; i < m; ++i) {
       if (!f->Trainable(static_cast<size_t>(i))) continue;
       values_.push_back(vp[i]);
+      latest_.push_back(other == nullptr || other->Trainable(static_cast<size_t>(i)));
       float* r = out + row * cols;
       ++row;
       std::memcpy(r, f->obs.data() + i * d, sizeof(float) * d);
@@ -202,8 +207,9 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
   st->value_std = model_->vf->ret_std_value();
   // Explained variance of the targets by the pre-update values; advantage standardisation.
   // With ranks, over every rank's samples.
-  enum { kN, kT, kT2, kE, kE2, kA, kA2, kSums };
-  double sum[kSums] = {static_cast<double>(n), 0, 0, 0, 0, 0, 0};
+  // The same sums over the rows of latest-vs-latest episodes (kL*) give explained_var_latest.
+  enum { kN, kT, kT2, kE, kE2, kA, kA2, kLN, kLT, kLT2, kLE, kLE2, kSums };
+  double sum[kSums] = {static_cast<double>(n)};
   for (int64_t i = 0; i < n; ++i) {
     const float* r = out + i * cols;
     const double vt = r[c.value_target()], e = vt - values_[i], a = r[c.advantage()];
@@ -213,18 +219,34 @@ torch::Tensor AgentLearner::PackBatch(const std::vector<const AgentFragment*>& f
     sum[kE2] += e * e;
     sum[kA] += a;
     sum[kA2] += a * a;
+    if (latest_[i]) {
+      sum[kLN] += 1.0;
+      sum[kLT] += vt;
+      sum[kLT2] += vt * vt;
+      sum[kLE] += e;
+      sum[kLE2] += e * e;
+    }
   }
   values_.clear();
+  latest_.clear();
   if (!GroupSum(sum, kSums)) return packed;
+  // 1 - var(error) / var(target) from the sums at [n, t, t2, e, e2]: 0 when the targets do not
+  // vary, NaN without rows.
+  const auto explained = [&](int kn, int kt, int kt2, int ke, int ke2) {
+    const double m = sum[kn];
+    if (m == 0) return std::numeric_limits<double>::quiet_NaN();
+    const double var_t = sum[kt2] / m - (sum[kt] / m) * (sum[kt] / m);
+    const double var_e = sum[ke2] / m - (sum[ke] / m) * (sum[ke] / m);
+    return var_t > 1e-12 ? 1.0 - var_e / var_t : 0.0;
+  };
   const double total = sum[kN];
   st->rows = static_cast<int64_t>(total);
+  st->explained_var_latest = explained(kLN, kLT, kLT2, kLE, kLE2);
   if (total == 0) {
     st->explained_var = 0.0;
     return packed;
   }
-  const double var_t = sum[kT2] / total - (sum[kT] / total) * (sum[kT] / total);
-  const double var_e = sum[kE2] / total - (sum[kE] / total) * (sum[kE] / total);
-  st->explained_var = var_t > 1e-12 ? 1.0 - var_e / var_t : 0.0;
+  st->explained_var = explained(kN, kT, kT2, kE, kE2);
   if (ppo_.value_normalization) {
     UpdateValueStats(sum[kT] / total, sum[kT2] / total);
     const double mu = model_->vf->ret_mean_value(), inv = 1.0 / model_->vf->ret_std_value();

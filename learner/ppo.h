@@ -92,7 +92,9 @@ class AgentLearner {
   // [N, columns().count()]: obs, the critic's input (central critic only), action, logp, mean,
   // log_std, advantage, value target (in the critic's normalised units when
   // ppo.value_normalization is on: PackBatch first moves the statistics to this batch's targets).
-  // Fills stats->explained_var and the value statistics. `others` as in Train.
+  // Fills stats->explained_var (and explained_var_latest: a row is of a latest-vs-latest episode
+  // when the other agent's step in `others` is trainable too, every row without `others`) and
+  // the value statistics. `others` as in Train.
   torch::Tensor PackBatch(const std::vector<const AgentFragment*>& fragments,
                           AgentTrainStats* stats,
                           const std::vector<const AgentFragment*>& others = {});
@@ -165,6 +167,7 @@ class AgentLearner {
 
   // Scratch for PackBatch.
   std::vector<float> values_, adv_, vt_;
+  std::vector<char> latest_;  // per packed row: both agents played their latest policies
 };
 
 }  // namespace cotrain

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "common/core/agents.h"
@@ -20,7 +21,11 @@ struct AgentTrainStats {
   double kl_coeff = 0.0;       // coefficient after this batch's update of it
   double entropy = 0.0;        // mean policy entropy
   double explained_var = 0.0;  // of the value targets by the pre-update value function
-  double grad_norm = 0.0;      // mean global gradient norm (before clipping)
+  // The same over the rows of episodes in which both agents played their latest policies (no
+  // opponent-pool member on the other side); NaN when the batch has none. Equal to
+  // explained_var without a pool.
+  double explained_var_latest = std::numeric_limits<double>::quiet_NaN();
+  double grad_norm = 0.0;  // mean global gradient norm (before clipping)
   // Learning health, of the pre-update networks on (up to 2048 rows of) the train batch:
   double policy_std = 0.0;            // mean action std exp(log_std) (after the cap)
   double std_capped = 0.0;            // share of rows whose log-std is held at model.log_std_max

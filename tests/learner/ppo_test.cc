@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "actor/sampler.h"
 
 namespace cotrain {
@@ -277,6 +279,60 @@ TEST(AgentLearner, FlatAdamMatchesTorchAdam) {
   for (size_t i = 0; i < a.size(); ++i) {
     EXPECT_LT((a[i] - b[i]).abs().max().item<float>(), 1e-6) << i;
   }
+}
+
+// explained_var_latest is the explained variance over the rows whose other agent's step was
+// trainable (a latest-vs-latest episode), leaving out those an opponent-pool member played.
+TEST(AgentLearner, ExplainedVarianceOfLatestRowsLeavesOutPoolMembersEpisodes) {
+  Config cfg;
+  cfg.train.fragment_length = 32;
+  cfg.ppo.value_normalization = false;  // the packed value targets in the critic's raw units
+  cfg.model.central_critic = false;
+  constexpr int kEnvs = 4;
+  Sampler sampler(cfg, kEnvs, 3);
+  Fragment frag;
+  sampler.Sample(&frag);
+  AgentLearner learner(AgentId::kTarget, cfg);
+  const AgentFragment& mine = frag.agents[1];
+  const size_t m = static_cast<size_t>(mine.length) * mine.num_envs;
+
+  // Every step of the other agent trainable: the same rows, the same figure.
+  AgentTrainStats all;
+  learner.PackBatch({&mine}, &all, {&frag.agents[0]});
+  ASSERT_TRUE(std::isfinite(all.explained_var));
+  EXPECT_DOUBLE_EQ(all.explained_var_latest, all.explained_var);
+
+  // Copies 0 and 1 play a pool member on the other side: only copies 2 and 3 count.
+  AgentFragment member = frag.agents[0];
+  member.trainable.assign(m, 1);
+  for (size_t i = 0; i < m; ++i) member.trainable[i] = (i % kEnvs) >= 2;
+  AgentTrainStats some;
+  const torch::Tensor packed = learner.PackBatch({&mine}, &some, {&member});
+  ASSERT_EQ(static_cast<size_t>(packed.size(0)), m);  // the target's own rows are all trained
+  const PackedColumns& c = learner.columns();
+  const torch::Tensor values =
+      learner.model()->vf->forward(packed.narrow(1, 0, c.obs_dim)).reshape({-1});
+  double n = 0, t = 0, t2 = 0, e = 0, e2 = 0;
+  for (size_t i = 0; i < m; ++i) {
+    if (i % kEnvs < 2) continue;
+    const double vt = packed[static_cast<int64_t>(i)][c.value_target()].item<float>();
+    const double err = vt - values[static_cast<int64_t>(i)].item<float>();
+    n += 1;
+    t += vt;
+    t2 += vt * vt;
+    e += err;
+    e2 += err * err;
+  }
+  const double expected = 1.0 - (e2 / n - (e / n) * (e / n)) / (t2 / n - (t / n) * (t / n));
+  EXPECT_NEAR(some.explained_var_latest, expected, 1e-6);
+  EXPECT_DOUBLE_EQ(some.explained_var, all.explained_var);  // still over every row
+
+  // No latest-vs-latest row: NaN, not a figure.
+  member.trainable.assign(m, 0);
+  AgentTrainStats none;
+  learner.PackBatch({&mine}, &none, {&member});
+  EXPECT_TRUE(std::isnan(none.explained_var_latest));
+  EXPECT_DOUBLE_EQ(none.explained_var, all.explained_var);
 }
 
 // A central critic's input is both agents' observations of the same step, the observer's first,

@@ -59,7 +59,9 @@ MetricsRow Row(int64_t iteration, bool pool, double eval_return) {
                {"pool_episodes", pool ? 7.0 * static_cast<double>(iteration) : nan},
                {"pool_snapshots", pool ? 4 : nan},
                {"observer_rows", pool ? 800 : nan},
-               {"target_rows", pool ? 600 : nan}};
+               {"target_rows", pool ? 600 : nan},
+               {"observer_explained_var_latest", pool ? 0.25 : nan},
+               {"target_explained_var_latest", pool ? 0.5 : nan}};
   if (pool) {
     row.extra.emplace_back("vs_target_0_p_return", 3.5);
     row.fixed_member_returns.push_back({"vs_target_0_p_return", "target", 0, "p", 3.5});
@@ -142,12 +144,14 @@ TEST_F(LearnerMetricsTest, TheNanRule) {
       << t;
   EXPECT_EQ(Value(t, "cotrain_learner_pool_episodes_total"), 7);
   EXPECT_EQ(Value(t, "cotrain_learner_agent_rows_trained_total{agent=\"target\"}"), 600);
+  EXPECT_EQ(Value(t, "cotrain_learner_explained_variance_latest{agent=\"target\"}"), 0.5) << t;
+  EXPECT_FALSE(Present(t, "cotrain_learner_target_explained_var_latest")) << "one metric, labelled";
 
   // The next row has no episode window, the member played no episode, and no evaluation ran.
   MetricsRow second = Row(2, true, std::nan(""));
   second.observer_return = second.target_return = std::nan("");
   second.fixed_member_returns[0].value = std::nan("");
-  second.extra[18].second = std::nan("");
+  second.extra[20].second = std::nan("");
   second.episodes = 1;  // a total that went back (never, but a counter must not follow)
   metrics_.Publish(second);
   t = Text();
