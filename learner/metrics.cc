@@ -479,17 +479,14 @@ void LearnerMetrics::PublishPool(const MetricsRow& row) {
                 {{"agent", name}})
             .Increment(rows);
       }
-    }
-  }
-  for (int a = 0; a < kNumAgents; ++a) {
-    const std::string name = AgentName(static_cast<AgentId>(a));
-    const double ev = column((name + kLatestEvSuffix).c_str());
-    if (!std::isnan(ev)) {
-      Gauge("cotrain_learner_explained_variance_latest",
-            "Explained variance of the value targets by the critic before the last update, over "
-            "the rows of latest-vs-latest episodes only (no pool member on the other side).",
-            {{"agent", name}})
-          .Set(ev);
+      const double ev = column((name + kLatestEvSuffix).c_str());
+      if (!std::isnan(ev)) {  // NaN: no latest-vs-latest row in the batch
+        Gauge("cotrain_learner_explained_variance_latest",
+              "Explained variance of the value targets by the critic before the last update, "
+              "over the rows of latest-vs-latest episodes only (no pool member on the other side).",
+              {{"agent", name}})
+            .Set(ev);
+      }
     }
   }
   for (const MetricsRow::FixedMemberReturn& m : row.fixed_member_returns) {
